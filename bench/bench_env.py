@@ -1,0 +1,75 @@
+"""Environment speed: steps/s per scenario, reset cost, and the bare-physics floor of a control period.
+
+    python bench/bench_env.py [--steps 2000] [--scenarios free fixed unknown]
+
+The floor is ``mj_step`` alone for one 1 s control period (100 steps at dt = 0.01 s) on the same world,
+with held wheel commands: what any env step must pay. The env step adds the heading controller, the
+radiation measurement (ray-marched chords), the range rays, the observation and the info dict.
+Timings are wall-clock medians over blocks, in one process, so the ratio is robust to machine noise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+
+import numpy as np
+
+import saccl  # noqa: F401
+from saccl.envs.rad_search import RadSearchEnv
+
+
+def _median_block_time(fn, n_blocks: int, per_block: int) -> float:
+    times = []
+    for _ in range(n_blocks):
+        t = time.perf_counter()
+        for _ in range(per_block):
+            fn()
+        times.append((time.perf_counter() - t) / per_block)
+    return statistics.median(times)
+
+
+def bench_scenario(name: str, steps: int) -> dict:
+    env = RadSearchEnv(name)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    actions = rng.uniform(-1, 1, size=(steps, 2))
+    i = 0
+
+    def step():
+        nonlocal i
+        _, _, term, trunc, _ = env.step(actions[i % steps])
+        i += 1
+        if term or trunc:
+            env.reset()
+
+    step_s = _median_block_time(step, n_blocks=10, per_block=max(1, steps // 10))
+    reset_s = _median_block_time(lambda: env.reset(), n_blocks=10, per_block=20)
+
+    w = env.world
+    n_sub = round(env.config.control_period_s / w.model.opt.timestep)
+    w.set_wheel_speeds(8.0, 9.0)
+    physics_s = _median_block_time(lambda: w.step(n_sub), n_blocks=10, per_block=20)
+    return {"scenario": name, "step_ms": step_s * 1e3, "steps_per_s": 1.0 / step_s, "reset_ms": reset_s * 1e3,
+            "physics_ms": physics_s * 1e3, "ratio": step_s / physics_s}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--scenarios", nargs="+", default=["free", "fixed", "unknown"])
+    args = p.parse_args()
+    print(f"# bench_env  {time.strftime('%Y-%m-%d %H:%M')}  {platform.processor() or platform.machine()}  "
+          f"python {platform.python_version()}")
+    print("| scenario | env step (ms) | steps/s | reset (ms) | physics floor per 1 s period (ms) | step / floor |")
+    print("|---|---|---|---|---|---|")
+    for name in args.scenarios:
+        r = bench_scenario(name, args.steps)
+        print(f"| {r['scenario']} | {r['step_ms']:.3f} | {r['steps_per_s']:.0f} | {r['reset_ms']:.3f} | "
+              f"{r['physics_ms']:.3f} | {r['ratio']:.2f} |")
+
+
+if __name__ == "__main__":
+    main()

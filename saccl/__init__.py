@@ -1,0 +1,29 @@
+"""saccl: radiation-source search with a MuJoCo differential-drive robot, and SACCL agents.
+
+Importing the package registers the Gymnasium environments:
+
+- ``saccl/RadSearch-v0`` (pass ``scenario=`` a built-in name, a file path or a Scenario),
+- ``saccl/RadSearch-free-v0``, ``saccl/RadSearch-fixed-v0``, ``saccl/RadSearch-unknown-v0``.
+
+The episode length comes from the scenario (or the replayed case), so no TimeLimit wrapper is added.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+__version__ = "0.1.0"
+
+BUILTIN_SCENARIOS = ("free", "fixed", "unknown")
+_ENTRY = "saccl.envs.rad_search:RadSearchEnv"
+
+
+def _register() -> None:
+    if "saccl/RadSearch-v0" in gym.registry:
+        return
+    gym.register(id="saccl/RadSearch-v0", entry_point=_ENTRY)
+    for name in BUILTIN_SCENARIOS:
+        gym.register(id=f"saccl/RadSearch-{name}-v0", entry_point=_ENTRY, kwargs={"scenario": name})
+
+
+_register()

@@ -1,0 +1,429 @@
+"""The radiation-source search task as a Gymnasium environment."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from saccl.config import ConfigError, from_dict
+from saccl.drive import DiffDriveController, DriveConfig
+from saccl.radiation import AnalyticField, ChordTracer, PointSource, measure
+from saccl.scenario import Case, Region, Scenario, load_scenario
+from saccl.world import GROUP_OBSTACLES, World
+
+_NEAR_ZERO_ACTION = 1e-6  # |a| below this means "hold still for this period"
+
+
+# ---------------------------------------------------------------------------------------------- config
+@dataclass(frozen=True)
+class SpeedConfig:
+    """The paper's radiation-aware speed rule (section IV): slower where the reading is high."""
+
+    adaptive: bool = True
+    """Use the tiered rule; if False the robot always drives at ``constant_speed_m_s``."""
+    thresholds_cpm: tuple[float, float] = (1000.0, 5000.0)
+    """Tier boundaries, CPM: below the first is 'low', up to and including the second is 'medium'."""
+    speeds_m_s: tuple[float, float, float] = (1.0, 0.8, 0.6)
+    """Speed in the low, medium and high tiers, m/s."""
+    constant_speed_m_s: float = 1.0
+    """Speed when ``adaptive`` is False, m/s."""
+
+    def __post_init__(self) -> None:
+        lo, hi = self.thresholds_cpm
+        if not 0 <= lo <= hi:
+            raise ConfigError(f"speed.thresholds_cpm: need 0 <= low <= high, got {self.thresholds_cpm}")
+        if any(not 0 < s <= 2.0 for s in (*self.speeds_m_s, self.constant_speed_m_s)):
+            raise ConfigError("speed: speeds must lie in (0, 2] m/s (the robot's wheels top out near 1.6 m/s)")
+
+    def tier(self, reading_cpm: float) -> int:
+        """0 = low, 1 = medium, 2 = high radiation tier."""
+        if not self.adaptive:
+            return 0
+        lo, hi = self.thresholds_cpm
+        return 0 if reading_cpm < lo else (1 if reading_cpm <= hi else 2)
+
+    def speed(self, reading_cpm: float) -> float:
+        """Commanded speed for the next control period, m/s."""
+        return self.speeds_m_s[self.tier(reading_cpm)] if self.adaptive else self.constant_speed_m_s
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the paper's reward terms. Each term is reported in ``info["reward_terms"]``."""
+
+    success: float = 10.0
+    """R_s: paid once when the robot comes within the success radius of the source."""
+    rise: float = 0.1
+    """R_d: paid when the reading is higher than the previous step's."""
+    new_max: float = 0.2
+    """R_i: paid when the reading exceeds every earlier reading of the episode."""
+    obstacle: float = 0.5
+    """R_o magnitude: an obstacle or wall at distance d < ``obstacle_range_m`` along the intended
+    direction costs ``obstacle * (1 - d / obstacle_range_m)`` (0 at the threshold, the full weight at contact)."""
+    obstacle_range_m: float = 1.2
+    """R_o activation distance, m (the paper's 1.2 m)."""
+    time: float = 0.05
+    """R_t: cost of every step."""
+
+    def __post_init__(self) -> None:
+        for name in ("success", "rise", "new_max", "obstacle", "time"):
+            if getattr(self, name) < 0 or not math.isfinite(getattr(self, name)):
+                raise ConfigError(f"reward.{name}: must be a finite weight >= 0 (signs are fixed by the term)")
+        if not self.obstacle_range_m > 0:
+            raise ConfigError(f"reward.obstacle_range_m: must be > 0, got {self.obstacle_range_m}")
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What the agent sees. See the table in ``RadSearchEnv``'s docstring."""
+
+    history_steps: int = 3
+    """Past readings and actions to include: 3 is the paper's selective history, 0 switches it off, and
+    up to ``max_steps`` exposes the full history (zero-padded)."""
+    n_ranges: int = 8
+    """Range rays, evenly spaced around the robot starting straight ahead, counter-clockwise."""
+    range_max_m: float = 3.0
+    """Range cap, m (the paper needs at least 1.2 m)."""
+    reading_scale_cpm: float = 1.0e6
+    """Readings enter as log10(1 + cpm) / log10(1 + reading_scale_cpm)."""
+
+    def __post_init__(self) -> None:
+        if self.history_steps < 0:
+            raise ConfigError(f"observation.history_steps: must be >= 0, got {self.history_steps}")
+        if self.n_ranges < 0:
+            raise ConfigError(f"observation.n_ranges: must be >= 0, got {self.n_ranges}")
+        if self.range_max_m < 1.2:
+            raise ConfigError(f"observation.range_max_m: must be >= 1.2 m (R_o's range), got {self.range_max_m}")
+        if not self.reading_scale_cpm > 1:
+            raise ConfigError(f"observation.reading_scale_cpm: must be > 1, got {self.reading_scale_cpm}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Task settings: everything about the agent's interface that is not the site (the Scenario)."""
+
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    speed: SpeedConfig = field(default_factory=SpeedConfig)
+    drive: DriveConfig = field(default_factory=DriveConfig)
+    r_min_m: float = 0.1
+    """Distances below this are clamped in the inverse-square law, m (keeps the rate finite)."""
+    control_period_s: float = 1.0
+    """Time per env step, s (the paper's Δt = 1 s; the dwell time is the scenario's)."""
+    render_size: tuple[int, int] = (480, 480)
+    """(height, width) of ``render()`` frames, px."""
+
+    def __post_init__(self) -> None:
+        if not self.r_min_m > 0:
+            raise ConfigError(f"r_min_m: must be > 0, got {self.r_min_m}")
+        if not self.control_period_s > 0:
+            raise ConfigError(f"control_period_s: must be > 0, got {self.control_period_s}")
+
+
+# ---------------------------------------------------------------------------------------------- env
+class RadSearchEnv(gym.Env):
+    """A differential-drive robot with a gamma detector searches a walled arena for a point source.
+
+    **Action** ``Box(-1, 1, (2,), float32)``: a direction in the arena frame (x, y). It is normalised
+    to a unit vector; a vector shorter than 1e-6 means "hold still for this period". The speed is not
+    the agent's: it follows the speed rule on the current reading (1.0 / 0.8 / 0.6 m/s below 1000 /
+    up to 5000 / above 5000 CPM). A heading controller turns direction + speed into wheel speeds and
+    MuJoCo simulates the whole control period (1 s); the displacement is MuJoCo's.
+
+    **Observation** ``Box(float32)``, ``n = 5 + n_ranges + 3 * history_steps``:
+
+    | index | meaning | range | unit / scaling |
+    |---|---|---|---|
+    | 0 | current reading | [0, 1.5] | log10(1 + CPM) / log10(1 + reading_scale_cpm) |
+    | 1, 2 | heading cos(yaw), sin(yaw) | [-1, 1] | yaw in the arena frame |
+    | 3, 4 | position x, y | [-1, 1] | 2 * x / W - 1, 2 * y / H - 1 |
+    | 5 .. 5+R-1 | range readings, ahead first, counter-clockwise | [0, 1] | distance / range_max_m |
+    | next K | readings of the previous K steps, newest first | [0, 1.5] | as index 0; 0 before the start |
+    | next 2K | actions of the previous K steps, newest first, (x, y) each | [-1, 1] | unit direction; 0 before the start |
+
+    R = ``n_ranges`` (default 8), K = ``history_steps`` (default 3, the paper's selective history).
+
+    **Rewards** (weights in ``RewardConfig``; each term is in ``info["reward_terms"]``, and they sum to
+    the reward): ``success`` R_s on reaching the source; ``rise`` R_d when the reading rises; ``new_max``
+    R_i for a new episode maximum; ``obstacle`` R_o (<= 0) when a wall or obstacle lies within 1.2 m along
+    the commanded direction; ``time`` R_t (< 0) every step.
+
+    **Starting state**: a case (source, start pose, obstacles, intensity, background) is sampled from the
+    scenario with ``self.np_random``, or given by ``reset(options={"case": ...})``.
+
+    **Episode end**: terminated when the robot is within ``success_radius_m`` (default 0.5 m) of the
+    source; truncated after the case's ``max_steps`` (default 150) steps.
+
+    **Arguments**: ``scenario`` (a built-in name, a file path or a ``Scenario``), ``config``
+    (``EnvConfig`` or a dict of overrides), ``render_mode`` (``"rgb_array"`` or None).
+
+    **Version history**: v0, the first release.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "fixed",
+        config: EnvConfig | dict | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        if config is None:
+            config = EnvConfig()
+        elif isinstance(config, dict):
+            config = from_dict(EnvConfig, config, "env")
+        self.config = config
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+
+        obs_cfg = config.observation
+        k, r = obs_cfg.history_steps, obs_cfg.n_ranges
+        low = np.concatenate([[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k)])
+        high = np.concatenate([[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k)])
+        self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._obs_low, self._obs_high = low, high
+        angles = 2.0 * np.pi * np.arange(r) / max(r, 1)
+        self._range_angles_rad = angles
+        self._log_scale = 1.0 / math.log10(1.0 + obs_cfg.reading_scale_cpm)
+
+        self._source_region: Region | None = None
+        self.world: World | None = None
+        self._renderer = None
+        self.case: Case | None = None
+
+    # -------------------------------------------------------------------------------- public helpers
+    def set_source_region(self, region: Region | tuple | None) -> None:
+        """Sample sources from ``region`` in every following reset (None: the scenario's region)."""
+        self._source_region = _as_region(region)
+
+    @property
+    def source_region(self) -> Region:
+        return self._source_region or self.scenario.source_region
+
+    def expected_cpm_at(self, xy_m: tuple[float, float]) -> float:
+        """Noise-free rate (CPM) that the detector would see at arena point ``xy_m`` in this episode."""
+        self._require_reset()
+        return self.field.expected_cpm(np.array([xy_m[0], xy_m[1], self._detector_z_m]))
+
+    def chords_at(self, xy_m: tuple[float, float]) -> dict[int, float]:
+        """Chord lengths (m) per obstacle geom id of the source-to-``xy_m`` segment in this episode."""
+        self._require_reset()
+        start = np.array([*self.case.source_xy, self._detector_z_m])
+        return self.tracer.chords(self.world.data, start, np.array([xy_m[0], xy_m[1], self._detector_z_m]))
+
+    # -------------------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"case", "source_region"}
+        if unknown:
+            raise ValueError(f"reset options: unknown keys {sorted(unknown)}; valid: 'case', 'source_region'")
+        if options.get("case") is not None:
+            case = options["case"]
+            case = case if isinstance(case, Case) else Case.from_dict(case)
+        else:
+            region = _as_region(options.get("source_region")) or self.source_region
+            case = self.scenario.sample_case(self.np_random, source_region=region)
+        self._load_case(case)
+
+        reading = self._measure()
+        self._reading_cpm = reading.cpm
+        self._max_reading_cpm = reading.cpm
+        self._steps = 0
+        self._path_length_m = 0.0
+        self._collisions = 0
+        self._history_readings.fill(0.0)
+        self._history_actions.fill(0.0)
+        obs = self._observation()
+        info = self._info(reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0)
+        return obs, info
+
+    def step(self, action):
+        self._require_reset()
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()} (NaN/inf from the policy?)")
+        norm = float(np.hypot(a[0], a[1]))
+        direction = a / norm if norm > _NEAR_ZERO_ACTION else np.zeros(2)
+        heading = math.atan2(direction[1], direction[0]) if norm > _NEAR_ZERO_ACTION else None
+
+        cfg = self.config
+        w = self.world
+        speed = cfg.speed.speed(self._reading_cpm)
+        tier = cfg.speed.tier(self._reading_cpm)
+        # R_o looks along the intended path from where the robot is now.
+        x0, y0, _ = w.robot_pose()
+        obstacle_term = 0.0
+        if heading is not None and cfg.reward.obstacle > 0:
+            origin = w.data.site_xpos[w.lidar_site_id]
+            d = w.ray_distance(origin, np.array([direction[0], direction[1], 0.0]), cfg.reward.obstacle_range_m)
+            if d < cfg.reward.obstacle_range_m:
+                obstacle_term = -cfg.reward.obstacle * (1.0 - d / cfg.reward.obstacle_range_m)
+
+        collision = False
+        ctrl = self._controller
+        for _ in range(self._ticks_per_period):
+            _, _, yaw = w.robot_pose()
+            w.set_wheel_speeds(*ctrl.wheel_speeds(yaw, heading, speed))
+            w.step(self._substeps_per_tick)
+            collision = collision or w.robot_touches_barrier()
+        w.sync()
+        x1, y1, _ = w.robot_pose()
+        self._path_length_m += math.hypot(x1 - x0, y1 - y0)
+        self._collisions += int(collision)
+        self._steps += 1
+
+        reading = self._measure()
+        previous, self._reading_cpm = self._reading_cpm, reading.cpm
+        distance = math.hypot(x1 - self.case.source_xy[0], y1 - self.case.source_xy[1])
+        success = distance <= self.case.success_radius_m
+        rw = cfg.reward
+        terms = {
+            "success": rw.success if success else 0.0,
+            "rise": rw.rise if reading.cpm > previous else 0.0,
+            "new_max": rw.new_max if reading.cpm > self._max_reading_cpm else 0.0,
+            "obstacle": obstacle_term,
+            "time": -rw.time,
+        }
+        self._max_reading_cpm = max(self._max_reading_cpm, reading.cpm)
+        reward = float(sum(terms.values()))
+
+        if self._history_readings.size:
+            self._history_readings[1:] = self._history_readings[:-1]
+            self._history_readings[0] = self._scaled_reading(previous)
+            self._history_actions[1:] = self._history_actions[:-1]
+            self._history_actions[0] = direction
+        terminated = bool(success)
+        truncated = bool(not success and self._steps >= self.case.max_steps)
+        obs = self._observation()
+        info = self._info(reading, self._last_expected, collision=collision, terms=terms, speed=speed, tier=tier)
+        return obs, reward, terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        self._require_reset()
+        if self._renderer is None:
+            from saccl.rendering import make_renderer
+
+            h, w = self.config.render_size
+            self._renderer = make_renderer(self.world.model, height=h, width=w)
+        return self._renderer.render_topdown(self.world.data)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -------------------------------------------------------------------------------- internals
+    def _require_reset(self) -> None:
+        if self.case is None:
+            raise RuntimeError("call reset() before step()/render()/field queries")
+
+    def _load_case(self, case: Case) -> None:
+        n = len(case.obstacles)
+        if self.world is None or self.world.arena_size_m != tuple(case.arena) or n > self.world.obstacle_slots:
+            slots = max(n, len(self.scenario.obstacles) + self.scenario.unknown_obstacles.count[1])
+            self.world = World(arena_size_m=tuple(case.arena), obstacle_slots=slots)
+            self._build_sensors()
+        self.case = case
+        w = self.world
+        w.set_obstacles(case.obstacles)
+        w.set_source_marker(case.source_xy)
+        w.set_robot_pose(case.start_xy[0], case.start_xy[1], case.start_yaw)
+        self._controller.reset()
+        self._detector_z_m = float(w.detector_position()[2])
+        source = PointSource(
+            position_m=(case.source_xy[0], case.source_xy[1], self._detector_z_m),
+            intensity_cpm=case.intensity_cpm,
+        )
+        self.field = AnalyticField(
+            [source], case.background_cpm, self.tracer, w.data, w.geom_mu_per_m, r_min_m=self.config.r_min_m
+        )
+
+    def _build_sensors(self) -> None:
+        w = self.world
+        cfg = self.config
+        self.tracer = ChordTracer(w.model, geom_group=GROUP_OBSTACLES)
+        self._controller = DiffDriveController(cfg.drive, w.wheel_radius_m, w.track_width_m)
+        dt = w.model.opt.timestep
+        self._substeps_per_tick = max(1, round(1.0 / (cfg.drive.control_hz * dt)))
+        self._ticks_per_period = max(1, round(cfg.control_period_s / (self._substeps_per_tick * dt)))
+        k = cfg.observation.history_steps
+        self._history_readings = np.zeros(k)
+        self._history_actions = np.zeros((k, 2))
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def _measure(self):
+        expected = self.field.expected_cpm(self.world.detector_position())
+        self._last_expected = expected
+        return measure(expected, self.case.dwell_s, self.np_random)
+
+    def _scaled_reading(self, cpm: float) -> float:
+        return min(1.5, math.log10(1.0 + cpm) * self._log_scale)
+
+    def _observation(self) -> np.ndarray:
+        w = self.world
+        x, y, yaw = w.robot_pose()
+        width, height = w.arena_size_m
+        cfg = self.config.observation
+        parts = [
+            [self._scaled_reading(self._reading_cpm), math.cos(yaw), math.sin(yaw), 2 * x / width - 1, 2 * y / height - 1]
+        ]
+        if cfg.n_ranges:
+            ang = self._range_angles_rad + yaw
+            dirs = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1)
+            parts.append(w.ranges(dirs, cfg.range_max_m) / cfg.range_max_m)
+        if cfg.history_steps:
+            parts.append(self._history_readings)
+            parts.append(self._history_actions.reshape(-1))
+        obs = np.concatenate(parts)
+        # Clip only guards the declared bounds (e.g. a robot pushed onto a wall edge); values are already scaled.
+        return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
+
+    def _info(self, reading, expected: float, collision: bool, terms: dict, speed: float, tier: int) -> dict:
+        x, y, yaw = self.world.robot_pose()
+        distance = math.hypot(x - self.case.source_xy[0], y - self.case.source_xy[1])
+        region = self.source_region
+        return {
+            "distance_m": distance,
+            "is_success": distance <= self.case.success_radius_m,
+            "reading_cpm": reading.cpm,
+            "counts": reading.counts,
+            "expected_cpm": expected,
+            "pose": (x, y, yaw),
+            "speed_m_s": speed,
+            "speed_tier": tier,
+            "collision": collision,
+            "collisions": self._collisions,
+            "path_length_m": self._path_length_m,
+            "steps": self._steps,
+            "region": (tuple(region.x), tuple(region.y)),
+            "reward_terms": terms,
+        }
+
+
+def _zero_terms() -> dict[str, float]:
+    return {"success": 0.0, "rise": 0.0, "new_max": 0.0, "obstacle": 0.0, "time": 0.0}
+
+
+def _as_region(region) -> Region | None:
+    if region is None or isinstance(region, Region):
+        return region
+    try:
+        (x0, x1), (y0, y1) = region
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"source_region must be a Region or ((x0, x1), (y0, y1)) in m, got {region!r}") from exc
+    return Region(x=(float(x0), float(x1)), y=(float(y0), float(y1)))

@@ -1,0 +1,36 @@
+"""Where the project's assets live. The one place that resolves asset paths.
+
+In a source checkout (or an editable install) the MJCF lives in the top-level ``assets/`` folder; in a
+built wheel the same folder is packaged as ``saccl/assets`` (see ``pyproject.toml``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_PKG = Path(__file__).resolve().parent
+
+
+def assets_dir() -> Path:
+    for candidate in (_PKG / "assets", _PKG.parent / "assets"):
+        if (candidate / "mjcf" / "robot.xml").is_file():
+            return candidate
+    raise FileNotFoundError(
+        f"saccl assets not found next to {_PKG} (looked for assets/mjcf/robot.xml); reinstall the package"
+    )
+
+
+def mjcf_dir() -> Path:
+    return assets_dir() / "mjcf"
+
+
+ROBOT_XML = "robot.xml"
+ARENA_XML = "arena.xml"
+
+
+def robot_xml() -> Path:
+    return mjcf_dir() / ROBOT_XML
+
+
+def arena_xml() -> Path:
+    return mjcf_dir() / ARENA_XML

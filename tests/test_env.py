@@ -1,0 +1,226 @@
+"""The Gymnasium task: API conformance, determinism, physics-driven motion, rewards and info."""
+
+import math
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import saccl  # noqa: F401  (registers the envs)
+from saccl.envs.rad_search import EnvConfig, ObservationConfig, RadSearchEnv, SpeedConfig
+from saccl.scenario import Case, load_scenario
+
+
+def free_case(source=(10.0, 18.0), start=(10.0, 2.0), yaw=math.pi / 2, **kw):
+    d = dict(
+        arena=(20.0, 20.0), source_xy=source, intensity_cpm=5520.0, background_cpm=20.0, start_xy=start,
+        start_yaw=yaw, obstacles=(), success_radius_m=0.5, max_steps=150, dwell_s=1.0,
+    )
+    d.update(kw)
+    return Case(**d)
+
+
+@pytest.mark.parametrize("name", ["free", "fixed", "unknown"])
+def test_check_env_passes(name):
+    env = gym.make(f"saccl/RadSearch-{name}-v0")
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("history,ranges", [(3, 8), (0, 8), (0, 0), (10, 4)])
+def test_observation_layout_matches_the_documented_table(history, ranges):
+    cfg = EnvConfig(observation=ObservationConfig(history_steps=history, n_ranges=ranges))
+    env = RadSearchEnv("free", config=cfg)
+    # The docstring states n = 5 + n_ranges + 3 * history_steps; keep the spec and the space in step.
+    assert re.search(r"n = 5 \+ n_ranges \+ 3 \* history_steps", RadSearchEnv.__doc__)
+    assert env.observation_space.shape == (5 + ranges + 3 * history,)
+    obs, _ = env.reset(seed=1)
+    assert env.observation_space.contains(obs)
+    for _ in range(5):
+        obs, *_ = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+
+
+def test_same_seed_same_trajectory_and_different_seed_differs():
+    def rollout(seed):
+        env = gym.make("saccl/RadSearch-unknown-v0")
+        env.action_space.seed(seed)
+        obs, info = env.reset(seed=seed)
+        traj = [obs]
+        for _ in range(20):
+            obs, r, term, trunc, info = env.step(env.action_space.sample())
+            traj.append(np.append(obs, r))
+            if term or trunc:
+                break
+        return np.concatenate(traj), info["pose"]
+
+    a, pa = rollout(3)
+    b, pb = rollout(3)
+    c, _ = rollout(4)
+    np.testing.assert_array_equal(a, b)
+    assert pa == pb
+    assert a.shape != c.shape or not np.array_equal(a, c)
+
+
+def test_replayed_case_is_exact_and_accepts_dicts():
+    env = RadSearchEnv("unknown")
+    env.reset(seed=11)
+    case = env.case
+    outs = []
+    for c in (case, case.to_dict()):
+        obs, info = env.reset(seed=5, options={"case": c})
+        steps = [env.step(np.array([0.3, 1.0]))[0] for _ in range(5)]
+        outs.append(np.concatenate([obs, *steps]))
+        assert env.case == case
+    np.testing.assert_array_equal(outs[0], outs[1])
+
+
+def test_held_direction_moves_along_it_with_the_adaptive_speed():
+    env = RadSearchEnv("free")
+    env.reset(seed=0, options={"case": free_case(source=(19.0, 19.0), start=(5.0, 5.0), yaw=0.0)})
+    target = math.radians(60.0)
+    action = np.array([math.cos(target), math.sin(target)])
+    env.step(action)  # first period: turn and accelerate
+    poses = []
+    for _ in range(3):
+        _, _, _, _, info = env.step(action)
+        poses.append(info["pose"])
+        assert info["speed_m_s"] == 1.0  # far from the source: low tier
+    (x0, y0, yaw0), (x1, y1, yaw1) = poses[0], poses[-1]
+    assert abs(math.degrees(math.atan2(y1 - y0, x1 - x0) - target)) < 3.0
+    assert abs(math.degrees(yaw1 - target)) < 3.0
+    assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(2.0, rel=0.03)
+
+
+def test_speed_tiers_follow_the_paper():
+    rule = SpeedConfig()
+    assert [rule.speed(c) for c in (0, 999.9, 1000, 5000, 5000.1, 1e6)] == [1.0, 1.0, 0.8, 0.8, 0.6, 0.6]
+    assert SpeedConfig(adaptive=False, constant_speed_m_s=0.7).speed(1e6) == 0.7
+    # In the env: next to the source the reading is far above 5000 CPM and the robot slows to 0.6 m/s.
+    env = RadSearchEnv("free")
+    env.reset(seed=0, options={"case": free_case(source=(10.0, 10.0), start=(10.0, 10.8), yaw=0.0)})
+    _, _, _, _, info = env.step(np.array([1.0, 0.0]))
+    assert info["speed_m_s"] == 0.6 and info["speed_tier"] == 2
+
+
+def test_reward_is_the_sum_of_its_terms_and_success_terminates():
+    env = RadSearchEnv("free")
+    env.reset(seed=0, options={"case": free_case(source=(10.0, 6.0), start=(10.0, 2.0))})
+    total_terms = []
+    for _ in range(10):
+        _, r, term, trunc, info = env.step(np.array([0.0, 1.0]))
+        assert r == pytest.approx(sum(info["reward_terms"].values()))
+        total_terms.append(info["reward_terms"])
+        if term:
+            break
+    assert term and info["is_success"] and info["distance_m"] <= 0.5
+    assert total_terms[-1]["success"] == env.config.reward.success
+    assert all(t["time"] == -env.config.reward.time for t in total_terms)
+    assert any(t["rise"] > 0 for t in total_terms) and any(t["new_max"] > 0 for t in total_terms)
+
+
+def test_truncation_at_max_steps():
+    env = RadSearchEnv("free")
+    env.reset(seed=0, options={"case": free_case(max_steps=4)})
+    flags = [env.step(np.zeros(2))[2:4] for _ in range(4)]  # hold still
+    assert flags[-1] == (False, True) and all(f == (False, False) for f in flags[:-1])
+
+
+def test_obstacle_penalty_only_within_range_and_larger_when_closer():
+    env = RadSearchEnv("fixed")
+    scen = load_scenario("fixed")
+    ob = scen.obstacles[0]
+    west_face = ob.center[0] - ob.size[0] / 2
+    penalties = []
+    for gap in (3.0, 1.0, 0.5):
+        env.reset(seed=0, options={"case": free_case(start=(west_face - gap, ob.center[1]), yaw=0.0,
+                                                     obstacles=scen.obstacles)})
+        _, _, _, _, info = env.step(np.array([1.0, 0.0]))
+        penalties.append(info["reward_terms"]["obstacle"])
+    assert penalties[0] == 0.0
+    assert penalties[2] < penalties[1] < 0.0
+
+
+def test_robot_never_ends_inside_a_box_under_random_driving():
+    env = RadSearchEnv("unknown")
+    rng = np.random.default_rng(0)
+    for ep in range(3):
+        env.reset(seed=ep)
+        for _ in range(40):
+            env.step(rng.uniform(-1, 1, size=2))
+            x, y, _ = env.unwrapped.world.robot_pose()
+            for ob in env.case.obstacles:
+                c, s = math.cos(-ob.yaw), math.sin(-ob.yaw)
+                lx = c * (x - ob.center[0]) - s * (y - ob.center[1])
+                ly = s * (x - ob.center[0]) + c * (y - ob.center[1])
+                inside = abs(lx) < ob.size[0] / 2 and abs(ly) < ob.size[1] / 2
+                assert not inside, f"robot at ({x:.2f}, {y:.2f}) inside {ob}"
+            assert 0 < x < 20 and 0 < y < 20
+
+
+def test_unknown_obstacles_change_each_episode_without_recompiling():
+    env = RadSearchEnv("unknown")
+    env.reset(seed=0)
+    model = env.world.model
+    unknown = []
+    for seed in range(4):
+        env.reset(seed=seed)
+        assert env.world.model is model
+        unknown.append([ob for ob in env.case.obstacles if not ob.known])
+    assert all(len(u) == 1 for u in unknown)
+    assert len({(u[0].center, u[0].size, u[0].mu_per_m) for u in unknown}) == 4
+
+
+def test_field_queries_agree_with_the_measurement_model():
+    env = RadSearchEnv("fixed")
+    _, info = env.reset(seed=2)
+    x, y, _ = info["pose"]
+    assert env.expected_cpm_at((x, y)) == pytest.approx(info["expected_cpm"], rel=1e-9)
+    # Behind an obstacle the rate is attenuated, by exactly exp(-mu * chord).
+    ob = load_scenario("fixed").obstacles[0]
+    case = free_case(source=(ob.center[0] - 2.0, ob.center[1]), obstacles=load_scenario("fixed").obstacles)
+    env.reset(seed=0, options={"case": case})
+    behind = (ob.center[0] + 2.0, ob.center[1])
+    chords = env.chords_at(behind)
+    assert sum(chords.values()) == pytest.approx(ob.size[0], abs=1e-9)
+    free_rate = 5520.0 * (1.0 / 4.0) ** 2
+    assert env.expected_cpm_at(behind) - 20.0 == pytest.approx(free_rate * math.exp(-ob.mu_per_m * ob.size[0]))
+
+
+def test_bad_actions_and_options_are_rejected_clearly():
+    env = RadSearchEnv("free")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan, 1.0]))
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.array([1.0, 0.0, 0.0]))
+    with pytest.raises(ValueError, match="unknown keys"):
+        env.reset(options={"sorce_region": None})
+    with pytest.raises(RuntimeError, match="reset"):
+        RadSearchEnv("free").step(np.zeros(2))
+
+
+def test_source_region_is_sticky_and_can_be_reset():
+    env = RadSearchEnv("free")
+    env.unwrapped.set_source_region(((0.0, 20.0), (15.0, 20.0)))
+    for seed in range(5):
+        env.reset(seed=seed)
+        assert env.case.source_xy[1] >= 15.0
+    env.set_source_region(None)
+    assert env.source_region == env.scenario.source_region
+
+
+@pytest.mark.render
+def test_rendered_frame_changes_when_the_robot_moves():
+    env = RadSearchEnv("fixed", render_mode="rgb_array")
+    env.reset(seed=0, options={"case": free_case(start=(4.0, 3.0), yaw=0.0)})
+    a = env.render()
+    assert a.shape == (480, 480, 3) and a.dtype == np.uint8
+    assert a.std() > 5  # not blank
+    for _ in range(3):
+        env.step(np.array([1.0, 0.0]))
+    b = env.render()
+    assert np.abs(a.astype(int) - b.astype(int)).sum(axis=2).astype(bool).sum() > 50
+    env.close()

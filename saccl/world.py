@@ -160,6 +160,8 @@ class World:
         self.spawn_height_m = float(self.wheel_radius_m)  # the root body sits on the axle
         self.is_robot_geom = m.geom_group == GROUP_ROBOT
         self.is_barrier_geom = (m.geom_group == GROUP_WALLS) | (m.geom_group == GROUP_OBSTACLES)
+        self._robot_geoms = frozenset(np.flatnonzero(self.is_robot_geom).tolist())
+        self._barrier_geoms = frozenset(np.flatnonzero(self.is_barrier_geom).tolist())
         self.obstacle_body_ids = m.geom_bodyid[self.obstacle_geom_ids].copy()
         self._obstacle_mocap_ids = m.body_mocapid[self.obstacle_body_ids].copy()
         self._obstacle_bvh_ids = m.body_bvhadr[self.obstacle_body_ids].copy()
@@ -265,9 +267,14 @@ class World:
         n = self.data.ncon
         if n == 0:
             return False
-        g = self.data.contact.geom[:n]
-        r, b = self.is_robot_geom, self.is_barrier_geom
-        return bool(np.any((r[g[:, 0]] & b[g[:, 1]]) | (r[g[:, 1]] & b[g[:, 0]])))
+        # A plain loop: numpy's per-call overhead dominates for the handful of contacts there are.
+        geom = self.data.contact.geom
+        robot, barrier = self._robot_geoms, self._barrier_geoms
+        for i in range(n):
+            a, b = geom[i]
+            if (a in robot and b in barrier) or (b in robot and a in barrier):
+                return True
+        return False
 
     # ------------------------------------------------------------------ sensing geometry
     def ray_distance(self, origin_m: np.ndarray, direction: np.ndarray, max_range_m: float) -> float:

@@ -38,11 +38,12 @@ class DriveConfig:
     def __post_init__(self) -> None:
         for name in ("heading_gain_per_s", "max_turn_rate_rad_s", "max_wheel_speed_rad_s", "control_hz"):
             if not getattr(self, name) > 0:
-                raise ConfigError(f"drive.{name}: must be > 0, got {getattr(self, name)}")
+                raise ConfigError(f"must be > 0, got {getattr(self, name)}", path=name)
         if not 0 < self.reverse_exit_rad <= self.reverse_enter_rad <= math.pi:
             raise ConfigError(
-                "drive: need 0 < reverse_exit_rad <= reverse_enter_rad <= pi, got "
-                f"{self.reverse_exit_rad} and {self.reverse_enter_rad}"
+                "need 0 < reverse_exit_rad <= reverse_enter_rad <= pi, got "
+                f"{self.reverse_exit_rad} and {self.reverse_enter_rad}",
+                path="reverse_enter_rad",
             )
 
 

@@ -224,3 +224,16 @@ def test_rendered_frame_changes_when_the_robot_moves():
     b = env.render()
     assert np.abs(a.astype(int) - b.astype(int)).sum(axis=2).astype(bool).sum() > 50
     env.close()
+
+
+def test_bad_env_config_names_the_field():
+    from saccl.config import ConfigError
+
+    with pytest.raises(ConfigError, match=r"observation\.history_steps: must be >= 0"):
+        RadSearchEnv("free", config={"observation": {"history_steps": -1}})
+    with pytest.raises(ConfigError, match=r"reward.*unknown key.*succes"):
+        RadSearchEnv("free", config={"reward": {"succes": 1.0}})
+    with pytest.raises(ConfigError, match=r"drive\.control_hz: must be > 0"):
+        RadSearchEnv("free", config={"drive": {"control_hz": 0}})
+    env = RadSearchEnv("free", config={"speed": {"adaptive": False}, "observation": {"history_steps": 0}})
+    assert env.observation_space.shape == (13,) and not env.config.speed.adaptive

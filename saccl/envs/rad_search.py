@@ -36,9 +36,9 @@ class SpeedConfig:
     def __post_init__(self) -> None:
         lo, hi = self.thresholds_cpm
         if not 0 <= lo <= hi:
-            raise ConfigError(f"speed.thresholds_cpm: need 0 <= low <= high, got {self.thresholds_cpm}")
+            raise ConfigError(f"need 0 <= low <= high, got {self.thresholds_cpm}", path="thresholds_cpm")
         if any(not 0 < s <= 2.0 for s in (*self.speeds_m_s, self.constant_speed_m_s)):
-            raise ConfigError("speed: speeds must lie in (0, 2] m/s (the robot's wheels top out near 1.6 m/s)")
+            raise ConfigError("speeds must lie in (0, 2] m/s (the wheels top out near 1.6 m/s)", path="speeds_m_s")
 
     def tier(self, reading_cpm: float) -> int:
         """0 = low, 1 = medium, 2 = high radiation tier."""
@@ -73,9 +73,9 @@ class RewardConfig:
     def __post_init__(self) -> None:
         for name in ("success", "rise", "new_max", "obstacle", "time"):
             if getattr(self, name) < 0 or not math.isfinite(getattr(self, name)):
-                raise ConfigError(f"reward.{name}: must be a finite weight >= 0 (signs are fixed by the term)")
+                raise ConfigError("must be a finite weight >= 0 (each term's sign is fixed)", path=name)
         if not self.obstacle_range_m > 0:
-            raise ConfigError(f"reward.obstacle_range_m: must be > 0, got {self.obstacle_range_m}")
+            raise ConfigError(f"must be > 0, got {self.obstacle_range_m}", path="obstacle_range_m")
 
 
 @dataclass(frozen=True)
@@ -94,13 +94,13 @@ class ObservationConfig:
 
     def __post_init__(self) -> None:
         if self.history_steps < 0:
-            raise ConfigError(f"observation.history_steps: must be >= 0, got {self.history_steps}")
+            raise ConfigError(f"must be >= 0, got {self.history_steps}", path="history_steps")
         if self.n_ranges < 0:
-            raise ConfigError(f"observation.n_ranges: must be >= 0, got {self.n_ranges}")
+            raise ConfigError(f"must be >= 0, got {self.n_ranges}", path="n_ranges")
         if self.range_max_m < 1.2:
-            raise ConfigError(f"observation.range_max_m: must be >= 1.2 m (R_o's range), got {self.range_max_m}")
+            raise ConfigError(f"must be >= 1.2 m (R_o's range), got {self.range_max_m}", path="range_max_m")
         if not self.reading_scale_cpm > 1:
-            raise ConfigError(f"observation.reading_scale_cpm: must be > 1, got {self.reading_scale_cpm}")
+            raise ConfigError(f"must be > 1, got {self.reading_scale_cpm}", path="reading_scale_cpm")
 
 
 @dataclass(frozen=True)
@@ -120,9 +120,9 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         if not self.r_min_m > 0:
-            raise ConfigError(f"r_min_m: must be > 0, got {self.r_min_m}")
+            raise ConfigError(f"must be > 0, got {self.r_min_m}", path="r_min_m")
         if not self.control_period_s > 0:
-            raise ConfigError(f"control_period_s: must be > 0, got {self.control_period_s}")
+            raise ConfigError(f"must be > 0, got {self.control_period_s}", path="control_period_s")
 
 
 # ---------------------------------------------------------------------------------------------- env

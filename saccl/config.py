@@ -1,0 +1,608 @@
+"""Typed-dataclass configs: build them from plain dicts (YAML/JSON), write them back, override them.
+
+One source of defaults: the dataclass. Files and CLIs only override it, and every mistake fails loudly
+with the path of the offending field (``obstacles[1].size``), what was expected and what was given.
+
+Supported field types: ``float`` (ints accepted, and the strings ``"inf"``/``".inf"``/``"-inf"``; NaN is
+rejected), ``int`` (integral floats such as ``3.0`` accepted; bools and fractional floats rejected),
+``bool``, ``str``, ``pathlib.Path``, ``Literal[...]``, ``Optional[X]``/``X | None``, other unions (tried
+in order; a mapping goes to the dataclass member), ``tuple[X, Y]``, ``tuple[X, ...]``, ``list[X]``,
+``dict[K, V]``, enums (by value), ``Any``, and nested dataclasses.
+
+Hooks a dataclass may define:
+
+* ``@classmethod _config_input(cls, value) -> Mapping``: called on the raw input before anything else,
+  e.g. to accept a shorthand (a scalar for a range) or to translate alternative keys. Raise
+  ``ConfigError``/``ValueError`` for bad input.
+* ``__post_init__`` validation: raise ``ConfigError(message, path="field")`` (or a plain ``ValueError``);
+  ``from_dict`` re-raises it with the full path prefixed.
+
+A field may carry ``metadata={"config_coerce": fn}``: ``fn(raw_value)`` runs before the type check.
+
+``to_dict`` writes infinities as the strings ``"inf"``/``"-inf"``, which strict JSON, YAML and
+``from_dict`` all accept, so a round trip through either format is exact (floats are written with
+``repr`` precision by both ``json`` and PyYAML).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import enum
+import functools
+import json
+import math
+import numbers
+import re
+import types
+import typing
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any, Literal, TypeVar, Union, get_args, get_origin
+
+import numpy as np
+import yaml
+
+__all__ = [
+    "ConfigError",
+    "convert",
+    "from_dict",
+    "load_file",
+    "override",
+    "parse_overrides",
+    "save_file",
+    "to_dict",
+]
+
+T = TypeVar("T")
+
+_SUFFIXES = (".yaml", ".yml", ".json")
+_INF_STRINGS = {
+    "inf": math.inf,
+    ".inf": math.inf,
+    "+inf": math.inf,
+    "+.inf": math.inf,
+    "infinity": math.inf,
+    "-inf": -math.inf,
+    "-.inf": -math.inf,
+    "-infinity": -math.inf,
+}
+
+
+# ---------------------------------------------------------------------------------------------- errors
+def join_path(prefix: str, path: str) -> str:
+    """``join_path("obstacles[1]", "size") == "obstacles[1].size"``; index parts attach without a dot."""
+    if not prefix:
+        return path
+    if not path:
+        return prefix
+    return prefix + path if path.startswith("[") else f"{prefix}.{path}"
+
+
+class ConfigError(ValueError):
+    """A config value is missing, unknown, of the wrong type or out of range.
+
+    ``path`` names the field (``"obstacles[1].size"``, empty for the top level), ``source`` the file it
+    came from (empty when not from a file), ``message`` the problem. ``str(err)`` joins all three.
+    """
+
+    def __init__(self, message: str, path: str = "", source: str = "") -> None:
+        self.message = message
+        self.path = path
+        self.source = source
+        super().__init__(self._text())
+
+    def _text(self) -> str:
+        return ": ".join(p for p in (self.source, self.path, self.message) if p)
+
+    def __str__(self) -> str:
+        return self._text()
+
+    def at(self, prefix: str) -> ConfigError:
+        """The same error one level deeper: ``path`` becomes ``prefix.path``."""
+        return ConfigError(self.message, join_path(prefix, self.path), self.source)
+
+    def in_file(self, source: str | Path) -> ConfigError:
+        """The same error, attributed to the file ``source``."""
+        return ConfigError(self.message, self.path, str(source))
+
+
+def _short_repr(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _type_name(tp: Any) -> str:
+    if tp is type(None) or tp is None:
+        return "None"
+    if tp is Any:
+        return "Any"
+    origin = get_origin(tp)
+    args = get_args(tp)
+    if origin in (Union, types.UnionType):
+        return " | ".join(_type_name(a) for a in args)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in args)
+    if origin is not None:
+        name = getattr(origin, "__name__", str(origin))
+        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+            return f"tuple[{_type_name(args[0])}, ...]"
+        return f"{name}[{', '.join(_type_name(a) for a in args)}]" if args else name
+    return getattr(tp, "__name__", str(tp))
+
+
+def _wrong_type(tp: Any, value: Any, path: str) -> ConfigError:
+    return ConfigError(f"expected {_type_name(tp)}, got {_short_repr(value)} ({type(value).__name__})", path)
+
+
+# ---------------------------------------------------------------------------------------------- from_dict
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    try:
+        return typing.get_type_hints(cls)
+    except NameError as err:
+        raise TypeError(
+            f"cannot resolve the type hints of {cls.__qualname__} ({err}); define it at module level"
+        ) from err
+
+
+def _init_fields(cls: type) -> list[dataclasses.Field]:
+    return [f for f in dataclasses.fields(cls) if f.init]
+
+
+def convert(tp: Any, value: Any, where: str = "") -> Any:
+    """Check and convert one plain value to the type ``tp`` (the rules of ``from_dict``)."""
+    if tp is Any or tp is object:
+        return value
+    if tp is type(None) or tp is None:
+        if value is None:
+            return None
+        raise _wrong_type(None, value, where)
+    origin = get_origin(tp)
+    if origin in (Union, types.UnionType):
+        return _convert_union(tp, value, where)
+    if origin is Literal:
+        for option in get_args(tp):
+            if type(option) is type(value) and option == value:
+                return value
+        raise ConfigError(f"expected {_type_name(tp)}, got {_short_repr(value)}", where)
+    if origin is tuple:
+        return _convert_tuple(tp, value, where)
+    if origin is list:
+        if isinstance(value, np.ndarray) and value.ndim == 1:
+            value = value.tolist()
+        if isinstance(value, (list, tuple)):
+            (item_tp,) = get_args(tp) or (Any,)
+            return [convert(item_tp, v, f"{where}[{i}]") for i, v in enumerate(value)]
+        raise _wrong_type(tp, value, where)
+    if origin is dict:
+        if isinstance(value, Mapping):
+            key_tp, val_tp = get_args(tp) or (Any, Any)
+            return {
+                convert(key_tp, k, where): convert(val_tp, v, join_path(where, str(k)))
+                for k, v in value.items()
+            }
+        raise _wrong_type(tp, value, where)
+    if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+        return _convert_dataclass(tp, value, where)
+    if tp is bool:
+        if isinstance(value, (bool, np.bool_)):
+            return bool(value)
+        raise _wrong_type(tp, value, where)
+    if tp is int:
+        return _convert_int(value, where)
+    if tp is float:
+        return _convert_float(value, where)
+    if tp is str:
+        if isinstance(value, str):
+            return value
+        raise _wrong_type(tp, value, where)
+    if tp is Path:
+        if isinstance(value, (str, Path)):
+            return Path(value)
+        raise _wrong_type(tp, value, where)
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        if isinstance(value, tp):
+            return value
+        try:
+            return tp(value)
+        except ValueError:
+            valid = ", ".join(repr(m.value) for m in tp)
+            raise ConfigError(f"expected one of {valid}, got {_short_repr(value)}", where) from None
+    if isinstance(tp, type):
+        if isinstance(value, tp):
+            return value
+        raise _wrong_type(tp, value, where)
+    raise TypeError(f"{where or 'config'}: unsupported field type {tp!r}")
+
+
+def _convert_int(value: Any, where: str) -> int:
+    if isinstance(value, (bool, np.bool_)):
+        raise _wrong_type(int, value, where)
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
+        return int(value)
+    raise _wrong_type(int, value, where)
+
+
+def _convert_float(value: Any, where: str) -> float:
+    if isinstance(value, (bool, np.bool_)):
+        raise _wrong_type(float, value, where)
+    if isinstance(value, str):
+        key = value.strip().lower()
+        if key in _INF_STRINGS:
+            return _INF_STRINGS[key]
+        raise _wrong_type(float, value, where)
+    if isinstance(value, numbers.Real):
+        out = float(value)
+        if math.isnan(out):
+            raise ConfigError("expected float, got NaN (not allowed)", where)
+        return out
+    raise _wrong_type(float, value, where)
+
+
+def _convert_tuple(tp: Any, value: Any, where: str) -> tuple:
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)):
+        raise _wrong_type(tp, value, where)
+    args = get_args(tp)
+    if not args:
+        return tuple(value)
+    if len(args) == 2 and args[1] is Ellipsis:
+        return tuple(convert(args[0], v, f"{where}[{i}]") for i, v in enumerate(value))
+    if len(value) != len(args):
+        raise ConfigError(
+            f"expected {_type_name(tp)} ({len(args)} items), got {len(value)} items: {_short_repr(value)}",
+            where,
+        )
+    return tuple(convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
+
+
+def _convert_union(tp: Any, value: Any, where: str) -> Any:
+    members = get_args(tp)
+    if value is None:
+        if type(None) in members:
+            return None
+        raise _wrong_type(tp, value, where)
+    members = tuple(m for m in members if m is not type(None))
+    if len(members) == 1:
+        return convert(members[0], value, where)
+    if isinstance(value, Mapping):
+        # A mapping can only mean a dataclass (or a dict): report that member's own, precise error.
+        mapping_members = [m for m in members if dataclasses.is_dataclass(m) or get_origin(m) is dict]
+        if len(mapping_members) == 1:
+            return convert(mapping_members[0], value, where)
+    for member in members:
+        try:
+            return convert(member, value, where)
+        except ConfigError:
+            continue
+    raise _wrong_type(tp, value, where)
+
+
+def _convert_dataclass(cls: type, value: Any, where: str) -> Any:
+    if isinstance(value, cls):
+        return value
+    hook = getattr(cls, "_config_input", None)
+    if hook is not None:
+        try:
+            value = hook(value)
+        except ConfigError as err:
+            raise err.at(where) from None
+        except ValueError as err:
+            raise ConfigError(str(err), where) from err
+        if isinstance(value, cls):
+            return value
+    if not isinstance(value, Mapping):
+        raise ConfigError(
+            f"expected a mapping for {cls.__name__}, got {_short_repr(value)} ({type(value).__name__})", where
+        )
+    return _build(cls, value, where)
+
+
+def _build(cls: type, data: Mapping, where: str) -> Any:
+    fields = _init_fields(cls)
+    names = [f.name for f in fields]
+    for key in data:
+        if not isinstance(key, str):
+            raise ConfigError(f"keys must be strings, got {_short_repr(key)}", where)
+        if key not in names:
+            close = difflib.get_close_matches(key, names, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(
+                f"unknown key{hint}; valid keys for {cls.__name__}: {', '.join(names)}", join_path(where, key)
+            )
+    missing = [
+        f.name
+        for f in fields
+        if f.name not in data
+        and f.default is dataclasses.MISSING
+        and f.default_factory is dataclasses.MISSING
+    ]
+    if missing:
+        raise ConfigError(f"missing required field(s) of {cls.__name__}: {', '.join(missing)}", where)
+    hints = _hints(cls)
+    kwargs = {}
+    for f in fields:
+        if f.name not in data:
+            continue
+        path = join_path(where, f.name)
+        raw = data[f.name]
+        coerce = f.metadata.get("config_coerce")
+        if coerce is not None:
+            try:
+                raw = coerce(raw)
+            except ConfigError as err:
+                raise err.at(path) from None
+            except ValueError as err:
+                raise ConfigError(str(err), path) from err
+        kwargs[f.name] = convert(hints[f.name], raw, path)
+    try:
+        return cls(**kwargs)
+    except ConfigError as err:
+        raise err.at(where) from None
+    except ValueError as err:
+        raise ConfigError(str(err), where) from err
+
+
+def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
+    """Build the dataclass ``cls`` (nested, usually frozen) from a plain mapping, checking every field.
+
+    Args:
+        cls: a dataclass type.
+        data: the plain mapping (as loaded from YAML/JSON).
+        where: path prefix for error messages (e.g. ``"env"`` when ``data`` is a sub-section).
+
+    Raises:
+        ConfigError: unknown key, missing field, wrong type, or a failed ``__post_init__`` check; the
+            message names the full path of the field.
+    """
+    if not (dataclasses.is_dataclass(cls) and isinstance(cls, type)):
+        raise TypeError(f"from_dict needs a dataclass type, got {cls!r}")
+    return _convert_dataclass(cls, data, where)
+
+
+# ---------------------------------------------------------------------------------------------- to_dict
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in _init_fields(type(value))}
+    if value is None or isinstance(value, str):
+        return value
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, enum.Enum):
+        return _plain(value.value)
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        out = float(value)
+        if math.isinf(out):
+            return "inf" if out > 0 else "-inf"
+        return out
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_plain(v) for v in value]
+    raise TypeError(f"cannot convert {type(value).__name__} to a plain config value: {_short_repr(value)}")
+
+
+def to_dict(obj: Any) -> dict[str, Any]:
+    """A dataclass instance as a plain dict: tuples become lists, infinities the strings ``"inf"``/``"-inf"``.
+
+    The result is safe for strict JSON and YAML, and ``from_dict(type(obj), to_dict(obj)) == obj``.
+    """
+    if not (dataclasses.is_dataclass(obj) and not isinstance(obj, type)):
+        raise TypeError(f"to_dict needs a dataclass instance, got {type(obj).__name__}")
+    return _plain(obj)
+
+
+# ---------------------------------------------------------------------------------------------- files
+_FLOAT_RE = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that rejects duplicate keys and reads ``1e-3`` as a float (YAML 1.2), not a string."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: dict[Any, Any] = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping",
+                    node.start_mark,
+                    f"duplicate key {key!r}",
+                    key_node.start_mark,
+                )
+            seen[key] = True
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+for _ch in "-+0123456789.":
+    _Loader.yaml_implicit_resolvers[_ch] = [
+        (tag, rx)
+        for tag, rx in _Loader.yaml_implicit_resolvers.get(_ch, [])
+        if tag != "tag:yaml.org,2002:float"
+    ]
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_RE, list("-+0123456789."))
+
+
+def _json_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"duplicate key {key!r}")
+        out[key] = value
+    return out
+
+
+def _parse_text(text: str, suffix: str, source: str) -> Any:
+    if suffix == ".json":
+        try:
+            return json.loads(text, object_pairs_hook=_json_pairs)
+        except json.JSONDecodeError as err:
+            raise ConfigError(
+                f"line {err.lineno}, column {err.colno}: invalid JSON: {err.msg}", source=source
+            ) from None
+        except ValueError as err:
+            raise ConfigError(f"invalid JSON: {err}", source=source) from None
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = " ".join(p for p in (err.context, err.problem) if p)
+        raise ConfigError(f"{where}invalid YAML: {problem}", source=source) from None
+    except yaml.YAMLError as err:
+        raise ConfigError(f"invalid YAML: {err}", source=source) from None
+
+
+def load_file(path: str | Path) -> dict[str, Any]:
+    """Read a ``.yaml``/``.yml``/``.json`` file whose top level is a mapping.
+
+    Raises:
+        ConfigError: naming the file (and the line, where the parser gives one) if it is missing,
+            unreadable, malformed, has duplicate keys, or its top level is not a mapping.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in _SUFFIXES:
+        raise ConfigError(
+            f"unsupported file type {path.suffix!r}; use one of {', '.join(_SUFFIXES)}", source=str(path)
+        )
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError("no such file", source=str(path)) from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"cannot read: {err}", source=str(path)) from None
+    data = _parse_text(text, suffix, str(path))
+    if data is None:
+        raise ConfigError("empty file; the top level must be a mapping", source=str(path))
+    if not isinstance(data, dict):
+        raise ConfigError(f"the top level must be a mapping, got {type(data).__name__}", source=str(path))
+    return data
+
+
+def save_file(obj: Any, path: str | Path) -> Path:
+    """Write a dataclass instance (via ``to_dict``) or a plain mapping as YAML or JSON, by suffix."""
+    path = Path(path)
+    data = to_dict(obj) if dataclasses.is_dataclass(obj) else _plain(obj)
+    suffix = path.suffix.lower()
+    if suffix == ".json":
+        text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+    elif suffix in (".yaml", ".yml"):
+        text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, allow_unicode=True)
+    else:
+        raise ConfigError(
+            f"unsupported file type {path.suffix!r}; use one of {', '.join(_SUFFIXES)}", source=str(path)
+        )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+# ---------------------------------------------------------------------------------------------- overrides
+_PART_RE = re.compile(r"([^.\[\]]+)|\[(\d+)\]")
+
+
+def _split_dotted(key: str) -> list[str | int]:
+    """``"obstacles[1].size"`` and ``"obstacles.1.size"`` -> ``["obstacles", 1, "size"]``."""
+    parts: list[str | int] = []
+    pos = 0
+    for m in _PART_RE.finditer(key):
+        gap = key[pos : m.start()]
+        if gap not in ("", "."):
+            raise ConfigError(f"malformed override key {key!r}")
+        name, index = m.groups()
+        parts.append(int(index) if index is not None else (int(name) if name.isdigit() else name))
+        pos = m.end()
+    if not parts or key[pos:] != "":
+        raise ConfigError(f"malformed override key {key!r}")
+    return parts
+
+
+def _fmt_parts(parts: Iterable[str | int]) -> str:
+    out = ""
+    for p in parts:
+        out = f"{out}[{p}]" if isinstance(p, int) else join_path(out, p)
+    return out
+
+
+def override(obj: T, dotted: Mapping[str, Any]) -> T:
+    """A copy of the dataclass ``obj`` with dotted-path overrides, validated like ``from_dict``.
+
+    ``override(cfg, {"sac.lr": 1e-3, "obstacles[0].mu_per_m": 20.0})``; list items are addressed as
+    ``name[i]`` or ``name.i``. Values may be plain values or dataclass instances. ``obj`` is unchanged.
+
+    Raises:
+        ConfigError: an unknown key anywhere on the path (listing the valid keys), an index out of
+            range, or a value that fails validation.
+    """
+    data = to_dict(obj)
+    for key, value in dotted.items():
+        parts = _split_dotted(key)
+        node: Any = data
+        for depth, part in enumerate(parts):
+            here = _fmt_parts(parts[: depth + 1])
+            last = depth == len(parts) - 1
+            if isinstance(node, dict):
+                if part not in node:
+                    raise ConfigError(f"unknown key; valid keys: {', '.join(node)}", here)
+                if last:
+                    node[part] = _plain(value)
+                else:
+                    node = node[part]
+            elif isinstance(node, list):
+                if not isinstance(part, int) or not 0 <= part < len(node):
+                    raise ConfigError(f"expected an index in [0, {len(node)}), got {part!r}", here)
+                if last:
+                    node[part] = _plain(value)
+                else:
+                    node = node[part]
+            else:
+                parent = _fmt_parts(parts[:depth])
+                raise ConfigError(
+                    f"is {_short_repr(node)}, which has no field {part!r}; set it whole", parent
+                )
+    return from_dict(type(obj), data)
+
+
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+    """Parse CLI overrides ``["sac.lr=1e-3", "name=run1", "arena=[10, 10]"]`` into a dict for ``override``.
+
+    Values are read as YAML (so ``[1, 2]``, ``true``, ``null`` and ``inf`` work); a value that YAML
+    leaves a string but ``float()`` reads (``1e-3``) becomes a float.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"expected KEY=VALUE, got {item!r}")
+        try:
+            value = yaml.load(text, Loader=_Loader) if text.strip() else ""  # noqa: S506
+        except yaml.YAMLError:
+            value = text
+        if isinstance(value, str):
+            key_l = value.strip().lower()
+            if key_l in _INF_STRINGS:
+                value = _INF_STRINGS[key_l]
+            else:
+                try:
+                    value = float(value)
+                except ValueError:
+                    pass
+        out[key.strip()] = value
+    return out

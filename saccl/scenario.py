@@ -1,0 +1,927 @@
+"""Scenarios: a typed, validated site description (``Scenario``) and one concrete episode (``Case``).
+
+A ``Scenario`` says what may vary: source intensity and background ranges, known (fixed) obstacles,
+how many unknown obstacles are drawn and from which ranges, where the robot starts and where the
+source may be. ``Scenario.sample_case(rng)`` turns it into a ``Case``: every number fixed, which is what
+an episode runs and what a test set stores (``Case.to_dict()`` / ``Case.from_dict(d)`` replay exactly).
+
+Units: metres, radians, CPM (counts per minute; intensity is the rate at 1 m from the source),
+attenuation ``mu`` in m^-1 (files may give ``mu_per_cm``; 0.1 cm^-1 = 10 m^-1; ``inf`` = full block).
+Frame: origin at the corner of the entrance wall, x in [0, W], y in [0, H], the entrance is y = 0.
+
+Built-ins ``free``, ``fixed`` and ``unknown`` (the paper's section IV) are YAML files in
+``saccl/scenarios/``, loaded by ``load_scenario(name)``; the format is described in
+``docs/scenarios.md``. No MuJoCo here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from decimal import Decimal
+from importlib import resources
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from saccl.config import ConfigError, convert, from_dict, load_file, save_file, to_dict
+
+__all__ = [
+    "Case",
+    "Obstacle",
+    "Range",
+    "Region",
+    "SamplingError",
+    "Scenario",
+    "SourceSpec",
+    "UnknownObstacles",
+    "builtin_scenarios",
+    "load_scenario",
+    "point_box_distance",
+    "save_scenario",
+    "scenario_from_dict",
+    "scenario_to_dict",
+]
+
+Point = tuple[float, float]
+
+#: How many unknown-obstacle layouts ``sample_case`` tries before giving up (each gets ``max_tries``
+#: source/start draws).
+LAYOUT_TRIES = 20
+_TOL = 1e-9  # m; slack for "inside the arena" checks of rotated boxes
+
+
+class SamplingError(RuntimeError):
+    """``Scenario.sample_case`` found no valid case: a region is blocked or the constraints conflict."""
+
+
+# ---------------------------------------------------------------------------------------------- helpers
+def _set(obj: Any, name: str, value: Any) -> None:
+    object.__setattr__(obj, name, value)
+
+
+def _float(value: Any, name: str) -> float:
+    """``convert(float, ...)`` with a fast path for plain floats (sampling builds many objects)."""
+    if type(value) is float and value == value:
+        return value
+    return convert(float, value, name)
+
+
+def _pair(value: Any, name: str) -> tuple[float, float]:
+    """``convert(tuple[float, float], ...)`` with a fast path for tuples of two plain floats."""
+    if (
+        type(value) is tuple
+        and len(value) == 2
+        and type(value[0]) is float
+        and type(value[1]) is float
+        and value[0] == value[0]
+        and value[1] == value[1]
+    ):
+        return value
+    return convert(tuple[float, float], value, name)
+
+
+def _finite(name: str, value: float) -> None:
+    if not math.isfinite(value):
+        raise ConfigError(f"must be finite, got {value!r}", name)
+
+
+def _positive(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise ConfigError(f"must be > 0 and finite, got {value!r}", name)
+
+
+def _nonneg(name: str, value: float) -> None:
+    if not (math.isfinite(value) and value >= 0):
+        raise ConfigError(f"must be >= 0 and finite, got {value!r}", name)
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def _per_cm_to_per_m(value: Any, path: str) -> float:
+    """cm^-1 -> m^-1 through the decimal text, so ``0.1`` gives exactly ``10.0`` (not 10.000000000000002)."""
+    mu = _float(value, path)
+    if mu < 0:
+        raise ConfigError(f"must be >= 0, got {mu!r}", path)
+    return mu if math.isinf(mu) else float(Decimal(repr(mu)) * 100)
+
+
+def _int_pair(value: Any) -> Any:
+    """``count: 2`` means ``(2, 2)``."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        return (int(value), int(value))
+    return value
+
+
+# ---------------------------------------------------------------------------------------------- geometry
+class _Box(NamedTuple):
+    """An oriented rectangle: centre, half extents along its own axes, cos/sin of its yaw."""
+
+    cx: float
+    cy: float
+    hx: float
+    hy: float
+    c: float
+    s: float
+
+    @classmethod
+    def of(cls, center: Sequence[float], size: Sequence[float], yaw: float = 0.0) -> _Box:
+        return cls(float(center[0]), float(center[1]), size[0] / 2, size[1] / 2, math.cos(yaw), math.sin(yaw))
+
+    def point_distance(self, px: float, py: float) -> float:
+        dx, dy = px - self.cx, py - self.cy
+        qx = abs(self.c * dx + self.s * dy) - self.hx
+        qy = abs(-self.s * dx + self.c * dy) - self.hy
+        if qx <= 0 and qy <= 0:
+            return max(qx, qy)  # inside: minus the depth
+        return math.hypot(max(qx, 0.0), max(qy, 0.0))
+
+    def corners(self) -> tuple[Point, ...]:
+        ax, ay = self.c * self.hx, self.s * self.hx  # half of the box's own x edge, in the world
+        bx, by = -self.s * self.hy, self.c * self.hy  # half of its own y edge
+        return (
+            (self.cx + ax + bx, self.cy + ay + by),
+            (self.cx - ax + bx, self.cy - ay + by),
+            (self.cx - ax - bx, self.cy - ay - by),
+            (self.cx + ax - bx, self.cy + ay - by),
+        )
+
+    def half_extents_world(self) -> tuple[float, float]:
+        """Half extents of the axis-aligned bounding box."""
+        ac, as_ = abs(self.c), abs(self.s)
+        return ac * self.hx + as_ * self.hy, as_ * self.hx + ac * self.hy
+
+    def overlaps(self, other: _Box) -> bool:
+        """Separating-axis test; touching counts as overlapping."""
+        dx, dy = other.cx - self.cx, other.cy - self.cy
+        for ax, ay in ((self.c, self.s), (-self.s, self.c), (other.c, other.s), (-other.s, other.c)):
+            r1 = self.hx * abs(self.c * ax + self.s * ay) + self.hy * abs(-self.s * ax + self.c * ay)
+            r2 = other.hx * abs(other.c * ax + other.s * ay) + other.hy * abs(-other.s * ax + other.c * ay)
+            if abs(dx * ax + dy * ay) > r1 + r2:
+                return False
+        return True
+
+    def box_distance(self, other: _Box) -> float:
+        """Euclidean distance between two boxes, 0 when they overlap or touch."""
+        if self.overlaps(other):
+            return 0.0
+        # For disjoint convex polygons the closest pair always includes a vertex of one of them.
+        d = min(other.point_distance(*p) for p in self.corners())
+        return max(0.0, min(d, min(self.point_distance(*p) for p in other.corners())))
+
+
+def point_box_distance(
+    point: Sequence[float],
+    center: Sequence[float],
+    size: Sequence[float],
+    yaw: float = 0.0,
+    *,
+    signed: bool = False,
+) -> float:
+    """Distance (m) from ``point`` to an oriented rectangle.
+
+    Args:
+        point: (x, y), m.
+        center: the box centre (x, y), m.
+        size: full extents along the box's own x and y axes, m.
+        yaw: the box's rotation about z, rad (counter-clockwise).
+        signed: if True, a point inside gives minus its depth (distance to the nearest edge);
+            otherwise 0 inside and on the boundary.
+    """
+    d = _Box.of(center, size, yaw).point_distance(float(point[0]), float(point[1]))
+    return d if signed else max(d, 0.0)
+
+
+# ---------------------------------------------------------------------------------------------- Range, Region
+@dataclass(frozen=True)
+class Range:
+    """A closed interval [lo, hi], sampled uniformly. In a file: a scalar (lo == hi), ``[lo, hi]`` or
+    ``{lo: .., hi: ..}``. Unit: that of the field holding it."""
+
+    lo: float
+    """Lower bound, inclusive."""
+    hi: float
+    """Upper bound, inclusive; >= lo. Infinite only if lo == hi (nothing to sample)."""
+
+    def __post_init__(self) -> None:
+        _set(self, "lo", _float(self.lo, "lo"))
+        _set(self, "hi", _float(self.hi, "hi"))
+        if self.lo > self.hi:
+            raise ConfigError(f"needs lo <= hi, got [{self.lo!r}, {self.hi!r}]")
+        if self.lo != self.hi and not (math.isfinite(self.lo) and math.isfinite(self.hi)):
+            raise ConfigError(f"an interval with lo < hi must be finite, got [{self.lo!r}, {self.hi!r}]")
+
+    @classmethod
+    def _config_input(cls, value: Any) -> Any:
+        if isinstance(value, (Mapping, Range)):
+            return value
+        if isinstance(value, (list, tuple)):
+            if len(value) != 2:
+                raise ConfigError(f"expected a number or [lo, hi], got {len(value)} items: {value!r}")
+            return {"lo": value[0], "hi": value[1]}
+        return {"lo": value, "hi": value}
+
+    @classmethod
+    def of(cls, value: Range | float | Sequence[float] | Mapping[str, Any], where: str = "") -> Range:
+        """A ``Range`` from a Range, a number, ``(lo, hi)`` or ``{"lo":, "hi":}``."""
+        return convert(cls, value, where)
+
+    @property
+    def width(self) -> float:
+        return self.hi - self.lo
+
+    def contains(self, value: float) -> bool:
+        return self.lo <= value <= self.hi
+
+    def sample(self, rng: np.random.Generator) -> float:
+        """A uniform draw from [lo, hi]; always consumes one draw of ``rng``, even when lo == hi."""
+        u = float(rng.random())
+        if self.lo == self.hi:
+            return self.lo
+        return min(self.hi, self.lo + (self.hi - self.lo) * u)
+
+
+@dataclass(frozen=True)
+class Region:
+    """An axis-aligned rectangle ``x`` x ``y`` (closed), m, in the arena frame. A zero width or height is
+    allowed (a line or a point). In a file: ``{x: [x0, x1], y: [y0, y1]}`` or ``[[x0, x1], [y0, y1]]``."""
+
+    x: tuple[float, float]
+    """(x_min, x_max), m."""
+    y: tuple[float, float]
+    """(y_min, y_max), m."""
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y"):
+            lo, hi = _pair(getattr(self, name), name)
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ConfigError(f"must be finite, got [{lo!r}, {hi!r}]", name)
+            if lo > hi:
+                raise ConfigError(f"needs min <= max, got [{lo!r}, {hi!r}]", name)
+            _set(self, name, (lo, hi))
+
+    @classmethod
+    def _config_input(cls, value: Any) -> Any:
+        if isinstance(value, (list, tuple)) and not isinstance(value, Region):
+            if len(value) != 2:
+                raise ConfigError(f"expected [[x0, x1], [y0, y1]], got {value!r}")
+            return {"x": value[0], "y": value[1]}
+        return value
+
+    @classmethod
+    def of(cls, value: Region | Sequence[Sequence[float]] | Mapping[str, Any], where: str = "") -> Region:
+        """A ``Region`` from a Region, ``((x0, x1), (y0, y1))`` or ``{"x": .., "y": ..}``."""
+        return convert(cls, value, where)
+
+    @classmethod
+    def whole(cls, arena: Sequence[float]) -> Region:
+        """The whole arena ``[0, W] x [0, H]``."""
+        return cls((0.0, float(arena[0])), (0.0, float(arena[1])))
+
+    @property
+    def width(self) -> float:
+        return self.x[1] - self.x[0]
+
+    @property
+    def height(self) -> float:
+        return self.y[1] - self.y[0]
+
+    @property
+    def area(self) -> float:
+        """m^2."""
+        return self.width * self.height
+
+    def contains(self, point: Sequence[float], tol: float = 0.0) -> bool:
+        """Whether ``point`` lies in the closed rectangle grown by ``tol`` (m)."""
+        return (self.x[0] - tol <= point[0] <= self.x[1] + tol) and (
+            self.y[0] - tol <= point[1] <= self.y[1] + tol
+        )
+
+    def contains_region(self, other: Region, tol: float = 0.0) -> bool:
+        return (
+            self.x[0] - tol <= other.x[0]
+            and other.x[1] <= self.x[1] + tol
+            and self.y[0] - tol <= other.y[0]
+            and other.y[1] <= self.y[1] + tol
+        )
+
+    def intersect(self, other: Region) -> Region | None:
+        """The overlap of two regions, or None if they are disjoint."""
+        x0, x1 = max(self.x[0], other.x[0]), min(self.x[1], other.x[1])
+        y0, y1 = max(self.y[0], other.y[0]), min(self.y[1], other.y[1])
+        return Region((x0, x1), (y0, y1)) if x0 <= x1 and y0 <= y1 else None
+
+    def shrink(self, margin: float) -> Region | None:
+        """The region moved in by ``margin`` (m) on every side, or None if nothing is left."""
+        x0, x1 = self.x[0] + margin, self.x[1] - margin
+        y0, y1 = self.y[0] + margin, self.y[1] - margin
+        return Region((x0, x1), (y0, y1)) if x0 <= x1 and y0 <= y1 else None
+
+    def sample(self, rng: np.random.Generator) -> Point:
+        """A uniform point (x, y), m; two draws of ``rng``."""
+        u, v = rng.random(2)
+        return (
+            min(self.x[1], self.x[0] + self.width * float(u)),
+            min(self.y[1], self.y[0] + self.height * float(v)),
+        )
+
+    def _box(self) -> _Box:
+        return _Box(
+            (self.x[0] + self.x[1]) / 2,
+            (self.y[0] + self.y[1]) / 2,
+            self.width / 2,
+            self.height / 2,
+            1.0,
+            0.0,
+        )
+
+    def __str__(self) -> str:
+        return f"x [{_fmt(self.x[0])}, {_fmt(self.x[1])}] y [{_fmt(self.y[0])}, {_fmt(self.y[1])}] m"
+
+
+# ---------------------------------------------------------------------------------------------- obstacles
+@dataclass(frozen=True)
+class Obstacle:
+    """A box that attenuates radiation and blocks the robot. In a file give ``mu_per_m`` or
+    ``mu_per_cm`` (exactly one, or neither for the default 10 m^-1 = 0.1 cm^-1)."""
+
+    center: tuple[float, float]
+    """Centre (x, y) in the arena frame, m."""
+    size: tuple[float, float]
+    """Full extents along the box's own x and y axes, m; > 0."""
+    yaw: float = 0.0
+    """Rotation about z, rad, counter-clockwise from the arena's x axis."""
+    mu_per_m: float = 10.0
+    """Linear attenuation coefficient, m^-1; >= 0, ``inf`` blocks fully (0.1 cm^-1 = 10 m^-1)."""
+    height: float = 1.0
+    """Height above the floor, m; > 0."""
+    known: bool = True
+    """Whether the agent may know this obstacle (its map); False for the unknown, sampled ones."""
+    name: str | None = None
+    """Optional label (sampled unknown obstacles are named ``unknown_<i>``)."""
+
+    def __post_init__(self) -> None:
+        center = _pair(self.center, "center")
+        size = _pair(self.size, "size")
+        for v in center:
+            _finite("center", v)
+        if not all(math.isfinite(v) and v > 0 for v in size):
+            raise ConfigError(f"both sides must be > 0 and finite, got {size!r}", "size")
+        _set(self, "center", center)
+        _set(self, "size", size)
+        _set(self, "yaw", _float(self.yaw, "yaw"))
+        _finite("yaw", self.yaw)
+        _set(self, "mu_per_m", _float(self.mu_per_m, "mu_per_m"))
+        if not self.mu_per_m >= 0:
+            raise ConfigError(f"must be >= 0 (inf allowed), got {self.mu_per_m!r}", "mu_per_m")
+        _set(self, "height", _float(self.height, "height"))
+        _positive("height", self.height)
+        _set(self, "known", convert(bool, self.known, "known"))
+        _set(self, "name", convert(str | None, self.name, "name"))
+
+    @classmethod
+    def _config_input(cls, value: Any) -> Any:
+        if isinstance(value, Mapping) and "mu_per_cm" in value:
+            if "mu_per_m" in value:
+                raise ConfigError(
+                    "give exactly one of mu_per_m (m^-1) and mu_per_cm (cm^-1), not both", "mu_per_cm"
+                )
+            value = dict(value)
+            value["mu_per_m"] = _per_cm_to_per_m(value.pop("mu_per_cm"), "mu_per_cm")
+        return value
+
+    def _box(self) -> _Box:
+        return _Box.of(self.center, self.size, self.yaw)
+
+    def corners(self) -> tuple[Point, ...]:
+        """The four corners (x, y), m."""
+        return self._box().corners()
+
+    def distance_to_point(self, point: Sequence[float], *, signed: bool = False) -> float:
+        """Distance (m) from ``point`` to this box (0 inside, or minus the depth if ``signed``)."""
+        return point_box_distance(point, self.center, self.size, self.yaw, signed=signed)
+
+    def distance_to(self, other: Obstacle) -> float:
+        """Distance (m) between the footprints of two obstacles; 0 if they overlap or touch."""
+        return self._box().box_distance(other._box())
+
+
+def _check_inside_arena(obstacles: Sequence[Obstacle], arena: Point, path: str) -> None:
+    w, h = arena
+    for i, ob in enumerate(obstacles):
+        for x, y in ob.corners():
+            if not (-_TOL <= x <= w + _TOL and -_TOL <= y <= h + _TOL):
+                raise ConfigError(
+                    f"extends outside the arena [0, {_fmt(w)}] x [0, {_fmt(h)}] m (corner ({x:.3f}, {y:.3f}))",
+                    f"{path}[{i}]",
+                )
+
+
+@dataclass(frozen=True)
+class UnknownObstacles:
+    """Obstacles drawn anew for every case, unknown to the agent (``known=False``).
+
+    Each one: both sides drawn independently from ``size``, a yaw from ``yaw``, then a centre uniformly
+    such that the whole footprint lies in ``region``, at least ``min_gap_m`` from the walls and from
+    every other obstacle, and (if ``avoid_start_region``) not touching the start region; ``mu_per_m`` and
+    ``height`` are drawn last. In a file ``mu_per_cm`` may replace ``mu_per_m`` (exactly one).
+    """
+
+    count: tuple[int, int] = field(default=(0, 0), metadata={"config_coerce": _int_pair})
+    """(min, max) number per case, inclusive, drawn uniformly; a single integer n means (n, n)."""
+    size: Range = Range(1.0, 3.0)
+    """Range of each side length, m; lo > 0."""
+    mu_per_m: Range = Range(10.0, 20.0)
+    """Range of the attenuation coefficient, m^-1 (the paper's 0.1-0.2 cm^-1)."""
+    height: Range = Range(1.0, 1.0)
+    """Range of the height, m; lo > 0."""
+    yaw: Range = Range(0.0, math.pi / 2)
+    """Range of the yaw, rad. [0, pi/2] covers every orientation, since both sides come from ``size``."""
+    region: Region | None = None
+    """Where the footprints must lie, m; None (the default) = the whole arena."""
+    min_gap_m: float = 0.6
+    """Least distance from a footprint to the walls and to any other obstacle, m (so the robot, about
+    0.5 m wide, is never walled into a pocket)."""
+    avoid_start_region: bool = True
+    """Keep footprints off the start region (the entrance zone is taken as surveyed)."""
+
+    def __post_init__(self) -> None:
+        lo, hi = convert(tuple[int, int], _int_pair(self.count), "count")
+        if not 0 <= lo <= hi:
+            raise ConfigError(f"needs 0 <= min <= max, got ({lo}, {hi})", "count")
+        _set(self, "count", (lo, hi))
+        for name in ("size", "mu_per_m", "height", "yaw"):
+            _set(self, name, Range.of(getattr(self, name), name))
+        if not self.size.lo > 0:
+            raise ConfigError(f"side lengths must be > 0, got [{self.size.lo!r}, {self.size.hi!r}]", "size")
+        if not self.mu_per_m.lo >= 0:
+            raise ConfigError(f"must be >= 0, got [{self.mu_per_m.lo!r}, {self.mu_per_m.hi!r}]", "mu_per_m")
+        if not (self.height.lo > 0 and math.isfinite(self.height.hi)):
+            raise ConfigError(
+                f"must be > 0 and finite, got [{self.height.lo!r}, {self.height.hi!r}]", "height"
+            )
+        if not (math.isfinite(self.yaw.lo) and math.isfinite(self.yaw.hi)):
+            raise ConfigError("must be finite", "yaw")
+        if self.region is not None:
+            _set(self, "region", Region.of(self.region, "region"))
+        _set(self, "min_gap_m", _float(self.min_gap_m, "min_gap_m"))
+        _nonneg("min_gap_m", self.min_gap_m)
+        _set(self, "avoid_start_region", convert(bool, self.avoid_start_region, "avoid_start_region"))
+
+    @classmethod
+    def _config_input(cls, value: Any) -> Any:
+        if isinstance(value, Mapping) and "mu_per_cm" in value:
+            if "mu_per_m" in value:
+                raise ConfigError(
+                    "give exactly one of mu_per_m (m^-1) and mu_per_cm (cm^-1), not both", "mu_per_cm"
+                )
+            value = dict(value)
+            r = Range.of(value.pop("mu_per_cm"), "mu_per_cm")
+            value["mu_per_m"] = Range(
+                _per_cm_to_per_m(r.lo, "mu_per_cm.lo"), _per_cm_to_per_m(r.hi, "mu_per_cm.hi")
+            )
+        return value
+
+
+@dataclass(frozen=True)
+class SourceSpec:
+    """The point source. The paper's values are the defaults."""
+
+    intensity_cpm: Range = Range(5520.0, 5520.0)
+    """Count rate at 1 m from the source (no attenuation), CPM; lo > 0."""
+    background_cpm: Range = Range(20.0, 20.0)
+    """Environmental background rate, CPM; >= 0."""
+
+    def __post_init__(self) -> None:
+        _set(self, "intensity_cpm", Range.of(self.intensity_cpm, "intensity_cpm"))
+        _set(self, "background_cpm", Range.of(self.background_cpm, "background_cpm"))
+        r = self.intensity_cpm
+        if not (r.lo > 0 and math.isfinite(r.hi)):
+            raise ConfigError(f"must be > 0 and finite, got [{r.lo!r}, {r.hi!r}]", "intensity_cpm")
+        r = self.background_cpm
+        if not (r.lo >= 0 and math.isfinite(r.hi)):
+            raise ConfigError(f"must be >= 0 and finite, got [{r.lo!r}, {r.hi!r}]", "background_cpm")
+
+
+# ---------------------------------------------------------------------------------------------- Case
+@dataclass(frozen=True)
+class Case:
+    """One fully specified episode: what an env resets to and what a test set stores.
+
+    Validation: positions and obstacles lie in the arena and the start is not inside an obstacle. The
+    clearance rules of ``Scenario`` are *not* re-checked, so a hand-written case (e.g. a shielded source
+    inside a box) is allowed.
+    """
+
+    arena: tuple[float, float]
+    """(W, H), m."""
+    source_xy: tuple[float, float]
+    """Source position, m."""
+    intensity_cpm: float
+    """Count rate at 1 m from the source, CPM; > 0."""
+    background_cpm: float
+    """Background rate, CPM; >= 0."""
+    start_xy: tuple[float, float]
+    """Robot start position, m."""
+    start_yaw: float
+    """Robot start heading, rad (sampled in [-pi, pi))."""
+    success_radius_m: float
+    """The episode succeeds when the robot is within this distance of the source, m."""
+    max_steps: int
+    """Episode length limit, steps (decisions)."""
+    dwell_s: float
+    """Detector dwell per measurement (one step), s."""
+    obstacles: tuple[Obstacle, ...] = ()
+    """All obstacles, known and unknown (``known`` tells which)."""
+    scenario: str = ""
+    """Name of the scenario it was sampled from (provenance only)."""
+
+    def __post_init__(self) -> None:
+        arena = _pair(self.arena, "arena")
+        if not all(math.isfinite(v) and v > 0 for v in arena):
+            raise ConfigError(f"both sides must be > 0 and finite, got {arena!r}", "arena")
+        _set(self, "arena", arena)
+        whole = Region.whole(arena)
+        for name in ("source_xy", "start_xy"):
+            p = _pair(getattr(self, name), name)
+            if not whole.contains(p):
+                raise ConfigError(
+                    f"must lie in the arena [0, {_fmt(arena[0])}] x [0, {_fmt(arena[1])}] m, got {p!r}", name
+                )
+            _set(self, name, p)
+        _set(self, "intensity_cpm", _float(self.intensity_cpm, "intensity_cpm"))
+        _positive("intensity_cpm", self.intensity_cpm)
+        _set(self, "background_cpm", _float(self.background_cpm, "background_cpm"))
+        _nonneg("background_cpm", self.background_cpm)
+        _set(self, "start_yaw", _float(self.start_yaw, "start_yaw"))
+        _finite("start_yaw", self.start_yaw)
+        _set(self, "success_radius_m", _float(self.success_radius_m, "success_radius_m"))
+        _positive("success_radius_m", self.success_radius_m)
+        _set(self, "max_steps", convert(int, self.max_steps, "max_steps"))
+        if self.max_steps < 1:
+            raise ConfigError(f"must be >= 1, got {self.max_steps}", "max_steps")
+        _set(self, "dwell_s", _float(self.dwell_s, "dwell_s"))
+        _positive("dwell_s", self.dwell_s)
+        obstacles = convert(tuple[Obstacle, ...], tuple(self.obstacles), "obstacles")
+        _check_inside_arena(obstacles, arena, "obstacles")
+        for i, ob in enumerate(obstacles):
+            if ob.distance_to_point(self.start_xy, signed=True) < 0:
+                raise ConfigError(f"lies inside obstacles[{i}] ({ob.name or 'unnamed'})", "start_xy")
+        _set(self, "obstacles", obstacles)
+        _set(self, "scenario", convert(str, self.scenario, "scenario"))
+
+    @property
+    def known_obstacles(self) -> tuple[Obstacle, ...]:
+        return tuple(ob for ob in self.obstacles if ob.known)
+
+    @property
+    def unknown_obstacles(self) -> tuple[Obstacle, ...]:
+        return tuple(ob for ob in self.obstacles if not ob.known)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain, JSON/YAML-safe dict; ``Case.from_dict(case.to_dict()) == case`` exactly."""
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str = "") -> Case:
+        """A validated ``Case`` from a plain dict (raises ``ConfigError`` naming the field)."""
+        return from_dict(cls, data, where)
+
+
+# ---------------------------------------------------------------------------------------------- Scenario
+@dataclass(frozen=True)
+class Scenario:
+    """A site: the arena, the source's ranges, known and unknown obstacles, start and source regions.
+
+    ``None`` regions are resolved in ``__post_init__``: ``start_region`` to x [0, W], y [0, min(5, H)]
+    (the paper's entrance zone), ``source_region`` and ``unknown_obstacles.region`` to the whole arena;
+    after construction they are always ``Region``s.
+    """
+
+    name: str
+    """Identifier (a built-in's name is its file name)."""
+    description: str = ""
+    """Free text."""
+    arena: tuple[float, float] = (20.0, 20.0)
+    """(W, H), m: the walled area x in [0, W], y in [0, H]; the entrance is the wall y = 0."""
+    source: SourceSpec = SourceSpec()
+    """Source intensity and background ranges."""
+    obstacles: tuple[Obstacle, ...] = ()
+    """Fixed obstacles, present in every case (usually ``known``)."""
+    unknown_obstacles: UnknownObstacles = UnknownObstacles()
+    """Obstacles drawn per case (none by default)."""
+    start_region: Region | None = None
+    """Where the robot may start, m; None = x [0, W], y [0, min(5, H)]."""
+    source_region: Region | None = None
+    """Where the source may be, m; None = the whole arena. ``sample_case`` may override it."""
+    min_start_source_distance_m: float = 0.0
+    """Least start-to-source distance, m."""
+    success_radius_m: float = 0.5
+    """Success when the robot is within this distance of the source, m."""
+    max_steps: int = 150
+    """Episode length limit, steps."""
+    dwell_s: float = 1.0
+    """Detector dwell per step, s (the paper's fixed time step)."""
+    clearance_m: float = 0.35
+    """Least distance from a sampled start or source to any obstacle or wall, m (robot radius ~0.25 m)."""
+
+    def __post_init__(self) -> None:
+        _set(self, "name", convert(str, self.name, "name"))
+        if not self.name.strip():
+            raise ConfigError("must not be empty", "name")
+        _set(self, "description", convert(str, self.description, "description"))
+        arena = _pair(self.arena, "arena")
+        if not all(math.isfinite(v) and v > 0 for v in arena):
+            raise ConfigError(f"both sides must be > 0 and finite, got {arena!r}", "arena")
+        _set(self, "arena", arena)
+        w, h = arena
+        whole = Region.whole(arena)
+        arena_txt = f"the arena [0, {_fmt(w)}] x [0, {_fmt(h)}] m"
+
+        _set(self, "source", convert(SourceSpec, self.source, "source"))
+        for name in ("min_start_source_distance_m", "success_radius_m", "dwell_s", "clearance_m"):
+            _set(self, name, _float(getattr(self, name), name))
+        _set(self, "max_steps", convert(int, self.max_steps, "max_steps"))
+        _nonneg("clearance_m", self.clearance_m)
+        if 2 * self.clearance_m >= min(arena):
+            raise ConfigError(
+                f"must be < half the arena's smaller side, got {self.clearance_m!r}", "clearance_m"
+            )
+        _nonneg("min_start_source_distance_m", self.min_start_source_distance_m)
+        if self.min_start_source_distance_m > math.hypot(w, h):
+            raise ConfigError(
+                f"exceeds the arena's diagonal, got {self.min_start_source_distance_m!r}",
+                "min_start_source_distance_m",
+            )
+        _positive("success_radius_m", self.success_radius_m)
+        _positive("dwell_s", self.dwell_s)
+        if self.max_steps < 1:
+            raise ConfigError(f"must be >= 1, got {self.max_steps}", "max_steps")
+
+        obstacles = convert(tuple[Obstacle, ...], tuple(self.obstacles), "obstacles")
+        _check_inside_arena(obstacles, arena, "obstacles")
+        seen: set[str] = set()
+        for i, ob in enumerate(obstacles):
+            if ob.name is not None and ob.name in seen:
+                raise ConfigError(f"duplicate obstacle name {ob.name!r}", f"obstacles[{i}].name")
+            seen.add(ob.name)
+        _set(self, "obstacles", obstacles)
+
+        walls_ok = whole.shrink(self.clearance_m)
+        start = (
+            Region((0.0, w), (0.0, min(5.0, h)))
+            if self.start_region is None
+            else Region.of(self.start_region, "start_region")
+        )
+        source = whole if self.source_region is None else Region.of(self.source_region, "source_region")
+        for name, region in (("start_region", start), ("source_region", source)):
+            if not whole.contains_region(region):
+                raise ConfigError(f"{region} must lie inside {arena_txt}", name)
+            if walls_ok is None or region.intersect(walls_ok) is None:
+                raise ConfigError(
+                    f"{region} has no point at least clearance_m={_fmt(self.clearance_m)} m from the walls",
+                    name,
+                )
+        _set(self, "start_region", start)
+        _set(self, "source_region", source)
+
+        unknown = convert(UnknownObstacles, self.unknown_obstacles, "unknown_obstacles")
+        if unknown.region is None:
+            unknown = dataclasses.replace(unknown, region=whole)
+        if not whole.contains_region(unknown.region):
+            raise ConfigError(f"{unknown.region} must lie inside {arena_txt}", "unknown_obstacles.region")
+        if unknown.count[1] > 0:
+            usable = whole.shrink(unknown.min_gap_m)
+            usable = usable.intersect(unknown.region) if usable is not None else None
+            if usable is None or min(usable.width, usable.height) < unknown.size.lo:
+                raise ConfigError(
+                    f"{unknown.region}, less min_gap_m={_fmt(unknown.min_gap_m)} m from the walls, cannot hold "
+                    f"a {_fmt(unknown.size.lo)} m square",
+                    "unknown_obstacles.region",
+                )
+        _set(self, "unknown_obstacles", unknown)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def arena_region(self) -> Region:
+        return Region.whole(self.arena)
+
+    @property
+    def max_obstacles(self) -> int:
+        """The most obstacles a case can hold (known + the maximum unknown count): world slots needed."""
+        return len(self.obstacles) + self.unknown_obstacles.count[1]
+
+    # ------------------------------------------------------------------ sampling
+    def sample_case(
+        self,
+        rng: np.random.Generator,
+        source_region: Region | Sequence[Sequence[float]] | None = None,
+        *,
+        max_tries: int = 1000,
+    ) -> Case:
+        """Draw one ``Case``. Deterministic given the state of ``rng`` (draw order may change between
+        versions, so test sets store cases, not seeds).
+
+        Order: intensity, background, the unknown obstacles, then source and start together by
+        rejection: both at least ``clearance_m`` from every obstacle (known and unknown) and from the
+        walls, and at least ``min_start_source_distance_m`` apart; the start yaw is uniform in [-pi, pi).
+
+        Args:
+            rng: the only source of randomness.
+            source_region: overrides ``self.source_region`` for this case (e.g. a curriculum zone),
+                as a ``Region`` or ``((x0, x1), (y0, y1))``; clipped to the arena.
+            max_tries: source/start draws per unknown-obstacle layout (up to ``LAYOUT_TRIES`` layouts).
+
+        Raises:
+            SamplingError: the source region misses the arena or the walls' clearance, an unknown
+                obstacle does not fit, or no valid source/start pair was found (e.g. a region is
+                blocked by obstacles); the message gives the rejection counts.
+        """
+        w, h = self.arena
+        c = self.clearance_m
+        walls_ok = self.arena_region.shrink(c)
+        assert walls_ok is not None  # checked in __post_init__
+        region = self.source_region if source_region is None else Region.of(source_region, "source_region")
+        clipped = region.intersect(self.arena_region)
+        if clipped is None:
+            raise SamplingError(
+                f"source_region {region} does not overlap the arena [0, {_fmt(w)}] x [0, {_fmt(h)}] m"
+            )
+        src_box = clipped.intersect(walls_ok)
+        if src_box is None:
+            raise SamplingError(
+                f"source_region {clipped} has no point at least clearance_m={_fmt(c)} m from the walls"
+            )
+        start_box = self.start_region.intersect(walls_ok)
+        assert start_box is not None  # checked in __post_init__
+
+        intensity = self.source.intensity_cpm.sample(rng)
+        background = self.source.background_cpm.sample(rng)
+        dmin = self.min_start_source_distance_m
+        n_layouts = LAYOUT_TRIES if self.unknown_obstacles.count[1] > 0 else 1
+        rejected_source = rejected_start = rejected_distance = 0
+        for _ in range(n_layouts):
+            unknown = self._sample_unknown(rng, max_tries)
+            obstacles = self.obstacles + unknown
+            boxes = [ob._box() for ob in obstacles]
+            for _ in range(max_tries):
+                sx, sy = src_box.sample(rng)
+                if any(b.point_distance(sx, sy) < c for b in boxes):
+                    rejected_source += 1
+                    continue
+                px, py = start_box.sample(rng)
+                if any(b.point_distance(px, py) < c for b in boxes):
+                    rejected_start += 1
+                    continue
+                if math.hypot(px - sx, py - sy) < dmin:
+                    rejected_distance += 1
+                    continue
+                yaw = float(rng.uniform(-math.pi, math.pi))
+                return Case(
+                    arena=self.arena,
+                    source_xy=(sx, sy),
+                    intensity_cpm=intensity,
+                    background_cpm=background,
+                    start_xy=(px, py),
+                    start_yaw=yaw,
+                    success_radius_m=self.success_radius_m,
+                    max_steps=self.max_steps,
+                    dwell_s=self.dwell_s,
+                    obstacles=obstacles,
+                    scenario=self.name,
+                )
+        raise SamplingError(
+            f"scenario {self.name!r}: no valid case in {n_layouts * max_tries} tries "
+            f"({n_layouts} obstacle layout(s)): source within clearance_m={_fmt(c)} m of an obstacle "
+            f"{rejected_source} times (source_region {src_box}), start within clearance {rejected_start} times "
+            f"(start_region {start_box}), start-source distance < {_fmt(dmin)} m {rejected_distance} times; "
+            "a region may be blocked by obstacles or the distance unattainable"
+        )
+
+    def _sample_unknown(self, rng: np.random.Generator, max_tries: int) -> tuple[Obstacle, ...]:
+        u = self.unknown_obstacles
+        lo, hi = u.count
+        if hi == 0:
+            return ()
+        n = int(rng.integers(lo, hi + 1))
+        usable = self.arena_region.shrink(u.min_gap_m)
+        usable = usable.intersect(u.region) if usable is not None else None
+        assert usable is not None  # checked in __post_init__
+        start_box = self.start_region._box() if u.avoid_start_region else None
+        others = [ob._box() for ob in self.obstacles]
+        placed: list[Obstacle] = []
+        for i in range(n):
+            for _ in range(max_tries):
+                sx, sy, yaw = u.size.sample(rng), u.size.sample(rng), u.yaw.sample(rng)
+                box = _Box.of((0.0, 0.0), (sx, sy), yaw)
+                ex, ey = box.half_extents_world()
+                x0, x1 = usable.x[0] + ex, usable.x[1] - ex
+                y0, y1 = usable.y[0] + ey, usable.y[1] - ey
+                if x0 > x1 or y0 > y1:
+                    continue
+                u1, u2 = rng.random(2)
+                cx, cy = x0 + (x1 - x0) * float(u1), y0 + (y1 - y0) * float(u2)
+                box = box._replace(cx=cx, cy=cy)
+                if any(box.overlaps(o) or box.box_distance(o) < u.min_gap_m for o in others):
+                    continue
+                if start_box is not None and box.overlaps(start_box):
+                    continue
+                ob = Obstacle(
+                    center=(cx, cy),
+                    size=(sx, sy),
+                    yaw=yaw,
+                    mu_per_m=u.mu_per_m.sample(rng),
+                    height=u.height.sample(rng),
+                    known=False,
+                    name=f"unknown_{i}",
+                )
+                placed.append(ob)
+                others.append(box)
+                break
+            else:
+                raise SamplingError(
+                    f"scenario {self.name!r}: could not place unknown obstacle {i} (of {n}) in {max_tries} tries "
+                    f"inside unknown_obstacles.region {u.region}, {_fmt(u.min_gap_m)} m from walls and other obstacles"
+                )
+        return tuple(placed)
+
+    # ------------------------------------------------------------------ (de)serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """Plain, JSON/YAML-safe dict; ``Scenario.from_dict(s.to_dict()) == s``."""
+        return to_dict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], where: str = "") -> Scenario:
+        """A validated ``Scenario`` from a plain dict (raises ``ConfigError`` naming the field)."""
+        return from_dict(cls, data, where)
+
+
+# ---------------------------------------------------------------------------------------------- files
+_SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def _builtin_dir() -> Any:
+    return resources.files("saccl").joinpath("scenarios")
+
+
+def builtin_scenarios() -> tuple[str, ...]:
+    """The names of the built-in scenarios (the YAML files in ``saccl/scenarios/``)."""
+    return tuple(
+        sorted(p.name[: -len(".yaml")] for p in _builtin_dir().iterdir() if p.name.endswith(".yaml"))
+    )
+
+
+def scenario_from_dict(data: Mapping[str, Any], where: str = "") -> Scenario:
+    return Scenario.from_dict(data, where)
+
+
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    return scenario.to_dict()
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A built-in scenario by name (``"free"``, ``"fixed"``, ``"unknown"``) or one from a .yaml/.yml/.json file.
+
+    A ``Path``, or a string with a path separator or a file suffix, is read as a file.
+
+    Raises:
+        ConfigError: an unknown name (listing the valid ones), or a file that is missing, malformed
+            or invalid (naming the file and the field).
+    """
+    text = str(name_or_path)
+    is_path = (
+        isinstance(name_or_path, Path)
+        or Path(text).suffix.lower() in _SUFFIXES
+        or "/" in text
+        or os.sep in text
+    )
+    if is_path:
+        return _load_scenario_file(Path(name_or_path))
+    names = builtin_scenarios()
+    if text not in names:
+        raise ConfigError(
+            f"unknown scenario {text!r}; valid names: {', '.join(names)} "
+            f"(or a path to a {'/'.join(_SUFFIXES)} file)"
+        )
+    with resources.as_file(_builtin_dir().joinpath(f"{text}.yaml")) as path:
+        return _load_scenario_file(Path(path))
+
+
+def _load_scenario_file(path: Path) -> Scenario:
+    data = load_file(path)
+    try:
+        return Scenario.from_dict(data)
+    except ConfigError as err:
+        raise err.in_file(path) from None
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> Path:
+    """Write ``scenario`` as YAML or JSON (by suffix), in the format ``load_scenario`` reads."""
+    return save_file(scenario, path)

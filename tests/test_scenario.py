@@ -1,0 +1,639 @@
+"""saccl.scenario: validated scenarios, the built-ins, case sampling and exact case replay."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import re
+import time
+import typing
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from saccl.config import ConfigError, _Loader, convert, override, to_dict
+from saccl.scenario import (
+    Case,
+    Obstacle,
+    Range,
+    Region,
+    SamplingError,
+    Scenario,
+    SourceSpec,
+    UnknownObstacles,
+    builtin_scenarios,
+    load_scenario,
+    point_box_distance,
+    save_scenario,
+    scenario_from_dict,
+    scenario_to_dict,
+)
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
+
+
+def err(fn, *args, **kwargs) -> str:
+    with pytest.raises(ConfigError) as info:
+        fn(*args, **kwargs)
+    return str(info.value)
+
+
+def wall_distance(p, arena) -> float:
+    return min(p[0], arena[0] - p[0], p[1], arena[1] - p[1])
+
+
+def check_case(scenario: Scenario, case: Case, source_region: Region | None = None) -> None:
+    """Every constraint ``sample_case`` promises."""
+    c = scenario.clearance_m
+    for p in (case.source_xy, case.start_xy):
+        assert wall_distance(p, case.arena) >= c
+        for ob in case.obstacles:
+            assert ob.distance_to_point(p) >= c, (p, ob)
+    assert (source_region or scenario.source_region).contains(case.source_xy)
+    assert scenario.start_region.contains(case.start_xy)
+    assert math.dist(case.source_xy, case.start_xy) >= scenario.min_start_source_distance_m
+    assert -math.pi <= case.start_yaw < math.pi
+    assert scenario.source.intensity_cpm.contains(case.intensity_cpm)
+    assert scenario.source.background_cpm.contains(case.background_cpm)
+    assert case.obstacles[: len(scenario.obstacles)] == scenario.obstacles
+    u = scenario.unknown_obstacles
+    unknown = case.obstacles[len(scenario.obstacles) :]
+    assert u.count[0] <= len(unknown) <= u.count[1]
+    for i, ob in enumerate(unknown):
+        assert not ob.known and ob.name == f"unknown_{i}"
+        assert all(u.size.contains(s) for s in ob.size) and u.mu_per_m.contains(ob.mu_per_m)
+        assert u.yaw.contains(ob.yaw) and u.height.contains(ob.height)
+        for corner in ob.corners():
+            assert u.region.contains(corner, tol=1e-9)
+            assert wall_distance(corner, case.arena) >= u.min_gap_m - 1e-9
+        for other in case.obstacles:
+            if other is not ob:
+                assert ob.distance_to(other) >= u.min_gap_m - 1e-9 and ob.distance_to(other) > 0
+        if u.avoid_start_region:
+            assert all(not scenario.start_region.contains(corner) for corner in ob.corners())
+
+
+# ---------------------------------------------------------------------------------------------- built-ins
+def test_builtin_names_and_unknown_name_error():
+    assert builtin_scenarios() == ("fixed", "free", "unknown")
+    msg = err(load_scenario, "fixd")
+    assert "unknown scenario 'fixd'" in msg and "fixed, free, unknown" in msg
+
+
+def test_builtins_match_the_documented_choices():
+    free, fixed, unknown = (load_scenario(n) for n in ("free", "fixed", "unknown"))
+    for s in (free, fixed, unknown):
+        assert s.arena == (20.0, 20.0)
+        assert s.source == SourceSpec(Range(5520.0, 5520.0), Range(20.0, 20.0))
+        assert s.start_region == Region((0.0, 20.0), (0.0, 5.0))
+        assert s.source_region == Region((0.0, 20.0), (0.0, 20.0))
+        assert (s.success_radius_m, s.max_steps, s.dwell_s, s.clearance_m) == (0.5, 150, 1.0, 0.35)
+    assert free.obstacles == () and free.max_obstacles == 0
+    assert [(o.center, o.size, o.mu_per_m, o.known) for o in fixed.obstacles] == [
+        ((6.0, 10.0), (2.0, 2.0), 10.0, True),
+        ((14.0, 12.0), (2.0, 2.0), 10.0, True),
+    ]
+    assert unknown.obstacles == fixed.obstacles and unknown.max_obstacles == 3
+    u = unknown.unknown_obstacles
+    assert u.count == (1, 1) and u.size == Range(1.0, 3.0) and u.mu_per_m == Range(10.0, 20.0)
+    assert u.region == Region((0.0, 20.0), (6.0, 20.0)) and u.yaw == Range(0.0, math.pi / 2)
+
+
+def test_load_scenario_from_file_and_save_round_trip(tmp_path):
+    for name in builtin_scenarios():
+        s = load_scenario(name)
+        assert Scenario.from_dict(s.to_dict()) == s
+        assert scenario_from_dict(scenario_to_dict(s)) == s
+        for suffix in (".yaml", ".json"):
+            path = save_scenario(s, tmp_path / f"{name}{suffix}")
+            assert load_scenario(path) == s and load_scenario(str(path)) == s
+
+
+def test_missing_scenario_file_is_named(tmp_path):
+    path = tmp_path / "site.yaml"
+    assert err(load_scenario, path) == f"{path}: no such file"
+
+
+def test_malformed_yaml_names_the_file(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("name: broken\nobstacles:\n  - center: [1, 2\n    size: [1, 1]\n")
+    msg = err(load_scenario, path)
+    assert msg.startswith(str(path)) and "line" in msg and "invalid YAML" in msg
+
+
+def test_invalid_field_in_file_names_file_and_path(tmp_path):
+    path = tmp_path / "site.yaml"
+    path.write_text(
+        "name: s\nobstacles:\n  - {center: [5, 5], size: [1, 1]}\n  - {center: [9, 9], sise: [1, 1]}\n"
+    )
+    msg = err(load_scenario, path)
+    assert msg.startswith(f"{path}: obstacles[1].sise: unknown key (did you mean 'size'?)")
+    assert "center, size, yaw, mu_per_m, height, known, name" in msg
+
+
+# ---------------------------------------------------------------------------------------------- validation
+def base(**changes) -> dict:
+    d = {"name": "t", "obstacles": [{"center": [5.0, 10.0], "size": [2.0, 1.0]}]}
+    d.update(changes)
+    return d
+
+
+@pytest.mark.parametrize(
+    "data, path, problem",
+    [
+        (
+            base(obstacles=[{"center": [5, 10], "size": [2, 1]}, {"center": [9, 9], "size": [-1, 1]}]),
+            "obstacles[1].size",
+            "> 0",
+        ),
+        (
+            base(obstacles=[{"center": [5, 10], "size": "big"}]),
+            "obstacles[0].size",
+            "expected tuple[float, float]",
+        ),
+        (
+            base(obstacles=[{"center": [5, 10], "size": [1, 1], "mu_per_m": 10, "mu_per_cm": 0.1}]),
+            "obstacles[0].mu_per_cm",
+            "exactly one of mu_per_m",
+        ),
+        (
+            base(obstacles=[{"center": [5, 10], "size": [1, 1], "mu_per_m": -1}]),
+            "obstacles[0].mu_per_m",
+            ">= 0",
+        ),
+        (base(obstacles=[{"center": [19.5, 10], "size": [2, 2]}]), "obstacles[0]", "outside the arena"),
+        (
+            base(obstacles=[{"center": [1.2, 10], "size": [2, 2], "yaw": 0.7}]),
+            "obstacles[0]",
+            "outside the arena",
+        ),
+        (
+            base(obstacles=[{"center": [5, 10], "size": [1, 1], "known": "yes"}]),
+            "obstacles[0].known",
+            "expected bool",
+        ),
+        (
+            base(
+                obstacles=[
+                    {"center": [5, 10], "size": [1, 1], "name": "a"},
+                    {"center": [9, 9], "size": [1, 1], "name": "a"},
+                ]
+            ),
+            "obstacles[1].name",
+            "duplicate",
+        ),
+        (base(start_region={"x": [0, 21], "y": [0, 5]}), "start_region", "inside the arena"),
+        (base(start_region={"x": [5, 1], "y": [0, 5]}), "start_region.x", "min <= max"),
+        (base(start_region={"x": [0, 0.2], "y": [0, 5]}), "start_region", "clearance_m"),
+        (base(source_region=[[0, 20], [-1, 20]]), "source_region", "inside the arena"),
+        (base(source={"intensity_cpm": [6000, 5000]}), "source.intensity_cpm", "lo <= hi"),
+        (base(source={"intensity_cpm": 0}), "source.intensity_cpm", "> 0"),
+        (base(source={"background_cpm": -1}), "source.background_cpm", ">= 0"),
+        (base(source={"intensity_cpm": "a lot"}), "source.intensity_cpm.lo", "expected float"),
+        (base(arena=[20, 0]), "arena", "> 0"),
+        (base(max_steps=0), "max_steps", ">= 1"),
+        (base(max_steps=1.5), "max_steps", "expected int"),
+        (base(success_radius_m=0), "success_radius_m", "> 0"),
+        (base(dwell_s="inf"), "dwell_s", "finite"),
+        (base(clearance_m=-0.1), "clearance_m", ">= 0"),
+        (base(min_start_source_distance_m=30), "min_start_source_distance_m", "diagonal"),
+        (base(name=""), "name", "empty"),
+        (base(colour="red"), "colour", "unknown key"),
+        (base(unknown_obstacles={"count": [2, 1]}), "unknown_obstacles.count", "min <= max"),
+        (base(unknown_obstacles={"count": 1.5}), "unknown_obstacles.count", "expected tuple[int, int]"),
+        (base(unknown_obstacles={"size": [0, 1]}), "unknown_obstacles.size", "> 0"),
+        (
+            base(unknown_obstacles={"mu_per_m": [10, 20], "mu_per_cm": [0.1, 0.2]}),
+            "unknown_obstacles.mu_per_cm",
+            "exactly one",
+        ),
+        (base(unknown_obstacles={"mu_per_cm": [0.2, 0.1]}), "unknown_obstacles.mu_per_cm", "lo <= hi"),
+        (
+            base(unknown_obstacles={"region": {"x": [0, 30], "y": [0, 20]}}),
+            "unknown_obstacles.region",
+            "inside",
+        ),
+        (
+            base(unknown_obstacles={"count": 1, "size": 5, "region": {"x": [0, 4], "y": [10, 20]}}),
+            "unknown_obstacles.region",
+            "cannot hold",
+        ),
+        (base(unknown_obstacles={"count": 1, "colour": 1}), "unknown_obstacles.colour", "unknown key"),
+    ],
+)
+def test_bad_input_names_the_field(data, path, problem):
+    msg = err(Scenario.from_dict, data)
+    assert msg.startswith(f"{path}: "), msg
+    assert problem in msg, msg
+
+
+def test_missing_name_is_reported():
+    assert "missing required field(s) of Scenario: name" in err(Scenario.from_dict, {})
+    assert "missing required field(s) of Obstacle: size" in err(
+        Scenario.from_dict, base(obstacles=[{"center": [1, 1]}])
+    )
+
+
+def test_python_construction_validates_and_normalises():
+    ob = Obstacle(center=[1, 2], size=np.array([1.0, 2.0]))
+    assert ob.center == (1.0, 2.0) and ob.size == (1.0, 2.0) and type(ob.size[0]) is float
+    with pytest.raises(ConfigError, match="^size: both sides must be > 0"):
+        Obstacle(center=(1, 1), size=(0, 1))
+    s = Scenario(name="p", source=SourceSpec(intensity_cpm=(1000, 2000), background_cpm=5))
+    assert s.source.intensity_cpm == Range(1000.0, 2000.0) and s.source.background_cpm == Range(5.0, 5.0)
+    assert UnknownObstacles(count=2).count == (2, 2)
+    with pytest.raises(ConfigError, match=r"^obstacles\[0\]: extends outside the arena"):
+        Scenario(name="p", obstacles=[Obstacle(center=(0.1, 5), size=(1, 1))])
+
+
+# ---------------------------------------------------------------------------------------------- units and shorthands
+def test_mu_per_cm_converts_exactly_and_inf_blocks():
+    s = Scenario.from_dict(
+        base(
+            obstacles=[
+                {"center": [5, 10], "size": [1, 1], "mu_per_cm": 0.1},
+                {"center": [9, 10], "size": [1, 1], "mu_per_cm": 0.2},
+                {"center": [13, 10], "size": [1, 1], "mu_per_cm": ".inf"},
+                {"center": [17, 10], "size": [1, 1], "mu_per_m": "inf"},
+                {"center": [17, 15], "size": [1, 1]},
+            ],
+            unknown_obstacles={"mu_per_cm": [0.1, 0.2]},
+        )
+    )
+    assert [o.mu_per_m for o in s.obstacles] == [10.0, 20.0, math.inf, math.inf, 10.0]
+    assert s.unknown_obstacles.mu_per_m == Range(10.0, 20.0)
+    d = s.to_dict()
+    assert d["obstacles"][2]["mu_per_m"] == "inf" and "mu_per_cm" not in d["obstacles"][0]
+    assert Scenario.from_dict(json.loads(json.dumps(d, allow_nan=False))) == s
+
+
+def test_range_and_region_shorthands():
+    assert Range.of(3) == Range(3.0, 3.0) and Range.of([1, 2]) == Range(1.0, 2.0)
+    assert Range.of({"lo": 1, "hi": 2}) == Range(1.0, 2.0)
+    assert Range.of("inf") == Range(math.inf, math.inf)
+    with pytest.raises(ConfigError, match="finite"):
+        Range(1.0, math.inf)
+    with pytest.raises(ConfigError, match=r"\[lo, hi\]"):
+        Range.of([1, 2, 3])
+    r = Region.of(((1, 2), (3, 5)))
+    assert r == Region((1.0, 2.0), (3.0, 5.0)) == Region.of({"x": [1, 2], "y": [3, 5]})
+    assert r.area == 2.0 and r.contains((1.0, 5.0)) and not r.contains((0.99, 4.0))
+    assert r.intersect(Region((1.5, 9), (0, 4))) == Region((1.5, 2.0), (3.0, 4.0))
+    assert r.intersect(Region((3, 4), (3, 4))) is None and r.shrink(0.6) is None
+
+
+def test_range_and_region_sample_inside():
+    rng = np.random.default_rng(1)
+    r, g = Range(2.0, 3.0), Region((1.0, 2.0), (5.0, 9.0))
+    assert all(r.contains(r.sample(rng)) for _ in range(1000))
+    assert all(g.contains(g.sample(rng)) for _ in range(1000))
+    assert Range(4.0, 4.0).sample(rng) == 4.0 and Region((1, 1), (2, 2)).sample(rng) == (1.0, 2.0)
+
+
+# ---------------------------------------------------------------------------------------------- geometry
+def test_point_box_distance_known_values():
+    assert point_box_distance((3, 0), (0, 0), (2, 2)) == pytest.approx(2.0)
+    assert point_box_distance((2, 2), (0, 0), (2, 2)) == pytest.approx(math.sqrt(2))
+    assert point_box_distance((0.5, 0), (0, 0), (2, 2)) == 0.0
+    assert point_box_distance((0.5, 0), (0, 0), (2, 2), signed=True) == pytest.approx(-0.5)
+    # a 2 x 2 square rotated 45 degrees reaches sqrt(2) along x
+    assert point_box_distance((3, 0), (0, 0), (2, 2), math.pi / 4) == pytest.approx(3 - math.sqrt(2))
+    # a long thin box along y after a 90 degree turn
+    assert point_box_distance((0, 4), (0, 0), (6, 1), math.pi / 2) == pytest.approx(1.0)
+
+
+def _dense_boundary_distance(p, center, size, yaw, n=2000):
+    t = np.linspace(-0.5, 0.5, n)
+    hx, hy = size[0], size[1]
+    local = np.concatenate(
+        [
+            np.stack([t * hx, np.full(n, hy / 2)], 1),
+            np.stack([t * hx, np.full(n, -hy / 2)], 1),
+            np.stack([np.full(n, hx / 2), t * hy], 1),
+            np.stack([np.full(n, -hx / 2), t * hy], 1),
+        ]
+    )
+    c, s = math.cos(yaw), math.sin(yaw)
+    world = local @ np.array([[c, s], [-s, c]]) + np.asarray(center)
+    return float(np.min(np.hypot(*(world - np.asarray(p)).T)))
+
+
+coord = st.floats(-10, 10, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    px=coord, py=coord, cx=coord, cy=coord, sx=st.floats(0.1, 5), sy=st.floats(0.1, 5), yaw=st.floats(-4, 4)
+)
+def test_point_box_distance_matches_brute_force(px, py, cx, cy, sx, sy, yaw):
+    d = point_box_distance((px, py), (cx, cy), (sx, sy), yaw)
+    signed = point_box_distance((px, py), (cx, cy), (sx, sy), yaw, signed=True)
+    boundary = _dense_boundary_distance((px, py), (cx, cy), (sx, sy), yaw)
+    if signed < 0:
+        assert d == 0.0 and abs(signed) == pytest.approx(boundary, abs=5e-3)
+    else:
+        assert d == signed and d == pytest.approx(boundary, abs=5e-3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    cx=coord,
+    cy=coord,
+    sx=st.floats(0.1, 4),
+    sy=st.floats(0.1, 4),
+    yaw=st.floats(-4, 4),
+    sx2=st.floats(0.1, 4),
+    sy2=st.floats(0.1, 4),
+    yaw2=st.floats(-4, 4),
+)
+def test_box_distance_matches_brute_force(cx, cy, sx, sy, yaw, sx2, sy2, yaw2):
+    a = Obstacle(center=(0.0, 0.0), size=(sx, sy), yaw=yaw)
+    b = Obstacle(center=(cx, cy), size=(sx2, sy2), yaw=yaw2)
+    d = a.distance_to(b)
+    assert d == pytest.approx(b.distance_to(a), abs=1e-9)
+    # brute force: sample b's boundary densely and measure to a (0 if any b boundary point is inside a,
+    # or a's centre is inside b)
+    t = np.linspace(0, 1, 400)
+    corners = np.array(b.corners() + b.corners()[:1])
+    pts = np.concatenate(
+        [p0 + t[:, None] * (p1 - p0) for p0, p1 in zip(corners[:-1], corners[1:], strict=True)]
+    )
+    brute = min(a.distance_to_point(p) for p in pts)
+    if b.distance_to_point(a.center) == 0.0:
+        brute = 0.0
+    assert d == pytest.approx(brute, abs=2e-2)
+
+
+# ---------------------------------------------------------------------------------------------- sampling
+@pytest.mark.parametrize("name", ["free", "fixed", "unknown"])
+def test_same_seed_same_case_different_seed_different_case(name):
+    s = load_scenario(name)
+    a = s.sample_case(np.random.default_rng(123))
+    b = s.sample_case(np.random.default_rng(123))
+    c = s.sample_case(np.random.default_rng(124))
+    assert a == b and a.to_dict() == b.to_dict()
+    assert a != c
+    assert a.scenario == name
+
+
+@pytest.mark.parametrize("name", ["free", "fixed", "unknown"])
+def test_many_samples_honour_clearance_regions_and_ranges(name):
+    s = load_scenario(name)
+    rng = np.random.default_rng(7)
+    for _ in range(1500):
+        check_case(s, s.sample_case(rng))
+
+
+def test_sources_cover_the_arena_and_avoid_the_fixed_obstacles():
+    s = load_scenario("fixed")
+    rng = np.random.default_rng(3)
+    pts = np.array([s.sample_case(rng).source_xy for _ in range(3000)])
+    assert pts[:, 0].min() < 1 and pts[:, 0].max() > 19 and pts[:, 1].min() < 1 and pts[:, 1].max() > 19
+    inside_west = (np.abs(pts[:, 0] - 6) < 1.35) & (np.abs(pts[:, 1] - 10) < 1.35)
+    assert not inside_west.any()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    count=st.integers(0, 3),
+    gap=st.floats(0.0, 1.0),
+    dmin=st.floats(0.0, 12.0),
+    clearance=st.floats(0.0, 0.8),
+)
+def test_sampling_property_over_random_scenarios(seed, count, gap, dmin, clearance):
+    s = Scenario.from_dict(
+        {
+            "name": "prop",
+            "obstacles": load_scenario("fixed").to_dict()["obstacles"],
+            "unknown_obstacles": {
+                "count": [0, count],
+                "size": [0.5, 2.5],
+                "min_gap_m": gap,
+                "region": [[0, 20], [5.5, 20]],
+            },
+            "min_start_source_distance_m": dmin,
+            "clearance_m": clearance,
+        }
+    )
+    rng = np.random.default_rng(seed)
+    for _ in range(5):
+        check_case(s, s.sample_case(rng))
+
+
+def test_min_start_source_distance_is_honoured():
+    s = override(load_scenario("unknown"), {"min_start_source_distance_m": 15.0})
+    rng = np.random.default_rng(0)
+    cases = [s.sample_case(rng) for _ in range(300)]
+    assert min(math.dist(c.source_xy, c.start_xy) for c in cases) >= 15.0
+
+
+def test_explicit_source_region_is_respected():
+    s = load_scenario("unknown")
+    zone = Region((10.0, 15.0), (15.0, 20.0))
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        case = s.sample_case(rng, source_region=zone)
+        assert zone.contains(case.source_xy)
+        check_case(s, case, source_region=zone)
+    # the tuple form the env's reset options use, and clipping to the arena
+    case = s.sample_case(rng, source_region=((18.0, 25.0), (-3.0, 2.0)))
+    assert 18.0 <= case.source_xy[0] <= 20.0 - s.clearance_m and s.clearance_m <= case.source_xy[1] <= 2.0
+    with pytest.raises(SamplingError, match="does not overlap the arena"):
+        s.sample_case(rng, source_region=((21.0, 25.0), (0.0, 5.0)))
+    with pytest.raises(SamplingError, match="clearance_m"):
+        s.sample_case(rng, source_region=((0.0, 0.2), (0.0, 20.0)))
+    assert s.source_region == Region((0.0, 20.0), (0.0, 20.0))  # not sticky
+
+
+def test_blocked_source_region_fails_clearly():
+    s = load_scenario("fixed")
+    inside_obstacle = Region((5.5, 6.5), (9.5, 10.5))
+    with pytest.raises(SamplingError, match=r"source within clearance_m=0.35 m of an obstacle 200 times"):
+        s.sample_case(np.random.default_rng(0), source_region=inside_obstacle, max_tries=200)
+
+
+def test_blocked_start_region_and_unattainable_distance_fail_clearly():
+    s = Scenario(
+        name="b",
+        start_region=Region((0.0, 20.0), (0.0, 3.0)),
+        source_region=Region((0, 20), (5, 20)),
+        obstacles=(Obstacle(center=(10.0, 1.5), size=(20.0, 3.0)),),
+    )
+    with pytest.raises(SamplingError, match=r"start within clearance 100 times"):
+        s.sample_case(np.random.default_rng(0), max_tries=100)
+    far = Scenario(name="f", min_start_source_distance_m=20.0, source_region=Region((0, 20), (0, 5)))
+    with pytest.raises(SamplingError, match=r"distance < 20 m 50 times"):
+        far.sample_case(np.random.default_rng(0), max_tries=50)
+
+
+def test_unknown_obstacle_that_cannot_fit_fails_clearly():
+    # region only just holds a 3 m box; with a large gap to the fixed boxes nothing can be placed
+    s = Scenario.from_dict(
+        {
+            "name": "tight",
+            "obstacles": [{"center": [10, 10], "size": [2, 2]}],
+            "unknown_obstacles": {"count": 1, "size": 3, "region": [[7, 13], [7, 13]], "min_gap_m": 1.0},
+        }
+    )
+    with pytest.raises(SamplingError, match="could not place unknown obstacle 0"):
+        s.sample_case(np.random.default_rng(0), max_tries=50)
+
+
+def test_variable_unknown_count_and_ranges():
+    s = Scenario.from_dict(
+        {
+            "name": "v",
+            "unknown_obstacles": {"count": [0, 3], "region": [[0, 20], [6, 20]]},
+            "source": {"intensity_cpm": [1000, 9000], "background_cpm": [10, 30]},
+        }
+    )
+    rng = np.random.default_rng(2)
+    cases = [s.sample_case(rng) for _ in range(400)]
+    assert {len(c.obstacles) for c in cases} == {0, 1, 2, 3}
+    intensities = [c.intensity_cpm for c in cases]
+    assert min(intensities) < 2000 and max(intensities) > 8000
+    for c in cases:
+        check_case(s, c)
+
+
+def test_sampling_is_fast():
+    s = load_scenario("unknown")
+    rng = np.random.default_rng(0)
+    s.sample_case(rng)
+    n = 300
+    t0 = time.perf_counter()
+    for _ in range(n):
+        s.sample_case(rng)
+    per_case = (time.perf_counter() - t0) / n
+    assert per_case < 2e-3, f"{per_case * 1e3:.2f} ms per case"  # ~0.2 ms typical; slack for slow CI
+
+
+# ---------------------------------------------------------------------------------------------- Case
+def test_case_round_trip_exact_through_dict_json_and_yaml():
+    s = load_scenario("unknown")
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        case = s.sample_case(rng)
+        d = case.to_dict()
+        assert Case.from_dict(d) == case
+        assert Case.from_dict(json.loads(json.dumps(d, allow_nan=False))) == case
+        assert Case.from_dict(yaml.safe_load(yaml.safe_dump(d))) == case
+        assert Case.from_dict(d).to_dict() == d
+        assert case.known_obstacles == s.obstacles and len(case.unknown_obstacles) == 1
+
+
+def test_case_with_infinite_mu_round_trips():
+    case = Case(
+        arena=(6.0, 6.0),
+        source_xy=(1.5, 5.0),
+        intensity_cpm=8000.0,
+        background_cpm=20.0,
+        start_xy=(3.0, 0.5),
+        start_yaw=math.pi / 2,
+        success_radius_m=0.5,
+        max_steps=60,
+        dwell_s=1.0,
+        obstacles=(Obstacle(center=(2.0, 3.0), size=(1.0, 0.05), mu_per_m=math.inf, name="iron"),),
+    )
+    d = case.to_dict()
+    assert d["obstacles"][0]["mu_per_m"] == "inf"
+    assert Case.from_dict(json.loads(json.dumps(d, allow_nan=False))) == case
+
+
+@pytest.mark.parametrize(
+    "change, path, problem",
+    [
+        ({"source_xy": [21.0, 3.0]}, "source_xy", "must lie in the arena"),
+        ({"start_xy": [6.0, 10.0]}, "start_xy", "inside obstacles[0]"),
+        ({"intensity_cpm": -5}, "intensity_cpm", "> 0"),
+        ({"max_steps": 0}, "max_steps", ">= 1"),
+        ({"start_yaw": "north"}, "start_yaw", "expected float"),
+        (
+            {"obstacles": [{"center": [6.0, 10.0], "size": [2.0, 2.0], "colour": 1}]},
+            "obstacles[0].colour",
+            "unknown key",
+        ),
+        ({"obstacles": [{"center": [19.5, 10.0], "size": [2.0, 2.0]}]}, "obstacles[0]", "outside the arena"),
+        ({"seed": 3}, "seed", "unknown key"),
+    ],
+)
+def test_case_from_dict_validates(change, path, problem):
+    d = load_scenario("fixed").sample_case(np.random.default_rng(0)).to_dict()
+    d.update(change)
+    msg = err(Case.from_dict, d)
+    assert msg.startswith(f"{path}: ") and problem in msg, msg
+
+
+def test_case_missing_fields_are_named():
+    d = load_scenario("free").sample_case(np.random.default_rng(0)).to_dict()
+    del d["source_xy"], d["dwell_s"]
+    assert "missing required field(s) of Case: source_xy, dwell_s" in err(Case.from_dict, d)
+
+
+# ---------------------------------------------------------------------------------------------- docs
+def _doc_rows() -> dict[str, dict[str, str]]:
+    """``{class: {field: default cell}}`` from the ``### `Class` `` field tables of docs/scenarios.md."""
+    tables: dict[str, dict[str, str]] = {}
+    section = None
+    for line in DOCS.read_text().splitlines():
+        m = re.match(r"^###\s+`(\w+)`", line)
+        if m:
+            section = m.group(1)
+            tables[section] = {}
+        elif section is not None and (m := re.match(r"^\|\s*`(\w+)`\s*\|[^|]*\|([^|]*)\|", line)):
+            tables[section][m.group(1)] = m.group(2).strip()
+    return tables
+
+
+def _close(a, b) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_close(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_close(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and isinstance(b, float):
+        return a == pytest.approx(b, rel=1e-4, abs=1e-9)
+    return a == b
+
+
+@pytest.mark.parametrize("cls", [Scenario, SourceSpec, Obstacle, UnknownObstacles, Region, Range, Case])
+def test_docs_table_lists_every_field_with_its_default(cls):
+    """The docs' default column is a YAML value in backticks (or "required"); it must match the code."""
+    rows = _doc_rows()[cls.__name__]
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    assert list(rows) == list(fields), f"{cls.__name__}: docs {list(rows)} vs fields {list(fields)}"
+    hints = typing.get_type_hints(cls)
+    for name, f in fields.items():
+        cell = rows[name]
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            assert cell == "required", (cls.__name__, name, cell)
+            continue
+        m = re.match(r"^`([^`]*)`", cell)
+        assert m, (cls.__name__, name, cell)
+        documented = convert(hints[name], yaml.load(m.group(1), Loader=_Loader), name)
+        actual = f.default
+        if documented is None or actual is None:
+            assert documented is actual, (cls.__name__, name, cell)
+        else:
+            plain = lambda v: to_dict(v) if dataclasses.is_dataclass(v) else v  # noqa: E731
+            assert _close(plain(documented), plain(actual)), (cls.__name__, name, documented, actual)
+
+
+def test_unknown_obstacles_keep_off_the_start_region_unless_allowed():
+    def hits(avoid: bool) -> int:
+        s = Scenario.from_dict({"name": "a", "unknown_obstacles": {"count": 2, "avoid_start_region": avoid}})
+        rng = np.random.default_rng(4)
+        n = 0
+        for _ in range(300):
+            case = s.sample_case(rng)
+            check_case(s, case)
+            n += sum(ob._box().overlaps(s.start_region._box()) for ob in case.unknown_obstacles)
+        return n
+
+    assert hits(True) == 0
+    assert hits(False) > 0

@@ -160,8 +160,8 @@ class World:
         self.spawn_height_m = float(self.wheel_radius_m)  # the root body sits on the axle
         self.is_robot_geom = m.geom_group == GROUP_ROBOT
         self.is_barrier_geom = (m.geom_group == GROUP_WALLS) | (m.geom_group == GROUP_OBSTACLES)
-        self._robot_geoms = frozenset(np.flatnonzero(self.is_robot_geom).tolist())
-        self._barrier_geoms = frozenset(np.flatnonzero(self.is_barrier_geom).tolist())
+        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor") != 0:
+            raise RuntimeError("the arena's floor must be geom 0 (robot_touches_barrier relies on it)")
         self.obstacle_body_ids = m.geom_bodyid[self.obstacle_geom_ids].copy()
         self._obstacle_mocap_ids = m.body_mocapid[self.obstacle_body_ids].copy()
         self._obstacle_bvh_ids = m.body_bvhadr[self.obstacle_body_ids].copy()
@@ -263,18 +263,18 @@ class World:
         mujoco.mj_step(self.model, self.data, nstep)
 
     def robot_touches_barrier(self) -> bool:
-        """Whether any robot geom is in contact with a wall or obstacle right now."""
+        """Whether any robot geom is in contact with a wall or obstacle right now.
+
+        Static geoms (floor, walls, mocap obstacles) never collide with each other and the robot's own
+        parts are parent/child-filtered, so every contact is robot-floor or robot-barrier: a contact
+        touches a barrier exactly when neither side is the floor (geom 0). Counting is ~5x cheaper than
+        a per-contact check, which matters at 20 checks per step.
+        """
         n = self.data.ncon
         if n == 0:
             return False
-        # A plain loop: numpy's per-call overhead dominates for the handful of contacts there are.
-        geom = self.data.contact.geom
-        robot, barrier = self._robot_geoms, self._barrier_geoms
-        for i in range(n):
-            a, b = geom[i]
-            if (a in robot and b in barrier) or (b in robot and a in barrier):
-                return True
-        return False
+        c = self.data.contact
+        return int(np.count_nonzero(c.geom1[:n])) + int(np.count_nonzero(c.geom2[:n])) > n
 
     # ------------------------------------------------------------------ sensing geometry
     def ray_distance(self, origin_m: np.ndarray, direction: np.ndarray, max_range_m: float) -> float:

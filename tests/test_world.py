@@ -124,3 +124,21 @@ def test_controller_holds_a_commanded_direction(world, target_deg, start_yaw):
     moved = math.degrees(math.atan2(dy, dx))
     assert abs((moved - target_deg + 180) % 360 - 180) < 3.0, f"moved along {moved:.1f} deg"
     assert math.hypot(dx, dy) == pytest.approx(2.0, rel=0.03)  # 2 periods at 1 m/s
+
+
+def test_barrier_contact_shortcut_agrees_with_the_explicit_geom_check(world):
+    """robot_touches_barrier counts non-floor contacts; check it against robot-vs-barrier geom pairs."""
+    world.set_obstacles([box(4.0, 10.0), box(10.0, 1.5, yaw=0.5)])
+    rng = np.random.default_rng(1)
+    seen = {True: 0, False: 0}
+    for start in ((2.5, 10.0), (10.0, 0.4), (19.7, 19.7)):
+        world.set_robot_pose(*start, rng.uniform(-math.pi, math.pi))
+        for _ in range(300):
+            world.set_wheel_speeds(*rng.uniform(-5, 20, size=2))
+            world.step(1)
+            g = world.data.contact.geom[: world.data.ncon]
+            r, b = world.is_robot_geom, world.is_barrier_geom
+            explicit = bool(np.any((r[g[:, 0]] & b[g[:, 1]]) | (r[g[:, 1]] & b[g[:, 0]])))
+            assert world.robot_touches_barrier() == explicit
+            seen[explicit] += 1
+    assert seen[True] > 20 and seen[False] > 20  # both cases really exercised

@@ -9,7 +9,7 @@
     <!-- No multisampling or shadows: ~7x cheaper frames on the llvmpipe software renderer. -->
     <quality offsamples="0" shadowsize="0"/>
     <global offwidth="640" offheight="640" fovy="45"/>
-    <headlight ambient="0.5 0.5 0.5" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
+    <headlight ambient="0.3 0.3 0.3" diffuse="0.3 0.3 0.3" specular="0 0 0"/>
     <map znear="0.01" zfar="200"/>
   </visual>
 

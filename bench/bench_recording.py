@@ -1,0 +1,99 @@
+"""Recording overhead: ms per env step with and without rerun recording, camera frames and videos.
+
+    MUJOCO_GL=egl python bench/bench_recording.py [--episodes 3] [--scenario unknown]
+
+Each variant runs the same seeded episodes with the same random actions, whole (reset, every step, and
+the end, where a recording is flushed and its file closed). "off" is a RerunRecorder that
+records no episode (``record_every`` larger than the run): what a training run pays when recording is
+on but this episode is not recorded. The bare env is the baseline; an env that is not wrapped pays
+nothing at all. Timings are wall clock in one process, episodes interleaved across variants; the
+overhead column is the median over episodes of (variant - baseline) per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+from saccl.envs.rad_search import RadSearchEnv  # noqa: E402
+from saccl.recording import RecordingConfig, RerunRecorder  # noqa: E402
+from saccl.video import VideoRecorder  # noqa: E402
+
+
+def not_recording(env, out: Path):
+    env = RerunRecorder(env, out, record_every=10**9)
+    env.reset(seed=0)  # episode 0 is recorded (0, N, 2N, ...); the timed ones are not
+    return env
+
+
+def variants() -> dict:
+    def rec(**kw):
+        return lambda env, out: RerunRecorder(env, out, config=RecordingConfig(**kw))
+
+    return {
+        "bare env": lambda env, out: env,
+        "recorder, episode not recorded": not_recording,
+        "recorded, no frames": rec(frames_every=0),
+        "recorded, top-down every 5th step": rec(frames_every=5),
+        "recorded, top-down every step": rec(frames_every=1),
+        "recorded, top-down + chase every step": rec(frames_every=1, chase_camera=True),
+        "GIF video (VideoRecorder)": lambda env, out: VideoRecorder(env, out, fmt="gif"),
+    }
+
+
+def time_episode(env, actions: np.ndarray, seed: int) -> tuple[float, int]:
+    """Wall time (s) and steps of one whole episode: reset, steps until it ends, and its end."""
+    t = time.perf_counter()
+    env.reset(seed=seed)
+    n = 0
+    for a in actions:
+        _, _, term, trunc, _ = env.step(a)
+        n += 1
+        if term or trunc:
+            break
+    return time.perf_counter() - t, n
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--episodes", type=int, default=3)
+    ap.add_argument("--scenario", default="unknown")
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    with tempfile.TemporaryDirectory() as tmp:
+        dirs = {name: Path(tmp) / f"v{i}" for i, name in enumerate(variants())}
+        envs = {name: make(RadSearchEnv(args.scenario), dirs[name]) for name, make in variants().items()}
+        per_step: dict[str, list[float]] = {name: [] for name in envs}
+        steps = 0
+        for ep in range(args.episodes):
+            actions = rng.uniform(-1, 1, size=(1000, 2)).astype(np.float32)
+            for name, env in envs.items():  # interleaved, so that noise hits every variant alike
+                t, n = time_episode(env, actions, seed=100 + ep)
+                per_step[name].append(t / n)
+            steps += n
+        for env in envs.values():
+            env.close()
+        sizes = {n: sum(f.stat().st_size for f in d.iterdir()) for n, d in dirs.items() if d.is_dir()}
+        sizes.pop("recorder, episode not recorded", None)  # only its untimed episode 0
+
+    print(f"{platform.processor() or platform.machine()}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, "
+          f"{args.scenario}, {args.episodes} episodes, {steps} steps, 480x480 frames, JPEG 75")
+    base = per_step["bare env"]
+    print(f"{'variant':40s} {'ms/step':>8s} {'overhead ms/step':>17s} {'file kB/step':>13s}")
+    for name, ts in per_step.items():
+        over = statistics.median(t - b for t, b in zip(ts, base, strict=True)) * 1e3
+        size = f"{sizes[name] / steps / 1e3:13.1f}" if name in sizes else ""
+        print(f"{name:40s} {statistics.median(ts) * 1e3:8.2f} {'' if name == 'bare env' else f'{over:17.2f}'} {size}")
+
+
+if __name__ == "__main__":
+    main()

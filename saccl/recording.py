@@ -1,0 +1,777 @@
+"""Episode recordings for review in the rerun viewer (``rerun file.rrd``).
+
+``RerunRecorder`` wraps a ``RadSearchEnv`` (any Gymnasium wrapper stack around one) and writes one ``.rrd``
+per recorded episode, or all recorded episodes into one file with a subtree per episode. It reads the
+state it logs from ``env.unwrapped`` (``world``, ``case``, ``config``) and from the step's ``info``; the env
+is not changed, and an unwrapped env pays nothing. ``EpisodeLogger`` is the part that logs one episode to
+a given ``rr.RecordingStream``, for callers that manage streams themselves.
+
+Timelines: ``step`` (the env step; 0 is the state after reset) and ``sim_time`` (MuJoCo's clock, a
+duration). With ``log_wall_time=False`` (the default) nothing depends on the wall clock, so recording the
+same episode twice gives the same content (``read_recording`` compares it; row and chunk ids still differ).
+
+Entity layout (under ``/<episode name>`` in single-file mode); the table is in ``docs/recording.md``:
+
+* static: ``world/arena/floor``, ``world/arena/walls``, ``world/obstacles/known``,
+  ``world/obstacles/unknown`` (``Boxes3D`` coloured by mu), ``world/source`` (+ ``success_radius``),
+  ``world/start``, ``world/robot/body/*`` (robot shape in its own frame), ``case`` (the case as JSON).
+* state, one row per step and one at reset: ``world/robot`` (``Transform3D``), ``world/path``,
+  ``world/ranges``, ``ranges/range_m``, ``detector/counts``, ``detector/reading_cpm``,
+  ``detector/expected_cpm``, ``episode/distance_m``, ``episode/collisions``.
+* transition, one row per step: ``world/action`` (``Arrows3D`` from where the action was taken),
+  ``drive/speed_m_s``, ``drive/speed_tier``, ``reward/<term>``, ``reward/total``, ``episode/return``.
+* when it changes: ``world/region`` (the source region); as configured: ``camera/topdown``,
+  ``camera/chase`` (JPEG); on events: ``events`` (``TextLog``: start, each new contact, success, truncation).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+import time
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from saccl.config import ConfigError
+from saccl.rendering import WorldRenderer, make_renderer
+from saccl.world import GROUP_WALLS, obstacle_rgba
+
+__all__ = [
+    "EpisodeLogger",
+    "close_recording",
+    "episode_blueprint",
+    "RecordingConfig",
+    "RerunRecorder",
+    "entity_row_counts",
+    "open_recording",
+    "read_recording",
+]
+
+_NEAR_ZERO_ACTION = 1e-6  # as in RadSearchEnv: a shorter action means "hold still"
+_PATH_Z_M = 0.02  # path and region outlines lie just above the floor
+_ACTION_Z_M = 0.35  # action arrows float above the robot so they are not hidden by it
+_TIERS = ("low", "medium", "high")
+_ID_NAMESPACE = uuid.UUID("5a0c1e2d-7d3b-4c1e-9a59-5acc1000d0e5")  # fixed: same episode -> same recording id
+_ROW_ID = "rerun.controls.RowId"
+_FLUSH_EVERY_STEPS = 200  # per-step rows are sent at the episode end, or in blocks this long
+
+_RGB_ROBOT = (38, 89, 191)
+_RGB_SOURCE = (230, 20, 20)
+_RGB_START = (40, 170, 60)
+_RGB_ACTION = (255, 140, 0)
+_RGB_RAY_HIT = (220, 40, 160)
+_RGB_RAY_FREE = (150, 150, 150)
+_RGB_REGION = (20, 160, 160)
+
+
+# ---------------------------------------------------------------------------------------------- config
+@dataclass(frozen=True)
+class RecordingConfig:
+    """What a recording holds besides the always-logged state, and how frames are encoded."""
+
+    frames_every: int = 1
+    """Log camera frames at reset and every this many steps; 0 logs none (about 30-40 ms per frame on a CPU)."""
+    chase_camera: bool = False
+    """Also log the chase camera (``robot/chase``) beside the top-down view (doubles the frame cost)."""
+    jpeg_quality: int = 75
+    """JPEG quality of logged frames, 1..100."""
+    frame_size: tuple[int, int] = (480, 480)
+    """(height, width) of logged frames, px; at most the model's offscreen buffer (640 x 640)."""
+    trail: bool = True
+    """Draw the path so far into the camera frames."""
+    log_wall_time: bool = False
+    """Add rerun's wall-clock ``log_time`` timeline and recording start time. Off (the default) makes the
+    content deterministic, so tests can compare recordings."""
+    application_id: str = "saccl"
+    """rerun application id; the viewer groups recordings by it."""
+
+    def __post_init__(self) -> None:
+        if not (_is_int(self.frames_every) and self.frames_every >= 0):
+            raise ConfigError(
+                f"must be an int >= 0 (0: no frames), got {self.frames_every!r}", "frames_every"
+            )
+        if not (_is_int(self.jpeg_quality) and 1 <= self.jpeg_quality <= 100):
+            raise ConfigError(f"must be an int in 1..100, got {self.jpeg_quality!r}", "jpeg_quality")
+        size = tuple(self.frame_size)
+        if not (len(size) == 2 and all(_is_int(v) and 16 <= v <= 4096 for v in size)):
+            raise ConfigError(
+                f"must be (height, width) ints in 16..4096 px, got {self.frame_size!r}", "frame_size"
+            )
+        object.__setattr__(self, "frame_size", tuple(int(v) for v in size))
+        if not isinstance(self.application_id, str) or not self.application_id.strip():
+            raise ConfigError(f"must be a non-empty string, got {self.application_id!r}", "application_id")
+
+
+# ---------------------------------------------------------------------------------------------- streams
+def open_recording(
+    path: str | Path,
+    name: str,
+    config: RecordingConfig | None = None,
+    *,
+    recording_id: str | None = None,
+    blueprint: rrb.Blueprint | None = None,
+) -> rr.RecordingStream:
+    """A recording stream that writes to ``path`` (an ``.rrd``). Finish it with ``close_recording``.
+
+    ``recording_id`` defaults to one derived from the file's absolute path (deterministic). The viewer
+    merges recordings that share an id, so two files must not (``RerunRecorder`` adds the case).
+    """
+    cfg = config or RecordingConfig()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rid = recording_id or str(uuid.uuid5(_ID_NAMESPACE, str(path.resolve())))
+    # The default properties hold the wall-clock start time; send only the name when that is off.
+    rec = rr.RecordingStream(cfg.application_id, recording_id=rid, send_properties=cfg.log_wall_time)
+    rec.set_log_time_enabled(cfg.log_wall_time)
+    rec.save(path, default_blueprint=blueprint)
+    rec.send_recording_name(name)
+    return rec
+
+
+def close_recording(rec: rr.RecordingStream) -> None:
+    """Flush and close a stream; the file's footer (needed by ``RrdReader.store()``) is written here."""
+    rec.flush()
+    rec.disconnect()
+
+
+def episode_blueprint(
+    roots: list[str], chase_camera: bool = False, arena_size_m: tuple[float, float] = (20.0, 20.0)
+) -> rrb.Blueprint:
+    """The default viewer layout: 3D arena, camera(s), detector and reward plots, events; a tab per root.
+
+    The time cursor follows the newest step, so a finished file opens on its last step with the whole path.
+    """
+    w, h = arena_size_m
+    eye = rrb.EyeControls3D(
+        position=(w / 2, -0.55 * h, 0.85 * max(w, h)), look_target=(w / 2, 0.45 * h, 0.0), eye_up=(0, 0, 1)
+    )
+
+    def one(root: str, title: str | None) -> rrb.Container:
+        cams = [rrb.Spatial2DView(origin=f"{root}/camera/topdown", name="top-down camera")]
+        if chase_camera:
+            cams.append(rrb.Spatial2DView(origin=f"{root}/camera/chase", name="chase camera"))
+        right = rrb.Vertical(
+            rrb.Horizontal(*cams),
+            rrb.TimeSeriesView(origin=f"{root}/detector", name="detector"),
+            rrb.TimeSeriesView(origin=f"{root}/reward", name="reward terms"),
+            rrb.TextLogView(origin=f"{root}/events", name="events"),
+            row_shares=[3, 2, 2, 2],
+        )
+        arena = rrb.Spatial3DView(origin=f"{root}/world", name="arena", eye_controls=eye)
+        return rrb.Horizontal(arena, right, column_shares=[3, 2], name=title)
+
+    body = one(roots[0], None) if len(roots) == 1 else rrb.Tabs(*(one(r, r.strip("/")) for r in roots))
+    return rrb.Blueprint(
+        body, rrb.TimePanel(timeline="step", play_state="following", state="collapsed"), collapse_panels=True
+    )
+
+
+# ---------------------------------------------------------------------------------------------- logger
+class _Rows:
+    """Rows of one entity kept for ``send_columns``: one ``rr.log`` costs 50-250 us (mostly building the
+    archetype in Python), more than an env step's physics; a column block of 50 rows costs about as much."""
+
+    def __init__(self, archetype: type) -> None:
+        self.archetype = archetype
+        self.steps: list[int] = []
+        self.times_s: list[float] = []
+        self.wall_ns: list[int] = []
+        self.lengths: list[int] = []
+        self.fields: dict[str, list] = {}
+
+    def add(self, step: int, time_s: float, wall_ns: int | None, fields: dict[str, Sequence]) -> None:
+        self.steps.append(step)
+        self.times_s.append(time_s)
+        if wall_ns is not None:
+            self.wall_ns.append(wall_ns)
+        n = None
+        for k, items in fields.items():
+            self.fields.setdefault(k, []).extend(items)
+            n = len(items) if n is None else n
+        self.lengths.append(n or 0)
+
+    def send(self, rec: rr.RecordingStream, entity: str) -> None:
+        if not self.steps:
+            return
+        indexes = [
+            rr.TimeColumn("step", sequence=self.steps),
+            rr.TimeColumn("sim_time", duration=self.times_s),
+        ]
+        if self.wall_ns:  # what rr.log adds by itself when wall-clock time is on
+            indexes.append(
+                rr.TimeColumn("log_time", timestamp=np.array(self.wall_ns, dtype="datetime64[ns]"))
+            )
+        fields = {k: _stack_if_uniform(v) for k, v in self.fields.items()}
+        cols = self.archetype.columns(**fields)
+        if any(n != 1 for n in self.lengths):  # several instances per row (the range rays)
+            cols = cols.partition(lengths=self.lengths)
+        rec.send_columns(entity, indexes=indexes, columns=cols)
+        self.__init__(self.archetype)
+
+
+class EpisodeLogger:
+    """Logs one episode of a ``RadSearchEnv`` to ``rec`` under entity ``root`` ("" for the top level).
+
+    Call ``log_reset(info)`` right after ``env.reset`` and ``log_step(...)`` after every ``env.step``; an
+    episode that ends flushes itself, one cut short needs ``flush()``. ``renderer`` is needed only when
+    ``config.frames_every > 0``.
+    """
+
+    def __init__(
+        self,
+        rec: rr.RecordingStream,
+        env: gym.Env,
+        *,
+        root: str = "",
+        config: RecordingConfig | None = None,
+        renderer: WorldRenderer | None = None,
+    ) -> None:
+        self.rec = rec
+        self.env = env.unwrapped
+        if not all(hasattr(self.env, a) for a in ("world", "case", "config")):
+            raise TypeError(f"EpisodeLogger needs a RadSearchEnv underneath, got {type(self.env).__name__}")
+        self.config = config or RecordingConfig()
+        if self.config.frames_every and renderer is None:
+            raise ValueError("frames_every > 0 needs a renderer (saccl.rendering.make_renderer)")
+        self.renderer = renderer
+        self.root = root.rstrip("/")
+        obs_cfg = self.env.config.observation
+        self._n_ranges, self._range_max_m = obs_cfg.n_ranges, obs_cfg.range_max_m
+        self._range_angles_rad = 2.0 * np.pi * np.arange(self._n_ranges) / max(self._n_ranges, 1)
+        self._path: list[tuple[float, float, float]] = []
+        self._pose: tuple[float, float, float] | None = None
+        self._region = None
+        self._return = 0.0
+        self._in_contact = False
+        self._step = 0
+        self._sim_time_s = 0.0
+        self._rows: dict[str, _Rows] = {}
+        self.ended = False
+
+    def _p(self, sub: str) -> str:
+        return f"{self.root}/{sub}" if self.root else sub
+
+    # -------------------------------------------------------------------------------- public
+    def log_reset(self, info: dict[str, Any]) -> None:
+        """Log the static scene and the state at step 0."""
+        self._log_static()
+        self._set_time(0)
+        self._log_state(info)
+        case = self.env.case
+        self.event(
+            f"start: source at ({case.source_xy[0]:.2f}, {case.source_xy[1]:.2f}) m, {case.intensity_cpm:.0f} CPM at 1 m, "
+            f"{len(case.obstacles)} obstacles, max {case.max_steps} steps",
+            rr.TextLogLevel.INFO,
+        )
+
+    def log_step(
+        self, action, reward: float, terminated: bool, truncated: bool, info: dict[str, Any]
+    ) -> None:
+        """Log one transition (the action from the previous pose, speed, rewards) and the new state."""
+        step = int(info.get("steps", self._step + 1))
+        self._set_time(step)
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        norm = float(np.hypot(a[0], a[1])) if a.size >= 2 else 0.0
+        direction = a[:2] / norm if norm > _NEAR_ZERO_ACTION else np.zeros(2)
+        x0, y0, _ = self._pose
+        speed = float(info["speed_m_s"])
+        tier = int(info["speed_tier"])
+        tier_name = _TIERS[tier] if 0 <= tier < len(_TIERS) else str(tier)
+        self._row(
+            "world/action",
+            rr.Arrows3D,
+            origins=[np.array((x0, y0, _ACTION_Z_M))],
+            vectors=[np.array((direction[0], direction[1], 0.0))],
+            labels=[f"{speed:.1f} m/s ({tier_name})"],
+        )
+        self._scalar("drive/speed_m_s", speed)
+        self._scalar("drive/speed_tier", float(tier))
+        for term, value in info["reward_terms"].items():
+            self._scalar(f"reward/{term}", float(value))
+        self._return += float(reward)
+        self._scalar("reward/total", float(reward))
+        self._scalar("episode/return", self._return)
+        self._log_state(info)
+
+        collision = bool(info.get("collision"))
+        if collision and not self._in_contact:  # one event per contact, not one per step spent in it
+            self.event(f"collision at ({info['pose'][0]:.2f}, {info['pose'][1]:.2f}) m", rr.TextLogLevel.WARN)
+        self._in_contact = collision
+        if terminated:
+            self.event(
+                f"success after {step} steps: {info['distance_m']:.2f} m from the source, "
+                f"path {info['path_length_m']:.1f} m, return {self._return:.2f}",
+                rr.TextLogLevel.INFO,
+            )
+            self.ended = True
+        elif truncated:
+            self.event(
+                f"truncated after {step} steps: {info['distance_m']:.2f} m from the source, "
+                f"path {info['path_length_m']:.1f} m, return {self._return:.2f}",
+                rr.TextLogLevel.WARN,
+            )
+            self.ended = True
+        if self.ended or step % _FLUSH_EVERY_STEPS == 0:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send the buffered per-step rows (done every few steps and when the episode ends)."""
+        for sub, rows in self._rows.items():
+            rows.send(self.rec, self._p(sub))
+
+    def event(self, text: str, level: str = rr.TextLogLevel.INFO) -> None:
+        """A text event at the current step."""
+        self.rec.log(self._p("events"), rr.TextLog(text, level=level))
+
+    # -------------------------------------------------------------------------------- internals
+    def _set_time(self, step: int) -> None:
+        self._step = step
+        self._sim_time_s = float(self.env.world.data.time)
+        self.rec.set_time("step", sequence=step)
+        self.rec.set_time("sim_time", duration=self._sim_time_s)
+
+    def _row(self, sub: str, archetype: type, **fields: Sequence) -> None:
+        """Buffer one row of ``sub`` at the current time; each field lists that row's instances."""
+        rows = self._rows.get(sub)
+        if rows is None:
+            rows = self._rows[sub] = _Rows(archetype)
+        rows.add(self._step, self._sim_time_s, time.time_ns() if self.config.log_wall_time else None, fields)
+
+    def _scalar(self, sub: str, value: float) -> None:
+        self._row(sub, rr.Scalars, scalars=[value])
+
+    def _log_static(self) -> None:
+        rec, env = self.rec, self.env
+        world, case = env.world, env.case
+        m, d = world.model, world.data
+        log = lambda sub, arch: rec.log(self._p(sub), arch, static=True)  # noqa: E731
+
+        log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP)
+        width, height = world.arena_size_m
+        log(
+            "world/arena/floor",
+            rr.Boxes3D(
+                centers=[[width / 2, height / 2, -0.005]],
+                half_sizes=[[width / 2, height / 2, 0.005]],
+                colors=[(205, 205, 200)],
+                fill_mode="solid",
+            ),
+        )
+        walls = np.flatnonzero(m.geom_group == GROUP_WALLS)
+        if len(walls):
+            log(
+                "world/arena/walls",
+                rr.Boxes3D(
+                    centers=d.geom_xpos[walls],
+                    half_sizes=m.geom_size[walls],
+                    colors=[_rgb(_geom_rgba(m, g)) for g in walls],
+                    fill_mode="solid",
+                ),
+            )
+        for known in (True, False):
+            obs = [ob for ob in case.obstacles if bool(ob.known) == known]
+            if not obs:
+                continue
+            log(
+                "world/obstacles/" + ("known" if known else "unknown"),
+                rr.Boxes3D(
+                    centers=[[ob.center[0], ob.center[1], ob.height / 2] for ob in obs],
+                    half_sizes=[[ob.size[0] / 2, ob.size[1] / 2, ob.height / 2] for ob in obs],
+                    rotation_axis_angles=[
+                        rr.RotationAxisAngle(axis=(0.0, 0.0, 1.0), radians=ob.yaw) for ob in obs
+                    ],
+                    colors=[_rgb(obstacle_rgba(ob.mu_per_m, ob.known), alpha=True) for ob in obs],
+                    labels=[
+                        f"{getattr(ob, 'name', None) or 'obstacle'}: mu {ob.mu_per_m:.3g} m^-1" for ob in obs
+                    ],
+                    show_labels=False,  # on hover: several overlapping labels hide the scene
+                    fill_mode="solid",
+                ),
+            )
+        sx, sy = case.source_xy
+        log(
+            "world/source",
+            rr.Points3D(
+                [[sx, sy, 0.15]],
+                radii=[0.2],
+                colors=[_RGB_SOURCE],
+                labels=["source"],
+            ),
+        )
+        ang = np.linspace(0.0, 2.0 * np.pi, 49)
+        r = case.success_radius_m
+        circle = np.stack([sx + r * np.cos(ang), sy + r * np.sin(ang), np.full_like(ang, _PATH_Z_M)], axis=1)
+        log("world/source/success_radius", rr.LineStrips3D([circle], colors=[_RGB_SOURCE], radii=[0.02]))
+        log(
+            "world/start",
+            rr.Points3D(
+                [[case.start_xy[0], case.start_xy[1], _PATH_Z_M]],
+                radii=[0.12],
+                colors=[_RGB_START],
+                labels=["start"],
+            ),
+        )
+        # Styles that do not change per step are static: they apply at every time and cost nothing per step.
+        log("world/path", rr.LineStrips3D.from_fields(colors=[_RGB_ROBOT], radii=[0.03]))
+        log("world/ranges", rr.LineStrips3D.from_fields(radii=[0.01]))
+        log("world/action", rr.Arrows3D.from_fields(colors=[_RGB_ACTION], radii=[0.04], show_labels=False))
+        self._log_robot_shape()
+        log("case", rr.TextDocument(json.dumps(case.to_dict(), indent=2), media_type="text/plain"))
+        if self._n_ranges:
+            log(
+                "ranges/range_m",
+                rr.SeriesLines(
+                    names=[
+                        f"ray {i} ({math.degrees(a):.0f} deg)" for i, a in enumerate(self._range_angles_rad)
+                    ]
+                ),
+            )
+
+    def _log_robot_shape(self) -> None:
+        """The robot's geoms in its base frame, so that one ``Transform3D`` per step moves them all."""
+        world = self.env.world
+        m, d = world.model, world.data
+        base = world.robot_body_id
+        rot = d.xmat[base].reshape(3, 3)
+        geoms = np.flatnonzero(world.is_robot_geom)
+        boxes, cylinders, spheres = [], [], []
+        for g in geoms:
+            local = rot.T @ (d.geom_xpos[g] - d.xpos[base])
+            rgb = _rgb(_geom_rgba(m, g))
+            size = m.geom_size[g]
+            kind = m.geom_type[g]
+            if kind == mujoco.mjtGeom.mjGEOM_BOX:
+                boxes.append((local, size, rgb))
+            elif kind == mujoco.mjtGeom.mjGEOM_CYLINDER:
+                cylinders.append((local, size, rgb))
+            elif kind == mujoco.mjtGeom.mjGEOM_SPHERE:
+                spheres.append((local, np.repeat(size[0], 3), rgb))
+            elif kind == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+                spheres.append((local, size, rgb))
+        path = self._p("world/robot/body")
+        if boxes:
+            self.rec.log(
+                f"{path}/boxes",
+                rr.Boxes3D(
+                    centers=[b[0] for b in boxes],
+                    half_sizes=[b[1] for b in boxes],
+                    colors=[b[2] for b in boxes],
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
+        if cylinders:
+            self.rec.log(
+                f"{path}/cylinders",
+                rr.Cylinders3D(
+                    centers=[c[0] for c in cylinders],
+                    radii=[c[1][0] for c in cylinders],
+                    lengths=[2 * c[1][1] for c in cylinders],
+                    colors=[c[2] for c in cylinders],
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
+        if spheres:
+            self.rec.log(
+                f"{path}/spheres",
+                rr.Ellipsoids3D(
+                    centers=[s[0] for s in spheres],
+                    half_sizes=[s[1] for s in spheres],
+                    colors=[s[2] for s in spheres],
+                    fill_mode="solid",
+                ),
+                static=True,
+            )
+
+    def _log_state(self, info: dict[str, Any]) -> None:
+        rec = self.rec
+        world = self.env.world
+        d = world.data
+        base = world.robot_body_id
+        x, y, yaw = (float(v) for v in info["pose"])
+        self._pose = (x, y, yaw)
+        q = d.xquat[base]  # MuJoCo (w, x, y, z); the full 3D pose shows tilts and bumps too
+        self._row(
+            "world/robot",
+            rr.Transform3D,
+            translation=[d.xpos[base].copy()],
+            quaternion=[q[[1, 2, 3, 0]]],
+        )
+        self._path.append((x, y, _PATH_Z_M))
+        self._row("world/path", rr.LineStrips3D, strips=[np.array(self._path)])
+
+        if self._n_ranges:
+            ang = self._range_angles_rad + yaw
+            dirs = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1)
+            dist = world.ranges(dirs, self._range_max_m)
+            origin = d.site_xpos[world.lidar_site_id]
+            ends = origin + dirs * dist[:, None]
+            hit = dist < self._range_max_m
+            self._row(
+                "world/ranges",
+                rr.LineStrips3D,
+                strips=list(np.stack([np.broadcast_to(origin, ends.shape), ends], axis=1)),
+                colors=list(np.where(hit[:, None], _RGB_RAY_HIT, _RGB_RAY_FREE).astype(np.uint8)),
+            )
+            self._row("ranges/range_m", rr.Scalars, scalars=dist.tolist())
+
+        self._scalar("detector/counts", float(info["counts"]))
+        self._scalar("detector/reading_cpm", float(info["reading_cpm"]))
+        self._scalar("detector/expected_cpm", float(info["expected_cpm"]))
+        self._scalar("episode/distance_m", float(info["distance_m"]))
+        self._scalar("episode/collisions", float(info["collisions"]))
+
+        region = info.get("region")
+        if region is not None and region != self._region:
+            self._region = region
+            (x0, x1), (y0, y1) = region
+            rec.log(
+                self._p("world/region"),
+                rr.Boxes3D(
+                    mins=[[x0, y0, 0.0]],
+                    sizes=[[x1 - x0, y1 - y0, 0.05]],
+                    colors=[_RGB_REGION],
+                    fill_mode="majorwireframe",
+                ),
+            )
+
+        cfg = self.config
+        if cfg.frames_every and self._step % cfg.frames_every == 0:
+            trail = np.asarray(self._path)[:, :2] if cfg.trail else None
+            r = self.renderer
+            rec.log(
+                self._p("camera/topdown"),
+                rr.Image(r.render_topdown(d, trail_m=trail)).compress(cfg.jpeg_quality),
+            )
+            if cfg.chase_camera:
+                rec.log(
+                    self._p("camera/chase"),
+                    rr.Image(r.render_chase(d, trail_m=trail)).compress(cfg.jpeg_quality),
+                )
+
+
+# ---------------------------------------------------------------------------------------------- wrapper
+class RerunRecorder(gym.Wrapper):
+    """Records every ``record_every``-th episode (the 0th, the Nth, ...) of a ``RadSearchEnv`` to rerun.
+
+    Each recorded episode goes to ``out_dir / f"{name}.rrd"``, with ``name = name_fn(episode_index, env)``
+    (called after the env's reset, so ``env.unwrapped.case`` is the new case) or ``f"episode_{i:05d}"``.
+    With ``single_file="eval"`` all recorded episodes go into ``out_dir / "eval.rrd"``, each under the entity
+    subtree ``/<name>`` (that file is complete after ``close()``). ``last_recording_path`` is the file of the
+    last finished episode. Episodes that are not recorded cost one integer test per step.
+
+    A recording is finished when its episode terminates or truncates, at the next ``reset()`` (an episode
+    cut short gets an event saying so) or at ``close()``.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        out_dir: str | Path,
+        config: RecordingConfig | None = None,
+        record_every: int = 1,
+        name_fn: Callable[[int, gym.Env], str] | None = None,
+        single_file: str | None = None,
+    ) -> None:
+        super().__init__(env)
+        if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+            raise ValueError(f"record_every must be an int >= 1, got {record_every!r}")
+        self.out_dir = Path(out_dir)
+        self.config = config or RecordingConfig()
+        self.record_every = record_every
+        self.name_fn = name_fn
+        self.single_file = _check_name(single_file) if single_file is not None else None
+        self.last_recording_path: Path | None = None
+        self.recording_paths: list[Path] = []
+        self.episode_index = -1  # of the current episode; the first reset makes it 0
+        self._logger: EpisodeLogger | None = None
+        self._stream: rr.RecordingStream | None = None  # per-episode, or the shared one in single-file mode
+        self._roots: list[str] = []
+        self._renderer: WorldRenderer | None = None
+        self._current_path: Path | None = None
+
+    @property
+    def recording(self) -> bool:
+        """Whether the current episode is being recorded."""
+        return self._logger is not None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if self._logger is not None:
+            self._logger.event("episode cut short: reset() before it ended", rr.TextLogLevel.WARN)
+            self._finish_episode()
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.episode_index += 1
+        if self.episode_index % self.record_every == 0:
+            self._start_episode(info)
+        return obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        if self._logger is not None:
+            _, reward, terminated, truncated, info = out
+            self._logger.log_step(action, reward, terminated, truncated, info)
+            if terminated or truncated:
+                self._finish_episode()
+        return out
+
+    def close(self) -> None:
+        if self._logger is not None:
+            self._logger.event("recording closed before the episode ended", rr.TextLogLevel.WARN)
+            self._finish_episode()
+        if self._stream is not None:  # the shared single-file stream
+            close_recording(self._stream)
+            self._stream = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
+
+    # -------------------------------------------------------------------------------- internals
+    def _start_episode(self, info: dict[str, Any]) -> None:
+        base = self.env.unwrapped
+        name = _check_name(
+            self.name_fn(self.episode_index, self.env)
+            if self.name_fn
+            else f"episode_{self.episode_index:05d}"
+        )
+        cfg = self.config
+        renderer = self._frame_renderer(base.world.model) if cfg.frames_every else None
+        if self.single_file is None:
+            path = self.out_dir / f"{name}.rrd"
+            rid = _recording_id(path, base.case)
+            self._stream = open_recording(
+                path,
+                name,
+                cfg,
+                recording_id=rid,
+                blueprint=episode_blueprint([""], cfg.chase_camera, base.world.arena_size_m),
+            )
+            root = ""
+        else:
+            path = self.out_dir / f"{self.single_file}.rrd"
+            if self._stream is None:
+                self._stream = open_recording(
+                    path, self.single_file, cfg, recording_id=_recording_id(path, base.case)
+                )
+            root = "/" + rr.escape_entity_path_part(name)
+            self._roots.append(root)
+            self._stream.send_blueprint(
+                episode_blueprint(self._roots, cfg.chase_camera, base.world.arena_size_m)
+            )
+        self._current_path = path
+        self._logger = EpisodeLogger(self._stream, self.env, root=root, config=cfg, renderer=renderer)
+        self._logger.log_reset(info)
+
+    def _finish_episode(self) -> None:
+        self._logger.flush()
+        self._logger = None
+        if self.single_file is None:
+            close_recording(self._stream)
+            self._stream = None
+        else:
+            self._stream.flush()
+        self.last_recording_path = self._current_path
+        if self._current_path not in self.recording_paths:
+            self.recording_paths.append(self._current_path)
+
+    def _frame_renderer(self, model) -> WorldRenderer:
+        # The env builds a new model when the arena or the obstacle count outgrows the old one.
+        if self._renderer is not None and self._renderer.model is not model:
+            self._renderer.close()
+            self._renderer = None
+        if self._renderer is None:
+            h, w = self.config.frame_size
+            self._renderer = make_renderer(model, height=h, width=w)
+        return self._renderer
+
+
+# ---------------------------------------------------------------------------------------------- reading
+def entity_row_counts(path: str | Path, *, static: bool | None = None) -> dict[str, int]:
+    """Rows per entity path in an ``.rrd``, summed over chunks: all rows, or only the static
+    (``static=True``) or only the temporal ones (``static=False``)."""
+    counts: dict[str, int] = {}
+    for chunk in rr.chunk.RrdReader(str(path)).stream().to_chunks():
+        if static is None or chunk.is_static == static:
+            counts[chunk.entity_path] = counts.get(chunk.entity_path, 0) + chunk.num_rows
+    return counts
+
+
+def read_recording(path: str | Path) -> dict[str, list[dict[str, Any]]]:
+    """The content of an ``.rrd`` as ``{entity_path: [row, ...]}`` in log order, without row and chunk ids.
+
+    A row maps column names (``"step"``, ``"sim_time"``, ``"Scalars:scalars"``, ...) to values; components
+    are lists (one item per instance) and times are int nanoseconds. ``row["static"]`` marks static rows.
+
+    Two recordings of the same episode with ``log_wall_time=False`` compare equal. Chunking (which rows
+    the batcher groups together) is timing-dependent, so rows are regrouped per entity here.
+    """
+    import pyarrow as pa  # rerun's own dependency
+
+    rows: dict[str, list[tuple[bytes, dict[str, Any]]]] = {}
+    for chunk in rr.chunk.RrdReader(str(path)).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        data = {}
+        for name, col in zip(batch.schema.names, batch.columns, strict=True):
+            if pa.types.is_timestamp(col.type) or pa.types.is_duration(col.type):
+                col = col.cast(pa.int64())  # exact ns; Python's datetime/timedelta stop at microseconds
+            data[name] = col.to_pylist()
+        ids = data.pop(_ROW_ID)
+        static = chunk.is_static
+        for i, rid in enumerate(ids):
+            row = {k: v[i] for k, v in data.items() if v[i] is not None}
+            row["static"] = static
+            rows.setdefault(chunk.entity_path, []).append((rid, row))
+    # Row ids are time-ordered within a process, so sorting by them restores the log order.
+    return {e: [r for _, r in sorted(rs, key=lambda t: t[0])] for e, rs in sorted(rows.items())}
+
+
+# ---------------------------------------------------------------------------------------------- helpers
+def _stack_if_uniform(items: list) -> Any:
+    # One array converts in one call; a list of small arrays costs one pyarrow conversion each.
+    if (
+        items
+        and isinstance(items[0], np.ndarray)
+        and all(isinstance(i, np.ndarray) and i.shape == items[0].shape for i in items)
+    ):
+        return np.stack(items)
+    return items
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _check_name(name: Any) -> str:
+    if not isinstance(name, str) or not name or name in (".", "..") or "/" in name or "\\" in name:
+        raise ValueError(
+            f"a recording name must be a non-empty file name without path separators, got {name!r}"
+        )
+    return name
+
+
+def _recording_id(path: Path, case) -> str:
+    # The viewer merges recordings with one id, so two runs' "episode_00000" must differ: the id is fixed
+    # by the file and the case (deterministic), not by the name alone.
+    key = str(Path(path).resolve()) + json.dumps(case.to_dict(), sort_keys=True)
+    return str(uuid.uuid5(_ID_NAMESPACE, key))
+
+
+def _geom_rgba(m, g: int) -> np.ndarray:
+    mat = m.geom_matid[g]
+    return m.mat_rgba[mat] if mat >= 0 else m.geom_rgba[g]
+
+
+def _rgb(rgba, alpha: bool = False) -> tuple[int, ...]:
+    c = tuple(int(round(255 * float(np.clip(v, 0.0, 1.0)))) for v in rgba)
+    return c if alpha else c[:3]

@@ -1,0 +1,146 @@
+"""Evaluate a trained checkpoint or a baseline on a test set.
+
+    python eval/evaluate.py gradient fixed                       # baseline on eval/testsets/fixed.json
+    python eval/evaluate.py runs/my_run eval/testsets/unknown.json --noise-seeds 3 --out runs/eval/x
+    python eval/evaluate.py saccl_ckpt/ free --record runs/rrd --video runs/vid --video-cases 0,3,7
+
+Writes OUT/episodes.csv (one row per episode), OUT/summary.md and OUT/summary.json (per test set and
+subgroup), OUT/paths.png and OUT/sources.png. Runs on one core; the same policy and test set give
+identical numbers. Protocol and formats: docs/evaluation.md.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # one core, and no thread-count-dependent float sums
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        return [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("policy", help="a baseline (random, gradient) or a trained run directory / checkpoint")
+    p.add_argument(
+        "testset", help="free | fixed | unknown (the shipped eval/testsets/*.json) or a test-set .json"
+    )
+    p.add_argument(
+        "--out", type=Path, default=None, help="output folder (default runs/eval/<testset>__<policy>)"
+    )
+    p.add_argument(
+        "--noise-seeds",
+        type=int,
+        default=1,
+        help="episodes per case, each with its own noise seed (default 1)",
+    )
+    p.add_argument("--cases", type=_ints, default=None, help="only these test-set indices, e.g. 0,3,7")
+    p.add_argument("--limit", type=int, default=None, help="only the first N cases (smoke runs)")
+    p.add_argument("--seed", type=int, default=0, help="base seed of a random baseline (default 0)")
+    p.add_argument(
+        "--plot-cases", type=_ints, default=None, help="test-set indices for paths.png (default first 6)"
+    )
+    p.add_argument("--no-plots", action="store_true", help="skip paths.png and sources.png")
+    p.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write one Rerun .rrd per case, named by case id",
+    )
+    p.add_argument(
+        "--record-frames-every",
+        type=int,
+        default=1,
+        help="camera frames in recordings every N steps (0: none)",
+    )
+    p.add_argument("--video", type=Path, default=None, metavar="DIR", help="write videos of --video-cases")
+    p.add_argument("--video-cases", type=_ints, default=[], help="test-set indices to film, e.g. 0,3,7")
+    p.add_argument("--video-fps", type=int, default=4)
+    p.add_argument("--video-format", default="gif", choices=("gif", "mp4"))
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+
+    from saccl.config import ConfigError
+    from saccl.evaluation import EvalConfig, RecordingEnvs, evaluate, load_policy, set_single_thread
+    from saccl.reports import summary_markdown, write_report
+    from saccl.testset import load_testset
+
+    try:
+        full = load_testset(args.testset)
+        chosen = list(range(len(full))) if args.cases is None else args.cases
+        bad = [i for i in chosen if not 0 <= i < len(full)]
+        if bad:
+            raise ConfigError(f"case indices {bad} outside [0, {len(full)})", "--cases")
+        if args.limit is not None:
+            chosen = chosen[: args.limit]
+        testset = full.subset(chosen)
+        # --plot-cases and --video-cases are indices into the full test set.
+        plot_cases = None if args.plot_cases is None else _positions(args.plot_cases, chosen, "--plot-cases")
+        video_cases = _positions(args.video_cases, chosen, "--video-cases")
+        loaded = load_policy(args.policy, seed=args.seed, arena_m=testset[0].case.arena)
+        set_single_thread()  # after loading: a trained policy brings torch
+        config = EvalConfig(noise_seeds=args.noise_seeds, progress=not args.no_progress)
+        env_for_case = None
+        if args.record is not None or args.video is not None or args.video_cases:
+            env_for_case = RecordingEnvs(
+                loaded.env_config,
+                testset,
+                record_dir=args.record,
+                record_frames_every=args.record_frames_every,
+                video_dir=args.video,
+                video_cases=video_cases,
+                video_fps=args.video_fps,
+                video_format=args.video_format,
+            )
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+    try:
+        result = evaluate(loaded, testset, config, env_for_case=env_for_case)
+    finally:
+        if env_for_case is not None:
+            env_for_case.close()
+    out = args.out or Path("runs") / "eval" / f"{testset.name}__{_slug(loaded.name)}"
+    write_report(result, out, plot_cases=plot_cases, plots=not args.no_plots)
+    print(summary_markdown(result))
+    print(
+        f"{len(result.episodes)} episodes in {result.wall_time_s:.1f} s ({result.episodes_per_s:.2f} episodes/s); wrote {out}"
+    )
+    return 0
+
+
+def _positions(indices: list[int], chosen: list[int], flag: str) -> list[int]:
+    from saccl.config import ConfigError
+
+    missing = [i for i in indices if i not in chosen]
+    if missing:
+        raise ConfigError(f"test-set indices {missing} are not among the evaluated cases", flag)
+    return [chosen.index(i) for i in indices]
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in text).strip("_") or "policy"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""Write test sets: the paper's three shipped protocols, or one from any scenario and a seed.
+
+    python eval/make_testset.py --paper                    # (re)writes eval/testsets/{free,fixed,unknown}.json
+    python eval/make_testset.py --scenario fixed --n 50 --seed 7 --out my_fixed.json \\
+        --set source.intensity_cpm=[3000,8000] --set min_start_source_distance_m=5
+    python eval/make_testset.py --scenario unknown --seed 1 --out mu.json \\
+        --group mu_low:40:unknown_obstacles.mu_per_m=10 --group mu_high:40:unknown_obstacles.mu_per_m=20
+
+``--set`` overrides apply to every group; a ``--group LABEL:N[:KEY=VALUE;KEY=VALUE...]`` adds a subgroup
+with its own overrides. Scenario fields and ranges: docs/scenarios.md; file format: docs/evaluation.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--paper", action="store_true", help="write the three shipped protocols into --out-dir")
+    p.add_argument("--out-dir", type=Path, default=None, help="with --paper: folder (default eval/testsets)")
+    p.add_argument("--scenario", help="built-in scenario name or scenario file")
+    p.add_argument("--name", help="test-set name (default: the scenario's name)")
+    p.add_argument("--n", type=int, default=100, help="cases when no --group is given (default 100)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override (repeatable)"
+    )
+    p.add_argument(
+        "--group", action="append", default=[], metavar="LABEL:N[:K=V;K=V]", help="a subgroup (repeatable)"
+    )
+    p.add_argument("--description", default="")
+    p.add_argument("--out", type=Path, help="output .json")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from saccl.config import ConfigError, parse_overrides
+    from saccl.testset import (
+        PAPER_TESTSETS,
+        GroupSpec,
+        generate_testset,
+        paper_testset,
+        save_testset,
+        shipped_testsets_dir,
+    )
+
+    try:
+        if args.paper:
+            out_dir = args.out_dir or shipped_testsets_dir()
+            for name in PAPER_TESTSETS:
+                path = save_testset(paper_testset(name), out_dir / f"{name}.json")
+                print(f"wrote {path}")
+            return 0
+        if not args.scenario or not args.out:
+            print("error: give --paper, or --scenario and --out", file=sys.stderr)
+            return 2
+        common = parse_overrides(args.set)
+        groups = []
+        for text in args.group:
+            label, _, rest = text.partition(":")
+            n_text, _, over = rest.partition(":")
+            if not label or not n_text.isdigit():
+                raise ConfigError(f"expected LABEL:N[:KEY=VALUE;...], got {text!r}", "--group")
+            extra = parse_overrides([o for o in over.split(";") if o.strip()])
+            groups.append(GroupSpec(label, int(n_text), args.scenario, {**common, **extra}))
+        if not groups:
+            groups = [GroupSpec("all", args.n, args.scenario, common)]
+        name = args.name or groups[0].resolved().name
+        ts = generate_testset(name, groups, args.seed, description=args.description)
+        print(f"wrote {save_testset(ts, args.out)} ({len(ts)} cases, groups {', '.join(ts.groups)})")
+    except (ConfigError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,366 @@
+"""Baselines without learning, behind the same ``Policy`` interface as a trained agent.
+
+Both read only the env's observation (``RadSearchEnv``'s table: the current reading, heading, position,
+range readings; history entries are ignored) and keep their own memory of it. No probe measurements,
+no access to the case, the source or the obstacle list.
+
+* ``random``: a uniformly random unit direction every step (seeded by ``reset(seed)``).
+* ``gradient``: a sweep-and-climb heuristic. It drives a lawn-mower sweep of the arena (lanes along x,
+  ``lane_spacing_m`` apart, from the start side) until the recent readings rise clearly above background,
+  then climbs the gradient of log(rate), estimated by least squares from the last few (position, reading)
+  pairs, with a small alternating zig-zag so that the pairs span both axes. It falls back to the sweep when
+  the signal is lost. Obstacles are avoided with the range readings: when the wanted direction is blocked
+  it takes the nearest free ray direction, keeping to one side (a simple wall follower).
+
+Units: metres, radians, CPM.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from saccl.config import ConfigError
+from saccl.envs.rad_search import EnvConfig, ObservationConfig
+
+__all__ = [
+    "BASELINES",
+    "GradientConfig",
+    "GradientPolicy",
+    "ObservationDecoder",
+    "RandomPolicy",
+    "make_baseline",
+]
+
+
+# ---------------------------------------------------------------------------------------------- observation
+@dataclass(frozen=True)
+class Decoded:
+    """One observation in physical units."""
+
+    reading_cpm: float
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    ranges_m: np.ndarray
+    """Range readings, m, ray k at world angle ``yaw + 2 pi k / n``."""
+
+
+class ObservationDecoder:
+    """Undo the env's observation scaling (see the table in ``RadSearchEnv``)."""
+
+    def __init__(self, obs_config: ObservationConfig | None = None, arena_m: Sequence[float] = (20.0, 20.0)):
+        self.cfg = obs_config or ObservationConfig()
+        self.arena_m = (float(arena_m[0]), float(arena_m[1]))
+        self._log_scale = math.log10(1.0 + self.cfg.reading_scale_cpm)
+        n = self.cfg.n_ranges
+        self.ray_offsets_rad = 2.0 * np.pi * np.arange(n) / max(n, 1)
+        self.obs_dim = 5 + n + 3 * self.cfg.history_steps
+
+    def __call__(self, obs: np.ndarray) -> Decoded:
+        o = np.asarray(obs, dtype=np.float64).reshape(-1)
+        if o.shape[0] != self.obs_dim:
+            raise ValueError(
+                f"observation has {o.shape[0]} entries, the decoder expects {self.obs_dim} "
+                f"(n_ranges={self.cfg.n_ranges}, history_steps={self.cfg.history_steps}); pass the env config"
+            )
+        w, h = self.arena_m
+        n = self.cfg.n_ranges
+        return Decoded(
+            reading_cpm=max(0.0, 10.0 ** (o[0] * self._log_scale) - 1.0),
+            x_m=(o[3] + 1.0) * w / 2.0,
+            y_m=(o[4] + 1.0) * h / 2.0,
+            yaw_rad=math.atan2(o[2], o[1]),
+            ranges_m=o[5 : 5 + n] * self.cfg.range_max_m,
+        )
+
+
+def _unit(angle: float) -> np.ndarray:
+    return np.array([math.cos(angle), math.sin(angle)])
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# ---------------------------------------------------------------------------------------------- random
+class RandomPolicy:
+    """A uniformly random direction each step; ``reset(seed)`` seeds it (None: seed 0)."""
+
+    name = "random"
+
+    def __init__(self, seed: int = 0) -> None:
+        self._base_seed = int(seed)
+        self._rng = np.random.default_rng(self._base_seed)
+
+    def reset(self, seed: int | None) -> None:
+        self._rng = np.random.default_rng(self._base_seed if seed is None else [int(seed), 0x5A])
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return _unit(float(self._rng.uniform(-math.pi, math.pi)))
+
+
+# ---------------------------------------------------------------------------------------------- gradient
+@dataclass(frozen=True)
+class GradientConfig:
+    """Tunables of ``GradientPolicy``."""
+
+    detect_cpm: float = 180.0
+    """Start climbing when the mean of the last ``detect_window`` readings reaches this, CPM
+    (the paper's source at about 5.6 m; a 20 CPM background almost never does)."""
+    detect_window: int = 4
+    """Readings averaged for detection, steps."""
+    lose_cpm: float = 60.0
+    """Return to the sweep when the mean of the last ``lose_window`` readings falls below this, CPM."""
+    lose_window: int = 6
+    """Readings averaged for losing the signal, steps."""
+    fit_window: int = 8
+    """(position, reading) pairs in the gradient fit, steps."""
+    fit_radius_m: float | None = 2.5
+    """Only pairs within this distance of the current position enter the fit, m (None: all)."""
+    smoothing_cpm: float = 60.0
+    """Added to readings before the log (one count per 1 s dwell), CPM; tames Poisson zeros."""
+    ridge: float = 0.05
+    """Ridge weight of the least-squares gradient fit (per m^2 of position spread)."""
+    zigzag_rad: float = 0.5
+    """Alternating offset of the climbing direction, rad (keeps the fit two-dimensional)."""
+    lane_spacing_m: float = 4.5
+    """Distance between sweep lanes, m."""
+    wall_margin_m: float = 1.5
+    """Sweep lanes and turns keep this far from the walls, m."""
+    waypoint_tolerance_m: float = 0.8
+    """A sweep waypoint counts as reached within this distance, m."""
+    waypoint_patience: int = 40
+    """Steps allowed per waypoint before it is skipped (blocked), steps."""
+    half_width_m: float = 0.4
+    """Half width of the corridor that must be free of range hits, m (the robot is about 0.5 m wide)."""
+    lookahead_m: float = 0.9
+    """Length of that corridor, m (about one step)."""
+    repulse_m: float = 0.8
+    """Rays closer than this push the direction away, m."""
+    repulse_gain: float = 0.6
+    """Strength of that push (1 = as strong as the goal at contact)."""
+    stuck_window: int = 8
+    """Steps over which less than ``stuck_distance_m`` of progress counts as stuck."""
+    stuck_distance_m: float = 1.0
+    """See ``stuck_window``, m; when stuck the wall-following side flips and a sweep waypoint is skipped."""
+
+    def __post_init__(self) -> None:
+        for name in ("detect_window", "lose_window", "fit_window", "waypoint_patience", "stuck_window"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"must be >= 1, got {getattr(self, name)}", name)
+        for name in (
+            "detect_cpm",
+            "lose_cpm",
+            "smoothing_cpm",
+            "lane_spacing_m",
+            "waypoint_tolerance_m",
+            "half_width_m",
+            "lookahead_m",
+            "repulse_m",
+        ):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"must be > 0, got {getattr(self, name)}", name)
+        if self.fit_window < 3:
+            raise ConfigError("needs at least 3 pairs for a plane fit", "fit_window")
+
+
+@dataclass
+class _GradientState:
+    xs: list[float] = field(default_factory=list)
+    ys: list[float] = field(default_factory=list)
+    cpm: list[float] = field(default_factory=list)
+    climbing: bool = False
+    climb_start: int = 0
+    waypoints: list[tuple[float, float]] = field(default_factory=list)
+    waypoint_steps: int = 0
+    heading: float | None = None
+    side: int = 0
+    step: int = 0
+    unstuck_at: int = 0
+
+
+class GradientPolicy:
+    """Sweep until the readings rise, then climb the estimated gradient (see the module docstring).
+
+    Deterministic: it draws no random numbers at all (``reset``'s seed is ignored).
+    """
+
+    name = "gradient"
+
+    def __init__(
+        self,
+        config: GradientConfig | None = None,
+        obs_config: ObservationConfig | None = None,
+        arena_m: Sequence[float] = (20.0, 20.0),
+    ) -> None:
+        self.config = config or GradientConfig()
+        self.decode = ObservationDecoder(obs_config, arena_m)
+        self.state = _GradientState()
+
+    def reset(self, seed: int | None) -> None:
+        self.state = _GradientState()
+
+    # ------------------------------------------------------------------ planning
+    def _plan_sweep(self, x: float, y: float) -> list[tuple[float, float]]:
+        """Lanes along x from the start's side of the arena to the far wall."""
+        c = self.config
+        w, h = self.decode.arena_m
+        m = c.wall_margin_m
+        lo, hi = m, max(m, h - m)
+        start_low = y <= h / 2
+        lanes = list(np.arange(lo, hi + 1e-9, c.lane_spacing_m))
+        if hi - lanes[-1] > c.lane_spacing_m / 2:
+            lanes.append(hi)
+        if not start_low:
+            lanes = [h - v for v in lanes]
+        # First lane: go to the x end farther from the start, then alternate.
+        go_right = x < w / 2
+        points: list[tuple[float, float]] = []
+        for lane in lanes:
+            xs = (m, w - m) if go_right else (w - m, m)
+            points.extend([(xs[0], float(lane)), (xs[1], float(lane))] if points else [(xs[1], float(lane))])
+            go_right = not go_right
+        return points
+
+    def _sweep_direction(self, x: float, y: float) -> float:
+        s, c = self.state, self.config
+        if not s.waypoints:
+            s.waypoints = self._plan_sweep(x, y)
+            s.waypoint_steps = 0
+        while s.waypoints:
+            wx, wy = s.waypoints[0]
+            if math.hypot(wx - x, wy - y) > c.waypoint_tolerance_m and s.waypoint_steps < c.waypoint_patience:
+                break
+            s.waypoints.pop(0)
+            s.waypoint_steps = 0
+        if not s.waypoints:  # swept everything: start again from here
+            s.waypoints = self._plan_sweep(x, y)
+        wx, wy = s.waypoints[0]
+        s.waypoint_steps += 1
+        return math.atan2(wy - y, wx - x)
+
+    def _gradient_direction(self) -> float | None:
+        s, c = self.state, self.config
+        n = min(c.fit_window, len(s.cpm) - s.climb_start)
+        if n < 3:
+            return None
+        px = np.asarray(s.xs[-n:])
+        py = np.asarray(s.ys[-n:])
+        z = np.log(np.asarray(s.cpm[-n:]) + c.smoothing_cpm)
+        if c.fit_radius_m is not None:  # a local fit: the field is far from planar near the source
+            near = np.hypot(px - px[-1], py - py[-1]) <= c.fit_radius_m
+            if near.sum() >= 3:
+                px, py, z = px[near], py[near], z[near]
+        a = np.stack([px - px.mean(), py - py.mean()], axis=1)
+        ata = a.T @ a + c.ridge * np.eye(2)
+        g = np.linalg.solve(ata, a.T @ (z - z.mean()))
+        if not np.all(np.isfinite(g)) or float(np.hypot(*g)) < 1e-6:
+            return None
+        return math.atan2(g[1], g[0])
+
+    def _blocked(self, angle: float, hits: np.ndarray) -> bool:
+        """Whether a corridor ``2 * half_width_m`` wide and ``lookahead_m`` long along ``angle`` holds a
+        range hit point (relative to the robot, m)."""
+        if hits.size == 0:
+            return False
+        c = self.config
+        ca, sa = math.cos(angle), math.sin(angle)
+        along = hits[:, 0] * ca + hits[:, 1] * sa
+        lateral = -hits[:, 0] * sa + hits[:, 1] * ca
+        return bool(np.any((along > 0.0) & (along < c.lookahead_m) & (np.abs(lateral) < c.half_width_m)))
+
+    def _avoid(self, wanted: float, d: Decoded) -> float:
+        """Steer ``wanted`` (rad) away from walls and obstacles seen by the range rays.
+
+        A repulsion from every ray closer than ``repulse_m`` bends the wanted direction; if the result
+        still runs into a hit point, the free direction nearest to ``wanted`` is taken instead, keeping to
+        the side chosen last time (so the robot follows an obstacle's edge instead of dithering).
+        """
+        s, c = self.state, self.config
+        ranges = d.ranges_m
+        if ranges.size == 0:
+            return wanted
+        angles = d.yaw_rad + self.decode.ray_offsets_rad
+        units = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        near = ranges < self.decode.cfg.range_max_m - 1e-6
+        hits = (ranges[near, None] * units[near]) if np.any(near) else np.zeros((0, 2))
+        push = np.clip((c.repulse_m - ranges) / c.repulse_m, 0.0, None)
+        v = _unit(wanted) - c.repulse_gain * (push[:, None] * units).sum(axis=0)
+        bent = math.atan2(v[1], v[0]) if float(np.hypot(*v)) > 1e-3 else wanted
+        if not self._blocked(bent, hits):
+            if not self._blocked(wanted, hits):
+                s.side = 0
+            return bent
+        step = math.radians(15.0)
+        candidates = [k * step for k in range(1, 12)] + [math.pi]
+        order = [(o, sign) for o in candidates for sign in ((s.side,) if s.side else (1, -1))]
+        if s.side:  # the other side only when the chosen side is blocked all the way round
+            order += [(o, -s.side) for o in candidates]
+        for offset, sign in order:
+            angle = wanted + sign * offset
+            if not self._blocked(angle, hits):
+                s.side = sign
+                return angle
+        return float(angles[int(np.argmin(ranges))] + math.pi)  # boxed in: back off the nearest hit
+
+    # ------------------------------------------------------------------ act
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        d = self.decode(obs)
+        s, c = self.state, self.config
+        s.xs.append(d.x_m)
+        s.ys.append(d.y_m)
+        s.cpm.append(d.reading_cpm)
+        s.step += 1
+        recent = float(np.mean(s.cpm[-c.detect_window :]))
+        if not s.climbing and recent >= c.detect_cpm:
+            s.climbing = True
+            s.climb_start = max(0, len(s.cpm) - c.detect_window)
+        elif s.climbing and len(s.cpm) - s.climb_start >= c.lose_window:
+            if float(np.mean(s.cpm[-c.lose_window :])) < c.lose_cpm:
+                s.climbing = False  # resume the sweep where it was left
+
+        n = c.stuck_window
+        if len(s.xs) > n and s.step - s.unstuck_at > n:
+            if math.hypot(s.xs[-1] - s.xs[-1 - n], s.ys[-1] - s.ys[-1 - n]) < c.stuck_distance_m:
+                s.side = -s.side if s.side else 1
+                s.unstuck_at = s.step
+                if not s.climbing and s.waypoints:
+                    s.waypoints.pop(0)
+                    s.waypoint_steps = 0
+
+        wanted: float | None = None
+        if s.climbing:
+            g = self._gradient_direction()
+            if g is not None:
+                wanted = g + (c.zigzag_rad if s.step % 2 else -c.zigzag_rad)
+            elif s.heading is not None:
+                wanted = s.heading
+        if wanted is None:
+            wanted = self._sweep_direction(d.x_m, d.y_m)
+        heading = self._avoid(_wrap(wanted), d)
+        s.heading = _wrap(heading)
+        return _unit(s.heading)
+
+
+# ---------------------------------------------------------------------------------------------- registry
+BASELINES = ("random", "gradient")
+
+
+def make_baseline(
+    name: str,
+    *,
+    seed: int = 0,
+    env_config: EnvConfig | None = None,
+    arena_m: Sequence[float] = (20.0, 20.0),
+):
+    """A baseline ``Policy`` by name; ``env_config`` gives the observation layout it decodes."""
+    obs_cfg = (env_config or EnvConfig()).observation
+    if name == "random":
+        return RandomPolicy(seed)
+    if name == "gradient":
+        return GradientPolicy(obs_config=obs_cfg, arena_m=arena_m)
+    raise ConfigError(f"unknown baseline {name!r}; valid: {', '.join(BASELINES)}")

@@ -1,0 +1,666 @@
+"""Evaluation: run a policy on every case of a test set, seeded, and reduce the episodes to metrics.
+
+The protocol (``docs/evaluation.md``): for every case of the test set and every noise replica ``r`` in
+``range(noise_seeds)``, ``seed = replica_seed(case.seed, r)``, ``policy.reset(seed)``, then
+``env.reset(seed=seed, options={"case": case})`` and the policy's deterministic action each step until
+the episode ends (success within the case's radius, or its ``max_steps``). The same policy, test set and
+config give identical numbers, whatever the order or subset of cases run.
+
+Metrics per test set and per subgroup (``TestCase.group``): success rate; mean and median localization
+error (the final robot-source distance, m, as in the paper); steps; path length (m); collisions (control
+periods with contact). Writers for CSV/Markdown/plots live in ``saccl.reports``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import statistics
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from saccl.config import ConfigError
+from saccl.envs.rad_search import EnvConfig, RadSearchEnv
+from saccl.testset import TestCase, TestSet, replica_seed
+
+__all__ = [
+    "EpisodeResult",
+    "EvalConfig",
+    "EvalResult",
+    "GroupMetrics",
+    "LoadedPolicy",
+    "Policy",
+    "evaluate",
+    "load_policy",
+    "make_env",
+    "RecordingEnvs",
+    "TorchActorPolicy",
+    "set_single_thread",
+    "run_episode",
+    "summarize",
+]
+
+ALL = "all"  #: the label of the whole-test-set row in summaries
+
+
+# ---------------------------------------------------------------------------------------------- policy
+@runtime_checkable
+class Policy(Protocol):
+    """What ``evaluate`` drives: baselines and trained agents alike.
+
+    ``reset(seed)`` starts an episode (clears memory such as an LSTM state or a reading history, and
+    seeds any randomness); ``act(obs)`` returns the action for the env's observation, a direction in
+    [-1, 1]^2 (float), deterministically given the seed and the observations so far.
+    """
+
+    def reset(self, seed: int | None) -> None: ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass
+class LoadedPolicy:
+    """A policy plus what is needed to evaluate it faithfully."""
+
+    policy: Policy
+    name: str
+    """Label for reports, e.g. ``"gradient"`` or ``"saccl (runs/x)"``."""
+    env_config: EnvConfig | None = None
+    """The env settings the policy was trained with (observation layout!); None = defaults."""
+    source: str = ""
+    """Where it came from (checkpoint path or ``baseline:<name>``)."""
+
+
+def load_policy(
+    name_or_path: str | Path, *, seed: int = 0, arena_m: Sequence[float] = (20.0, 20.0)
+) -> LoadedPolicy:
+    """A baseline by name (``random``, ``gradient``) or a trained agent from a run dir / checkpoint.
+
+    Trained agents are loaded through the training package (``saccl.training.load_policy``: a run
+    directory's ``policy.pt``, written at the end of training), which brings the config saved with it;
+    its ``env`` section becomes the evaluation's env config (observation layout, speed rule).
+
+    Raises:
+        ConfigError: an unknown baseline name that is also not a path, or no loader available.
+    """
+    from saccl import baselines
+
+    text = str(name_or_path)
+    if text in baselines.BASELINES and not Path(text).exists():
+        return LoadedPolicy(
+            baselines.make_baseline(text, seed=seed, arena_m=arena_m), text, None, f"baseline:{text}"
+        )
+    path = Path(name_or_path)
+    if not path.exists():
+        raise ConfigError(
+            f"{text!r} is neither a baseline ({', '.join(baselines.BASELINES)}) nor an existing "
+            "checkpoint or run directory"
+        )
+    return _load_trained(path)
+
+
+def _load_trained(path: Path) -> LoadedPolicy:
+    """A run directory (its ``policy.pt``) or a ``policy.pt`` file, via ``saccl.training.load_policy``,
+    which returns the actor and the ``TrainConfig`` saved with it (whose ``env`` is the env config)."""
+    try:
+        from saccl.training import load_policy as load_trained
+    except ImportError as err:  # pragma: no cover - depends on the training package being present
+        raise ConfigError(
+            f"cannot load a trained policy from {path}: saccl.training is unavailable ({err})"
+        ) from err
+    from saccl.training import CheckpointError
+
+    try:
+        actor, train_cfg = load_trained(path)
+    except CheckpointError as err:
+        raise ConfigError(str(err)) from None
+    variant = getattr(train_cfg, "variant", "trained")
+    run = path if path.is_dir() else path.parent
+    return LoadedPolicy(
+        TorchActorPolicy(actor),
+        name=f"{variant} ({run.name})",
+        env_config=getattr(train_cfg, "env", None),
+        source=str(path),
+    )
+
+
+class TorchActorPolicy:
+    """A TorchRL actor (``saccl.agents.make_actor``) as a ``Policy``: the deterministic action (tanh of
+    the Gaussian mean), one observation at a time; an LSTM's hidden state is carried between steps and
+    cleared by ``reset`` (``is_init`` is set on the first step of an episode)."""
+
+    def __init__(self, actor: Any) -> None:
+        import torch
+
+        from saccl.agents.sac import find_lstm
+
+        self.actor = actor.eval()
+        self._torch = torch
+        lstm = find_lstm(actor)
+        # (input key, output key) of each recurrent state: ("recurrent_state_h", ("next", "recurrent_state_h")).
+        self._state_keys = []
+        if lstm is not None:
+            ins = [k for k in lstm.in_keys if k not in ("is_init", lstm.in_keys[0])]
+            self._state_keys = list(zip(ins, lstm.out_keys[1:], strict=True))
+        self._state: dict[Any, Any] = {}
+        self._first = True
+
+    def reset(self, seed: int | None) -> None:
+        self._state = {}
+        self._first = True
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        from tensordict import TensorDict
+        from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+        torch = self._torch
+        td = TensorDict({"observation": torch.as_tensor(np.asarray(obs), dtype=torch.float32)}, batch_size=[])
+        if self._state_keys:
+            td.set("is_init", torch.tensor([self._first]))
+            for key, value in self._state.items():
+                td.set(key, value)
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            out = self.actor(td)
+        for in_key, out_key in self._state_keys:
+            self._state[in_key] = out.get(out_key)
+        self._first = False
+        return out.get("action").detach().cpu().numpy().astype(np.float64)
+
+
+class _CallablePolicy:
+    """Wrap ``f(obs) -> action`` (stateless) as a ``Policy``."""
+
+    def __init__(self, fn: Callable[[np.ndarray], Any]) -> None:
+        self._fn = fn
+
+    def reset(self, seed: int | None) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.asarray(self._fn(obs), dtype=np.float64)
+
+
+def _as_policy(obj: Any) -> Policy:
+    if isinstance(obj, Policy):
+        return obj
+    if callable(obj):
+        return _CallablePolicy(obj)
+    raise TypeError(f"{type(obj).__name__} is not a Policy (needs reset(seed) and act(obs))")
+
+
+# ---------------------------------------------------------------------------------------------- config
+@dataclass(frozen=True)
+class EvalConfig:
+    """How to evaluate (the test set and the policy are arguments of ``evaluate``)."""
+
+    noise_seeds: int = 1
+    """Episodes per case: replica 0 uses the case's own seed, replicas 1.. derived seeds."""
+    keep_paths: bool = True
+    """Keep each episode's (x, y) path in memory (for path plots)."""
+    progress: bool = True
+    """Show a tqdm progress bar (on stderr)."""
+
+    def __post_init__(self) -> None:
+        if (
+            isinstance(self.noise_seeds, bool)
+            or not isinstance(self.noise_seeds, int)
+            or self.noise_seeds < 1
+        ):
+            raise ConfigError(f"must be an integer >= 1, got {self.noise_seeds!r}", "noise_seeds")
+
+
+# ---------------------------------------------------------------------------------------------- results
+@dataclass
+class EpisodeResult:
+    """One episode of one case. Distances in m, angles in rad."""
+
+    case_id: str
+    group: str
+    replica: int
+    seed: int
+    success: bool
+    """Ended within the case's success radius (the env's ``terminated``)."""
+    final_error_m: float
+    """Final robot-source distance, m: the paper's localization error."""
+    min_error_m: float
+    """Closest approach to the source during the episode, m."""
+    steps: int
+    path_length_m: float
+    collisions: int
+    """Control periods in which the robot touched a wall or obstacle."""
+    episode_return: float
+    source_xy: tuple[float, float]
+    start_xy: tuple[float, float]
+    end_xy: tuple[float, float]
+    path_xy: np.ndarray | None = field(default=None, repr=False, compare=False)
+    """(steps + 1, 2) robot positions, m, start first; None unless ``keep_paths``."""
+
+    def row(self) -> dict[str, Any]:
+        """The CSV row (no path)."""
+        return {
+            "case_id": self.case_id,
+            "group": self.group,
+            "replica": self.replica,
+            "seed": self.seed,
+            "success": int(self.success),
+            "final_error_m": self.final_error_m,
+            "min_error_m": self.min_error_m,
+            "steps": self.steps,
+            "path_length_m": self.path_length_m,
+            "collisions": self.collisions,
+            "return": self.episode_return,
+            "source_x_m": self.source_xy[0],
+            "source_y_m": self.source_xy[1],
+            "start_x_m": self.start_xy[0],
+            "start_y_m": self.start_xy[1],
+            "end_x_m": self.end_xy[0],
+            "end_y_m": self.end_xy[1],
+        }
+
+
+@dataclass(frozen=True)
+class GroupMetrics:
+    """Aggregates over the episodes of one (sub)group."""
+
+    group: str
+    n_cases: int
+    n_episodes: int
+    success_rate: float
+    """Fraction of episodes that succeeded, in [0, 1]."""
+    mean_error_m: float
+    median_error_m: float
+    mean_steps: float
+    mean_steps_success: float
+    """Mean steps over the successful episodes only (NaN if none)."""
+    mean_path_length_m: float
+    mean_collisions: float
+    mean_return: float
+
+    def row(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def summarize(episodes: Sequence[EpisodeResult], group: str = ALL) -> GroupMetrics:
+    """Reduce ``episodes`` to ``GroupMetrics`` labelled ``group``."""
+    if not episodes:
+        raise ValueError(f"no episodes to summarize for group {group!r}")
+    err = [e.final_error_m for e in episodes]
+    ok = [e for e in episodes if e.success]
+    return GroupMetrics(
+        group=group,
+        n_cases=len({e.case_id for e in episodes}),
+        n_episodes=len(episodes),
+        success_rate=len(ok) / len(episodes),
+        mean_error_m=float(np.mean(err)),
+        median_error_m=float(statistics.median(err)),
+        mean_steps=float(np.mean([e.steps for e in episodes])),
+        mean_steps_success=float(np.mean([e.steps for e in ok])) if ok else math.nan,
+        mean_path_length_m=float(np.mean([e.path_length_m for e in episodes])),
+        mean_collisions=float(np.mean([e.collisions for e in episodes])),
+        mean_return=float(np.mean([e.episode_return for e in episodes])),
+    )
+
+
+@dataclass
+class EvalResult:
+    """Every episode of one policy on one test set, plus the metrics."""
+
+    policy: str
+    testset: TestSet
+    config: EvalConfig
+    episodes: list[EpisodeResult]
+    wall_time_s: float = 0.0
+
+    def summary(self) -> list[GroupMetrics]:
+        """``all`` first, then one row per subgroup (in test-set order) when there is more than one."""
+        rows = [summarize(self.episodes, ALL)]
+        groups = self.testset.groups
+        if len(groups) > 1 or groups[0] != ALL:
+            for g in groups:
+                eps = [e for e in self.episodes if e.group == g]
+                if eps:
+                    rows.append(summarize(eps, g))
+        return rows
+
+    def by_case(self, case_id: str) -> list[EpisodeResult]:
+        return [e for e in self.episodes if e.case_id == case_id]
+
+    @property
+    def episodes_per_s(self) -> float:
+        return len(self.episodes) / self.wall_time_s if self.wall_time_s > 0 else math.nan
+
+
+# ---------------------------------------------------------------------------------------------- running
+def make_env(env_config: EnvConfig | None = None, render_mode: str | None = None) -> RadSearchEnv:
+    """The env every case is replayed in (the case brings arena, obstacles and source)."""
+    return RadSearchEnv("free", config=env_config or EnvConfig(), render_mode=render_mode)
+
+
+def _check_action(action: Any, case_id: str) -> np.ndarray:
+    a = np.asarray(action, dtype=np.float64).reshape(-1)
+    if a.shape != (2,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"case {case_id}: the policy returned {action!r}; expected 2 finite numbers")
+    return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+def run_episode(
+    env: Any, policy: Policy, entry: TestCase, replica: int = 0, *, keep_path: bool = True
+) -> EpisodeResult:
+    """Run one case to its end with ``policy`` (``env`` may be wrapped, e.g. by a recorder)."""
+    seed = replica_seed(entry.seed, replica)
+    policy.reset(seed)
+    obs, info = env.reset(seed=seed, options={"case": entry.case})
+    path = [info["pose"][:2]]
+    min_err = info["distance_m"]
+    ret = 0.0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = _check_action(policy.act(obs), entry.id)
+        obs, reward, terminated, truncated, info = env.step(action)
+        ret += float(reward)
+        min_err = min(min_err, info["distance_m"])
+        if keep_path:
+            path.append(info["pose"][:2])
+    x, y = info["pose"][:2]
+    return EpisodeResult(
+        case_id=entry.id,
+        group=entry.group,
+        replica=replica,
+        seed=seed,
+        success=bool(terminated),
+        final_error_m=float(info["distance_m"]),
+        min_error_m=float(min_err),
+        steps=int(info["steps"]),
+        path_length_m=float(info["path_length_m"]),
+        collisions=int(info["collisions"]),
+        episode_return=ret,
+        source_xy=tuple(entry.case.source_xy),
+        start_xy=tuple(entry.case.start_xy),
+        end_xy=(float(x), float(y)),
+        path_xy=np.asarray(path, dtype=np.float64) if keep_path else None,
+    )
+
+
+EnvForCase = Callable[[int, TestCase, int], Any]
+"""``(index, entry, replica) -> env``: lets a caller route chosen cases through recording wrappers."""
+
+
+def evaluate(
+    policy: Policy | LoadedPolicy,
+    testset: TestSet,
+    config: EvalConfig | None = None,
+    *,
+    env_config: EnvConfig | None = None,
+    env_for_case: EnvForCase | None = None,
+    on_episode: Callable[[EpisodeResult], None] | None = None,
+) -> EvalResult:
+    """Run ``policy`` on every case of ``testset`` (``config.noise_seeds`` episodes each).
+
+    Args:
+        policy: a ``Policy`` or a ``LoadedPolicy`` (whose ``env_config`` is then the default).
+        testset: the cases.
+        config: evaluation settings.
+        env_config: env settings (observation layout etc.); must match what the policy expects.
+        env_for_case: choose the env per case (e.g. a recording wrapper for some cases); default: one
+            plain env for all.
+        on_episode: called after every episode (e.g. to log).
+    """
+    import time
+
+    config = config or EvalConfig()
+    name = "policy"
+    if isinstance(policy, LoadedPolicy):
+        env_config = env_config or policy.env_config
+        name = policy.name
+        policy = policy.policy
+    own_env = None
+    if env_for_case is None:
+        own_env = make_env(env_config)
+
+        def env_for_case(_i: int, _e: TestCase, _r: int) -> Any:
+            return own_env
+
+    total = len(testset) * config.noise_seeds
+    bar = _progress(total, f"{name} on {testset.name}", config.progress)
+    episodes: list[EpisodeResult] = []
+    t0 = time.perf_counter()
+    try:
+        for i, entry in enumerate(testset):
+            for r in range(config.noise_seeds):
+                ep = run_episode(env_for_case(i, entry, r), policy, entry, r, keep_path=config.keep_paths)
+                episodes.append(ep)
+                if on_episode is not None:
+                    on_episode(ep)
+                bar.update(1)
+                ok = sum(e.success for e in episodes)
+                bar.set_postfix(success=f"{ok}/{len(episodes)}", refresh=False)
+    finally:
+        bar.close()
+        if own_env is not None:
+            own_env.close()
+    return EvalResult(name, testset, config, episodes, time.perf_counter() - t0)
+
+
+def _progress(total: int, desc: str, enabled: bool) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="ep", disable=not enabled, dynamic_ncols=True, leave=False)
+
+
+# ---------------------------------------------------------------------------------------------- recording
+class RecordingEnvs:
+    """An ``env_for_case`` that writes one Rerun ``.rrd`` per case into ``record_dir`` (named by the case
+    id; replicas beyond the first get ``_r<k>``) and videos of the chosen case indices into ``video_dir``.
+
+    The recorders are the gymnasium wrappers ``saccl.recording.RerunRecorder`` and
+    ``saccl.video.VideoRecorder``, imported only when asked for. Call ``close()`` at the end (it
+    finishes the files).
+
+    Raises:
+        ConfigError: a video case index outside the test set, video cases without a video directory, or
+            a recorder module that is missing.
+    """
+
+    def __init__(
+        self,
+        env_config: EnvConfig | None,
+        testset: TestSet,
+        *,
+        record_dir: str | Path | None = None,
+        record_frames_every: int = 1,
+        video_dir: str | Path | None = None,
+        video_cases: Iterable[int] = (),
+        video_fps: int = 4,
+        video_format: str = "gif",
+    ) -> None:
+        self.video_cases = {int(i) for i in video_cases}
+        bad = sorted(i for i in self.video_cases if not 0 <= i < len(testset))
+        if bad:
+            raise ConfigError(f"video case indices {bad} outside [0, {len(testset)})", "video_cases")
+        if self.video_cases and video_dir is None:
+            raise ConfigError("video cases given but no video directory", "video_cases")
+        if video_dir is not None and not self.video_cases:
+            raise ConfigError("a video directory needs --video-cases (e.g. 0,3,7)", "video_cases")
+        self._record_dir = record_dir
+        self._frames_every = record_frames_every
+        self._current = ""
+        self.plain = self._wrap_record(make_env(env_config))
+        self.video: Any = None
+        if self.video_cases:
+            try:
+                from saccl.video import VideoRecorder
+            except ImportError as err:
+                raise ConfigError(f"--video needs saccl.video ({err})") from err
+            self.video = VideoRecorder(
+                self._wrap_record(make_env(env_config, render_mode="rgb_array")),
+                str(video_dir),
+                fps=video_fps,
+                fmt=video_format,
+                record_every=1,
+                name_fn=self._name,
+            )
+
+    def _name(self, _i: int, _env: Any) -> str:
+        return self._current
+
+    def _wrap_record(self, env: Any) -> Any:
+        if self._record_dir is None:
+            return env
+        try:
+            from saccl.recording import RecordingConfig, RerunRecorder
+        except ImportError as err:
+            raise ConfigError(f"--record needs saccl.recording ({err})") from err
+        return RerunRecorder(
+            env,
+            str(self._record_dir),
+            config=RecordingConfig(frames_every=self._frames_every),
+            record_every=1,
+            name_fn=self._name,
+        )
+
+    def __call__(self, i: int, entry: TestCase, replica: int) -> Any:
+        self._current = entry.id if replica == 0 else f"{entry.id}_r{replica}"
+        return self.video if i in self.video_cases else self.plain
+
+    def close(self) -> None:
+        for env in (self.plain, self.video):
+            if env is not None:
+                env.close()
+
+
+def set_single_thread() -> None:
+    """One core for evaluation: torch (if loaded) to one thread, so float sums do not depend on the
+    machine's thread count."""
+    import sys
+
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
+# ---------------------------------------------------------------------------------------------- ablation
+#: The paper's variants, in its table order.
+ABLATION_VARIANTS = ("sac", "sac_cl", "sac_lstm", "saccl")
+#: The paper's training budget for the obstacle protocols (section IV: 8000 episodes), episodes.
+PAPER_EPISODES = 8000
+#: The paper's curriculum: 500 episodes per region U1..U4 of the 8000 (Appendix 1, section IV.1).
+PAPER_EPISODES_PER_REGION = 500
+
+
+@dataclass(frozen=True)
+class AblationConfig:
+    """``eval/compare.py``: train (or load) every variant with one budget, then evaluate them alike."""
+
+    scenario: str = "fixed"
+    """Training scenario (built-in name or file); also names the paper table to compare with."""
+    testset: str = ""
+    """Test set (name or file); empty = the shipped set named like the scenario."""
+    variants: tuple[str, ...] = ABLATION_VARIANTS
+    """Variants to compare."""
+    episodes: int = PAPER_EPISODES
+    """Training budget per variant, episodes (identical for all)."""
+    seed: int = 0
+    """Training seed (identical for all)."""
+    runs_dir: Path = Path("runs/compare")
+    """Where the training runs live: ``<runs_dir>/<scenario>__<variant>__s<seed>__<episodes>ep``."""
+    scale_curriculum: bool = True
+    """With a shortened budget, shrink ``curriculum.episodes_per_region`` in proportion (500 of 8000),
+    so the curriculum still ends at a quarter of the budget."""
+    early_stop: bool = False
+    """Keep the trainer's early stop at its target success (off: every variant trains the full budget)."""
+    retrain: bool = False
+    """Train even when a finished run (``policy.pt``) with this name exists."""
+    train_overrides: dict[str, Any] = field(default_factory=dict)
+    """Extra dotted ``TrainConfig`` overrides for every variant (e.g. ``{"threads": 1}``)."""
+    runs: dict[str, Path] = field(default_factory=dict)
+    """Existing run directories to use instead of training: variant -> run dir."""
+
+    def __post_init__(self) -> None:
+        bad = [v for v in self.variants if v not in ABLATION_VARIANTS]
+        if bad:
+            raise ConfigError(f"unknown variant(s) {bad}; valid: {', '.join(ABLATION_VARIANTS)}", "variants")
+        if self.episodes < 1:
+            raise ConfigError(f"must be >= 1, got {self.episodes}", "episodes")
+
+    @property
+    def shortened(self) -> bool:
+        return self.episodes < PAPER_EPISODES
+
+    def run_name(self, variant: str) -> str:
+        stem = Path(self.scenario).stem if ("/" in self.scenario or "." in self.scenario) else self.scenario
+        return f"{stem}__{variant}__s{self.seed}__{self.episodes}ep"
+
+    def train_config_overrides(self, variant: str) -> dict[str, Any]:
+        over: dict[str, Any] = {
+            "scenario": self.scenario,
+            "episodes": self.episodes,
+            "seed": self.seed,
+            "out_dir": str(self.runs_dir),
+            "run_name": self.run_name(variant),
+        }
+        if not self.early_stop:
+            over["eval.target_success"] = None
+        if self.scale_curriculum and self.shortened:
+            over["curriculum.episodes_per_region"] = max(
+                1, round(self.episodes * PAPER_EPISODES_PER_REGION / PAPER_EPISODES)
+            )
+        over.update(self.train_overrides)
+        return over
+
+
+@dataclass
+class VariantRun:
+    """One variant's run directory and what it was trained with."""
+
+    variant: str
+    run_dir: Path
+    trained_now: bool
+    episodes_budget: int | None
+    episodes_done: int | None
+    stop_reason: str | None
+
+
+def train_or_load(cfg: AblationConfig, variant: str, *, log: Callable[[str], None] = print) -> VariantRun:
+    """The variant's finished run: the one given in ``cfg.runs``, an existing one of the same name, or a
+    fresh training (``saccl.training.train``)."""
+    import json
+
+    from saccl.training import load_run_config, make_config, train
+
+    if variant in cfg.runs:
+        run_dir, trained = Path(cfg.runs[variant]), False
+    else:
+        run_dir = cfg.runs_dir / cfg.run_name(variant)
+        trained = cfg.retrain or not (run_dir / "policy.pt").is_file()
+        if trained:
+            if run_dir.exists():
+                import shutil
+
+                shutil.rmtree(run_dir)  # an unfinished or stale run of this exact name and budget
+            train_cfg = make_config(None, cfg.train_config_overrides(variant), variant=variant)
+            log(
+                f"[compare] training {variant}: {train_cfg.episodes} episodes, seed {train_cfg.seed} -> {run_dir}"
+            )
+            summary = train(train_cfg)
+            run_dir = Path(summary["run_dir"])
+        else:
+            log(f"[compare] reusing {run_dir}")
+    if not (run_dir / "policy.pt").is_file():
+        raise ConfigError(f"{run_dir}: no policy.pt (training unfinished?)")
+    train_cfg = load_run_config(run_dir)
+    if train_cfg.variant != variant:
+        raise ConfigError(f"{run_dir} is a {train_cfg.variant!r} run, not {variant!r}")
+    summary_path = run_dir / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    return VariantRun(
+        variant=variant,
+        run_dir=run_dir,
+        trained_now=trained,
+        episodes_budget=train_cfg.episodes,
+        episodes_done=summary.get("episodes"),
+        stop_reason=summary.get("stop_reason"),
+    )

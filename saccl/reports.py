@@ -1,0 +1,704 @@
+"""Reports: per-case CSV, Markdown summaries, the paper-style ablation table, and the paper's plots.
+
+* ``write_episodes_csv`` / ``read_episodes_csv``: one row per episode (``EpisodeResult.row``).
+* ``summary_markdown`` / ``write_summary``: success rate, mean/median localization error, steps, path
+  length and collisions, per test set and per subgroup (``summary.md`` + ``summary.json``).
+* ``ablation_markdown``: our numbers beside the paper's published ones (Tables 5, 6, 8).
+* Plots (matplotlib, Agg): ``plot_training_curves`` (Figs 4, 6, 13), ``plot_paths`` (Figs 5, 7, 14),
+  ``plot_sources`` (Fig 8).
+
+Units as in the rest of saccl: m, CPM, m^-1 (labels show cm^-1 for mu, as the paper does).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from saccl.evaluation import ALL, EpisodeResult, EvalResult, GroupMetrics
+from saccl.testset import TestSet
+
+__all__ = [
+    "PAPER_RESULTS",
+    "TRAINING_COLUMNS",
+    "PaperNumber",
+    "ablation_markdown",
+    "plot_paths",
+    "plot_sources",
+    "plot_training_curves",
+    "read_episodes_csv",
+    "read_training_csv",
+    "summary_markdown",
+    "write_episodes_csv",
+    "write_summary",
+]
+
+VARIANT_LABELS = {"sac": "SAC", "sac_cl": "SAC_CL", "sac_lstm": "SAC_LSTM", "saccl": "SACCL"}
+
+
+# ---------------------------------------------------------------------------------------------- paper numbers
+@dataclass(frozen=True)
+class PaperNumber:
+    """One published result: success rate in [0, 1] and mean localization error, m (None: not given)."""
+
+    success_rate: float | None = None
+    mean_error_m: float | None = None
+
+
+#: The paper's published numbers: protocol -> (table, variant -> group -> PaperNumber). Groups of the
+#: ``unknown`` protocol are the test-set labels (``mu_0.1cm`` = 0.1 cm^-1, ``mu_0.2cm`` = 0.2 cm^-1).
+PAPER_RESULTS: dict[str, tuple[str, dict[str, dict[str, PaperNumber]]]] = {
+    "free": (
+        "Table 8",
+        {
+            "sac": {ALL: PaperNumber(0.38)},
+            "sac_cl": {ALL: PaperNumber(0.63)},
+            "sac_lstm": {ALL: PaperNumber(0.98)},
+            "saccl": {ALL: PaperNumber()},  # the text gives no SACCL success rate for Table 8
+        },
+    ),
+    "fixed": (
+        "Table 5",
+        {
+            "sac": {ALL: PaperNumber()},  # not run on the obstacle protocols in the paper
+            "sac_cl": {ALL: PaperNumber(0.72, 2.73)},
+            "sac_lstm": {ALL: PaperNumber(0.83, 2.18)},
+            "saccl": {ALL: PaperNumber(0.98, 0.38)},
+        },
+    ),
+    "unknown": (
+        "Table 6",
+        {
+            "saccl": {
+                ALL: PaperNumber(0.93, 0.69),
+                "mu_0.1cm": PaperNumber(0.9667),
+                "mu_0.2cm": PaperNumber(0.90),
+            },
+        },
+    ),
+}
+
+
+# ---------------------------------------------------------------------------------------------- CSV
+EPISODE_COLUMNS = tuple(
+    EpisodeResult("", "", 0, 0, False, 0.0, 0.0, 0, 0.0, 0, 0.0, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)).row()
+)
+
+
+def _fmt_cell(value: Any) -> str:
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else str(value)
+    return str(value)
+
+
+def write_episodes_csv(result: EvalResult, path: str | Path) -> Path:
+    """One row per episode, columns ``EPISODE_COLUMNS`` (floats at full precision)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.writer(f, lineterminator="\n")
+        writer.writerow(EPISODE_COLUMNS)
+        for ep in result.episodes:
+            writer.writerow([_fmt_cell(v) for v in ep.row().values()])
+    return path
+
+
+def read_episodes_csv(path: str | Path) -> list[dict[str, Any]]:
+    """The rows of ``write_episodes_csv`` with numbers parsed."""
+    ints = {"replica", "seed", "success", "steps", "collisions"}
+    rows = []
+    with Path(path).open(newline="", encoding="utf-8") as f:
+        for row in csv.DictReader(f):
+            rows.append(
+                {
+                    k: (int(v) if k in ints else v if k in ("case_id", "group") else float(v))
+                    for k, v in row.items()
+                }
+            )
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------- summaries
+def _pct(x: float | None) -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{100 * x:.1f}%"
+
+
+def _num(x: float | None, digits: int = 2) -> str:
+    return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+_SUMMARY_HEADER = (
+    "| policy | test set | group | cases | episodes | success | mean error (m) | median error (m) "
+    "| steps | steps (successes) | path (m) | collisions |"
+)
+
+
+def _summary_rows(result: EvalResult) -> list[str]:
+    lines = []
+    for m in result.summary():
+        lines.append(
+            f"| {result.policy} | {result.testset.name} | {m.group} | {m.n_cases} | {m.n_episodes} "
+            f"| {_pct(m.success_rate)} | {_num(m.mean_error_m)} | {_num(m.median_error_m)} "
+            f"| {_num(m.mean_steps, 1)} | {_num(m.mean_steps_success, 1)} | {_num(m.mean_path_length_m, 1)} "
+            f"| {_num(m.mean_collisions, 2)} |"
+        )
+    return lines
+
+
+def summary_markdown(results: EvalResult | Sequence[EvalResult], title: str | None = None) -> str:
+    """A Markdown table, one row per (policy, test set, group); ``all`` first within each result."""
+    results = [results] if isinstance(results, EvalResult) else list(results)
+    lines = [f"## {title}", ""] if title else []
+    lines += [_SUMMARY_HEADER, "|" + "---|" * 12]
+    for r in results:
+        lines += _summary_rows(r)
+    lines += [
+        "",
+        "Error: final robot-source distance. Steps and path: means over all episodes (a failure counts its "
+        "full length); collisions: control periods with wall/obstacle contact, per episode.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def summary_dict(result: EvalResult) -> dict[str, Any]:
+    """Machine-readable summary (for ``summary.json``)."""
+    return {
+        "policy": result.policy,
+        "testset": result.testset.name,
+        "noise_seeds": result.config.noise_seeds,
+        "n_episodes": len(result.episodes),
+        "wall_time_s": result.wall_time_s,
+        "groups": [m.row() for m in result.summary()],
+    }
+
+
+def write_summary(result: EvalResult, out_dir: str | Path) -> tuple[Path, Path]:
+    """``summary.md`` and ``summary.json`` in ``out_dir`` (NaN written as null)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md = out / "summary.md"
+    md.write_text(summary_markdown(result, f"{result.policy} on {result.testset.name}"), encoding="utf-8")
+    js = out / "summary.json"
+    js.write_text(json.dumps(_nan_to_none(summary_dict(result)), indent=2) + "\n", encoding="utf-8")
+    return md, js
+
+
+def _nan_to_none(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _nan_to_none(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_nan_to_none(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+# ---------------------------------------------------------------------------------------------- ablation
+def ablation_markdown(
+    protocol: str,
+    measured: Mapping[str, Sequence[GroupMetrics] | None],
+    *,
+    budget_note: str = "",
+    episodes: Mapping[str, str] | None = None,
+) -> str:
+    """The paper-style table for ``protocol``: one row per (variant, group), the paper's numbers beside ours.
+
+    Args:
+        protocol: ``free``, ``fixed`` or ``unknown`` (selects the paper's table; another name gives a
+            table without paper numbers).
+        measured: variant (or baseline) -> its summary rows (``EvalResult.summary()``), or None when not
+            run. Variants of the paper's table that are missing here are listed as "not run".
+        budget_note: e.g. ``"SHORTENED budget: 200 episodes per variant (paper: 8000)"``; printed in bold
+            above the table.
+        episodes: variant -> training episodes as text (e.g. ``"200 / 200"``), for the table's column.
+    """
+    table, paper = PAPER_RESULTS.get(protocol, ("", {}))
+    variants = list(dict.fromkeys([*paper, *measured]))
+    episodes = episodes or {}
+    lines = [f"### {protocol}" + (f" (paper: {table})" if table else ""), ""]
+    if budget_note:
+        lines += [f"**{budget_note}**", ""]
+    lines += [
+        "| method | group | trained episodes | success (paper) | success (ours) | mean error m (paper) "
+        "| mean error m (ours) | median error m (ours) | steps (ours) | path m (ours) | collisions (ours) |",
+        "|" + "---|" * 11,
+    ]
+    for v in variants:
+        label = VARIANT_LABELS.get(v, v)
+        ours = {m.group: m for m in (measured.get(v) or [])}
+        theirs = paper.get(v, {})
+        groups = list(dict.fromkeys([*ours, *theirs])) or [ALL]
+        for g in groups:
+            p = theirs.get(g, PaperNumber())
+            m = ours.get(g)
+            lines.append(
+                f"| {label} | {g} | {episodes.get(v, '—')} | {_pct(p.success_rate)} "
+                f"| {_pct(m.success_rate) if m else 'not run'} "
+                f"| {_num(p.mean_error_m)} | {_num(m.mean_error_m) if m else '—'} "
+                f"| {_num(m.median_error_m) if m else '—'} | {_num(m.mean_steps, 1) if m else '—'} "
+                f"| {_num(m.mean_path_length_m, 1) if m else '—'} | {_num(m.mean_collisions) if m else '—'} |"
+            )
+    lines += [
+        "",
+        "Paper columns: the numbers its text gives (— where it gives none). Ours: error = final robot-source "
+        "distance, all episodes; steps and path: means over all episodes; collisions: steps in contact, per episode.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def budget_note(episodes_by_variant: Mapping[str, int | None], paper_episodes: int) -> str:
+    """``"SHORTENED budget: ..."`` when any variant trained fewer episodes than the paper, else ``""``."""
+    known = {v: e for v, e in episodes_by_variant.items() if e is not None}
+    short = {v: e for v, e in known.items() if e < paper_episodes}
+    if not short:
+        return ""
+    budgets = sorted(set(short.values()))
+    text = ", ".join(str(b) for b in budgets)
+    return (
+        f"SHORTENED budget: {text} training episodes per variant (paper: {paper_episodes}); "
+        "these numbers are not comparable with the paper's"
+    )
+
+
+# ---------------------------------------------------------------------------------------------- plots
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _mu_face(mu_per_m: float, mu_max_per_m: float = 20.0) -> tuple[float, float, float, float]:
+    """Grey shade by attenuation: light = weak, black = a full block (inf)."""
+    if math.isinf(mu_per_m):
+        return (0.0, 0.0, 0.0, 0.9)
+    t = min(1.0, mu_per_m / mu_max_per_m)
+    g = 0.85 - 0.6 * t
+    return (g, g, g, 0.9)
+
+
+def _draw_arena(ax: Any, case: Any, *, title: str = "") -> None:
+    from matplotlib.patches import Polygon, Rectangle
+
+    w, h = case.arena
+    ax.add_patch(Rectangle((0, 0), w, h, fill=False, lw=1.5, ec="k"))
+    for ob in case.obstacles:
+        poly = Polygon(
+            ob.corners(),
+            closed=True,
+            fc=_mu_face(ob.mu_per_m),
+            ec="k" if ob.known else "tab:purple",
+            lw=1.0,
+            ls="-" if ob.known else "--",
+            hatch=None if ob.known else "//",
+        )
+        ax.add_patch(poly)
+        mu = "inf" if math.isinf(ob.mu_per_m) else f"{ob.mu_per_m / 100:.2g}"
+        ax.annotate(f"{mu}", ob.center, ha="center", va="center", fontsize=6, color="tab:red")
+    ax.set_xlim(-0.5, w + 0.5)
+    ax.set_ylim(-0.5, h + 0.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    if title:
+        ax.set_title(title, fontsize=8)
+
+
+def plot_paths(
+    result: EvalResult,
+    indices: Sequence[int] | None,
+    path: str | Path,
+    *,
+    columns: int = 3,
+) -> Path:
+    """The robot's path over the arena for the chosen cases (replica 0): obstacles shaded by mu (unknown
+    ones hatched, purple edge, label = mu in cm^-1), source (red star) with its success radius, start
+    (green circle), end (blue square). ``indices``: test-set indices; None = the first six."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Circle
+
+    plt = _pyplot()
+    ts = result.testset
+    idx = list(range(min(6, len(ts)))) if indices is None else list(indices)
+    if not idx:
+        raise ValueError("no cases to plot")
+    by_id = {(e.case_id, e.replica): e for e in result.episodes}
+    cols = min(columns, len(idx))
+    rows = math.ceil(len(idx) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.4 * rows), squeeze=False)
+    for ax in axes.flat[len(idx) :]:
+        ax.axis("off")
+    for ax, i in zip(axes.flat, idx, strict=False):
+        entry = ts[i]
+        ep = by_id.get((entry.id, 0))
+        if ep is None:
+            raise ValueError(f"case {entry.id} (index {i}) was not evaluated")
+        status = "success" if ep.success else "failed"
+        _draw_arena(
+            ax,
+            entry.case,
+            title=f"{entry.id} [{entry.group}]\n{status}, error {ep.final_error_m:.2f} m, {ep.steps} steps",
+        )
+        sx, sy = entry.case.source_xy
+        ax.add_patch(Circle((sx, sy), entry.case.success_radius_m, fill=False, ec="tab:red", lw=0.8, ls=":"))
+        if ep.path_xy is not None:
+            ax.plot(ep.path_xy[:, 0], ep.path_xy[:, 1], "-", color="tab:blue", lw=1.0)
+        ax.plot(*entry.case.start_xy, "o", color="tab:green", ms=6)
+        ax.plot(*ep.end_xy, "s", color="tab:blue", ms=5)
+        ax.plot(sx, sy, "*", color="tab:red", ms=11)
+    handles = [
+        Line2D([], [], marker="*", color="tab:red", ls="", ms=10, label="source"),
+        Line2D([], [], marker="o", color="tab:green", ls="", label="start"),
+        Line2D([], [], marker="s", color="tab:blue", ls="", label="end"),
+        Line2D([], [], color="tab:blue", label="path"),
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False)
+    fig.suptitle(f"{result.policy} on {ts.name}: paths (obstacle shade = mu, labels in cm^-1)", fontsize=9)
+    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
+    return _save(fig, path)
+
+
+def plot_sources(testset: TestSet, path: str | Path, result: EvalResult | None = None) -> Path:
+    """Source locations of a test set (Fig 8), coloured by subgroup; with ``result``, failures are marked
+    with a cross. The known obstacles of the first case are drawn for orientation; start positions are
+    small grey dots."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5.2, 5.2))
+    first = testset[0].case
+    from dataclasses import replace
+
+    _draw_arena(ax, replace(first, obstacles=first.known_obstacles), title="")
+    starts = np.array([e.case.start_xy for e in testset])
+    ax.scatter(starts[:, 0], starts[:, 1], s=6, c="0.6", label="start", zorder=2)
+    failed = set()
+    if result is not None:
+        failed = {e.case_id for e in result.episodes if e.replica == 0 and not e.success}
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, g in enumerate(testset.groups):
+        pts = np.array([e.case.source_xy for e in testset if e.group == g])
+        ax.scatter(
+            pts[:, 0],
+            pts[:, 1],
+            s=22,
+            marker="*",
+            color=colors[k % len(colors)],
+            label=f"source [{g}]",
+            zorder=3,
+        )
+    if failed:
+        pts = np.array([e.case.source_xy for e in testset if e.id in failed])
+        ax.scatter(pts[:, 0], pts[:, 1], s=50, marker="x", color="k", label="failed", zorder=4)
+    ax.set_title(f"{testset.name}: {len(testset)} source locations", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right", framealpha=0.8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+#: Columns a training run's per-episode CSV must have for ``plot_training_curves``.
+TRAINING_COLUMNS = ("episode", "reward", "final_error_m", "success", "region")
+#: Accepted alternative spellings -> our name (first match wins).
+_TRAINING_ALIASES = {
+    "episode": ("episode", "episodes", "ep"),
+    "reward": ("reward", "return", "episode_return", "episode_reward"),
+    "final_error_m": ("final_error_m", "final_distance_m", "distance_m", "error_m"),
+    "success": ("success", "is_success", "succeeded"),
+    "steps": ("steps", "episode_steps", "length"),
+    "region": ("region", "curriculum_region", "stage", "curriculum_stage"),
+}
+
+
+def read_training_csv(path: str | Path) -> dict[str, list[Any]]:
+    """A run's per-episode CSV as columns ``episode, reward, final_error_m, success, steps, region``
+    (``steps`` optional; the region is kept as text, the others as numbers).
+
+    Raises:
+        ValueError: a required column is missing (the message lists the columns found).
+    """
+    with Path(path).open(newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        header = reader.fieldnames or []
+        rows = list(reader)
+    mapping: dict[str, str] = {}
+    for ours, names in _TRAINING_ALIASES.items():
+        for n in names:
+            if n in header:
+                mapping[ours] = n
+                break
+    missing = [c for c in TRAINING_COLUMNS if c not in mapping]
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {missing}; found {header}")
+    out: dict[str, list[Any]] = {k: [] for k in mapping}
+    for row in rows:
+        for ours, theirs in mapping.items():
+            v = row[theirs]
+            if ours == "region":
+                out[ours].append(v)
+            elif ours == "success":
+                out[ours].append(1.0 if str(v).strip().lower() in ("1", "1.0", "true", "yes") else 0.0)
+            else:
+                out[ours].append(float(v) if v not in ("", None) else math.nan)
+    return out
+
+
+def _rolling(x: np.ndarray, window: int) -> np.ndarray:
+    out = np.full(len(x), np.nan)
+    for i in range(len(x)):
+        seg = x[max(0, i - window + 1) : i + 1]
+        seg = seg[np.isfinite(seg)]
+        if seg.size:
+            out[i] = seg.mean()
+    return out
+
+
+def plot_training_curves(
+    csv_path: str | Path, path: str | Path, *, window: int = 50, title: str = ""
+) -> Path:
+    """Episode reward, final error and success rate vs episode (Figs 4, 6, 13), raw and as a rolling mean
+    over ``window`` episodes, with dashed lines where the curriculum region changes."""
+    plt = _pyplot()
+    cols = read_training_csv(csv_path)
+    ep = np.asarray(cols["episode"], dtype=float)
+    region = cols["region"]
+    changes = [(ep[i], region[i]) for i in range(1, len(region)) if region[i] != region[i - 1]]
+    panels = (
+        ("reward", "episode reward"),
+        ("final_error_m", "final error (m)"),
+        ("success", f"success rate (rolling {window})"),
+    )
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 7.0), sharex=True)
+    for ax, (key, label) in zip(axes, panels, strict=True):
+        y = np.asarray(cols[key], dtype=float)
+        if key != "success":
+            ax.plot(ep, y, color="0.75", lw=0.6, label="per episode")
+        ax.plot(ep, _rolling(y, window), color="tab:blue", lw=1.4, label=f"rolling mean ({window})")
+        for x, _name in changes:
+            ax.axvline(x, color="tab:red", ls="--", lw=0.8)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    labels = ([(ep[0], region[0])] if region else []) + changes
+    for x, name in labels:
+        axes[0].text(
+            x, 1.02, str(name)[:24], transform=axes[0].get_xaxis_transform(), fontsize=7, color="tab:red"
+        )
+    axes[1].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("episode")
+    axes[-1].set_ylim(-0.05, 1.05)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _save(fig: Any, path: str | Path) -> Path:
+    plt = _pyplot()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, metadata={"Software": None} if path.suffix == ".png" else None)
+    plt.close(fig)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------- one call
+def write_report(
+    result: EvalResult,
+    out_dir: str | Path,
+    *,
+    plot_cases: Sequence[int] | None = None,
+    plots: bool = True,
+) -> dict[str, Path]:
+    """Everything ``eval/evaluate.py`` writes: ``episodes.csv``, ``summary.md``, ``summary.json`` and
+    (with ``plots``) ``paths.png`` (``plot_cases``, default the first six) and ``sources.png``."""
+    out = Path(out_dir)
+    files = {"episodes": write_episodes_csv(result, out / "episodes.csv")}
+    files["summary_md"], files["summary_json"] = write_summary(result, out)
+    if plots:
+        if result.config.keep_paths:
+            files["paths"] = plot_paths(result, plot_cases, out / "paths.png")
+        files["sources"] = plot_sources(result.testset, out / "sources.png", result)
+    return files
+
+
+# ---------------------------------------------------------------------------------------------- ablation runs
+def find_runs(root: str | Path, scenario: str, variants: Sequence[str]) -> dict[str, Path]:
+    """Finished training runs (``policy.pt`` + ``config.yaml``) under ``root`` (up to three levels deep)
+    for ``scenario``: variant -> the run with the largest budget (newest ``policy.pt`` on ties)."""
+    from saccl.config import ConfigError
+    from saccl.training import load_run_config
+
+    root = Path(root)
+    found: dict[str, tuple[int, float, Path]] = {}
+    if not root.is_dir():
+        return {}
+    for pattern in ("policy.pt", "*/policy.pt", "*/*/policy.pt"):
+        for policy in root.glob(pattern):
+            run = policy.parent
+            try:
+                cfg = load_run_config(run)
+            except ConfigError:
+                continue
+            if cfg.scenario != scenario or cfg.variant not in variants:
+                continue
+            key = (cfg.episodes, policy.stat().st_mtime, run)
+            if cfg.variant not in found or key[:2] > found[cfg.variant][:2]:
+                found[cfg.variant] = key
+    return {v: found[v][2] for v in variants if v in found}
+
+
+def run_ablation(
+    cfg: Any,
+    out_dir: str | Path,
+    *,
+    eval_config: Any = None,
+    baselines: Sequence[str] = ("gradient", "random"),
+    train_missing: bool = True,
+    plot_cases: Sequence[int] | None = None,
+    log: Any = print,
+) -> dict[str, Any]:
+    """Train or load every variant of ``cfg`` (an ``AblationConfig``), evaluate each (and the baselines)
+    on the test set, and write ``OUT/ablation.md``, ``OUT/ablation.json`` and per method ``OUT/<method>/``
+    (``episodes.csv``, ``summary.md``, ``paths.png``; ``training_curves.png`` for trained variants).
+
+    With ``train_missing=False`` a variant without a finished run is reported as "not run".
+    Returns the ``ablation.json`` content.
+    """
+    import datetime
+
+    from saccl.evaluation import (
+        PAPER_EPISODES,
+        EvalConfig,
+        evaluate,
+        load_policy,
+        set_single_thread,
+        train_or_load,
+    )
+    from saccl.testset import load_testset
+
+    out = Path(out_dir)
+    eval_config = eval_config or EvalConfig()
+    testset = load_testset(cfg.testset or Path(cfg.scenario).stem)
+    protocol = testset.name
+    measured: dict[str, list[GroupMetrics] | None] = {}
+    episodes_text: dict[str, str] = {}
+    budgets: dict[str, int | None] = {}
+    record: dict[str, Any] = {
+        "scenario": cfg.scenario,
+        "testset": protocol,
+        "date": datetime.date.today().isoformat(),
+        "methods": {},
+    }
+    results: list[EvalResult] = []
+    for variant in cfg.variants:
+        if not train_missing and variant not in cfg.runs:
+            measured[variant] = None
+            log(f"[compare] {variant}: no finished run found; not run")
+            continue
+        run = train_or_load(cfg, variant, log=log)
+        loaded = load_policy(run.run_dir)
+        set_single_thread()
+        res = evaluate(loaded, testset, eval_config)
+        results.append(res)
+        write_report(res, out / variant, plot_cases=plot_cases)
+        curves = run.run_dir / "metrics" / "episodes.csv"
+        if curves.is_file():
+            plot_training_curves(
+                curves, out / variant / "training_curves.png", title=f"{variant} on {cfg.scenario}"
+            )
+        measured[variant] = res.summary()
+        budgets[variant] = run.episodes_budget
+        episodes_text[variant] = (
+            f"{run.episodes_done if run.episodes_done is not None else '?'} of {run.episodes_budget}"
+        )
+        record["methods"][variant] = {
+            "run_dir": str(run.run_dir),
+            "trained_now": run.trained_now,
+            "episodes_budget": run.episodes_budget,
+            "episodes_done": run.episodes_done,
+            "stop_reason": run.stop_reason,
+            "groups": [m.row() for m in measured[variant]],
+        }
+    for name in baselines:
+        res = evaluate(load_policy(name, arena_m=testset[0].case.arena), testset, eval_config)
+        results.append(res)
+        write_report(res, out / name, plot_cases=plot_cases)
+        measured[name] = res.summary()
+        episodes_text[name] = "no training"
+        record["methods"][name] = {"baseline": True, "groups": [m.row() for m in measured[name]]}
+    note = budget_note(budgets, PAPER_EPISODES)
+    md = ablation_markdown(protocol, measured, budget_note=note, episodes=episodes_text)
+    record["budget_note"] = note
+    record["markdown"] = md
+    record["eval_episodes_per_s"] = {r.policy: r.episodes_per_s for r in results}
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "ablation.md").write_text(md, encoding="utf-8")
+    record = _nan_to_none(record)  # as in the file: NaN (e.g. no successes) becomes None
+    (out / "ablation.json").write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    return record
+
+
+def machine_description() -> str:
+    """CPU model, core count, OS, and the versions that affect the numbers."""
+    import os
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    versions = [f"Python {platform.python_version()}"]
+    for mod in ("numpy", "mujoco", "torch"):
+        try:
+            versions.append(f"{mod} {__import__(mod).__version__}")
+        except ImportError:
+            pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; " + ", ".join(versions)
+
+
+def results_markdown(records: Sequence[Mapping[str, Any]], *, command: str, runs_dir: str) -> str:
+    """``docs/results.md``: one ablation table per protocol (``run_ablation`` records), with the date,
+    the machine and the command that regenerates it."""
+    import datetime
+
+    lines = [
+        "# Results",
+        "",
+        f"Generated by `{command}` on {datetime.date.today().isoformat()}.",
+        "",
+        f"Machine: {machine_description()}.",
+        "",
+        "Protocol (docs/evaluation.md): every case of the shipped test set `eval/testsets/<protocol>.json`, once, "
+        "with the deterministic policy and the case's own noise seed. Error = final robot-source distance. "
+        f"Trained variants are the finished runs found under `{runs_dir}` (largest budget per variant); "
+        "a variant without one is 'not run'. A run with fewer than the paper's 8000 episodes is labelled "
+        "SHORTENED. The baselines need no training.",
+        "",
+    ]
+    for rec in records:
+        lines.append(rec["markdown"])
+        runs = {m: r["run_dir"] for m, r in rec["methods"].items() if "run_dir" in r}
+        if runs:
+            lines.append("Runs: " + "; ".join(f"{m}: `{d}`" for m, d in runs.items()) + ".")
+            lines.append("")
+    speeds: dict[str, list[float]] = {}
+    for rec in records:
+        for name, eps in rec.get("eval_episodes_per_s", {}).items():
+            if eps is not None:
+                speeds.setdefault(name, []).append(eps)
+    if speeds:
+        lines += ["### Evaluation speed", "", "| method | episodes/s (one core, per protocol) |", "|---|---|"]
+        for name, vals in speeds.items():
+            lines.append(f"| {name} | {', '.join(f'{v:.1f}' for v in vals)} |")
+        lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,462 @@
+"""Test sets: a fixed, versioned list of cases that every method is judged on.
+
+A test set is a JSON file (format ``saccl-testset``, version 1; the full description is in
+``docs/evaluation.md``)::
+
+    {
+      "format": "saccl-testset",
+      "version": 1,
+      "name": "unknown",
+      "description": "...",
+      "generator": {...},                      # provenance: scenario(s), seed, groups (free-form)
+      "cases": [
+        {"id": "unknown-000", "group": "mu_0.1cm", "seed": 123456,
+         "case": {"arena": [20.0, 20.0], "source_xy": [x, y], "intensity_cpm": 5520.0,
+                  "background_cpm": 20.0, "start_xy": [x, y], "start_yaw": 0.3,
+                  "success_radius_m": 0.5, "max_steps": 150, "dwell_s": 1.0,
+                  "obstacles": [{"center": [x, y], "size": [sx, sy], "yaw": 0.0,
+                                 "mu_per_m": 10.0, "height": 1.0, "known": true, "name": "fixed_west"}],
+                  "scenario": "unknown"}},
+        ...
+      ]
+    }
+
+``case`` is exactly ``saccl.scenario.Case.to_dict()`` (metres, radians, CPM, m^-1; ``"inf"`` for a full
+block), so ``env.reset(seed=entry.seed, options={"case": entry.case})`` replays it exactly. ``seed`` is the
+measurement-noise seed of the case's first (deterministic-policy) episode; ``group`` is the subgroup a
+report breaks results down by.
+
+Loading checks everything and names the case and the field on error, e.g.
+``eval/testsets/x.json: cases[3] (id 'x-003'): case.obstacles[0].mu_per_m: must be >= 0 (inf allowed)``.
+Unlike ``Case.from_dict``, a test-set case must spell out every field that matters (no silent defaults
+for ``known``, ``mu``, ``yaw``...): only ``scenario`` (provenance) and an obstacle's ``height`` and
+``name`` may be left out.
+
+Generation: ``generate_testset(name, [GroupSpec(...), ...], seed)`` samples every group from its scenario
+(with dotted overrides, e.g. ``{"unknown_obstacles.mu_per_m": 10.0}``) using one child seed per group,
+so the cases of one group do not depend on the others. ``paper_testset(name)`` builds the three shipped
+protocols (``eval/testsets/{free,fixed,unknown}.json``). No MuJoCo here.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from saccl.config import ConfigError, load_file, override
+from saccl.scenario import Case, Scenario, load_scenario
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "PAPER_TESTSETS",
+    "GroupSpec",
+    "TestCase",
+    "TestSet",
+    "generate_testset",
+    "load_testset",
+    "paper_testset",
+    "replica_seed",
+    "resolve_testset_path",
+    "save_testset",
+    "testset_from_dict",
+]
+
+FORMAT = "saccl-testset"
+VERSION = 1
+
+_TOP_KEYS = {"format", "version", "name", "description", "generator", "cases"}
+_TOP_REQUIRED = {"format", "version", "name", "cases"}
+_ENTRY_KEYS = {"id", "group", "seed", "case"}
+_CASE_REQUIRED = (
+    "arena",
+    "source_xy",
+    "intensity_cpm",
+    "background_cpm",
+    "start_xy",
+    "start_yaw",
+    "success_radius_m",
+    "max_steps",
+    "dwell_s",
+    "obstacles",
+)
+_OBSTACLE_REQUIRED = ("center", "size", "yaw", "known")  # plus exactly one of mu_per_m / mu_per_cm
+_SEED_MAX = 2**63 - 1
+
+
+# ---------------------------------------------------------------------------------------------- types
+@dataclass(frozen=True)
+class TestCase:
+    """One entry of a test set: a case with its id, subgroup and noise seed."""
+
+    __test__ = False  # not a pytest class
+
+    id: str
+    """Unique within the set, e.g. ``"fixed-007"``; names the per-case outputs (CSV rows, .rrd files)."""
+    group: str
+    """Subgroup label for reports (e.g. ``"mu_0.1cm"``); ``"all"`` when the set has one group."""
+    seed: int
+    """Measurement-noise seed of the first episode: ``env.reset(seed=seed, options={"case": case})``."""
+    case: Case
+    """The episode itself."""
+
+
+@dataclass(frozen=True)
+class TestSet:
+    """A named, ordered list of ``TestCase``s plus free-form provenance."""
+
+    __test__ = False
+
+    name: str
+    cases: tuple[TestCase, ...]
+    description: str = ""
+    generator: Mapping[str, Any] = field(default_factory=dict)
+    """How the set was made (scenario dicts, seed, group sizes); not used for evaluation."""
+
+    def __len__(self) -> int:
+        return len(self.cases)
+
+    def __iter__(self) -> Iterator[TestCase]:
+        return iter(self.cases)
+
+    def __getitem__(self, index: int) -> TestCase:
+        return self.cases[index]
+
+    @property
+    def groups(self) -> tuple[str, ...]:
+        """The subgroup labels in order of first appearance."""
+        return tuple(dict.fromkeys(c.group for c in self.cases))
+
+    def subset(self, indices: Sequence[int]) -> TestSet:
+        """The cases at ``indices`` (in that order), same name and provenance."""
+        return TestSet(self.name, tuple(self.cases[i] for i in indices), self.description, self.generator)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The file's JSON object (strict JSON: infinities as ``"inf"``)."""
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "name": self.name,
+            "description": self.description,
+            "generator": _jsonable(dict(self.generator)),
+            "cases": [
+                {"id": c.id, "group": c.group, "seed": c.seed, "case": c.case.to_dict()} for c in self.cases
+            ],
+        }
+
+
+def replica_seed(seed: int, replica: int) -> int:
+    """The noise seed of a case's ``replica``-th episode: ``seed`` itself for replica 0, otherwise a
+    well-mixed seed derived from (seed, replica)."""
+    if replica == 0:
+        return int(seed)
+    return int(np.random.SeedSequence([int(seed), int(replica)]).generate_state(1, np.uint64)[0] >> 1)
+
+
+# ---------------------------------------------------------------------------------------------- loading
+def _fail(message: str, path: str = "", source: str = "") -> ConfigError:
+    return ConfigError(message, path, source)
+
+
+def _check_case_dict(raw: Any, where: str) -> None:
+    """The strictness on top of ``Case.from_dict``: every field that matters must be present."""
+    if not isinstance(raw, Mapping):
+        raise _fail(f"expected a mapping, got {type(raw).__name__}", where)
+    missing = [k for k in _CASE_REQUIRED if k not in raw]
+    if missing:
+        raise _fail(f"missing required field(s): {', '.join(missing)}", where)
+    obstacles = raw["obstacles"]
+    if not isinstance(obstacles, list):
+        raise _fail(f"expected a list, got {type(obstacles).__name__}", f"{where}.obstacles")
+    for j, ob in enumerate(obstacles):
+        here = f"{where}.obstacles[{j}]"
+        if not isinstance(ob, Mapping):
+            raise _fail(f"expected a mapping, got {type(ob).__name__}", here)
+        missing = [k for k in _OBSTACLE_REQUIRED if k not in ob]
+        if "mu_per_m" not in ob and "mu_per_cm" not in ob:
+            missing.append("mu_per_m (or mu_per_cm)")
+        if missing:
+            raise _fail(f"missing required field(s): {', '.join(missing)}", here)
+
+
+def _int_field(value: Any, path: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _fail(f"expected an integer, got {value!r}", path)
+    if not 0 <= value <= _SEED_MAX:
+        raise _fail(f"must be in [0, 2^63 - 1], got {value}", path)
+    return value
+
+
+def _str_field(value: Any, path: str, *, nonempty: bool = True) -> str:
+    if not isinstance(value, str):
+        raise _fail(f"expected a string, got {value!r}", path)
+    if nonempty and not value.strip():
+        raise _fail("must not be empty", path)
+    return value
+
+
+def testset_from_dict(data: Any, source: str = "") -> TestSet:
+    """A validated ``TestSet`` from the file's JSON object.
+
+    Raises:
+        ConfigError: naming the source file, the case (index and id) and the field.
+    """
+    if not isinstance(data, Mapping):
+        raise _fail(f"the top level must be a mapping, got {type(data).__name__}", source=source)
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise _fail(f"unknown key(s) {unknown}; valid: {', '.join(sorted(_TOP_KEYS))}", source=source)
+    missing = sorted(_TOP_REQUIRED - set(data))
+    if missing:
+        raise _fail(f"missing required key(s): {', '.join(missing)}", source=source)
+    if data["format"] != FORMAT:
+        raise _fail(f"expected {FORMAT!r}, got {data['format']!r}", "format", source)
+    if data["version"] != VERSION or isinstance(data["version"], bool):
+        raise _fail(
+            f"unsupported version {data['version']!r}; this saccl reads version {VERSION}", "version", source
+        )
+    name = _str_field(data["name"], "name")
+    description = _str_field(data.get("description", ""), "description", nonempty=False)
+    generator = data.get("generator", {})
+    if not isinstance(generator, Mapping):
+        raise _fail(f"expected a mapping, got {type(generator).__name__}", "generator", source)
+    raw_cases = data["cases"]
+    if not isinstance(raw_cases, list) or not raw_cases:
+        raise _fail("expected a non-empty list of cases", "cases", source)
+
+    cases: list[TestCase] = []
+    seen: dict[str, int] = {}
+    for i, entry in enumerate(raw_cases):
+        label = f"cases[{i}]"
+        if isinstance(entry, Mapping) and isinstance(entry.get("id"), str):
+            label = f"cases[{i}] (id {entry['id']!r})"
+        try:
+            if not isinstance(entry, Mapping):
+                raise _fail(f"expected a mapping, got {type(entry).__name__}")
+            unknown = sorted(set(entry) - _ENTRY_KEYS)
+            if unknown:
+                raise _fail(f"unknown key(s) {unknown}; valid: {', '.join(sorted(_ENTRY_KEYS))}")
+            missing = sorted(_ENTRY_KEYS - set(entry))
+            if missing:
+                raise _fail(f"missing required key(s): {', '.join(missing)}")
+            case_id = _str_field(entry["id"], "id")
+            if case_id in seen:
+                raise _fail(f"duplicate id (also cases[{seen[case_id]}])", "id")
+            group = _str_field(entry["group"], "group")
+            seed = _int_field(entry["seed"], "seed")
+            _check_case_dict(entry["case"], "case")
+            case = Case.from_dict(entry["case"], "case")
+        except ConfigError as err:
+            raise ConfigError(err.message, f"{label}: {err.path}" if err.path else label, source) from None
+        seen[case_id] = i
+        cases.append(TestCase(case_id, group, seed, case))
+    return TestSet(name=name, cases=tuple(cases), description=description, generator=dict(generator))
+
+
+def resolve_testset_path(name_or_path: str | Path) -> Path:
+    """``"free"``/``"fixed"``/``"unknown"`` -> the shipped ``eval/testsets/<name>.json`` (in a source
+    checkout); anything else is a path."""
+    text = str(name_or_path)
+    if text in PAPER_TESTSETS and not Path(text).exists():
+        path = shipped_testsets_dir() / f"{text}.json"
+        if not path.is_file():
+            raise ConfigError(f"shipped test set {text!r} not found at {path} (needs a source checkout)")
+        return path
+    return Path(name_or_path)
+
+
+def shipped_testsets_dir() -> Path:
+    """``eval/testsets/`` of the source checkout this module lives in."""
+    return Path(__file__).resolve().parent.parent / "eval" / "testsets"
+
+
+def load_testset(name_or_path: str | Path) -> TestSet:
+    """Read and validate a test-set JSON file (or a shipped one by name).
+
+    Raises:
+        ConfigError: the file is missing or malformed, or a case has a bad field (message names the
+            file, the case index and id, and the field path).
+    """
+    path = resolve_testset_path(name_or_path)
+    if path.suffix.lower() != ".json":
+        raise ConfigError(f"a test set is a .json file, got {path.suffix!r}", source=str(path))
+    data = load_file(path)
+    return testset_from_dict(data, source=str(path))
+
+
+def save_testset(testset: TestSet, path: str | Path) -> Path:
+    """Write ``testset`` as strict JSON: the header fields one per line, then one line per case (and per
+    generator group), so diffs show which case changed. Floats keep full ``repr`` precision."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = testset.to_dict()
+
+    def dump(value: Any) -> str:
+        return json.dumps(value, allow_nan=False, separators=(", ", ": "))
+
+    gen = dict(data["generator"])
+    groups = gen.pop("groups", None)
+    gen_lines = [f"  {dump(k)}: {dump(v)}" for k, v in gen.items()]
+    if groups is not None:
+        gen_lines.append('  "groups": [\n' + ",\n".join(f"   {dump(g)}" for g in groups) + "\n  ]")
+    lines = [
+        "{",
+        f' "format": {dump(data["format"])},',
+        f' "version": {dump(data["version"])},',
+        f' "name": {dump(data["name"])},',
+        f' "description": {dump(data["description"])},',
+        ' "generator": {' + ("\n" + ",\n".join(gen_lines) + "\n }" if gen_lines else "}") + ",",
+        ' "cases": [',
+        ",\n".join(f"  {dump(c)}" for c in data["cases"]),
+        " ]",
+        "}",
+    ]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON values; infinities become ``"inf"``/``"-inf"``."""
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        if math.isnan(v):
+            raise ValueError("NaN cannot be written to a test set")
+        return v
+    return value
+
+
+# ---------------------------------------------------------------------------------------------- generation
+@dataclass(frozen=True)
+class GroupSpec:
+    """One subgroup of a generated test set."""
+
+    label: str
+    """Subgroup label written into every case (``group``)."""
+    n_cases: int
+    """How many cases, >= 1."""
+    scenario: str | Scenario
+    """A built-in scenario name, a scenario file, or a ``Scenario``."""
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    """Dotted overrides of the scenario (``saccl.config.override``), e.g.
+    ``{"unknown_obstacles.mu_per_m": 10.0, "min_start_source_distance_m": 1.0}``."""
+
+    def resolved(self) -> Scenario:
+        sc = self.scenario if isinstance(self.scenario, Scenario) else load_scenario(self.scenario)
+        return override(sc, dict(self.overrides)) if self.overrides else sc
+
+
+def generate_testset(
+    name: str,
+    groups: Sequence[GroupSpec],
+    seed: int,
+    *,
+    description: str = "",
+) -> TestSet:
+    """Sample a test set: each group from its own child of ``SeedSequence(seed)``.
+
+    Case ids are ``<name>-<index:03d>`` in file order (groups one after another). The noise seed of each
+    case is drawn from the group's stream too, so the whole file is a function of (scenarios, seed).
+    """
+    if not groups:
+        raise ValueError("generate_testset needs at least one group")
+    if len({g.label for g in groups}) != len(groups):
+        raise ValueError(f"group labels must be unique, got {[g.label for g in groups]}")
+    children = np.random.SeedSequence(int(seed)).spawn(len(groups))
+    cases: list[TestCase] = []
+    provenance_groups = []
+    for spec, child in zip(groups, children, strict=True):
+        if spec.n_cases < 1:
+            raise ValueError(f"group {spec.label!r}: n_cases must be >= 1, got {spec.n_cases}")
+        scenario = spec.resolved()
+        case_rng, seed_rng = (np.random.default_rng(s) for s in child.spawn(2))
+        for _ in range(spec.n_cases):
+            case = scenario.sample_case(case_rng)
+            noise_seed = int(seed_rng.integers(0, 2**31 - 1))
+            cases.append(TestCase(f"{name}-{len(cases):03d}", spec.label, noise_seed, case))
+        provenance_groups.append(
+            {
+                "label": spec.label,
+                "n_cases": spec.n_cases,
+                "scenario": scenario.name,
+                "overrides": dict(spec.overrides),
+                "scenario_dict": scenario.to_dict(),
+            }
+        )
+    generator = {"tool": "saccl.testset.generate_testset", "seed": int(seed), "groups": provenance_groups}
+    return TestSet(name=name, cases=tuple(cases), description=description, generator=generator)
+
+
+# ---------------------------------------------------------------------------------------------- the paper's protocols
+#: Least start-to-source distance of the shipped sets, m: twice the success radius, so that no case is
+#: solved at step 0. (The built-in scenarios leave it at 0.)
+PAPER_MIN_START_SOURCE_M = 1.0
+
+#: The three shipped protocols: name -> (seed, groups, description). The ``unknown`` split follows the
+#: paper's Table 6: 30 cases at 0.1 cm^-1 and 50 at 0.2 cm^-1; the paper leaves 20 of its 100 cases
+#: unexplained, which we draw uniformly from the training range 0.1-0.2 cm^-1 (its overall 93% with
+#: 96.67% of 30 and 90% of 50 implies 19 of those 20 succeeded).
+PAPER_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {
+    "free": (
+        20240001,
+        (GroupSpec("all", 100, "free", {"min_start_source_distance_m": PAPER_MIN_START_SOURCE_M}),),
+        "Paper protocol, obstacle-free field (Appendix 1, Table 8): 100 cases, source anywhere, "
+        "start x in [0, 20] m, y in [0, 5] m.",
+    ),
+    "fixed": (
+        20240002,
+        (GroupSpec("all", 100, "fixed", {"min_start_source_distance_m": PAPER_MIN_START_SOURCE_M}),),
+        "Paper protocol, two fixed known obstacles at 0.1 cm^-1 (section IV.1, Table 5): 100 cases.",
+    ),
+    "unknown": (
+        20240003,
+        (
+            GroupSpec(
+                "mu_0.1cm",
+                30,
+                "unknown",
+                {"unknown_obstacles.mu_per_m": 10.0, "min_start_source_distance_m": PAPER_MIN_START_SOURCE_M},
+            ),
+            GroupSpec(
+                "mu_0.2cm",
+                50,
+                "unknown",
+                {"unknown_obstacles.mu_per_m": 20.0, "min_start_source_distance_m": PAPER_MIN_START_SOURCE_M},
+            ),
+            GroupSpec(
+                "mu_0.1-0.2cm",
+                20,
+                "unknown",
+                {
+                    "unknown_obstacles.mu_per_m": [10.0, 20.0],
+                    "min_start_source_distance_m": PAPER_MIN_START_SOURCE_M,
+                },
+            ),
+        ),
+        "Paper protocol, fixed obstacles plus one unknown obstacle (section IV.2, Table 6): 30 cases with "
+        "the unknown obstacle at mu = 0.1 cm^-1, 50 at 0.2 cm^-1, 20 uniform in 0.1-0.2 cm^-1.",
+    ),
+}
+
+
+def paper_testset(name: str) -> TestSet:
+    """One of the shipped protocols, generated afresh (``eval/make_testsets.py`` writes them)."""
+    if name not in PAPER_TESTSETS:
+        raise ConfigError(f"unknown protocol {name!r}; valid: {', '.join(PAPER_TESTSETS)}")
+    seed, groups, description = PAPER_TESTSETS[name]
+    return generate_testset(name, groups, seed, description=description)

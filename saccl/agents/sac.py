@@ -1,0 +1,344 @@
+"""Soft Actor-Critic from TorchRL parts: the actor, the twin critics, the loss and its optimisers.
+
+Builders, each a small function of a typed config (no hyperparameter is hard-coded here):
+
+- ``make_actor(cfg, observation_spec, action_spec)``: a ``ProbabilisticActor`` with a ``TanhNormal``
+  over the 2-D direction, optionally behind an ``LSTMModule`` (``cfg.lstm``, the ``sac_lstm`` variant).
+- ``make_critic(cfg, observation_spec, action_spec)``: one ``ValueOperator`` Q(s, a); ``SACLoss`` makes
+  the twin copies (``num_qvalue_nets=2``) and their target copies.
+- ``make_loss(cfg, actor, critic, action_spec)``: ``SACLoss`` (v2, no V net) with automatic
+  temperature (``target_entropy="auto"`` = -dim(A)), plus the ``SoftUpdate`` of the target critics.
+- ``make_optimizers(cfg, loss)``: three Adams (actor, critics, log-alpha).
+
+Tensordict keys: ``"observation"`` in, ``"action"`` out; the recurrent variant adds ``"embed"`` (the LSTM
+output) and the LSTM's ``"recurrent_state_h"``/``"recurrent_state_c"`` (carried by the env's primer
+transform and stored in the replay buffer; see ``saccl.replay``).
+
+Recurrent variant, design: the LSTM belongs to the actor. The critics read the actor's history
+embedding *detached* (``[observation, embed, action]``), so the LSTM is trained by the actor loss only
+and the actor loss cannot move the embedding to flatter the critics. Before the loss, ``embed_batch``
+writes the embedding of the sampled slices (no grad) for the current-state Q values; ``SACLoss``
+recomputes it itself for the actor loss and, from the stored next recurrent state, for the target.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import TensorSpec
+from torchrl.envs.utils import ExplorationType
+from torchrl.modules import MLP, LSTMModule, ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import SACLoss, SoftUpdate
+
+from saccl.config import ConfigError
+
+__all__ = [
+    "ACTIVATIONS",
+    "AgentConfig",
+    "Optimizers",
+    "SACConfig",
+    "embed_batch",
+    "make_actor",
+    "make_critic",
+    "make_loss",
+    "make_optimizers",
+]
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU, "silu": nn.SiLU}
+EMBED_KEY = "embed"
+RECURRENT_KEYS = ("recurrent_state_h", "recurrent_state_c")
+
+
+# ---------------------------------------------------------------------------------------------- configs
+@dataclass(frozen=True)
+class AgentConfig:
+    """Network architecture (identical across variants, except the LSTM switch)."""
+
+    hidden_sizes: tuple[int, ...] = (256, 256)
+    """Hidden layer widths of the actor and of each critic MLP."""
+    activation: Literal["relu", "tanh", "elu", "silu"] = "relu"
+    """Hidden activation of all MLPs."""
+    scale_lb: float = 1e-4
+    """Lower bound of the TanhNormal's pre-tanh standard deviation."""
+    lstm: bool = False
+    """Put an LSTM over the observation stream in front of the actor (the ``sac_lstm`` variant); the
+    replay buffer then samples contiguous slices (``lstm_slice_len``) so the LSTM sees history."""
+    lstm_hidden_size: int = 128
+    """LSTM hidden units (the embedding width)."""
+    lstm_slice_len: int = 16
+    """Steps per sampled sequence when ``lstm`` is on; ``sac.batch_size`` transitions = batch_size //
+    lstm_slice_len slices."""
+
+    def __post_init__(self) -> None:
+        if not self.hidden_sizes or any(h < 1 for h in self.hidden_sizes):
+            raise ConfigError(f"must be a non-empty tuple of widths >= 1, got {self.hidden_sizes}", "hidden_sizes")
+        if not self.scale_lb > 0:
+            raise ConfigError(f"must be > 0, got {self.scale_lb}", "scale_lb")
+        if self.lstm_hidden_size < 1:
+            raise ConfigError(f"must be >= 1, got {self.lstm_hidden_size}", "lstm_hidden_size")
+        if self.lstm_slice_len < 1:
+            raise ConfigError(f"must be >= 1, got {self.lstm_slice_len}", "lstm_slice_len")
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """SAC hyperparameters (identical across variants)."""
+
+    batch_size: int = 256
+    """Transitions per gradient step."""
+    utd_ratio: float = 1.0
+    """Gradient steps per environment step (update-to-data ratio); fractions allowed (0.5 = every 2nd step)."""
+    random_steps: int = 2000
+    """Environment steps with uniformly random actions at the start of training."""
+    learning_starts: int = 2000
+    """Environment steps before the first gradient step (the buffer must hold >= batch_size)."""
+    gamma: float = 0.99
+    """Discount factor per step."""
+    tau: float = 0.005
+    """Polyak factor of the target critics: target <- (1 - tau) target + tau online, every step."""
+    actor_lr: float = 3e-4
+    """Adam learning rate of the actor (and its LSTM)."""
+    critic_lr: float = 3e-4
+    """Adam learning rate of the critics."""
+    alpha_lr: float = 3e-4
+    """Adam learning rate of log(alpha)."""
+    alpha_init: float = 1.0
+    """Initial temperature alpha."""
+    min_alpha: float | None = None
+    """Lower clamp of alpha (None: none)."""
+    target_entropy: float | Literal["auto"] = "auto"
+    """Target entropy of the temperature loss; "auto" = -dim(action) = -2."""
+    loss_function: Literal["l2", "smooth_l1", "l1"] = "l2"
+    """Critic regression loss."""
+    grad_clip_norm: float | None = None
+    """Clip each network's gradient to this global norm (None: no clipping)."""
+    compile: bool = False
+    """``torch.compile`` the loss (default inductor mode; CPU). First call costs ~20 s."""
+
+    def __post_init__(self) -> None:
+        if self.batch_size < 1:
+            raise ConfigError(f"must be >= 1, got {self.batch_size}", "batch_size")
+        if not (self.utd_ratio > 0 and math.isfinite(self.utd_ratio)):
+            raise ConfigError(f"must be > 0 and finite, got {self.utd_ratio}", "utd_ratio")
+        if self.random_steps < 0:
+            raise ConfigError(f"must be >= 0, got {self.random_steps}", "random_steps")
+        if self.learning_starts < 0:
+            raise ConfigError(f"must be >= 0, got {self.learning_starts}", "learning_starts")
+        if not 0 <= self.gamma <= 1:
+            raise ConfigError(f"must lie in [0, 1], got {self.gamma}", "gamma")
+        if not 0 < self.tau <= 1:
+            raise ConfigError(f"must lie in (0, 1], got {self.tau}", "tau")
+        for name in ("actor_lr", "critic_lr", "alpha_lr", "alpha_init"):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                raise ConfigError(f"must be > 0 and finite, got {value}", name)
+        if self.min_alpha is not None and not self.min_alpha > 0:
+            raise ConfigError(f"must be > 0 or null, got {self.min_alpha}", "min_alpha")
+        if isinstance(self.target_entropy, float) and not math.isfinite(self.target_entropy):
+            raise ConfigError(f"must be finite or 'auto', got {self.target_entropy}", "target_entropy")
+        if self.grad_clip_norm is not None and not self.grad_clip_norm > 0:
+            raise ConfigError(f"must be > 0 or null, got {self.grad_clip_norm}", "grad_clip_norm")
+
+
+# ---------------------------------------------------------------------------------------------- networks
+class _GaussianHead(nn.Module):
+    """MLP over the concatenated inputs -> (loc, scale) of the pre-tanh Gaussian."""
+
+    def __init__(self, mlp: MLP, scale_lb: float) -> None:
+        super().__init__()
+        self.mlp = mlp
+        self.extractor = NormalParamExtractor(scale_lb=scale_lb)
+
+    def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.extractor(self.mlp(*inputs))
+
+
+class _Detach(nn.Module):
+    """The critics' view of the actor's history embedding: no gradient flows back into the LSTM."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x.detach()
+
+
+def _dim(spec: TensorSpec) -> int:
+    if len(spec.shape) != 1:
+        raise ValueError(f"expected a flat (1-D) spec, got shape {tuple(spec.shape)}")
+    return int(spec.shape[-1])
+
+
+def _mlp(cfg: AgentConfig, in_features: int, out_features: int) -> MLP:
+    return MLP(
+        in_features=in_features,
+        out_features=out_features,
+        num_cells=list(cfg.hidden_sizes),
+        activation_class=ACTIVATIONS[cfg.activation],
+    )
+
+
+def make_lstm(cfg: AgentConfig, obs_dim: int) -> LSTMModule:
+    """The recurrent encoder: ``observation`` (+ stored state, ``is_init``) -> ``embed``."""
+    return LSTMModule(
+        input_size=obs_dim,
+        hidden_size=cfg.lstm_hidden_size,
+        in_key="observation",
+        out_key=EMBED_KEY,
+    )
+
+
+def make_actor(cfg: AgentConfig, observation_spec: TensorSpec, action_spec: TensorSpec) -> ProbabilisticActor:
+    """pi(a | s): MLP -> (loc, scale) -> TanhNormal on the action box (default [-1, 1]^2).
+
+    Args:
+        cfg: the architecture.
+        observation_spec: the env's ``observation_spec["observation"]`` (flat).
+        action_spec: the env's action spec (flat, bounded).
+    """
+    obs_dim, act_dim = _dim(observation_spec), _dim(action_spec)
+    head_in = ["observation"]
+    in_features = obs_dim
+    modules: list[TensorDictModule] = []
+    if cfg.lstm:
+        modules.append(make_lstm(cfg, obs_dim))
+        head_in = ["observation", EMBED_KEY]
+        in_features = obs_dim + cfg.lstm_hidden_size
+    head = _GaussianHead(_mlp(cfg, in_features, 2 * act_dim), cfg.scale_lb)
+    modules.append(TensorDictModule(head, in_keys=head_in, out_keys=["loc", "scale"]))
+    module = modules[0] if len(modules) == 1 else TensorDictSequential(*modules)
+    low = action_spec.space.low
+    high = action_spec.space.high
+    return ProbabilisticActor(
+        module,
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": low, "high": high, "tanh_loc": False},
+        default_interaction_type=ExplorationType.RANDOM,
+        return_log_prob=False,
+    )
+
+
+def make_critic(cfg: AgentConfig, observation_spec: TensorSpec, action_spec: TensorSpec) -> TensorDictModuleLike:
+    """Q(s, a) -> ``state_action_value``; with ``cfg.lstm`` it also reads the detached ``embed``."""
+    obs_dim, act_dim = _dim(observation_spec), _dim(action_spec)
+    if not cfg.lstm:
+        return ValueOperator(_mlp(cfg, obs_dim + act_dim, 1), in_keys=["observation", "action"])
+    detach = TensorDictModule(_Detach(), in_keys=[EMBED_KEY], out_keys=["embed_detached"])
+    q = ValueOperator(
+        _mlp(cfg, obs_dim + cfg.lstm_hidden_size + act_dim, 1),
+        in_keys=["observation", "embed_detached", "action"],
+    )
+    return TensorDictSequential(detach, q)
+
+
+TensorDictModuleLike = TensorDictModule | TensorDictSequential
+
+
+def embed_batch(actor: ProbabilisticActor, batch: TensorDictBase) -> TensorDictBase:
+    """Write the actor LSTM's ``embed`` for every step of a [slices, time] batch (recurrent mode, no grad).
+
+    Runs on a shallow selection so the stored ``("next", recurrent_state_*)`` entries, which ``SACLoss``
+    needs for the target, are not overwritten. A no-op for feed-forward actors.
+    """
+    lstm = _find_lstm(actor)
+    if lstm is None:
+        return batch
+    from torchrl.modules import set_recurrent_mode
+
+    view = batch.select(*lstm.in_keys, strict=True)
+    with torch.no_grad(), set_recurrent_mode(True):
+        out = lstm(view)
+    batch.set(EMBED_KEY, out.get(EMBED_KEY))
+    return batch
+
+
+def _find_lstm(module: nn.Module) -> LSTMModule | None:
+    for m in module.modules():
+        if isinstance(m, LSTMModule):
+            return m
+    return None
+
+
+def find_lstm(actor: ProbabilisticActor) -> LSTMModule | None:
+    """The actor's ``LSTMModule`` (None for the feed-forward variants)."""
+    return _find_lstm(actor)
+
+
+# ---------------------------------------------------------------------------------------------- loss
+def make_loss(
+    cfg: SACConfig, actor: ProbabilisticActor, critic: nn.Module, action_spec: TensorSpec
+) -> tuple[SACLoss, SoftUpdate]:
+    """``SACLoss`` with twin critics, auto temperature and TD(0) targets; and its ``SoftUpdate``.
+
+    The loss writes ``td_error`` (max over the twin critics, detached) into its input, and reads
+    ``priority_weight`` (set by the prioritized sampler) as importance weights for all three losses:
+    ``sum(w * l) / sum(w)``. It masks the bootstrap on ``("next", "terminated")`` only, so truncation
+    at ``max_steps`` still bootstraps.
+    """
+    loss = SACLoss(
+        actor_network=actor,
+        qvalue_network=critic,
+        num_qvalue_nets=2,
+        loss_function=cfg.loss_function,
+        alpha_init=cfg.alpha_init,
+        min_alpha=cfg.min_alpha,
+        action_spec=action_spec,
+        target_entropy=cfg.target_entropy,
+        delay_actor=False,
+        delay_qvalue=True,
+        use_prioritized_weights="auto",
+    )
+    loss.make_value_estimator(gamma=cfg.gamma)
+    updater = SoftUpdate(loss, tau=cfg.tau)
+    return loss, updater
+
+
+@dataclass
+class Optimizers:
+    """One Adam per part; ``step`` runs one backward over the summed losses (their gradients do not
+    mix: the actor loss sees detached critic params, the alpha loss a detached log-prob)."""
+
+    actor: torch.optim.Adam
+    critic: torch.optim.Adam
+    alpha: torch.optim.Adam
+    grad_clip_norm: float | None = None
+
+    def zero_grad(self) -> None:
+        for opt in (self.actor, self.critic, self.alpha):
+            opt.zero_grad(set_to_none=True)
+
+    def step(self) -> dict[str, float]:
+        """Clip (if configured) and step all three; returns the pre-clip gradient norms."""
+        norms: dict[str, float] = {}
+        if self.grad_clip_norm is not None:
+            for name, opt in (("actor", self.actor), ("critic", self.critic)):
+                params = [p for g in opt.param_groups for p in g["params"]]
+                norms[name] = float(torch.nn.utils.clip_grad_norm_(params, self.grad_clip_norm))
+        for opt in (self.actor, self.critic, self.alpha):
+            opt.step()
+        return norms
+
+    def state_dict(self) -> dict:
+        return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(), "alpha": self.alpha.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.alpha.load_state_dict(state["alpha"])
+
+
+def make_optimizers(cfg: SACConfig, loss: SACLoss) -> Optimizers:
+    """Adam over the actor params (incl. its LSTM), the twin critic params, and ``log_alpha``."""
+    actor_params = list(loss.actor_network_params.flatten_keys().values())
+    critic_params = list(loss.qvalue_network_params.flatten_keys().values())
+    return Optimizers(
+        actor=torch.optim.Adam(actor_params, lr=cfg.actor_lr),
+        critic=torch.optim.Adam(critic_params, lr=cfg.critic_lr),
+        alpha=torch.optim.Adam([loss.log_alpha], lr=cfg.alpha_lr),
+        grad_clip_norm=cfg.grad_clip_norm,
+    )

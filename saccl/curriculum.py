@@ -1,0 +1,202 @@
+"""The paper's regional curriculum (section III, Fig. 1): sources first near the entrance, then farther.
+
+The source area (the scenario's ``source_region``, by default the whole arena) is split into regions
+U1..Uk, ordered by the distance of their centres from the entrance wall (y = 0). The agent trains with
+sources drawn in U1 until ``episodes_per_region`` episodes have passed or the success rate over the
+last ``window`` episodes of the stage reaches ``success_threshold``; then U2, ... Uk; then the whole
+area until the episode budget ends.
+
+Regions are given as fractions of the source area (so one config serves a 20 m and a 6 m arena):
+``((fx0, fx1), (fy0, fy1))`` with 0 = the area's low edge and 1 = its high edge. The default is the
+four equal bands in y, which the paper's Fig. 1 suggests.
+
+``RegionCurriculum`` knows nothing of the env: the trainer asks for ``region`` and applies it with
+``env.unwrapped.set_source_region(region)`` (None = the whole area), and reports each finished episode
+with ``record(success)``. ``state_dict()`` / ``load_state_dict()`` hold plain ints and lists (safe for
+``torch.load(weights_only=True)`` and JSON).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+from saccl.config import ConfigError
+from saccl.scenario import Region
+
+__all__ = ["WHOLE_AREA", "CurriculumConfig", "RegionCurriculum"]
+
+WHOLE_AREA = "all"
+"""Name of the final stage (sources anywhere in the source area)."""
+
+FracRegion = tuple[tuple[float, float], tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """Regional curriculum. ``enabled`` is set by the variant (off only for plain ``sac``)."""
+
+    enabled: bool = True
+    """Train region by region; False = sources anywhere from the first episode."""
+    regions: tuple[FracRegion, ...] = (
+        ((0.0, 1.0), (0.0, 0.25)),
+        ((0.0, 1.0), (0.25, 0.5)),
+        ((0.0, 1.0), (0.5, 0.75)),
+        ((0.0, 1.0), (0.75, 1.0)),
+    )
+    """Regions U1..Uk as ((fx0, fx1), (fy0, fy1)), fractions of the source area (0 = its low edge,
+    1 = its high edge; y = 0 is the entrance side)."""
+    order: tuple[int, ...] | None = None
+    """Order in which the regions are visited, as indices into ``regions``; None = by the distance of
+    the region centre from the entrance (y), ties by x."""
+    episodes_per_region: int = 500
+    """N: episodes per region at most."""
+    success_threshold: float | None = 0.9
+    """Advance early once the success rate over the last ``window`` episodes of the stage reaches this;
+    None = advance only after ``episodes_per_region``."""
+    window: int = 50
+    """Moving window of the success-rate rule, episodes (the stage needs this many before it can
+    advance early)."""
+
+    def __post_init__(self) -> None:
+        if not self.regions:
+            raise ConfigError("needs at least one region", "regions")
+        for i, ((x0, x1), (y0, y1)) in enumerate(self.regions):
+            for lo, hi in ((x0, x1), (y0, y1)):
+                if not (0.0 <= lo < hi <= 1.0):
+                    raise ConfigError(
+                        f"fractions must satisfy 0 <= lo < hi <= 1, got {((x0, x1), (y0, y1))}", f"regions[{i}]"
+                    )
+        if self.order is not None and sorted(self.order) != list(range(len(self.regions))):
+            raise ConfigError(
+                f"must be a permutation of 0..{len(self.regions) - 1}, got {list(self.order)}", "order"
+            )
+        if self.episodes_per_region < 1:
+            raise ConfigError(f"must be >= 1, got {self.episodes_per_region}", "episodes_per_region")
+        if self.success_threshold is not None and not 0.0 < self.success_threshold <= 1.0:
+            raise ConfigError(f"must lie in (0, 1] or be null, got {self.success_threshold}", "success_threshold")
+        if self.window < 1:
+            raise ConfigError(f"must be >= 1, got {self.window}", "window")
+
+    def visit_order(self) -> tuple[int, ...]:
+        """Indices into ``regions`` in visiting order."""
+        if self.order is not None:
+            return tuple(self.order)
+
+        def key(i: int) -> tuple[float, float]:
+            (x0, x1), (y0, y1) = self.regions[i]
+            return ((y0 + y1) / 2, (x0 + x1) / 2)
+
+        return tuple(sorted(range(len(self.regions)), key=key))
+
+
+class RegionCurriculum:
+    """Which region the next episode's source comes from.
+
+    Args:
+        cfg: the schedule.
+        area: the source area in metres (normally ``scenario.source_region``); the regions are
+            fractions of it.
+
+    Stages are numbered 0..k: 0..k-1 are the regions in visiting order (named "U1".."Uk"), k is the
+    whole area ("all"). With ``cfg.enabled`` False the curriculum starts (and stays) at stage k.
+    """
+
+    def __init__(self, cfg: CurriculumConfig, area: Region) -> None:
+        self.cfg = cfg
+        self.area = area
+        self.regions: tuple[Region, ...] = tuple(self._to_metres(cfg.regions[i]) for i in cfg.visit_order())
+        self.stage = 0 if cfg.enabled else len(self.regions)
+        self.episodes_in_stage = 0
+        self.episodes_total = 0
+        self.history: list[dict[str, Any]] = [{"stage": self.stage, "episode": 0, "reason": "start"}]
+        self._window: deque[bool] = deque(maxlen=cfg.window)
+
+    def _to_metres(self, frac: FracRegion) -> Region:
+        (fx0, fx1), (fy0, fy1) = frac
+        a = self.area
+        return Region(
+            x=(a.x[0] + fx0 * a.width, a.x[0] + fx1 * a.width),
+            y=(a.y[0] + fy0 * a.height, a.y[0] + fy1 * a.height),
+        )
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def n_stages(self) -> int:
+        """Regions plus the final whole-area stage."""
+        return len(self.regions) + 1
+
+    @property
+    def finished(self) -> bool:
+        """True in the whole-area stage."""
+        return self.stage >= len(self.regions)
+
+    @property
+    def region(self) -> Region | None:
+        """The current source region (m), or None for the whole area."""
+        return None if self.finished else self.regions[self.stage]
+
+    @property
+    def stage_name(self) -> str:
+        """"U1".."Uk" or "all"."""
+        return WHOLE_AREA if self.finished else f"U{self.stage + 1}"
+
+    @property
+    def success_rate(self) -> float:
+        """Success rate over the stage's moving window (NaN before the first episode of the stage)."""
+        return sum(self._window) / len(self._window) if self._window else math.nan
+
+    # ------------------------------------------------------------------ updates
+    def record(self, success: bool) -> bool:
+        """Count one finished episode; returns True if this moved the curriculum to the next stage."""
+        self.episodes_total += 1
+        if self.finished:
+            return False
+        self.episodes_in_stage += 1
+        self._window.append(bool(success))
+        cfg = self.cfg
+        reason = None
+        if (
+            cfg.success_threshold is not None
+            and len(self._window) >= cfg.window
+            and self.success_rate >= cfg.success_threshold
+        ):
+            reason = f"success {self.success_rate:.2f} >= {cfg.success_threshold:g} over {cfg.window} episodes"
+        elif self.episodes_in_stage >= cfg.episodes_per_region:
+            reason = f"{cfg.episodes_per_region} episodes"
+        if reason is None:
+            return False
+        self.stage += 1
+        self.episodes_in_stage = 0
+        self._window.clear()
+        self.history.append({"stage": self.stage, "episode": self.episodes_total, "reason": reason})
+        return True
+
+    # ------------------------------------------------------------------ state
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "stage": self.stage,
+            "episodes_in_stage": self.episodes_in_stage,
+            "episodes_total": self.episodes_total,
+            "window": [bool(s) for s in self._window],
+            "history": [dict(h) for h in self.history],
+            "n_regions": len(self.regions),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if int(state["n_regions"]) != len(self.regions):
+            raise ValueError(
+                f"curriculum state has {state['n_regions']} regions, this config {len(self.regions)}"
+            )
+        self.stage = int(state["stage"])
+        self.episodes_in_stage = int(state["episodes_in_stage"])
+        self.episodes_total = int(state["episodes_total"])
+        self._window = deque((bool(s) for s in state["window"]), maxlen=self.cfg.window)
+        self.history = [dict(h) for h in state["history"]]
+
+    def describe(self) -> str:
+        """One line per stage, for logs."""
+        parts = [f"U{i + 1}: {r}" for i, r in enumerate(self.regions)]
+        return "; ".join(parts) + f"; then {WHOLE_AREA}: {self.area}"

@@ -1,0 +1,208 @@
+"""Replay buffers from TorchRL: uniform, prioritized (PER, the paper's Eq. 12-14), or sequence slices (LSTM).
+
+- Uniform: ``TensorDictReplayBuffer`` over a ``LazyTensorStorage`` with a ``RandomSampler``.
+- Prioritized: ``TensorDictPrioritizedReplayBuffer`` (a ``PrioritizedSampler`` over TorchRL's C++
+  segment trees). Priority ``p_i = |delta_i| + eps`` from the TD error the loss writes under
+  ``"td_error"``; sampling probability ``P(i) = p_i^alpha / sum_k p_k^alpha``; new transitions enter at
+  the largest priority seen so far. ``sample()`` adds ``"index"`` and ``"priority_weight"``
+  ``w_i = (N P(i))^-beta / max_j w_j`` (normalised by the largest weight, so ``w_i <= 1``, which is the
+  paper's ``min(w_i, 1)``). ``SACLoss`` reads ``"priority_weight"`` and applies it to all three losses as
+  ``sum_i w_i l_i / sum_i w_i``. ``beta`` anneals linearly to ``beta_final`` (``make_beta_scheduler``),
+  and ``update_priorities`` writes the new TD errors back after every gradient step; a non-finite TD
+  error (which would corrupt the sum tree: "Range exceeds valid bounds") is replaced by the current
+  largest priority and counted.
+- Slices (``agent.lstm``): ``SliceSampler`` draws ``batch_size // slice_len`` contiguous, within-episode
+  sequences (trajectories are told apart by the ``"episode"`` entry each transition carries); the batch
+  comes back as [slices, time] with ``("collector", "mask")`` for the padding of short episodes, which
+  ``SACLoss`` honours. The LSTM's recurrent state is stored with every transition, so a sequence starts
+  from the state the actor had at collection time (the "stored state" strategy of R2D2).
+
+PER never falls back to uniform sampling: ``make_replay_buffer`` checks the segment tree first and
+raises ``ReplayError`` if TorchRL's extension is missing (run ``scripts/build_torchrl_ext.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer, TensorDictReplayBuffer
+from torchrl.data.replay_buffers import PrioritizedSampler, RandomSampler, SliceSampler
+from torchrl.data.replay_buffers.scheduler import LinearScheduler
+
+from saccl.config import ConfigError
+
+__all__ = [
+    "EPISODE_KEY",
+    "ReplayConfig",
+    "ReplayError",
+    "make_beta_scheduler",
+    "make_replay_buffer",
+    "require_segment_tree",
+    "update_priorities",
+]
+
+EPISODE_KEY = "episode"
+"""Integer episode id stored with each transition (the slice sampler's trajectory key)."""
+
+
+class ReplayError(RuntimeError):
+    """The replay buffer cannot be built as configured (e.g. PER without TorchRL's segment tree)."""
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """Experience replay. ``prioritized`` is set by the variant (only ``saccl`` uses PER)."""
+
+    capacity: int = 1_000_000
+    """Transitions kept (oldest overwritten first)."""
+    prioritized: bool = True
+    """Prioritized experience replay (TD-error priorities); False = uniform."""
+    alpha: float = 0.6
+    """PER exponent alpha_per: 0 = uniform, 1 = fully proportional to priority."""
+    beta: float = 0.4
+    """Initial importance-sampling exponent beta."""
+    beta_final: float = 1.0
+    """beta at the end of the annealing."""
+    beta_anneal_updates: int = 200_000
+    """Gradient steps over which beta goes linearly from ``beta`` to ``beta_final``."""
+    eps: float = 1e-4
+    """epsilon of p_i = |delta_i| + epsilon (keeps zero-error transitions sampleable)."""
+    save_in_checkpoint: bool = True
+    """Write the buffer's contents (and priorities) into every checkpoint, so a resumed run really
+    continues; costs ~250 B per stored transition of disk and a second or two per checkpoint."""
+
+    def __post_init__(self) -> None:
+        if self.capacity < 1:
+            raise ConfigError(f"must be >= 1, got {self.capacity}", "capacity")
+        if not 0 <= self.alpha <= 1:
+            raise ConfigError(f"must lie in [0, 1], got {self.alpha}", "alpha")
+        for name in ("beta", "beta_final"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ConfigError(f"must lie in [0, 1], got {getattr(self, name)}", name)
+        if self.beta_anneal_updates < 1:
+            raise ConfigError(f"must be >= 1, got {self.beta_anneal_updates}", "beta_anneal_updates")
+        if not (self.eps > 0 and math.isfinite(self.eps)):
+            raise ConfigError(f"must be > 0 and finite, got {self.eps}", "eps")
+
+
+def require_segment_tree() -> None:
+    """Raise ``ReplayError`` unless TorchRL's C++ segment trees (needed by PER) import and work."""
+    try:
+        from torchrl._torchrl import MinSegmentTreeFp32, SumSegmentTreeFp32
+    except ImportError as err:
+        raise ReplayError(
+            "prioritized replay needs TorchRL's C++ extension (SumSegmentTreeFp32), which does not load "
+            f"against this torch ({torch.__version__}): {err}. Rebuild it with "
+            "`.venv/bin/python scripts/build_torchrl_ext.py` (about 90 s), or set replay.prioritized=false "
+            "(the 'sac' or 'sac_cl' variants) to train with uniform replay."
+        ) from None
+    tree = SumSegmentTreeFp32(4)
+    tree[1] = 2.0
+    if abs(tree.query(0, 4) - 2.0) > 1e-6 or MinSegmentTreeFp32 is None:
+        raise ReplayError("TorchRL's SumSegmentTreeFp32 loaded but gives wrong sums; rebuild the extension")
+
+
+def make_replay_buffer(
+    cfg: ReplayConfig,
+    batch_size: int,
+    *,
+    slice_len: int | None = None,
+    generator: torch.Generator | None = None,
+    device: str | torch.device = "cpu",
+) -> TensorDictReplayBuffer:
+    """The buffer for one variant.
+
+    Args:
+        cfg: capacity and PER settings.
+        batch_size: transitions per ``sample()``.
+        slice_len: if given, sample [batch_size // slice_len, slice_len] within-episode sequences (LSTM);
+            incompatible with ``cfg.prioritized``.
+        generator: the sampler's RNG (seeded by the trainer, saved in checkpoints). Without it the
+            prioritized sampler would draw from NumPy's global RNG.
+        device: where the storage lives.
+
+    Raises:
+        ReplayError: PER requested but TorchRL's segment tree is unavailable.
+        ConfigError: PER combined with sequence sampling.
+    """
+    storage = LazyTensorStorage(cfg.capacity, device=device)
+    if slice_len is not None:
+        if cfg.prioritized:
+            raise ConfigError("prioritized replay with the LSTM's sequence sampling is not supported", "replay.prioritized")
+        if batch_size % slice_len:
+            raise ConfigError(
+                f"sac.batch_size={batch_size} must be a multiple of agent.lstm_slice_len={slice_len}",
+                "sac.batch_size",
+            )
+        sampler = SliceSampler(
+            slice_len=slice_len,
+            traj_key=EPISODE_KEY,
+            strict_length=False,
+            output_layout="batch_time",
+        )
+        rb = TensorDictReplayBuffer(storage=storage, sampler=sampler, batch_size=batch_size, generator=generator)
+    elif cfg.prioritized:
+        require_segment_tree()
+        rb = TensorDictPrioritizedReplayBuffer(
+            alpha=cfg.alpha,
+            beta=cfg.beta,
+            eps=cfg.eps,
+            storage=storage,
+            batch_size=batch_size,
+            priority_key="td_error",
+            generator=generator,
+        )
+        if not isinstance(rb.sampler, PrioritizedSampler):  # pragma: no cover - TorchRL contract
+            raise ReplayError(f"expected a PrioritizedSampler, got {type(rb.sampler).__name__}")
+    else:
+        rb = TensorDictReplayBuffer(storage=storage, sampler=RandomSampler(), batch_size=batch_size, generator=generator)
+    return rb
+
+
+def make_beta_scheduler(cfg: ReplayConfig, rb: TensorDictReplayBuffer) -> LinearScheduler | None:
+    """Linear beta annealing ``beta -> beta_final`` over ``beta_anneal_updates`` calls of ``.step()``
+    (one per gradient step); None for non-prioritized buffers."""
+    if not isinstance(rb.sampler, PrioritizedSampler):
+        return None
+    return LinearScheduler(rb, "beta", final_value=cfg.beta_final, num_steps=cfg.beta_anneal_updates)
+
+
+def update_priorities(rb: TensorDictReplayBuffer, batch: TensorDictBase, key: str = "td_error") -> int:
+    """Write the loss's TD errors back as priorities (PER only); returns how many were non-finite.
+
+    Non-finite errors are replaced by the largest finite error of the batch (or 1.0), so one diverged
+    sample neither crashes the sum tree nor falls out of the sampling.
+    """
+    if not isinstance(rb.sampler, PrioritizedSampler):
+        return 0
+    td_error = batch.get(key).detach()
+    finite = torch.isfinite(td_error)
+    n_bad = int((~finite).sum())
+    if n_bad:
+        fill = td_error[finite].abs().max() if finite.any() else torch.ones(())
+        td_error = torch.where(finite, td_error.abs(), fill)
+        batch.set(key, td_error)
+    rb.update_tensordict_priority(batch)
+    return n_bad
+
+
+def sampler_state(rb: TensorDictReplayBuffer) -> dict:
+    """Small, ``weights_only``-safe state of the sampler that is not in the storage (beta, max priority)."""
+    sampler = rb.sampler
+    if isinstance(sampler, PrioritizedSampler):
+        return {"beta": float(sampler.beta), "alpha": float(sampler.alpha)}
+    return {}
+
+
+def save_buffer(rb: TensorDictReplayBuffer, path: Path) -> None:
+    """Write the buffer (storage as memory-mapped tensors + JSON metadata, sampler trees) under ``path``."""
+    rb.dumps(path)
+
+
+def load_buffer(rb: TensorDictReplayBuffer, path: Path) -> None:
+    """Restore a buffer written by ``save_buffer`` into ``rb`` (built with the same config)."""
+    rb.loads(path)

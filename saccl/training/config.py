@@ -1,0 +1,278 @@
+"""The training config: one typed, frozen dataclass tree, one source of defaults, and the variants.
+
+``TrainConfig`` nests ``AgentConfig`` (networks), ``SACConfig`` (algorithm), ``ReplayConfig``,
+``CurriculumConfig``, ``EvalConfig``, ``LogConfig``, ``CheckpointConfig`` and the env's ``EnvConfig``.
+Files and the CLI only override it (``make_config``); unknown keys and bad values raise ``ConfigError``
+naming the field.
+
+The variants (the paper's ablations) differ only in the flags of ``VARIANTS``, set in this one place;
+reward, region sizes, budgets and network sizes stay identical:
+
+| variant | curriculum.enabled | replay.prioritized | env.observation.history_steps | env.speed.adaptive | agent.lstm |
+|---|---|---|---|---|---|
+| ``sac`` | False | False | 0 | False | False |
+| ``sac_cl`` | True | False | 0 | False | False |
+| ``sac_lstm`` | True | False | 0 | False | True |
+| ``saccl`` (default) | True | True | 3 | True | False |
+
+``variant="custom"`` lifts the check, for other combinations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from saccl.agents.sac import AgentConfig, SACConfig
+from saccl.config import ConfigError, from_dict, override, to_dict
+from saccl.curriculum import CurriculumConfig
+from saccl.envs.rad_search import EnvConfig
+from saccl.replay import ReplayConfig
+
+__all__ = [
+    "VARIANTS",
+    "CheckpointConfig",
+    "EvalConfig",
+    "LogConfig",
+    "TrainConfig",
+    "make_config",
+    "variant_flags",
+]
+
+Variant = Literal["sac", "sac_cl", "sac_lstm", "saccl", "custom"]
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "sac": {
+        "curriculum.enabled": False,
+        "replay.prioritized": False,
+        "env.observation.history_steps": 0,
+        "env.speed.adaptive": False,
+        "agent.lstm": False,
+    },
+    "sac_cl": {
+        "curriculum.enabled": True,
+        "replay.prioritized": False,
+        "env.observation.history_steps": 0,
+        "env.speed.adaptive": False,
+        "agent.lstm": False,
+    },
+    "sac_lstm": {
+        "curriculum.enabled": True,
+        "replay.prioritized": False,
+        "env.observation.history_steps": 0,
+        "env.speed.adaptive": False,
+        "agent.lstm": True,
+    },
+    "saccl": {
+        "curriculum.enabled": True,
+        "replay.prioritized": True,
+        "env.observation.history_steps": 3,
+        "env.speed.adaptive": True,
+        "agent.lstm": False,
+    },
+}
+"""The flags each variant sets (dotted paths into ``TrainConfig``)."""
+
+
+def _get(obj: Any, dotted: str) -> Any:
+    for part in dotted.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def variant_flags(variant: str) -> dict[str, Any]:
+    """The dotted overrides of ``variant`` (empty for ``custom``)."""
+    if variant == "custom":
+        return {}
+    if variant not in VARIANTS:
+        raise ConfigError(f"unknown variant {variant!r}; valid: {', '.join([*VARIANTS, 'custom'])}", "variant")
+    return dict(VARIANTS[variant])
+
+
+# ---------------------------------------------------------------------------------------------- sections
+@dataclass(frozen=True)
+class EvalConfig:
+    """Periodic evaluation on a fixed validation set, with the deterministic policy (tanh of the mean)."""
+
+    every_episodes: int = 100
+    """Evaluate after every this many training episodes (and at the end)."""
+    n_cases: int = 100
+    """Validation cases, sampled once from the scenario (sources anywhere) with ``seed``."""
+    seed: int = 20_251_213
+    """Seed of the validation set and of each validation episode's measurement noise (case i uses
+    ``seed + i``), independent of the training seed: every run of a scenario sees the same set."""
+    target_success: float | None = 0.95
+    """Early stopping: stop once a validation success rate reaches this (None = never)."""
+
+    def __post_init__(self) -> None:
+        if self.every_episodes < 1:
+            raise ConfigError(f"must be >= 1, got {self.every_episodes}", "every_episodes")
+        if self.n_cases < 1:
+            raise ConfigError(f"must be >= 1, got {self.n_cases}", "n_cases")
+        if self.target_success is not None and not 0.0 < self.target_success <= 1.0:
+            raise ConfigError(f"must lie in (0, 1] or be null, got {self.target_success}", "target_success")
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    """Metrics: CSV files and TensorBoard under the run directory, and the progress bar."""
+
+    csv: bool = True
+    """Write ``metrics/episodes.csv``, ``metrics/updates.csv`` and ``metrics/eval.csv``."""
+    tensorboard: bool = True
+    """Write TensorBoard events under ``tb/``."""
+    progress: bool = True
+    """Show a tqdm progress bar (episodes)."""
+    update_every: int = 100
+    """Log update metrics (losses, alpha, Q, TD error; means over the interval) every this many gradient
+    steps; 1 = every step."""
+    window: int = 100
+    """Episodes in the moving success rate / return of the progress bar and ``train/success_rate``."""
+
+    def __post_init__(self) -> None:
+        if self.update_every < 1:
+            raise ConfigError(f"must be >= 1, got {self.update_every}", "update_every")
+        if self.window < 1:
+            raise ConfigError(f"must be >= 1, got {self.window}", "window")
+
+
+@dataclass(frozen=True)
+class CheckpointConfig:
+    """Checkpoints under ``checkpoints/ckpt_<episode>/``, written atomically (tmp dir + rename)."""
+
+    every_episodes: int = 200
+    """Save after every this many episodes (and at the end); 0 = only at the end."""
+    keep: int = 2
+    """Newest checkpoints kept; older ones are deleted."""
+
+    def __post_init__(self) -> None:
+        if self.every_episodes < 0:
+            raise ConfigError(f"must be >= 0, got {self.every_episodes}", "every_episodes")
+        if self.keep < 1:
+            raise ConfigError(f"must be >= 1, got {self.keep}", "keep")
+
+
+# ---------------------------------------------------------------------------------------------- top level
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything one training run needs; saved as ``config.yaml`` in the run directory."""
+
+    scenario: str = "fixed"
+    """Built-in scenario name (free, fixed, unknown) or a path to a scenario file."""
+    variant: Variant = "saccl"
+    """Which method: sac, sac_cl, sac_lstm, saccl (see ``VARIANTS``), or custom (flags set freely)."""
+    seed: int = 0
+    """Seed of the whole run (torch, numpy, the env, the replay sampler)."""
+    episodes: int = 8000
+    """Episode budget."""
+    max_env_steps: int | None = None
+    """Optional budget in environment steps (None: none)."""
+    max_wall_clock_s: float = math.inf
+    """Stop after this much wall-clock training time, s (inf: no limit); counted over resumes."""
+    device: str = "cpu"
+    """Torch device of the networks and the replay storage ("cpu", "cuda", "cuda:0")."""
+    threads: int = 1
+    """``torch.set_num_threads``. 1 by default: on the 2-core reference machine 2 threads make an update
+    ~1.4x faster when the machine is otherwise idle, but 10-30x slower when anything else keeps a core
+    busy (OpenMP threads wait for each other). Use 2 on an idle machine."""
+    out_dir: Path = Path("runs")
+    """Parent of the run directories ``{scenario}__{variant}__{seed}__{timestamp}``."""
+    run_name: str | None = None
+    """Name of the run directory instead of the generated one."""
+    agent: AgentConfig = field(default_factory=AgentConfig)
+    """Networks."""
+    sac: SACConfig = field(default_factory=SACConfig)
+    """SAC hyperparameters."""
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    """Replay buffer."""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    """Regional curriculum."""
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    """Validation and early stopping."""
+    log: LogConfig = field(default_factory=LogConfig)
+    """Metrics and progress bar."""
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    """Checkpoints."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """The task's interface (observation, reward, speed rule, drive)."""
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ConfigError(f"must be >= 1, got {self.episodes}", "episodes")
+        if self.max_env_steps is not None and self.max_env_steps < 1:
+            raise ConfigError(f"must be >= 1 or null, got {self.max_env_steps}", "max_env_steps")
+        if not self.max_wall_clock_s > 0:
+            raise ConfigError(f"must be > 0 (inf for no limit), got {self.max_wall_clock_s}", "max_wall_clock_s")
+        if self.threads < 1:
+            raise ConfigError(f"must be >= 1, got {self.threads}", "threads")
+        if not (self.device == "cpu" or self.device.startswith("cuda")):
+            raise ConfigError(f"expected 'cpu' or 'cuda[:N]', got {self.device!r}", "device")
+        if self.run_name is not None and (not self.run_name.strip() or "/" in self.run_name):
+            raise ConfigError(f"must be a plain directory name, got {self.run_name!r}", "run_name")
+        for key, want in variant_flags(self.variant).items():
+            have = _get(self, key)
+            if have != want:
+                raise ConfigError(
+                    f"{key}={have!r} contradicts variant {self.variant!r}, which sets {key}={want!r}; "
+                    "use variant='custom' to combine the flags freely",
+                    "variant",
+                )
+        if self.agent.lstm and self.replay.prioritized:
+            raise ConfigError("prioritized replay with agent.lstm is not supported", "replay.prioritized")
+        if self.agent.lstm and self.sac.batch_size % self.agent.lstm_slice_len:
+            raise ConfigError(
+                f"must be a multiple of agent.lstm_slice_len={self.agent.lstm_slice_len} with agent.lstm, "
+                f"got {self.sac.batch_size}",
+                "sac.batch_size",
+            )
+        if self.replay.capacity < self.sac.batch_size:
+            raise ConfigError(
+                f"must be >= sac.batch_size={self.sac.batch_size}, got {self.replay.capacity}", "replay.capacity"
+            )
+
+
+def _deep_merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    """``extra`` over ``base``, recursively for mappings; unknown keys are kept for ``from_dict`` to report."""
+    out = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def make_config(
+    base: Mapping[str, Any] | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    *,
+    variant: str | None = None,
+) -> TrainConfig:
+    """Defaults, then the variant's flags, then a nested mapping (a config file), then dotted overrides.
+
+    Args:
+        base: a nested mapping as in ``config.yaml`` (may contain ``variant``).
+        overrides: dotted keys, e.g. ``{"sac.actor_lr": 1e-3, "episodes": 100}``.
+        variant: overrides the variant of ``base`` (the CLI's ``--variant``).
+
+    Raises:
+        ConfigError: an unknown key, a bad value, or a flag contradicting the variant.
+    """
+    base = dict(base or {})
+    overrides = dict(overrides or {})
+    chosen = variant or overrides.pop("variant", None) or base.pop("variant", None) or TrainConfig.variant
+    flags = variant_flags(chosen)  # validates the name
+    # Build as "custom" (no consistency check) so each layer may set the flags; check at the end.
+    cfg = override(replace(TrainConfig(), variant="custom"), flags)
+    cfg = from_dict(TrainConfig, _deep_merge(to_dict(cfg), {**base, "variant": "custom"}))
+    cfg = override(cfg, overrides)
+    return from_dict(TrainConfig, {**to_dict(cfg), "variant": chosen})
+
+
+def replace(cfg: TrainConfig, **changes: Any) -> TrainConfig:
+    """``dataclasses.replace`` for the top level."""
+    return dataclasses.replace(cfg, **changes)

@@ -1,0 +1,100 @@
+"""The task wrapped for TorchRL, and the fixed validation set.
+
+``make_env`` builds ``RadSearchEnv`` (scenario + ``EnvConfig``), wraps it with ``GymWrapper`` and adds the
+standard transforms: ``InitTracker`` (``is_init``, for the LSTM), ``StepCounter``, ``DoubleToFloat`` and
+``RewardSum`` (``episode_reward``). An info reader copies ``is_success``, ``distance_m`` (the final error,
+m), ``path_length_m``, ``collisions`` and the reward terms (``("reward_terms", name)``) from the env's
+``info`` into the tensordict.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import (
+    Compose,
+    DoubleToFloat,
+    EnvBase,
+    GymWrapper,
+    InitTracker,
+    RewardSum,
+    StepCounter,
+    TransformedEnv,
+)
+from torchrl.envs.gym_like import BaseInfoDictReader
+
+from saccl.envs.rad_search import EnvConfig, RadSearchEnv
+from saccl.scenario import Case, Scenario, load_scenario
+
+__all__ = ["INFO_KEYS", "make_env", "make_validation_cases", "raw_env"]
+
+INFO_KEYS: tuple[tuple[str, torch.dtype], ...] = (
+    ("is_success", torch.bool),
+    ("distance_m", torch.float32),
+    ("path_length_m", torch.float32),
+    ("collisions", torch.int64),
+)
+"""Scalars copied from ``info`` (name, dtype)."""
+
+
+class _InfoReader(BaseInfoDictReader):
+    """Copies a fixed set of scalar infos and the reward terms into the tensordict."""
+
+    def __init__(self, term_names: Sequence[str], device: torch.device | str | None = None) -> None:
+        self.term_names = tuple(term_names)
+        specs: dict[str, Any] = {name: Unbounded((), dtype=dtype, device=device) for name, dtype in INFO_KEYS}
+        specs["reward_terms"] = Composite(
+            {name: Unbounded((), dtype=torch.float32, device=device) for name in self.term_names}, shape=()
+        )
+        self._spec = Composite(specs, shape=())
+
+    def __call__(self, info_dict: dict[str, Any], tensordict: TensorDictBase) -> TensorDictBase:
+        for name, dtype in INFO_KEYS:
+            tensordict.set(name, torch.tensor(info_dict[name], dtype=dtype))
+        terms = info_dict["reward_terms"]
+        for name in self.term_names:
+            tensordict.set(("reward_terms", name), torch.tensor(float(terms[name]), dtype=torch.float32))
+        return tensordict
+
+    @property
+    def info_spec(self) -> Composite:
+        return self._spec
+
+
+def make_env(
+    scenario: str | Scenario,
+    env_cfg: EnvConfig,
+    *,
+    seed: int | None = None,
+    device: str | torch.device = "cpu",
+) -> TransformedEnv:
+    """``RadSearchEnv`` in TorchRL with ``InitTracker``, ``StepCounter``, ``DoubleToFloat``, ``RewardSum``.
+
+    Args:
+        scenario: a built-in name, a scenario file, or a ``Scenario``.
+        env_cfg: the task's interface config.
+        seed: seeds the env's ``np_random`` (the only randomness of cases and measurements).
+        device: device of the tensordicts the env returns.
+    """
+    raw = RadSearchEnv(scenario=scenario if isinstance(scenario, Scenario) else load_scenario(scenario), config=env_cfg)
+    _, info = raw.reset(seed=seed)
+    base = GymWrapper(raw, device=device)
+    base.set_info_dict_reader(_InfoReader(tuple(info["reward_terms"]), device=device))
+    return TransformedEnv(base, Compose(InitTracker(), StepCounter(), DoubleToFloat(), RewardSum()))
+
+
+def raw_env(env: EnvBase) -> RadSearchEnv:
+    """The ``RadSearchEnv`` inside a TorchRL env built by ``make_env``."""
+    base = env.base_env if isinstance(env, TransformedEnv) else env
+    return base._env.unwrapped
+
+
+def make_validation_cases(scenario: Scenario, n: int, seed: int) -> list[Case]:
+    """``n`` cases sampled once from the whole source area with a dedicated RNG (``seed``)."""
+    rng = np.random.default_rng(seed)
+    return [scenario.sample_case(rng) for _ in range(n)]

@@ -1,0 +1,304 @@
+"""Training end to end on a tiny scenario: learning, variants, metrics, resume (also after a kill), errors."""
+
+import csv
+import importlib.util
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from saccl.config import ConfigError
+from saccl.envs.rad_search import EnvConfig
+from saccl.scenario import Region, Scenario, save_scenario
+from saccl.training import (
+    VARIANTS,
+    CheckpointError,
+    evaluate,
+    load_policy,
+    load_run_config,
+    make_config,
+    make_env,
+    make_validation_cases,
+    train,
+)
+from saccl.training.checkpoint import latest_checkpoint, list_checkpoints, load_state
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = sys.executable
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    """6 m x 6 m free arena; start near the entrance, the source in a 2 m x 1.5 m patch; radius 1 m, 20 steps."""
+    scenario = Scenario(
+        name="tiny",
+        arena=(6.0, 6.0),
+        success_radius_m=1.0,
+        max_steps=20,
+        start_region=Region((0.0, 6.0), (0.0, 1.5)),
+        source_region=Region((2.0, 4.0), (3.5, 5.0)),
+    )
+    return save_scenario(scenario, tmp_path_factory.mktemp("scenario") / "tiny.yaml")
+
+
+def small(tiny: Path, out: Path, **extra) -> dict:
+    """Overrides for quick runs: small nets and batch, short phases, no progress bar."""
+    return {
+        "scenario": str(tiny),
+        "out_dir": str(out),
+        "threads": 1,
+        "agent.hidden_sizes": [16, 16],
+        "sac.batch_size": 32,
+        "sac.random_steps": 20,
+        "sac.learning_starts": 20,
+        "replay.capacity": 5000,
+        "eval.n_cases": 3,
+        "eval.every_episodes": 4,
+        "log.progress": False,
+        "checkpoint.every_episodes": 4,
+        "curriculum.episodes_per_region": 3,
+        **extra,
+    }
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+# ---------------------------------------------------------------------------------------------- learning
+def test_saccl_clearly_beats_a_random_policy_and_stops_at_the_target(tiny, tmp_path):
+    from torchrl.envs.utils import RandomPolicy
+
+    over = small(
+        tiny, tmp_path, seed=0, episodes=10_000, max_env_steps=3000, run_name="learn",
+        **{"agent.hidden_sizes": [64, 64], "sac.batch_size": 64, "sac.random_steps": 300, "sac.learning_starts": 300,
+           "sac.alpha_init": 0.1, "sac.actor_lr": 1e-3, "sac.critic_lr": 1e-3, "sac.alpha_lr": 1e-3,
+           "eval.n_cases": 40, "eval.every_episodes": 25, "eval.target_success": 0.8, "checkpoint.every_episodes": 0,
+           "replay.save_in_checkpoint": False, "curriculum.episodes_per_region": 20, "log.tensorboard": False},
+    )
+    cfg = make_config(overrides=over)
+    summary = train(cfg)
+    trained = summary["final_eval"]
+    assert summary["stop_reason"] == "target_success" and summary["reached_target"]
+    assert summary["env_steps"] < 3000
+
+    scenario_env = make_env(str(tiny), cfg.env, seed=0)
+    from saccl.scenario import load_scenario
+
+    cases = make_validation_cases(load_scenario(tiny), cfg.eval.n_cases, cfg.eval.seed)
+    torch.manual_seed(0)
+    random_result, _ = evaluate(RandomPolicy(scenario_env.action_spec), scenario_env, cases, cfg.eval.seed)
+    assert random_result.success_rate < 0.3
+    assert trained["success_rate"] >= 0.8
+    assert trained["success_rate"] >= random_result.success_rate + 0.4
+    assert trained["final_error_m"] < random_result.final_error_m
+    # the saved policy is the trained one
+    actor, saved_cfg = load_policy(tmp_path / "learn")
+    again, _ = evaluate(actor, make_env(str(tiny), saved_cfg.env, seed=0), cases, cfg.eval.seed)
+    assert again.success_rate == trained["success_rate"]
+
+
+# ---------------------------------------------------------------------------------------------- variants
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_every_variant_trains_through_the_same_loop(tiny, tmp_path, variant):
+    extra = {"agent.lstm_slice_len": 8} if variant == "sac_lstm" else {}
+    cfg = make_config(overrides=small(tiny, tmp_path, episodes=5, run_name=variant, **extra), variant=variant)
+    for key, value in VARIANTS[variant].items():
+        node = cfg
+        for part in key.split("."):
+            node = getattr(node, part)
+        assert node == value
+    summary = train(cfg)
+    assert summary["episodes"] == 5 and summary["updates"] > 0
+    assert (tmp_path / variant / "policy.pt").exists()
+    saved = load_run_config(tmp_path / variant)
+    assert saved == cfg
+    obs_dim = make_env(str(tiny), cfg.env).observation_spec["observation"].shape[-1]
+    assert obs_dim == 13 + 3 * cfg.env.observation.history_steps
+    # reward, budgets and networks identical across variants
+    ref = make_config(overrides=small(tiny, tmp_path, episodes=5, run_name=variant, **extra))
+    assert (cfg.env.reward, cfg.agent.hidden_sizes, cfg.episodes, cfg.curriculum.regions) == (
+        ref.env.reward, ref.agent.hidden_sizes, ref.episodes, ref.curriculum.regions)
+
+
+def test_metrics_curriculum_region_and_run_layout(tiny, tmp_path):
+    cfg = make_config(overrides=small(tiny, tmp_path, episodes=8, run_name="m", **{"log.update_every": 5}))
+    summary = train(cfg)
+    run = tmp_path / "m"
+    for name in ("config.yaml", "validation_cases.json", "policy.pt", "summary.json"):
+        assert (run / name).exists(), name
+    assert json.loads((run / "summary.json").read_text())["episodes"] == 8
+    episodes = read_csv(run / "metrics" / "episodes.csv")
+    assert [int(r["episode"]) for r in episodes] == list(range(1, 9))
+    assert [r["region"] for r in episodes] == ["U1"] * 3 + ["U2"] * 3 + ["U3"] * 2
+    for col in ("episode_reward", "final_error_m", "success", "steps", "alpha", "loss_qvalue", "loss_actor", "reward/time"):
+        assert col in episodes[0]
+    updates = read_csv(run / "metrics" / "updates.csv")
+    assert updates and {"loss_qvalue", "loss_actor", "loss_alpha", "alpha", "td_error", "beta"} <= set(updates[0])
+    evals = read_csv(run / "metrics" / "eval.csv")
+    assert [int(r["episode"]) for r in evals] == [4, 8]
+    assert summary["curriculum"]["stage"] == "U3"
+    assert list((run / "tb").glob("events.out.tfevents.*"))
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tags = EventAccumulator(str(run / "tb")).Reload().Tags()["scalars"]
+    for tag in ("train/episode_reward", "train/success_rate", "train/stage", "train/loss_qvalue", "eval/success_rate",
+                "time/env_steps_per_s", "reward/success"):
+        assert tag in tags, tag
+
+
+def test_wall_clock_limit_stops_and_is_recorded(tiny, tmp_path):
+    cfg = make_config(overrides=small(tiny, tmp_path, episodes=50, run_name="w", max_wall_clock_s=1e-3))
+    summary = train(cfg)
+    assert summary["stop_reason"] == "wall_clock" and summary["episodes"] == 1 and summary["early_stopped"]
+    assert summary["max_wall_clock_s"] == pytest.approx(1e-3)
+    assert summary["final_eval"]["episode"] == 1  # a final validation is always run
+
+
+# ---------------------------------------------------------------------------------------------- resume
+def _assert_same(a, b, path=""):
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            if k in ("run_name", "elapsed_s", "eval_s"):
+                continue
+            _assert_same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, torch.Tensor):
+        assert torch.equal(a, b), path
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _assert_same(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and math.isnan(a):
+        assert math.isnan(b), path
+    else:
+        assert a == b, path
+
+
+def test_resume_continues_with_identical_state(tiny, tmp_path):
+    base = small(tiny, tmp_path)
+    train(make_config(overrides={**base, "episodes": 8, "run_name": "straight"}))
+    train(make_config(overrides={**base, "episodes": 4, "run_name": "split"}))
+    first = load_state(latest_checkpoint(tmp_path / "split"))
+    assert first["counters"]["updates"] > 0 and first["curriculum"]["stage"] == 1 and first["replay"]["saved"]
+    resumed = train(load_run_config(tmp_path / "split", {"episodes": 8}), resume=tmp_path / "split")
+    assert resumed["episodes"] == 8
+    a = load_state(latest_checkpoint(tmp_path / "straight"))
+    b = load_state(latest_checkpoint(tmp_path / "split"))
+    # weights, target nets, log-alpha, optimisers, curriculum, counters, RNG states, statistics: all equal
+    _assert_same(a, b)
+    # one consistent metrics record
+    eps = read_csv(tmp_path / "split" / "metrics" / "episodes.csv")
+    assert [int(r["episode"]) for r in eps] == list(range(1, 9))
+
+
+def test_killed_run_can_be_resumed(tiny, tmp_path):
+    over = small(tiny, tmp_path, episodes=14, run_name="killed",
+                 **{"checkpoint.every_episodes": 2, "eval.every_episodes": 7, "log.tensorboard": False})
+    args = [PY, str(ROOT / "train" / "sac.py"), "--scenario", str(tiny), "--out", str(tmp_path), "--run-name", "killed",
+            "--episodes", "14", "--threads", "1"]
+    for key, value in over.items():
+        if key not in ("scenario", "out_dir", "run_name", "episodes", "threads"):
+            args += ["--set", f"{key}={json.dumps(value)}"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    run = tmp_path / "killed"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list_checkpoints(run)) < 2:
+        assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = int(latest_checkpoint(run).name.split("_")[1])
+    assert 2 <= done < 14
+    out = subprocess.run([PY, str(ROOT / "train" / "sac.py"), "--resume", str(run)], cwd=ROOT, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert f"resumed from ckpt_{done:08d}" in out.stdout + out.stderr
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["episodes"] == 14 and summary["stop_reason"] == "budget"
+    assert [int(r["episode"]) for r in read_csv(run / "metrics" / "episodes.csv")] == list(range(1, 15))
+
+
+# ---------------------------------------------------------------------------------------------- errors
+def _cli():
+    spec = importlib.util.spec_from_file_location("train_sac", ROOT / "train" / "sac.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["--set", "sac.lrr=1e-3"], "sac.lrr: unknown key"),
+        (["--set", "sac.batch_siz=3"], "valid keys: batch_size"),
+        (["--set", "sac.gamma=1.5"], "sac.gamma: must lie in [0, 1]"),
+        (["--episodes", "0"], "episodes: must be >= 1"),
+        (["--variant", "sacc"], "unknown variant 'sacc'"),
+        (["--variant", "sac", "--set", "replay.prioritized=true"], "contradicts variant 'sac'"),
+        (["--scenario", "nowhere"], "unknown scenario 'nowhere'"),
+        (["--set", "notakey"], "expected KEY=VALUE"),
+    ],
+)
+def test_bad_configs_give_one_clear_line(argv, message, capsys, tmp_path):
+    code = _cli().main([*argv, "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err and "Traceback" not in err and err.startswith("error: ")
+
+
+def test_config_file_errors_name_the_file(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("sac:\n  actor_lr: -1\n")
+    assert _cli().main(["--config", str(bad), "--print-config"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.yaml" in err and "sac.actor_lr" in err
+
+
+def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path, capsys):
+    cli = _cli()
+    # no such run / no checkpoint
+    assert cli.main(["--resume", str(tmp_path / "nope")]) == 2
+    assert "no such run directory" in capsys.readouterr().err
+    train(make_config(overrides=small(tiny, tmp_path, episodes=2, run_name="r", **{"checkpoint.every_episodes": 0})))
+    run = tmp_path / "r"
+    ckpt = latest_checkpoint(run)
+    state = ckpt / "state.pt"
+    original = state.read_bytes()
+    # truncated / corrupt
+    state.write_bytes(original[: len(original) // 2])
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        train(load_run_config(run), resume=run)
+    state.write_bytes(b"garbage" * 100)
+    assert cli.main(["--resume", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "not a readable checkpoint" in err and "Traceback" not in err
+    # foreign: another format, or a pickled object that weights_only refuses
+    torch.save({"format": "something-else"}, state)
+    with pytest.raises(CheckpointError, match="not a saccl-checkpoint-v1 file"):
+        train(load_run_config(run), resume=run)
+    torch.save({"format": "saccl-checkpoint-v1", "x": EnvConfig()}, state)
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        train(load_run_config(run), resume=run)
+    # a checkpoint of another configuration
+    state.write_bytes(original)
+    other = make_config(overrides=small(tiny, tmp_path, episodes=2, run_name="r", **{"agent.hidden_sizes": [8]}))
+    with pytest.raises(CheckpointError, match="different run configuration.*agent.hidden_sizes"):
+        train(other, resume=run)
+    # a resume may change budgets, not the method
+    with pytest.raises(ConfigError, match="cannot change 'sac.actor_lr'"):
+        load_run_config(run, {"sac.actor_lr": 1.0})
+    assert cli.main(["--resume", str(run), "--seed", "3"]) == 2
+    assert "cannot be combined with --resume" in capsys.readouterr().err
+    # a fresh run never overwrites an existing run directory
+    with pytest.raises(ConfigError, match="exists and is not empty"):
+        train(make_config(overrides=small(tiny, tmp_path, episodes=2, run_name="r")))

@@ -1,0 +1,130 @@
+#!/usr/bin/env python
+"""Train SACCL (or an ablation variant) on the radiation-source search task.
+
+    python train/sac.py --scenario fixed                      # the paper's method, default budget
+    python train/sac.py --scenario fixed --variant sac_cl --seed 1
+    python train/sac.py --config my.yaml --set sac.actor_lr=1e-3 --set eval.every_episodes=50
+    python train/sac.py --resume runs/fixed__saccl__0__20261213-101500 [--episodes 10000]
+    python train/sac.py --print-config --variant sac_lstm     # the resolved config, as YAML
+
+Every setting lives in ``saccl.training.TrainConfig`` (``docs/training.md`` lists them); flags and
+``--set key=value`` only override it. Bad keys or values, and missing or corrupt checkpoints, end with a
+one-line error and exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
+
+from saccl.config import ConfigError, load_file, parse_overrides, to_dict  # noqa: E402
+
+FLAG_FIELDS = {  # CLI flag -> config field
+    "scenario": "scenario",
+    "variant": "variant",
+    "seed": "seed",
+    "episodes": "episodes",
+    "out": "out_dir",
+    "run_name": "run_name",
+    "device": "device",
+    "threads": "threads",
+    "wall_clock_s": "max_wall_clock_s",
+    "target_success": "eval.target_success",
+}
+NOT_WITH_RESUME = ("scenario", "variant", "seed", "out", "run_name", "config")
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
+                                epilog="Config reference: docs/training.md")
+    p.add_argument("--config", type=Path, help="YAML/JSON file with (nested) TrainConfig overrides")
+    p.add_argument("--scenario", help="built-in scenario (free, fixed, unknown) or a scenario file")
+    p.add_argument("--variant", help="sac | sac_cl | sac_lstm | saccl (default) | custom")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--episodes", type=int, help="episode budget (default 8000)")
+    p.add_argument("--out", help="parent directory of run directories (default runs/)")
+    p.add_argument("--run-name", dest="run_name", help="run directory name instead of the generated one")
+    p.add_argument("--device", help="cpu (default) or cuda[:N]")
+    p.add_argument("--threads", type=int, help="torch.set_num_threads (default 1; 2 only on an idle machine)")
+    p.add_argument("--wall-clock-s", dest="wall_clock_s", type=float, help="stop after this many seconds")
+    p.add_argument("--target-success", dest="target_success",
+                   help="early-stop at this validation success rate (default 0.95; 'none' to disable)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="dotted override, e.g. --set sac.actor_lr=1e-3 (repeatable)")
+    p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a run from its newest checkpoint")
+    p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
+    return p.parse_args(argv)
+
+
+def build_config(args: argparse.Namespace):
+    from saccl.training import load_run_config, make_config
+
+    overrides = parse_overrides(args.overrides)
+    for flag, field in FLAG_FIELDS.items():
+        value = getattr(args, flag)
+        if value is None:
+            continue
+        if flag == "target_success":
+            value = None if str(value).lower() in ("none", "null") else float(value)
+        overrides[field] = value
+    if args.resume is not None:
+        used = [f"--{f.replace('_', '-')}" for f in NOT_WITH_RESUME if getattr(args, f, None) is not None]
+        if used:
+            raise ConfigError(f"{', '.join(used)} cannot be combined with --resume (the run keeps its own config)")
+        return load_run_config(args.resume, overrides)
+    base = load_file(args.config) if args.config is not None else None
+    variant = overrides.pop("variant", None)
+    try:
+        return make_config(base, overrides, variant=variant)
+    except ConfigError as err:
+        raise (err.in_file(args.config) if args.config is not None and not err.source else err) from None
+
+
+def print_summary(summary: dict) -> None:
+    ev = summary["final_eval"]
+    lines = [
+        f"run:        {summary['run_dir']}",
+        f"stopped:    {summary['stop_reason']} after {summary['episodes']} episodes, {summary['env_steps']} env steps, "
+        f"{summary['updates']} updates, {summary['wall_clock_s'] / 60:.1f} min",
+        f"validation: success {ev['success_rate']:.3f} on {ev['n_cases']} cases, final error {ev['final_error_m']:.2f} m, "
+        f"{ev['steps']:.1f} steps, path {ev['path_length_m']:.1f} m (episode {ev['episode']})",
+    ]
+    if summary.get("best_eval"):
+        b = summary["best_eval"]
+        lines.append(f"best:       success {b['success_rate']:.3f} at episode {b['episode']}")
+    target = summary["target_success"]
+    if target is not None:
+        lines.append(f"target:     {target:g} {'reached' if summary['reached_target'] else 'not reached'}")
+    lines.append(f"curriculum: {summary['curriculum']['stage']}")
+    print("\n".join(lines))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    from saccl.replay import ReplayError
+    from saccl.training import CheckpointError, train
+
+    try:
+        cfg = build_config(args)
+        if args.print_config:
+            print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
+            return 0
+        summary = train(cfg, resume=args.resume)
+    except (ConfigError, CheckpointError, ReplayError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; resume with --resume RUN_DIR (from the newest checkpoint)", file=sys.stderr)
+        return 130
+    print_summary(summary)
+    print(f"summary:    {Path(summary['run_dir']) / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -52,8 +52,12 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--compile", action="store_true", help="torch.compile the loss")
     p.add_argument("--updates", type=int, default=200, help="timed gradient steps")
     p.add_argument("--env-steps", type=int, default=500, help="timed env steps")
-    p.add_argument("--train-steps", type=int, default=1500, help="env steps of the train() measurement (0: skip)")
-    p.add_argument("--episode-len", type=float, default=100.0, help="steps per episode for 'per 1000 episodes'")
+    p.add_argument(
+        "--train-steps", type=int, default=1500, help="env steps of the train() measurement (0: skip)"
+    )
+    p.add_argument(
+        "--episode-len", type=float, default=100.0, help="steps per episode for 'per 1000 episodes'"
+    )
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", type=Path, help="also write the results here")
     return p.parse_args()
@@ -83,13 +87,23 @@ def bench_components(cfg, n_updates: int, n_steps: int) -> dict[str, float]:
     loss, updater = make_loss(cfg.sac, actor, critic, act_spec)
     optim = make_optimizers(cfg.sac, loss)
     loss_fn = torch.compile(loss) if cfg.sac.compile else loss
-    rb = make_replay_buffer(cfg.replay, cfg.sac.batch_size, slice_len=cfg.agent.lstm_slice_len if lstm else None,
-                            generator=torch.Generator().manual_seed(0))
-    keys = ["observation", "action", "is_init", EPISODE_KEY] + [("next", k) for k in
-                                                                 ("observation", "reward", "done", "terminated", "truncated")]
+    rb = make_replay_buffer(
+        cfg.replay,
+        cfg.sac.batch_size,
+        slice_len=cfg.agent.lstm_slice_len if lstm else None,
+        generator=torch.Generator().manual_seed(0),
+    )
+    keys = ["observation", "action", "is_init", EPISODE_KEY] + [
+        ("next", k) for k in ("observation", "reward", "done", "terminated", "truncated")
+    ]
     if lstm is not None:
-        keys += ["recurrent_state_h", "recurrent_state_c", ("next", "recurrent_state_h"),
-                 ("next", "recurrent_state_c"), ("next", "is_init")]
+        keys += [
+            "recurrent_state_h",
+            "recurrent_state_c",
+            ("next", "recurrent_state_h"),
+            ("next", "recurrent_state_c"),
+            ("next", "is_init"),
+        ]
 
     # env steps while acting (actor + env + replay add)
     td, episode, t_env = env.reset(), 0, []
@@ -109,7 +123,7 @@ def bench_components(cfg, n_updates: int, n_steps: int) -> dict[str, float]:
 
     def one_update() -> None:
         batch = rb.sample()
-        with (set_recurrent_mode(True) if lstm is not None else nullcontext()):
+        with set_recurrent_mode(True) if lstm is not None else nullcontext():
             embed_batch(actor, batch)
             out = loss_fn(batch)
         optim.zero_grad()
@@ -139,13 +153,23 @@ def bench_components(cfg, n_updates: int, n_steps: int) -> dict[str, float]:
 
 def bench_train(cfg, steps: int, episode_len: float) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as out:
-        run = override(cfg, {
-            "out_dir": out, "run_name": "bench", "max_env_steps": steps, "episodes": 10**6,
-            "log.progress": False, "log.tensorboard": False, "checkpoint.every_episodes": 0,
-            "replay.save_in_checkpoint": False, "eval.every_episodes": 10**6, "eval.n_cases": 1,
-            "sac.random_steps": min(cfg.sac.random_steps, steps // 3),
-            "sac.learning_starts": min(cfg.sac.learning_starts, steps // 3),
-        })
+        run = override(
+            cfg,
+            {
+                "out_dir": out,
+                "run_name": "bench",
+                "max_env_steps": steps,
+                "episodes": 10**6,
+                "log.progress": False,
+                "log.tensorboard": False,
+                "checkpoint.every_episodes": 0,
+                "replay.save_in_checkpoint": False,
+                "eval.every_episodes": 10**6,
+                "eval.n_cases": 1,
+                "sac.random_steps": min(cfg.sac.random_steps, steps // 3),
+                "sac.learning_starts": min(cfg.sac.learning_starts, steps // 3),
+            },
+        )
         t0 = time.perf_counter()
         summary = train(run)
         wall = time.perf_counter() - t0
@@ -173,13 +197,22 @@ def main() -> int:
     results = []
     for threads in args.threads:
         cfg = build_cfg(args, threads)
-        row = {"threads": threads, "variant": cfg.variant, "hidden": list(cfg.agent.hidden_sizes),
-               "batch": cfg.sac.batch_size, "utd": cfg.sac.utd_ratio, "compile": cfg.sac.compile}
+        row = {
+            "threads": threads,
+            "variant": cfg.variant,
+            "hidden": list(cfg.agent.hidden_sizes),
+            "batch": cfg.sac.batch_size,
+            "utd": cfg.sac.utd_ratio,
+            "compile": cfg.sac.compile,
+        }
         row.update(bench_components(cfg, args.updates, args.env_steps))
         if args.train_steps:
             row.update(bench_train(cfg, args.train_steps, args.episode_len))
         results.append(row)
-        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()), flush=True)
+        print(
+            " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()),
+            flush=True,
+        )
     if args.json is not None:
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     return 0

@@ -67,7 +67,8 @@ class CurriculumConfig:
             for lo, hi in ((x0, x1), (y0, y1)):
                 if not (0.0 <= lo < hi <= 1.0):
                     raise ConfigError(
-                        f"fractions must satisfy 0 <= lo < hi <= 1, got {((x0, x1), (y0, y1))}", f"regions[{i}]"
+                        f"fractions must satisfy 0 <= lo < hi <= 1, got {((x0, x1), (y0, y1))}",
+                        f"regions[{i}]",
                     )
         if self.order is not None and sorted(self.order) != list(range(len(self.regions))):
             raise ConfigError(
@@ -76,7 +77,9 @@ class CurriculumConfig:
         if self.episodes_per_region < 1:
             raise ConfigError(f"must be >= 1, got {self.episodes_per_region}", "episodes_per_region")
         if self.success_threshold is not None and not 0.0 < self.success_threshold <= 1.0:
-            raise ConfigError(f"must lie in (0, 1] or be null, got {self.success_threshold}", "success_threshold")
+            raise ConfigError(
+                f"must lie in (0, 1] or be null, got {self.success_threshold}", "success_threshold"
+            )
         if self.window < 1:
             raise ConfigError(f"must be >= 1, got {self.window}", "window")
 
@@ -140,7 +143,7 @@ class RegionCurriculum:
 
     @property
     def stage_name(self) -> str:
-        """"U1".."Uk" or "all"."""
+        """ "U1".."Uk" or "all"."""
         return WHOLE_AREA if self.finished else f"U{self.stage + 1}"
 
     @property
@@ -163,7 +166,9 @@ class RegionCurriculum:
             and len(self._window) >= cfg.window
             and self.success_rate >= cfg.success_threshold
         ):
-            reason = f"success {self.success_rate:.2f} >= {cfg.success_threshold:g} over {cfg.window} episodes"
+            reason = (
+                f"success {self.success_rate:.2f} >= {cfg.success_threshold:g} over {cfg.window} episodes"
+            )
         elif self.episodes_in_stage >= cfg.episodes_per_region:
             reason = f"{cfg.episodes_per_region} episodes"
         if reason is None:

@@ -132,7 +132,9 @@ def make_replay_buffer(
     storage = LazyTensorStorage(cfg.capacity, device=device)
     if slice_len is not None:
         if cfg.prioritized:
-            raise ConfigError("prioritized replay with the LSTM's sequence sampling is not supported", "replay.prioritized")
+            raise ConfigError(
+                "prioritized replay with the LSTM's sequence sampling is not supported", "replay.prioritized"
+            )
         if batch_size % slice_len:
             raise ConfigError(
                 f"sac.batch_size={batch_size} must be a multiple of agent.lstm_slice_len={slice_len}",
@@ -144,7 +146,9 @@ def make_replay_buffer(
             strict_length=False,
             output_layout="batch_time",
         )
-        rb = TensorDictReplayBuffer(storage=storage, sampler=sampler, batch_size=batch_size, generator=generator)
+        rb = TensorDictReplayBuffer(
+            storage=storage, sampler=sampler, batch_size=batch_size, generator=generator
+        )
     elif cfg.prioritized:
         require_segment_tree()
         rb = TensorDictPrioritizedReplayBuffer(
@@ -159,7 +163,9 @@ def make_replay_buffer(
         if not isinstance(rb.sampler, PrioritizedSampler):  # pragma: no cover - TorchRL contract
             raise ReplayError(f"expected a PrioritizedSampler, got {type(rb.sampler).__name__}")
     else:
-        rb = TensorDictReplayBuffer(storage=storage, sampler=RandomSampler(), batch_size=batch_size, generator=generator)
+        rb = TensorDictReplayBuffer(
+            storage=storage, sampler=RandomSampler(), batch_size=batch_size, generator=generator
+        )
     return rb
 
 

@@ -141,7 +141,9 @@ def _lstm_rollout(actor, steps=12, episode_len=5):
             t_in_ep += 1
             if t_in_ep == episode_len:  # new episode: fresh state, is_init
                 t_in_ep = 0
-                td = TensorDict({"observation": torch.randn(7), "is_init": torch.ones(1, dtype=torch.bool)}, [])
+                td = TensorDict(
+                    {"observation": torch.randn(7), "is_init": torch.ones(1, dtype=torch.bool)}, []
+                )
                 for k in keys:
                     td[k] = torch.zeros(primer.primers[k].shape)
             else:

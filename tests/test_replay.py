@@ -43,7 +43,9 @@ def test_per_uses_torchrls_segment_tree():
     rb.update_priority(torch.tensor([3]), torch.tensor([5.0]))
     # the tree holds (|delta| + eps)^alpha and sums them
     cfg = ReplayConfig()
-    expected = 9 * (1.0 + cfg.eps) ** cfg.alpha + (5.0 + cfg.eps) ** cfg.alpha  # new ones enter at max priority 1
+    expected = (
+        9 * (1.0 + cfg.eps) ** cfg.alpha + (5.0 + cfg.eps) ** cfg.alpha
+    )  # new ones enter at max priority 1
     assert rb.sampler._sum_tree.query(0, 10) == pytest.approx(expected, rel=1e-5)
 
 
@@ -58,7 +60,9 @@ def test_missing_extension_is_a_clear_error_not_a_silent_fallback(monkeypatch):
 def test_per_changes_what_is_sampled_and_weights_compensate():
     g = torch.Generator().manual_seed(0)
     per = make_replay_buffer(ReplayConfig(capacity=1000, alpha=1.0, beta=1.0), 256, generator=g)
-    uniform = make_replay_buffer(ReplayConfig(capacity=1000, prioritized=False), 256, generator=torch.Generator().manual_seed(0))
+    uniform = make_replay_buffer(
+        ReplayConfig(capacity=1000, prioritized=False), 256, generator=torch.Generator().manual_seed(0)
+    )
     per.extend(transitions(100))
     uniform.extend(transitions(100))
     sample = per.sample()
@@ -100,7 +104,12 @@ def test_beta_anneals_linearly_to_one():
         sched.step()
         seen.append(round(float(rb.sampler.beta), 6))
     assert seen[:5] == [0.5, 0.6, 0.7, 0.8, 0.9] and seen[5:] == [1.0, 1.0, 1.0]
-    assert make_beta_scheduler(ReplayConfig(prioritized=False), make_replay_buffer(ReplayConfig(prioritized=False), 4)) is None
+    assert (
+        make_beta_scheduler(
+            ReplayConfig(prioritized=False), make_replay_buffer(ReplayConfig(prioritized=False), 4)
+        )
+        is None
+    )
 
 
 def test_same_generator_state_same_samples():
@@ -114,7 +123,10 @@ def test_same_generator_state_same_samples():
 
 def test_slices_stay_inside_episodes_and_mask_padding():
     rb = make_replay_buffer(
-        ReplayConfig(capacity=200, prioritized=False), 32, slice_len=8, generator=torch.Generator().manual_seed(0)
+        ReplayConfig(capacity=200, prioritized=False),
+        32,
+        slice_len=8,
+        generator=torch.Generator().manual_seed(0),
     )
     data = transitions(60, episode_len=5)  # episodes of 5 < slice_len: padded and masked
     data = torch.cat([data, transitions(40, episode_len=40)], 0)

@@ -78,11 +78,29 @@ def test_saccl_clearly_beats_a_random_policy_and_stops_at_the_target(tiny, tmp_p
     from torchrl.envs.utils import RandomPolicy
 
     over = small(
-        tiny, tmp_path, seed=0, episodes=10_000, max_env_steps=3000, run_name="learn",
-        **{"agent.hidden_sizes": [64, 64], "sac.batch_size": 64, "sac.random_steps": 300, "sac.learning_starts": 300,
-           "sac.alpha_init": 0.1, "sac.actor_lr": 1e-3, "sac.critic_lr": 1e-3, "sac.alpha_lr": 1e-3,
-           "eval.n_cases": 40, "eval.every_episodes": 25, "eval.target_success": 0.8, "checkpoint.every_episodes": 0,
-           "replay.save_in_checkpoint": False, "curriculum.episodes_per_region": 20, "log.tensorboard": False},
+        tiny,
+        tmp_path,
+        seed=0,
+        episodes=10_000,
+        max_env_steps=3000,
+        run_name="learn",
+        **{
+            "agent.hidden_sizes": [64, 64],
+            "sac.batch_size": 64,
+            "sac.random_steps": 300,
+            "sac.learning_starts": 300,
+            "sac.alpha_init": 0.1,
+            "sac.actor_lr": 1e-3,
+            "sac.critic_lr": 1e-3,
+            "sac.alpha_lr": 1e-3,
+            "eval.n_cases": 40,
+            "eval.every_episodes": 25,
+            "eval.target_success": 0.8,
+            "checkpoint.every_episodes": 0,
+            "replay.save_in_checkpoint": False,
+            "curriculum.episodes_per_region": 20,
+            "log.tensorboard": False,
+        },
     )
     cfg = make_config(overrides=over)
     summary = train(cfg)
@@ -126,7 +144,11 @@ def test_every_variant_trains_through_the_same_loop(tiny, tmp_path, variant):
     # reward, budgets and networks identical across variants
     ref = make_config(overrides=small(tiny, tmp_path, episodes=5, run_name=variant, **extra))
     assert (cfg.env.reward, cfg.agent.hidden_sizes, cfg.episodes, cfg.curriculum.regions) == (
-        ref.env.reward, ref.agent.hidden_sizes, ref.episodes, ref.curriculum.regions)
+        ref.env.reward,
+        ref.agent.hidden_sizes,
+        ref.episodes,
+        ref.curriculum.regions,
+    )
 
 
 def test_metrics_curriculum_region_and_run_layout(tiny, tmp_path):
@@ -139,10 +161,21 @@ def test_metrics_curriculum_region_and_run_layout(tiny, tmp_path):
     episodes = read_csv(run / "metrics" / "episodes.csv")
     assert [int(r["episode"]) for r in episodes] == list(range(1, 9))
     assert [r["region"] for r in episodes] == ["U1"] * 3 + ["U2"] * 3 + ["U3"] * 2
-    for col in ("episode_reward", "final_error_m", "success", "steps", "alpha", "loss_qvalue", "loss_actor", "reward/time"):
+    for col in (
+        "episode_reward",
+        "final_error_m",
+        "success",
+        "steps",
+        "alpha",
+        "loss_qvalue",
+        "loss_actor",
+        "reward/time",
+    ):
         assert col in episodes[0]
     updates = read_csv(run / "metrics" / "updates.csv")
-    assert updates and {"loss_qvalue", "loss_actor", "loss_alpha", "alpha", "td_error", "beta"} <= set(updates[0])
+    assert updates and {"loss_qvalue", "loss_actor", "loss_alpha", "alpha", "td_error", "beta"} <= set(
+        updates[0]
+    )
     evals = read_csv(run / "metrics" / "eval.csv")
     assert [int(r["episode"]) for r in evals] == [4, 8]
     assert summary["curriculum"]["stage"] == "U3"
@@ -150,8 +183,15 @@ def test_metrics_curriculum_region_and_run_layout(tiny, tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     tags = EventAccumulator(str(run / "tb")).Reload().Tags()["scalars"]
-    for tag in ("train/episode_reward", "train/success_rate", "train/stage", "train/loss_qvalue", "eval/success_rate",
-                "time/env_steps_per_s", "reward/success"):
+    for tag in (
+        "train/episode_reward",
+        "train/success_rate",
+        "train/stage",
+        "train/loss_qvalue",
+        "eval/success_rate",
+        "time/env_steps_per_s",
+        "reward/success",
+    ):
         assert tag in tags, tag
 
 
@@ -201,10 +241,27 @@ def test_resume_continues_with_identical_state(tiny, tmp_path):
 
 
 def test_killed_run_can_be_resumed(tiny, tmp_path):
-    over = small(tiny, tmp_path, episodes=14, run_name="killed",
-                 **{"checkpoint.every_episodes": 2, "eval.every_episodes": 7, "log.tensorboard": False})
-    args = [PY, str(ROOT / "train" / "sac.py"), "--scenario", str(tiny), "--out", str(tmp_path), "--run-name", "killed",
-            "--episodes", "14", "--threads", "1"]
+    over = small(
+        tiny,
+        tmp_path,
+        episodes=14,
+        run_name="killed",
+        **{"checkpoint.every_episodes": 2, "eval.every_episodes": 7, "log.tensorboard": False},
+    )
+    args = [
+        PY,
+        str(ROOT / "train" / "sac.py"),
+        "--scenario",
+        str(tiny),
+        "--out",
+        str(tmp_path),
+        "--run-name",
+        "killed",
+        "--episodes",
+        "14",
+        "--threads",
+        "1",
+    ]
     for key, value in over.items():
         if key not in ("scenario", "out_dir", "run_name", "episodes", "threads"):
             args += ["--set", f"{key}={json.dumps(value)}"]
@@ -219,8 +276,14 @@ def test_killed_run_can_be_resumed(tiny, tmp_path):
     proc.wait()
     done = int(latest_checkpoint(run).name.split("_")[1])
     assert 2 <= done < 14
-    out = subprocess.run([PY, str(ROOT / "train" / "sac.py"), "--resume", str(run)], cwd=ROOT, env=env,
-                         capture_output=True, text=True, timeout=300)
+    out = subprocess.run(
+        [PY, str(ROOT / "train" / "sac.py"), "--resume", str(run)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert f"resumed from ckpt_{done:08d}" in out.stdout + out.stderr
     summary = json.loads((run / "summary.json").read_text())
@@ -229,6 +292,12 @@ def test_killed_run_can_be_resumed(tiny, tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------- errors
+def load_state_dict_config(raw: bytes, tmp_path: Path) -> dict:
+    copy = tmp_path / "copy.pt"
+    copy.write_bytes(raw)
+    return load_state(copy)["config"]
+
+
 def _cli():
     spec = importlib.util.spec_from_file_location("train_sac", ROOT / "train" / "sac.py")
     module = importlib.util.module_from_spec(spec)
@@ -254,6 +323,7 @@ def test_bad_configs_give_one_clear_line(argv, message, capsys, tmp_path):
     err = capsys.readouterr().err
     assert code == 2
     assert message in err and "Traceback" not in err and err.startswith("error: ")
+    assert not any(tmp_path.iterdir())  # nothing written
 
 
 def test_config_file_errors_name_the_file(tmp_path, capsys):
@@ -269,7 +339,11 @@ def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path
     # no such run / no checkpoint
     assert cli.main(["--resume", str(tmp_path / "nope")]) == 2
     assert "no such run directory" in capsys.readouterr().err
-    train(make_config(overrides=small(tiny, tmp_path, episodes=2, run_name="r", **{"checkpoint.every_episodes": 0})))
+    train(
+        make_config(
+            overrides=small(tiny, tmp_path, episodes=2, run_name="r", **{"checkpoint.every_episodes": 0})
+        )
+    )
     run = tmp_path / "r"
     ckpt = latest_checkpoint(run)
     state = ckpt / "state.pt"
@@ -289,9 +363,15 @@ def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path
     torch.save({"format": "saccl-checkpoint-v1", "x": EnvConfig()}, state)
     with pytest.raises(CheckpointError, match="not a readable checkpoint"):
         train(load_run_config(run), resume=run)
+    # the right format but a part missing
+    torch.save({"format": "saccl-checkpoint-v1", "config": load_state_dict_config(original, tmp_path)}, state)
+    with pytest.raises(CheckpointError, match="incomplete or incompatible checkpoint"):
+        train(load_run_config(run), resume=run)
     # a checkpoint of another configuration
     state.write_bytes(original)
-    other = make_config(overrides=small(tiny, tmp_path, episodes=2, run_name="r", **{"agent.hidden_sizes": [8]}))
+    other = make_config(
+        overrides=small(tiny, tmp_path, episodes=2, run_name="r", **{"agent.hidden_sizes": [8]})
+    )
     with pytest.raises(CheckpointError, match="different run configuration.*agent.hidden_sizes"):
         train(other, resume=run)
     # a resume may change budgets, not the method

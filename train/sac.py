@@ -40,8 +40,11 @@ NOT_WITH_RESUME = ("scenario", "variant", "seed", "out", "run_name", "config")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter,
-                                epilog="Config reference: docs/training.md")
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Config reference: docs/training.md",
+    )
     p.add_argument("--config", type=Path, help="YAML/JSON file with (nested) TrainConfig overrides")
     p.add_argument("--scenario", help="built-in scenario (free, fixed, unknown) or a scenario file")
     p.add_argument("--variant", help="sac | sac_cl | sac_lstm | saccl (default) | custom")
@@ -52,10 +55,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--device", help="cpu (default) or cuda[:N]")
     p.add_argument("--threads", type=int, help="torch.set_num_threads (default 1; 2 only on an idle machine)")
     p.add_argument("--wall-clock-s", dest="wall_clock_s", type=float, help="stop after this many seconds")
-    p.add_argument("--target-success", dest="target_success",
-                   help="early-stop at this validation success rate (default 0.95; 'none' to disable)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="dotted override, e.g. --set sac.actor_lr=1e-3 (repeatable)")
+    p.add_argument(
+        "--target-success",
+        dest="target_success",
+        help="early-stop at this validation success rate (default 0.95; 'none' to disable)",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="dotted override, e.g. --set sac.actor_lr=1e-3 (repeatable)",
+    )
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue a run from its newest checkpoint")
     p.add_argument("--print-config", action="store_true", help="print the resolved config and exit")
     return p.parse_args(argv)
@@ -70,12 +82,17 @@ def build_config(args: argparse.Namespace):
         if value is None:
             continue
         if flag == "target_success":
-            value = None if str(value).lower() in ("none", "null") else float(value)
+            try:
+                value = None if str(value).lower() in ("none", "null") else float(value)
+            except ValueError:
+                raise ConfigError(f"--target-success: expected a number or 'none', got {value!r}") from None
         overrides[field] = value
     if args.resume is not None:
         used = [f"--{f.replace('_', '-')}" for f in NOT_WITH_RESUME if getattr(args, f, None) is not None]
         if used:
-            raise ConfigError(f"{', '.join(used)} cannot be combined with --resume (the run keeps its own config)")
+            raise ConfigError(
+                f"{', '.join(used)} cannot be combined with --resume (the run keeps its own config)"
+            )
         return load_run_config(args.resume, overrides)
     base = load_file(args.config) if args.config is not None else None
     variant = overrides.pop("variant", None)

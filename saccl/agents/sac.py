@@ -77,7 +77,9 @@ class AgentConfig:
 
     def __post_init__(self) -> None:
         if not self.hidden_sizes or any(h < 1 for h in self.hidden_sizes):
-            raise ConfigError(f"must be a non-empty tuple of widths >= 1, got {self.hidden_sizes}", "hidden_sizes")
+            raise ConfigError(
+                f"must be a non-empty tuple of widths >= 1, got {self.hidden_sizes}", "hidden_sizes"
+            )
         if not self.scale_lb > 0:
             raise ConfigError(f"must be > 0, got {self.scale_lb}", "scale_lb")
         if self.lstm_hidden_size < 1:
@@ -223,7 +225,9 @@ def make_actor(cfg: AgentConfig, observation_spec: TensorSpec, action_spec: Tens
     )
 
 
-def make_critic(cfg: AgentConfig, observation_spec: TensorSpec, action_spec: TensorSpec) -> TensorDictModuleLike:
+def make_critic(
+    cfg: AgentConfig, observation_spec: TensorSpec, action_spec: TensorSpec
+) -> TensorDictModuleLike:
     """Q(s, a) -> ``state_action_value``; with ``cfg.lstm`` it also reads the detached ``embed``."""
     obs_dim, act_dim = _dim(observation_spec), _dim(action_spec)
     if not cfg.lstm:
@@ -324,7 +328,11 @@ class Optimizers:
         return norms
 
     def state_dict(self) -> dict:
-        return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(), "alpha": self.alpha.state_dict()}
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "alpha": self.alpha.state_dict(),
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])

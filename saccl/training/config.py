@@ -89,7 +89,9 @@ def variant_flags(variant: str) -> dict[str, Any]:
     if variant == "custom":
         return {}
     if variant not in VARIANTS:
-        raise ConfigError(f"unknown variant {variant!r}; valid: {', '.join([*VARIANTS, 'custom'])}", "variant")
+        raise ConfigError(
+            f"unknown variant {variant!r}; valid: {', '.join([*VARIANTS, 'custom'])}", "variant"
+        )
     return dict(VARIANTS[variant])
 
 
@@ -206,7 +208,9 @@ class TrainConfig:
         if self.max_env_steps is not None and self.max_env_steps < 1:
             raise ConfigError(f"must be >= 1 or null, got {self.max_env_steps}", "max_env_steps")
         if not self.max_wall_clock_s > 0:
-            raise ConfigError(f"must be > 0 (inf for no limit), got {self.max_wall_clock_s}", "max_wall_clock_s")
+            raise ConfigError(
+                f"must be > 0 (inf for no limit), got {self.max_wall_clock_s}", "max_wall_clock_s"
+            )
         if self.threads < 1:
             raise ConfigError(f"must be >= 1, got {self.threads}", "threads")
         if not (self.device == "cpu" or self.device.startswith("cuda")):
@@ -231,7 +235,8 @@ class TrainConfig:
             )
         if self.replay.capacity < self.sac.batch_size:
             raise ConfigError(
-                f"must be >= sac.batch_size={self.sac.batch_size}, got {self.replay.capacity}", "replay.capacity"
+                f"must be >= sac.batch_size={self.sac.batch_size}, got {self.replay.capacity}",
+                "replay.capacity",
             )
 
 

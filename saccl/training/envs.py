@@ -81,7 +81,9 @@ def make_env(
         seed: seeds the env's ``np_random`` (the only randomness of cases and measurements).
         device: device of the tensordicts the env returns.
     """
-    raw = RadSearchEnv(scenario=scenario if isinstance(scenario, Scenario) else load_scenario(scenario), config=env_cfg)
+    raw = RadSearchEnv(
+        scenario=scenario if isinstance(scenario, Scenario) else load_scenario(scenario), config=env_cfg
+    )
     _, info = raw.reset(seed=seed)
     base = GymWrapper(raw, device=device)
     base.set_info_dict_reader(_InfoReader(tuple(info["reward_terms"]), device=device))

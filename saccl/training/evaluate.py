@@ -37,7 +37,9 @@ class EvalResult:
         return asdict(self)
 
 
-def evaluate(actor: torch.nn.Module, env: EnvBase, cases: Sequence[Case], seed: int) -> tuple[EvalResult, list[dict]]:
+def evaluate(
+    actor: torch.nn.Module, env: EnvBase, cases: Sequence[Case], seed: int
+) -> tuple[EvalResult, list[dict]]:
     """Run each case once with the deterministic policy (tanh of the Gaussian mean).
 
     Case ``i`` is replayed with ``reset(seed=seed + i, options={"case": case})``, so the measurement noise is

@@ -38,7 +38,13 @@ from saccl.agents.sac import (
 )
 from saccl.config import ConfigError, from_dict, load_file, save_file, to_dict
 from saccl.curriculum import RegionCurriculum
-from saccl.replay import EPISODE_KEY, make_beta_scheduler, make_replay_buffer, update_priorities
+from saccl.replay import (
+    EPISODE_KEY,
+    make_beta_scheduler,
+    make_replay_buffer,
+    require_segment_tree,
+    update_priorities,
+)
 from saccl.scenario import Case, load_scenario
 from saccl.training.checkpoint import (
     CHECKPOINT_FORMAT,
@@ -56,8 +62,17 @@ from saccl.training.metrics import MetricLogger
 
 __all__ = ["RESUMABLE_FIELDS", "Counters", "load_policy", "load_run_config", "run_dir_name", "train"]
 
-RESUMABLE_FIELDS = ("episodes", "max_env_steps", "max_wall_clock_s", "device", "threads", "eval.target_success",
-                    "log", "checkpoint", "replay.save_in_checkpoint")
+RESUMABLE_FIELDS = (
+    "episodes",
+    "max_env_steps",
+    "max_wall_clock_s",
+    "device",
+    "threads",
+    "eval.target_success",
+    "log",
+    "checkpoint",
+    "replay.save_in_checkpoint",
+)
 """Config entries a resumed run may change (budgets, limits, logging); everything else must match."""
 
 
@@ -100,7 +115,8 @@ def load_run_config(run_dir: Path, overrides: dict[str, Any] | None = None) -> T
     for key in overrides:
         if not any(key == f or key.startswith(f + ".") for f in RESUMABLE_FIELDS):
             raise ConfigError(
-                f"cannot change {key!r} when resuming; resumable: {', '.join(RESUMABLE_FIELDS)}", source=str(path)
+                f"cannot change {key!r} when resuming; resumable: {', '.join(RESUMABLE_FIELDS)}",
+                source=str(path),
             )
     try:
         return make_config(data, overrides)
@@ -118,8 +134,12 @@ def _rng_state(env_raw, rb) -> dict[str, Any]:
     np_state = np.random.get_state()
     return {
         "torch": torch.get_rng_state(),
-        "numpy": {"keys": torch.from_numpy(np_state[1].astype(np.int64)), "pos": int(np_state[2]),
-                  "has_gauss": int(np_state[3]), "cached_gaussian": float(np_state[4])},
+        "numpy": {
+            "keys": torch.from_numpy(np_state[1].astype(np.int64)),
+            "pos": int(np_state[2]),
+            "has_gauss": int(np_state[3]),
+            "cached_gaussian": float(np_state[4]),
+        },
         "python": random.getstate(),
         "env": env_raw.np_random.bit_generator.state,
         "replay": rb._rng.get_state() if rb._rng is not None else None,
@@ -129,7 +149,9 @@ def _rng_state(env_raw, rb) -> dict[str, Any]:
 def _set_rng_state(state: dict[str, Any], env_raw, rb) -> None:
     torch.set_rng_state(state["torch"])
     n = state["numpy"]
-    np.random.set_state(("MT19937", n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"]))
+    np.random.set_state(
+        ("MT19937", n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"])
+    )
     random.setstate(_as_tuple(state["python"]))
     env_raw.np_random.bit_generator.state = state["env"]
     if state["replay"] is not None and rb._rng is not None:
@@ -190,6 +212,20 @@ class _Means:
         return out
 
 
+def _restore(state, ckpt: Path, loss, optim, curriculum, rb, beta_scheduler, env_raw) -> None:
+    """Load a checkpoint's state into freshly built parts (networks, optimisers, curriculum, buffer, RNGs)."""
+    loss.load_state_dict(state["loss"])
+    optim.load_state_dict(state["optimizers"])
+    curriculum.load_state_dict(state["curriculum"])
+    if state["replay"]["saved"]:
+        check_replay_dir(ckpt / "replay")
+        rb.loads(ckpt / "replay")
+    if beta_scheduler is not None and state["replay"]["beta_scheduler"] is not None:
+        beta_scheduler.load_state_dict(state["replay"]["beta_scheduler"])
+        rb.sampler.beta = state["replay"]["beta"]
+    _set_rng_state(state["rng"], env_raw, rb)
+
+
 # ---------------------------------------------------------------------------------------------- train
 def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, Any]:
     """Train one variant; returns the summary (also written to ``RUN_DIR/summary.json``).
@@ -204,6 +240,14 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         ReplayError: PER without TorchRL's segment tree.
     """
     t_session = time.perf_counter()
+    # -- fail before touching the disk: device, scenario, PER's segment tree
+    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(
+            f"device: {cfg.device!r} requested but CUDA is not available (torch {torch.__version__})"
+        )
+    scenario = load_scenario(cfg.scenario)
+    if cfg.replay.prioritized:
+        require_segment_tree()
     # -- run directory
     if resume is not None:
         run_dir = Path(resume)
@@ -215,7 +259,9 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     else:
         run_dir = Path(cfg.out_dir) / (cfg.run_name or run_dir_name(cfg))
         if run_dir.exists() and any(run_dir.iterdir()):
-            raise ConfigError(f"{run_dir}: run directory exists and is not empty (use --resume to continue it)")
+            raise ConfigError(
+                f"{run_dir}: run directory exists and is not empty (use --resume to continue it)"
+            )
         run_dir.mkdir(parents=True, exist_ok=True)
         state = None
     save_file(cfg, run_dir / "config.yaml")
@@ -226,7 +272,6 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     device = torch.device(cfg.device)
 
     # -- environments and the validation set
-    scenario = load_scenario(cfg.scenario)
     env = make_env(scenario, cfg.env, seed=cfg.seed, device=device)
     eval_env = make_env(scenario, cfg.env, seed=cfg.eval.seed, device=device)
     validation: list[Case] = make_validation_cases(scenario, cfg.eval.n_cases, cfg.eval.seed)
@@ -273,35 +318,40 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
 
     # -- resume
     if state is not None:
-        loss.load_state_dict(state["loss"])
-        optim.load_state_dict(state["optimizers"])
-        curriculum.load_state_dict(state["curriculum"])
-        counters = Counters(**state["counters"])
-        recent_success.extend(state["stats"]["recent_success"])
-        recent_return.extend(state["stats"]["recent_return"])
-        evals = list(state["stats"]["evals"])
-        if state["replay"]["saved"]:
-            check_replay_dir(ckpt / "replay")
-            rb.loads(ckpt / "replay")
-        if beta_scheduler is not None and state["replay"]["beta_scheduler"] is not None:
-            beta_scheduler.load_state_dict(state["replay"]["beta_scheduler"])
-            rb.sampler.beta = state["replay"]["beta"]
-        _set_rng_state(state["rng"], raw_env(env), rb)
+        try:
+            _restore(state, ckpt, loss, optim, curriculum, rb, beta_scheduler, raw_env(env))
+            counters = Counters(**state["counters"])
+            recent_success.extend(state["stats"]["recent_success"])
+            recent_return.extend(state["stats"]["recent_return"])
+            evals = list(state["stats"]["evals"])
+        except CheckpointError:
+            raise
+        except (KeyError, TypeError, ValueError, RuntimeError, OSError) as err:
+            raise CheckpointError(
+                f"{ckpt}: incomplete or incompatible checkpoint: {type(err).__name__}: {err}"
+            ) from None
     raw_env(env).set_source_region(curriculum.region)
 
     logger = MetricLogger(
         run_dir,
         csv_enabled=cfg.log.csv,
         tensorboard=cfg.log.tensorboard,
-        resume_at=None if state is None else {"episode": counters.episodes, "update": counters.updates,
-                                             "env_steps": counters.env_steps},
+        resume_at=None
+        if state is None
+        else {"episode": counters.episodes, "update": counters.updates, "env_steps": counters.env_steps},
     )
     pbar = _progress(cfg, counters.episodes)
     _say(pbar, f"run dir: {run_dir}")
-    _say(pbar, f"curriculum: {curriculum.describe() if cfg.curriculum.enabled else 'off'}; now {curriculum.stage_name}")
+    _say(
+        pbar,
+        f"curriculum: {curriculum.describe() if cfg.curriculum.enabled else 'off'}; now {curriculum.stage_name}",
+    )
     if state is not None:
-        _say(pbar, f"resumed from {ckpt.name}: episode {counters.episodes}, {counters.env_steps} env steps, "
-                   f"{counters.updates} updates, region {curriculum.stage_name}, replay {len(rb)} transitions")
+        _say(
+            pbar,
+            f"resumed from {ckpt.name}: episode {counters.episodes}, {counters.env_steps} env steps, "
+            f"{counters.updates} updates, region {curriculum.stage_name}, replay {len(rb)} transitions",
+        )
 
     # -- one gradient step
     means = _Means()
@@ -324,14 +374,18 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             beta_scheduler.step()
         counters.updates += 1
         td_error = batch.get("td_error")
-        means.add({
-            "loss_qvalue": float(out["loss_qvalue"].detach()),
-            "loss_actor": float(out["loss_actor"].detach()),
-            "loss_alpha": float(out["loss_alpha"].detach()),
-            "alpha": float(out["alpha"]),
-            "entropy": float(out["entropy"]),
-            "td_error": float(td_error[torch.isfinite(td_error)].mean()) if td_error is not None else math.nan,
-        })
+        means.add(
+            {
+                "loss_qvalue": float(out["loss_qvalue"].detach()),
+                "loss_actor": float(out["loss_actor"].detach()),
+                "loss_alpha": float(out["loss_alpha"].detach()),
+                "alpha": float(out["alpha"]),
+                "entropy": float(out["entropy"]),
+                "td_error": float(td_error[torch.isfinite(td_error)].mean())
+                if td_error is not None
+                else math.nan,
+            }
+        )
         if counters.updates % cfg.log.update_every == 0:
             row = {"update": counters.updates, "env_steps": counters.env_steps, **means.pop()}
             if beta_scheduler is not None:
@@ -342,7 +396,6 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     # -- the loop
     last_update: dict[str, float] = {}
     timers = {"env": 0.0, "update": 0.0, "eval": 0.0, "checkpoint": 0.0}
-    stop_reason: str | None = None
     best: dict[str, Any] | None = max(evals, key=lambda e: e["success_rate"]) if evals else None
     last_eval_episode = evals[-1]["episode"] if evals else -1
     t_start = time.perf_counter()
@@ -357,15 +410,22 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         t0 = time.perf_counter()
         result, _ = evaluate(actor, eval_env, validation, cfg.eval.seed)
         timers["eval"] += time.perf_counter() - t0
-        row = {"episode": counters.episodes, "env_steps": counters.env_steps, **result.to_dict(),
-               "eval_s": time.perf_counter() - t0}
+        row = {
+            "episode": counters.episodes,
+            "env_steps": counters.env_steps,
+            **result.to_dict(),
+            "eval_s": time.perf_counter() - t0,
+        }
         evals.append(row)
         last_eval_episode = counters.episodes
         if best is None or row["success_rate"] > best["success_rate"]:
             best = row
         logger.log("eval", row, counters.env_steps, prefix="eval")
-        _say(pbar, f"eval @ episode {counters.episodes}: success {result.success_rate:.2f}, "
-                   f"error {result.final_error_m:.2f} m, {result.steps:.0f} steps ({row['eval_s']:.0f} s)")
+        _say(
+            pbar,
+            f"eval @ episode {counters.episodes}: success {result.success_rate:.2f}, "
+            f"error {result.final_error_m:.2f} m, {result.steps:.0f} steps ({row['eval_s']:.0f} s)",
+        )
         return result
 
     def checkpoint() -> None:
@@ -378,19 +438,40 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             "optimizers": optim.state_dict(),
             "curriculum": curriculum.state_dict(),
             "counters": asdict(counters),
-            "stats": {"recent_success": list(recent_success), "recent_return": list(recent_return), "evals": evals},
+            "stats": {
+                "recent_success": list(recent_success),
+                "recent_return": list(recent_return),
+                "evals": evals,
+            },
             "rng": _rng_state(raw_env(env), rb),
             "replay": {
                 "saved": cfg.replay.save_in_checkpoint,
                 "len": len(rb),
                 "beta": float(rb.sampler.beta) if beta_scheduler is not None else None,
-                "beta_scheduler": _plain_state(beta_scheduler.state_dict()) if beta_scheduler is not None else None,
+                "beta_scheduler": _plain_state(beta_scheduler.state_dict())
+                if beta_scheduler is not None
+                else None,
             },
         }
-        save_checkpoint(run_dir, counters.episodes, ckpt_state,
-                        replay=rb if cfg.replay.save_in_checkpoint else None, keep=cfg.checkpoint.keep)
+        save_checkpoint(
+            run_dir,
+            counters.episodes,
+            ckpt_state,
+            replay=rb if cfg.replay.save_in_checkpoint else None,
+            keep=cfg.checkpoint.keep,
+        )
         timers["checkpoint"] += time.perf_counter() - t0
 
+    def budget_spent(wall: float) -> str | None:
+        if counters.episodes >= cfg.episodes:
+            return "budget"
+        if cfg.max_env_steps is not None and counters.env_steps >= cfg.max_env_steps:
+            return "max_env_steps"
+        if wall >= cfg.max_wall_clock_s:
+            return "wall_clock"
+        return None
+
+    stop_reason = budget_spent(elapsed())  # a resumed run may have nothing left to do
     td = env.reset()
     ep_terms: TensorDictBase | None = None
     while stop_reason is None:
@@ -432,8 +513,11 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         recent_return.append(float(nxt["episode_reward"]))
         if curriculum.record(success):
             raw_env(env).set_source_region(curriculum.region)
-            _say(pbar, f"curriculum -> {curriculum.stage_name} after episode {counters.episodes} "
-                       f"({curriculum.history[-1]['reason']})")
+            _say(
+                pbar,
+                f"curriculum -> {curriculum.stage_name} after episode {counters.episodes} "
+                f"({curriculum.history[-1]['reason']})",
+            )
         wall = elapsed()
         row = {
             "episode": counters.episodes,
@@ -474,17 +558,16 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
                 refresh=False,
             )
 
-        if counters.episodes >= cfg.episodes:
-            stop_reason = "budget"
-        elif cfg.max_env_steps is not None and counters.env_steps >= cfg.max_env_steps:
-            stop_reason = "max_env_steps"
-        elif wall >= cfg.max_wall_clock_s:
-            stop_reason = "wall_clock"
+        stop_reason = budget_spent(wall)
         if counters.episodes % cfg.eval.every_episodes == 0:
             result = run_eval()
             if cfg.eval.target_success is not None and result.success_rate >= cfg.eval.target_success:
                 stop_reason = "target_success"
-        if stop_reason is None and cfg.checkpoint.every_episodes and counters.episodes % cfg.checkpoint.every_episodes == 0:
+        if (
+            stop_reason is None
+            and cfg.checkpoint.every_episodes
+            and counters.episodes % cfg.checkpoint.every_episodes == 0
+        ):
             checkpoint()
         if stop_reason is None:
             td = env.reset()
@@ -498,8 +581,13 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         final = evals[-1]
     checkpoint()
     torch.save(
-        {"format": POLICY_FORMAT, "actor": actor.state_dict(), "config": to_dict(cfg),
-         "observation_dim": int(obs_spec.shape[-1]), "action_dim": int(act_spec.shape[-1])},
+        {
+            "format": POLICY_FORMAT,
+            "actor": actor.state_dict(),
+            "config": to_dict(cfg),
+            "observation_dim": int(obs_spec.shape[-1]),
+            "action_dim": int(act_spec.shape[-1]),
+        },
         run_dir / "policy.pt",
     )
     session = time.perf_counter() - t_session
@@ -511,7 +599,8 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         "stop_reason": stop_reason,
         "early_stopped": stop_reason in ("target_success", "wall_clock"),
         "target_success": cfg.eval.target_success,
-        "reached_target": cfg.eval.target_success is not None and final["success_rate"] >= cfg.eval.target_success,
+        "reached_target": cfg.eval.target_success is not None
+        and final["success_rate"] >= cfg.eval.target_success,
         "max_wall_clock_s": cfg.max_wall_clock_s if math.isfinite(cfg.max_wall_clock_s) else None,
         "episodes": counters.episodes,
         "env_steps": counters.env_steps,
@@ -570,6 +659,9 @@ def _say(pbar, msg: str) -> None:
 def load_policy(path: Path | str, device: str = "cpu") -> tuple[torch.nn.Module, TrainConfig]:
     """The trained actor (deterministic use: ``set_exploration_type(DETERMINISTIC)``) and its config.
 
+    Build the env with ``make_env(cfg.scenario, cfg.env)``; for an LSTM actor also append
+    ``find_lstm(actor).make_tensordict_primer()`` to it, so the recurrent state is carried and reset.
+
     Args:
         path: a run directory (its ``policy.pt``) or a ``policy.pt`` file.
 
@@ -582,6 +674,8 @@ def load_policy(path: Path | str, device: str = "cpu") -> tuple[torch.nn.Module,
     file = path / "policy.pt" if path.is_dir() else path
     state = load_state(file, expected_format=POLICY_FORMAT)
     cfg = from_dict(TrainConfig, state["config"])
-    actor = make_actor(cfg.agent, Unbounded((state["observation_dim"],)), Bounded(-1.0, 1.0, (state["action_dim"],)))
+    actor = make_actor(
+        cfg.agent, Unbounded((state["observation_dim"],)), Bounded(-1.0, 1.0, (state["action_dim"],))
+    )
     actor.load_state_dict(state["actor"])
     return actor.to(device).eval(), cfg

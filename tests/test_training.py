@@ -382,3 +382,28 @@ def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path
     # a fresh run never overwrites an existing run directory
     with pytest.raises(ConfigError, match="exists and is not empty"):
         train(make_config(overrides=small(tiny, tmp_path, episodes=2, run_name="r")))
+
+
+def test_record_every_writes_training_episodes_and_resume_continues_the_numbering(tiny, tmp_path):
+    from saccl.recording import entity_row_counts
+
+    cfg = make_config(overrides=small(tiny, tmp_path, episodes=5, run_name="rec", **{"log.record_every": 2}))
+    summary = train(cfg)
+    run_dir = Path(summary["run_dir"])
+    episodes = read_csv(run_dir / "metrics" / "episodes.csv")
+    files = sorted(p.name for p in (run_dir / "recordings").glob("*.rrd"))
+    assert files == ["episode_000001.rrd", "episode_000003.rrd", "episode_000005.rrd"]
+    for name in files:
+        n = int(name[8:14])
+        steps = int(episodes[n - 1]["steps"])
+        # One pose row per env step plus the reset: the recording is of that very training episode.
+        assert entity_row_counts(run_dir / "recordings" / name, static=False)["/world/robot"] == steps + 1
+    resumed = train(load_run_config(run_dir, {"episodes": 7}), resume=run_dir)
+    assert resumed["episodes"] == 7
+    files = sorted(p.name for p in (run_dir / "recordings").glob("*.rrd"))
+    assert files[-1] == "episode_000007.rrd" and len(files) == 4  # continues at 6, 7: records the 7th
+
+
+def test_no_recorder_is_built_when_recording_is_off(tiny, tmp_path):
+    summary = train(make_config(overrides=small(tiny, tmp_path, episodes=2, run_name="norec")))
+    assert not (Path(summary["run_dir"]) / "recordings").exists()

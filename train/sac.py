@@ -35,6 +35,7 @@ FLAG_FIELDS = {  # CLI flag -> config field
     "threads": "threads",
     "wall_clock_s": "max_wall_clock_s",
     "target_success": "eval.target_success",
+    "record_every": "log.record_every",
 }
 NOT_WITH_RESUME = ("scenario", "variant", "seed", "out", "run_name", "config")
 
@@ -59,6 +60,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--target-success",
         dest="target_success",
         help="early-stop at this validation success rate (default 0.95; 'none' to disable)",
+    )
+    p.add_argument(
+        "--record-every",
+        dest="record_every",
+        type=int,
+        metavar="N",
+        help="record every N-th training episode to RUN_DIR/recordings/*.rrd (default 0 = off)",
     )
     p.add_argument(
         "--set",

@@ -134,12 +134,22 @@ class LogConfig:
     steps; 1 = every step."""
     window: int = 100
     """Episodes in the moving success rate / return of the progress bar and ``train/success_rate``."""
+    record_every: int = 0
+    """Record every N-th training episode (the 1st, the N+1-th, ...) as a rerun file
+    ``recordings/episode_NNNNNN.rrd`` in the run directory; 0 = off (no recorder is even built)."""
+    record_frames_every: int = 0
+    """In recorded episodes, a top-down camera frame every this many steps; 0 = no frames (each costs
+    ~40 ms on a CPU renderer)."""
 
     def __post_init__(self) -> None:
         if self.update_every < 1:
             raise ConfigError(f"must be >= 1, got {self.update_every}", "update_every")
         if self.window < 1:
             raise ConfigError(f"must be >= 1, got {self.window}", "window")
+        if self.record_every < 0:
+            raise ConfigError(f"must be >= 0 (0 = off), got {self.record_every}", "record_every")
+        if self.record_frames_every < 0:
+            raise ConfigError(f"must be >= 0 (0 = off), got {self.record_frames_every}", "record_frames_every")
 
 
 @dataclass(frozen=True)

@@ -9,9 +9,10 @@ m), ``path_length_m``, ``collisions`` and the reward terms (``("reward_terms", n
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 from tensordict import TensorDictBase
@@ -72,6 +73,7 @@ def make_env(
     *,
     seed: int | None = None,
     device: str | torch.device = "cpu",
+    wrap: Callable[[gym.Env], gym.Env] | None = None,
 ) -> TransformedEnv:
     """``RadSearchEnv`` in TorchRL with ``InitTracker``, ``StepCounter``, ``DoubleToFloat``, ``RewardSum``.
 
@@ -80,12 +82,14 @@ def make_env(
         env_cfg: the task's interface config.
         seed: seeds the env's ``np_random`` (the only randomness of cases and measurements).
         device: device of the tensordicts the env returns.
+        wrap: an optional Gymnasium wrapper factory applied to the raw env before TorchRL wraps it (the
+            episode recorder); it sees every reset and step that training makes.
     """
     raw = RadSearchEnv(
         scenario=scenario if isinstance(scenario, Scenario) else load_scenario(scenario), config=env_cfg
     )
     _, info = raw.reset(seed=seed)
-    base = GymWrapper(raw, device=device)
+    base = GymWrapper(raw if wrap is None else wrap(raw), device=device)
     base.set_info_dict_reader(_InfoReader(tuple(info["reward_terms"]), device=device))
     return TransformedEnv(base, Compose(InitTracker(), StepCounter(), DoubleToFloat(), RewardSum()))
 

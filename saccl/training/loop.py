@@ -226,6 +226,32 @@ def _restore(state, ckpt: Path, loss, optim, curriculum, rb, beta_scheduler, env
     _set_rng_state(state["rng"], env_raw, rb)
 
 
+
+class _EpisodeRecording:
+    """``--record-every N``: a rerun recorder around the training env. It records training episodes 1,
+    N+1, 2N+1, ... counted over the whole run (a resumed run keeps the rhythm) and names the files by them."""
+
+    def __init__(self, out_dir: Path, log_cfg) -> None:
+        self.out_dir = out_dir
+        self.cfg = log_cfg
+        self.recorder = None
+
+    def wrap(self, env):
+        from saccl.recording import RecordingConfig, RerunRecorder  # rerun is imported only when recording
+
+        self.recorder = RerunRecorder(
+            env,
+            self.out_dir,
+            config=RecordingConfig(frames_every=self.cfg.record_frames_every),
+            record_every=self.cfg.record_every,
+            name_fn=lambda i, _env: f"episode_{i + 1:06d}",  # the recorder's 0-based index = episode - 1
+        )
+        return self.recorder
+
+    def continue_after(self, episodes_done: int) -> None:
+        self.recorder.episode_index = episodes_done - 1  # its next reset is episode number episodes_done + 1
+
+
 # ---------------------------------------------------------------------------------------------- train
 def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, Any]:
     """Train one variant; returns the summary (also written to ``RUN_DIR/summary.json``).
@@ -272,7 +298,8 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     device = torch.device(cfg.device)
 
     # -- environments and the validation set
-    env = make_env(scenario, cfg.env, seed=cfg.seed, device=device)
+    record = _EpisodeRecording(run_dir / "recordings", cfg.log) if cfg.log.record_every else None
+    env = make_env(scenario, cfg.env, seed=cfg.seed, device=device, wrap=record.wrap if record else None)
     eval_env = make_env(scenario, cfg.env, seed=cfg.eval.seed, device=device)
     validation: list[Case] = make_validation_cases(scenario, cfg.eval.n_cases, cfg.eval.seed)
     if state is None:
@@ -330,6 +357,8 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             raise CheckpointError(
                 f"{ckpt}: incomplete or incompatible checkpoint: {type(err).__name__}: {err}"
             ) from None
+    if record is not None:
+        record.continue_after(counters.episodes)
     raw_env(env).set_source_region(curriculum.region)
 
     logger = MetricLogger(

@@ -407,3 +407,17 @@ def test_record_every_writes_training_episodes_and_resume_continues_the_numberin
 def test_no_recorder_is_built_when_recording_is_off(tiny, tmp_path):
     summary = train(make_config(overrides=small(tiny, tmp_path, episodes=2, run_name="norec")))
     assert not (Path(summary["run_dir"]) / "recordings").exists()
+
+
+def test_a_checkpoint_directory_loads_as_the_policy_of_that_episode(tiny, tmp_path):
+    summary = train(make_config(overrides=small(tiny, tmp_path, episodes=8, run_name="ck")))
+    run_dir = Path(summary["run_dir"])
+    final_actor, _ = load_policy(run_dir)
+    ckpts = list_checkpoints(run_dir)
+    last_actor, cfg = load_policy(ckpts[-1])  # the end-of-run checkpoint holds the final policy
+    for a, b in zip(final_actor.state_dict().values(), last_actor.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    earlier, _ = load_policy(ckpts[0])  # an earlier one differs: it is that episode's policy
+    assert any(not torch.equal(a, b) for a, b in zip(earlier.state_dict().values(),
+                                                      final_actor.state_dict().values(), strict=True))
+    assert cfg.scenario == str(tiny)

@@ -70,6 +70,7 @@ def save_checkpoint(
     state: dict[str, Any],
     replay: Any | None = None,
     keep: int = 2,
+    extra: dict[str, dict[str, Any]] | None = None,
 ) -> Path:
     """Write ``state`` (and optionally the replay buffer) as ``ckpt_<episode>`` atomically; prune old ones.
 
@@ -79,6 +80,8 @@ def save_checkpoint(
         state: a ``weights_only``-loadable dict (tensors, numbers, strings, lists, dicts).
         replay: a TorchRL replay buffer to dump alongside, or None.
         keep: how many of the newest checkpoints to keep.
+        extra: more ``weights_only``-loadable files to write into the checkpoint, by file name (the
+            policy, so that ``load_policy`` and ``eval/evaluate.py`` accept a checkpoint directory).
     """
     root = checkpoint_root(run_dir)
     root.mkdir(parents=True, exist_ok=True)
@@ -91,6 +94,8 @@ def save_checkpoint(
     tmp = root / f"{name}.tmp"
     tmp.mkdir()
     torch.save(state, tmp / "state.pt")
+    for file_name, content in (extra or {}).items():
+        torch.save(content, tmp / file_name)
     if replay is not None:
         replay.dumps(tmp / "replay")
         for unsafe in _UNSAFE_FILES:

@@ -457,6 +457,15 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         )
         return result
 
+    def policy_state() -> dict[str, Any]:
+        return {
+            "format": POLICY_FORMAT,
+            "actor": actor.state_dict(),
+            "config": to_dict(cfg),
+            "observation_dim": int(obs_spec.shape[-1]),
+            "action_dim": int(act_spec.shape[-1]),
+        }
+
     def checkpoint() -> None:
         t0 = time.perf_counter()
         counters.elapsed_s = elapsed()
@@ -488,6 +497,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             ckpt_state,
             replay=rb if cfg.replay.save_in_checkpoint else None,
             keep=cfg.checkpoint.keep,
+            extra={"policy.pt": policy_state()},
         )
         timers["checkpoint"] += time.perf_counter() - t0
 
@@ -609,16 +619,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         run_eval()
         final = evals[-1]
     checkpoint()
-    torch.save(
-        {
-            "format": POLICY_FORMAT,
-            "actor": actor.state_dict(),
-            "config": to_dict(cfg),
-            "observation_dim": int(obs_spec.shape[-1]),
-            "action_dim": int(act_spec.shape[-1]),
-        },
-        run_dir / "policy.pt",
-    )
+    torch.save(policy_state(), run_dir / "policy.pt")
     session = time.perf_counter() - t_session
     summary = {
         "run_dir": str(run_dir),
@@ -692,7 +693,9 @@ def load_policy(path: Path | str, device: str = "cpu") -> tuple[torch.nn.Module,
     ``find_lstm(actor).make_tensordict_primer()`` to it, so the recurrent state is carried and reset.
 
     Args:
-        path: a run directory (its ``policy.pt``) or a ``policy.pt`` file.
+        path: a run directory (its final ``policy.pt``), a checkpoint directory
+            (``RUN_DIR/checkpoints/ckpt_*``, whose ``policy.pt`` is the policy at that episode), or a
+            ``policy.pt`` file.
 
     Raises:
         CheckpointError: missing, corrupt or foreign file.

@@ -113,6 +113,15 @@ def _per_cm_to_per_m(value: Any, path: str) -> float:
     return mu if math.isinf(mu) else float(Decimal(repr(mu)) * 100)
 
 
+def _gives_mu_per_cm(value: Any) -> bool:
+    """Whether a raw mapping states mu in cm^-1; giving both units is an error."""
+    if not (isinstance(value, Mapping) and "mu_per_cm" in value):
+        return False
+    if "mu_per_m" in value:
+        raise ConfigError("give exactly one of mu_per_m (m^-1) and mu_per_cm (cm^-1), not both", "mu_per_cm")
+    return True
+
+
 def _int_pair(value: Any) -> Any:
     """``count: 2`` means ``(2, 2)``."""
     if isinstance(value, numbers.Integral) and not isinstance(value, bool):
@@ -388,11 +397,7 @@ class Obstacle:
 
     @classmethod
     def _config_input(cls, value: Any) -> Any:
-        if isinstance(value, Mapping) and "mu_per_cm" in value:
-            if "mu_per_m" in value:
-                raise ConfigError(
-                    "give exactly one of mu_per_m (m^-1) and mu_per_cm (cm^-1), not both", "mu_per_cm"
-                )
+        if _gives_mu_per_cm(value):
             value = dict(value)
             value["mu_per_m"] = _per_cm_to_per_m(value.pop("mu_per_cm"), "mu_per_cm")
         return value
@@ -477,11 +482,7 @@ class UnknownObstacles:
 
     @classmethod
     def _config_input(cls, value: Any) -> Any:
-        if isinstance(value, Mapping) and "mu_per_cm" in value:
-            if "mu_per_m" in value:
-                raise ConfigError(
-                    "give exactly one of mu_per_m (m^-1) and mu_per_cm (cm^-1), not both", "mu_per_cm"
-                )
+        if _gives_mu_per_cm(value):
             value = dict(value)
             r = Range.of(value.pop("mu_per_cm"), "mu_per_cm")
             value["mu_per_m"] = Range(

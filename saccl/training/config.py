@@ -32,6 +32,7 @@ from saccl.config import ConfigError, from_dict, override, to_dict
 from saccl.curriculum import CurriculumConfig
 from saccl.envs.rad_search import EnvConfig
 from saccl.replay import ReplayConfig
+from saccl.training.guide import GuideConfig
 
 __all__ = [
     "VARIANTS",
@@ -203,6 +204,8 @@ class TrainConfig:
     """Replay buffer."""
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     """Regional curriculum."""
+    guide: GuideConfig = field(default_factory=GuideConfig)
+    """Guided exploration: a classical searcher drives some training episodes (off by default)."""
     eval: EvalConfig = field(default_factory=EvalConfig)
     """Validation and early stopping."""
     log: LogConfig = field(default_factory=LogConfig)

@@ -58,6 +58,7 @@ from saccl.training.checkpoint import (
 from saccl.training.config import TrainConfig, make_config
 from saccl.training.envs import make_env, make_validation_cases, raw_env
 from saccl.training.evaluate import EvalResult, evaluate
+from saccl.training.guide import Guide
 from saccl.training.metrics import MetricLogger
 
 __all__ = ["RESUMABLE_FIELDS", "Counters", "load_policy", "load_run_config", "run_dir_name", "train"]
@@ -212,7 +213,7 @@ class _Means:
         return out
 
 
-def _restore(state, ckpt: Path, loss, optim, curriculum, rb, beta_scheduler, env_raw) -> None:
+def _restore(state, ckpt: Path, loss, optim, curriculum, guide, rb, beta_scheduler, env_raw) -> None:
     """Load a checkpoint's state into freshly built parts (networks, optimisers, curriculum, buffer, RNGs)."""
     loss.load_state_dict(state["loss"])
     optim.load_state_dict(state["optimizers"])
@@ -224,6 +225,7 @@ def _restore(state, ckpt: Path, loss, optim, curriculum, rb, beta_scheduler, env
         beta_scheduler.load_state_dict(state["replay"]["beta_scheduler"])
         rb.sampler.beta = state["replay"]["beta"]
     _set_rng_state(state["rng"], env_raw, rb)
+    guide.load_state_dict(state["guide"])
 
 
 
@@ -334,8 +336,9 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     if lstm is not None:
         store_keys += [*RECURRENT_KEYS, *[("next", k) for k in RECURRENT_KEYS], ("next", "is_init")]
 
-    # -- curriculum
+    # -- curriculum, and the guide that drives some exploration episodes
     curriculum = RegionCurriculum(cfg.curriculum, scenario.source_region)
+    guide = Guide(cfg.guide, cfg.env, scenario.arena, seed=cfg.seed)
 
     # -- statistics
     counters = Counters()
@@ -346,7 +349,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     # -- resume
     if state is not None:
         try:
-            _restore(state, ckpt, loss, optim, curriculum, rb, beta_scheduler, raw_env(env))
+            _restore(state, ckpt, loss, optim, curriculum, guide, rb, beta_scheduler, raw_env(env))
             counters = Counters(**state["counters"])
             recent_success.extend(state["stats"]["recent_success"])
             recent_return.extend(state["stats"]["recent_return"])
@@ -475,6 +478,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             "loss": loss.state_dict(),
             "optimizers": optim.state_dict(),
             "curriculum": curriculum.state_dict(),
+            "guide": guide.state_dict(),
             "counters": asdict(counters),
             "stats": {
                 "recent_success": list(recent_success),
@@ -512,13 +516,16 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
 
     stop_reason = budget_spent(elapsed())  # a resumed run may have nothing left to do
     td = env.reset()
+    guided = guide.begin_episode(counters.episodes)
     ep_terms: TensorDictBase | None = None
     while stop_reason is None:
         # act (the actor also runs in the random phase, so an LSTM state keeps moving) and step
         t0 = time.perf_counter()
         with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
             td = actor(td)
-            if counters.env_steps < cfg.sac.random_steps:
+            if guided:
+                td.set("action", guide.act(td["observation"]))
+            elif counters.env_steps < cfg.sac.random_steps:
                 td.set("action", act_spec.rand())
         td = env.step(td)
         td.set(EPISODE_KEY, torch.tensor(counters.episodes, device=device))
@@ -548,9 +555,10 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         success = bool(nxt["is_success"])
         region_name, stage = curriculum.stage_name, curriculum.stage
         counters.episodes += 1
-        recent_success.append(success)
-        recent_return.append(float(nxt["episode_reward"]))
-        if curriculum.record(success):
+        if not guided:  # the curriculum and the success window measure the actor, not the guide
+            recent_success.append(success)
+            recent_return.append(float(nxt["episode_reward"]))
+        if not guided and curriculum.record(success):
             raw_env(env).set_source_region(curriculum.region)
             _say(
                 pbar,
@@ -570,7 +578,8 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             "collisions": int(nxt["collisions"]),
             "region": region_name,
             "stage": stage,
-            "success_rate": sum(recent_success) / len(recent_success),
+            "guided": guided,
+            "success_rate": sum(recent_success) / len(recent_success) if recent_success else math.nan,
             "alpha": float(loss.log_alpha.detach().exp()),
             "loss_qvalue": last_update.get("loss_qvalue", math.nan),
             "loss_actor": last_update.get("loss_actor", math.nan),
@@ -610,6 +619,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             checkpoint()
         if stop_reason is None:
             td = env.reset()
+            guided = guide.begin_episode(counters.episodes)
 
     # -- the end: final evaluation, checkpoint, policy, summary
     if pbar is not None:

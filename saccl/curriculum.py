@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from saccl.config import ConfigError
 from saccl.scenario import Region
@@ -59,6 +59,10 @@ class CurriculumConfig:
     window: int = 50
     """Moving window of the success-rate rule, episodes (the stage needs this many before it can
     advance early)."""
+    mode: Literal["partition", "expanding"] = "partition"
+    """``partition`` (the paper): stage k draws sources from Uk alone. ``expanding``: stage k draws from
+    the bounding box of U1..Uk, so earlier regions stay in the mix and are not forgotten (with the
+    default y-bands this is exactly their union)."""
 
     def __post_init__(self) -> None:
         if not self.regions:
@@ -82,6 +86,8 @@ class CurriculumConfig:
             )
         if self.window < 1:
             raise ConfigError(f"must be >= 1, got {self.window}", "window")
+        if self.mode not in ("partition", "expanding"):
+            raise ConfigError(f"must be 'partition' or 'expanding', got {self.mode!r}", "mode")
 
     def visit_order(self) -> tuple[int, ...]:
         """Indices into ``regions`` in visiting order."""
@@ -139,7 +145,15 @@ class RegionCurriculum:
     @property
     def region(self) -> Region | None:
         """The current source region (m), or None for the whole area."""
-        return None if self.finished else self.regions[self.stage]
+        if self.finished:
+            return None
+        if self.cfg.mode == "partition":
+            return self.regions[self.stage]
+        seen = self.regions[: self.stage + 1]
+        return Region(
+            x=(min(r.x[0] for r in seen), max(r.x[1] for r in seen)),
+            y=(min(r.y[0] for r in seen), max(r.y[1] for r in seen)),
+        )
 
     @property
     def stage_name(self) -> str:

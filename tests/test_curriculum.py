@@ -100,3 +100,20 @@ def test_bad_configs_name_the_field(data, field):
     with pytest.raises(ConfigError) as err:
         from_dict(CurriculumConfig, data, "curriculum")
     assert f"curriculum.{field}" in str(err.value)
+
+
+def test_expanding_mode_keeps_the_earlier_regions_in_the_mix():
+    cfg = CurriculumConfig(episodes_per_region=2, success_threshold=None, mode="expanding")
+    cur = RegionCurriculum(cfg, AREA)
+    seen = []
+    for _ in range(10):
+        seen.append(None if cur.region is None else cur.region.y)
+        cur.record(success=True)
+    assert seen == [(0.0, 5.0)] * 2 + [(0.0, 10.0)] * 2 + [(0.0, 15.0)] * 2 + [(0.0, 20.0)] * 2 + [None] * 2
+    # the partition mode (the paper's) draws from the current band alone
+    part = RegionCurriculum(CurriculumConfig(episodes_per_region=2, success_threshold=None), AREA)
+    for _ in range(4):
+        part.record(success=True)
+    assert part.region.y == (10.0, 15.0)
+    with pytest.raises(ConfigError, match="mode"):
+        from_dict(CurriculumConfig, {"mode": "mixed"})

@@ -88,7 +88,7 @@ def test_held_direction_moves_along_it_with_the_adaptive_speed():
         _, _, _, _, info = env.step(action)
         poses.append(info["pose"])
         assert info["speed_m_s"] == 1.0  # far from the source: low tier
-    (x0, y0, yaw0), (x1, y1, yaw1) = poses[0], poses[-1]
+    (x0, y0, _yaw0), (x1, y1, yaw1) = poses[0], poses[-1]
     assert abs(math.degrees(math.atan2(y1 - y0, x1 - x0) - target)) < 3.0
     assert abs(math.degrees(yaw1 - target)) < 3.0
     assert math.hypot(x1 - x0, y1 - y0) == pytest.approx(2.0, rel=0.03)

@@ -1,0 +1,138 @@
+#!/usr/bin/env python
+"""Time to success: wall time and episodes until the validation success rate first reaches 90% and 95%.
+
+    python bench/time_to_success.py                          # default SACCL on fixed, seeds 0 1 2, 30 min each
+    python bench/time_to_success.py --seeds 0 1 2 --parallel 2 --wall-clock-s 1800 --set sac.batch_size=128
+    python bench/time_to_success.py --analyze runs/tts/fixed__saccl__0 runs/tts/fixed__saccl__1   # no training
+
+Each seed is one ``train/sac.py`` run (1 torch thread, early stop at 95% validation success, a wall-clock
+limit), at most ``--parallel`` at a time (2 on the 2-core machine: one core each). Afterwards every run's
+``metrics/eval.csv`` and ``metrics/episodes.csv`` are read; the time to a level is the run's wall clock
+(training, evaluations and checkpoints, as the user waits for them) at the end of the first validation
+that reached it. The table gives each seed and the median and range over seeds; a seed that never reached a
+level counts as "not reached" and the median is then reported only if more than half reached it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LEVELS = (0.90, 0.95)
+
+
+def first_reach(run_dir: Path, level: float) -> dict | None:
+    """Episode, env steps and wall time (s) at the end of the first validation with success >= level."""
+    evals = list(csv.DictReader(open(run_dir / "metrics" / "eval.csv", newline="")))
+    walls = {int(r["episode"]): float(r["wall_s"]) for r in csv.DictReader(open(run_dir / "metrics" / "episodes.csv", newline=""))}
+    for r in evals:
+        if float(r["success_rate"]) >= level - 1e-12:
+            ep = int(r["episode"])
+            return {
+                "episode": ep,
+                "env_steps": int(r["env_steps"]),
+                "wall_s": walls.get(ep, float("nan")) + float(r["eval_s"]),
+                "success_rate": float(r["success_rate"]),
+            }
+    return None
+
+
+def run_summary(run_dir: Path) -> dict:
+    evals = list(csv.DictReader(open(run_dir / "metrics" / "eval.csv", newline="")))
+    eps = list(csv.DictReader(open(run_dir / "metrics" / "episodes.csv", newline="")))
+    return {
+        "episodes": int(eps[-1]["episode"]) if eps else 0,
+        "wall_s": float(eps[-1]["wall_s"]) if eps else 0.0,
+        "best": max((float(r["success_rate"]) for r in evals), default=float("nan")),
+        "last": float(evals[-1]["success_rate"]) if evals else float("nan"),
+    }
+
+
+def launch(args, seed: int, out: Path) -> tuple[subprocess.Popen, Path]:
+    name = f"{args.scenario}__saccl__{seed}"
+    cmd = [
+        sys.executable, str(ROOT / "train" / "sac.py"),
+        "--scenario", args.scenario, "--seed", str(seed), "--out", str(out), "--run-name", name,
+        "--wall-clock-s", str(args.wall_clock_s), "--target-success", str(max(LEVELS)), "--threads", "1",
+        "--set", "log.progress=false",
+    ]
+    for s in args.set:
+        cmd += ["--set", s]
+    log = open(out / f"{name}.log", "w")
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), out / name
+
+
+def fmt_min(s: float) -> str:
+    return f"{s / 60:.1f}"
+
+
+def report(runs: list[Path]) -> None:
+    print("| run | " + " | ".join(f"{int(lv * 100)}%: episode / env steps / min" for lv in LEVELS) + " | best | last | episodes | min |")
+    print("|---|" + "---|" * len(LEVELS) + "---|---|---|---|")
+    reached: dict[float, list[dict | None]] = {lv: [] for lv in LEVELS}
+    for run in runs:
+        cells = []
+        for lv in LEVELS:
+            r = first_reach(run, lv)
+            reached[lv].append(r)
+            cells.append("not reached" if r is None else f"{r['episode']} / {r['env_steps']} / {fmt_min(r['wall_s'])}")
+        s = run_summary(run)
+        print(f"| {run.name} | " + " | ".join(cells) + f" | {s['best']:.2f} | {s['last']:.2f} | {s['episodes']} | {fmt_min(s['wall_s'])} |")
+    for lv in LEVELS:
+        got = [r for r in reached[lv] if r is not None]
+        n = len(reached[lv])
+        if len(got) * 2 > n:
+            # a run that did not reach the level is slower than any that did: sort it last
+            key = [r["wall_s"] if r else float("inf") for r in reached[lv]]
+            eps = [r["episode"] if r else float("inf") for r in reached[lv]]
+            med_t, med_e = statistics.median(key), statistics.median(eps)
+            rng_t = f"{fmt_min(min(r['wall_s'] for r in got))}-{fmt_min(max(r['wall_s'] for r in got))}"
+            rng_e = f"{min(r['episode'] for r in got)}-{max(r['episode'] for r in got)}"
+            print(f"{int(lv * 100)}%: reached by {len(got)}/{n}; median {fmt_min(med_t)} min (range {rng_t}), "
+                  f"median {med_e:.0f} episodes (range {rng_e})")
+        else:
+            print(f"{int(lv * 100)}%: reached by {len(got)}/{n}; no median")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--scenario", default="fixed")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--parallel", type=int, default=2, help="runs at a time (default 2: one per core)")
+    p.add_argument("--wall-clock-s", type=float, default=1800.0, help="limit per run, s (default 1800)")
+    p.add_argument("--out", type=Path, default=ROOT / "runs" / "tts", help="parent of the run dirs")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
+    p.add_argument("--analyze", type=Path, nargs="+", default=None, help="only report on these run dirs")
+    args = p.parse_args(argv)
+    if args.analyze:
+        report(args.analyze)
+        return 0
+    args.out.mkdir(parents=True, exist_ok=True)
+    pending, running, done = list(args.seeds), [], []
+    t0 = time.perf_counter()
+    while pending or running:
+        while pending and len(running) < args.parallel:
+            seed = pending.pop(0)
+            proc, run = launch(args, seed, args.out)
+            print(f"started seed {seed}: {run}", flush=True)
+            running.append((proc, run))
+        time.sleep(5)
+        for proc, run in list(running):
+            if proc.poll() is not None:
+                running.remove((proc, run))
+                done.append(run)
+                print(f"finished {run.name} (exit {proc.returncode}) at {fmt_min(time.perf_counter() - t0)} min", flush=True)
+                if proc.returncode != 0:
+                    print(f"  see {args.out / (run.name + '.log')}", flush=True)
+    report(sorted(done))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

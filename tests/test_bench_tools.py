@@ -1,0 +1,76 @@
+"""The bench scripts' pure parts: the profile's buckets and the time-to-success reading of a run."""
+
+import csv
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+profile = _load("profile_train")
+tts = _load("time_to_success")
+
+TRAIN = "train (saccl/training/loop.py:520)"
+
+
+@pytest.mark.parametrize(
+    "below, bucket",
+    [
+        (["train.<locals>.update (saccl/training/loop.py:395)", "Module._call_impl (torch/nn/modules/module.py:1)"], "update"),
+        (["train.<locals>.update (saccl/training/loop.py:392)", "TensorDictReplayBuffer.sample (torchrl/data/replay_buffers/replay_buffers/tensordict.py:481)"], "replay"),
+        (["train.<locals>.update (saccl/training/loop.py:404)", "update_priorities (saccl/replay.py:195)"], "replay"),
+        (["EnvBase.step (torchrl/envs/common.py:2391)", "GymWrapper._step (torchrl/envs/libs/gym.py:1)", "RadSearchEnv.step (saccl/envs/rad_search.py:280)"], "env: simulation"),
+        (["EnvBase.step (torchrl/envs/common.py:2391)", "RewardSum._step (torchrl/envs/transforms/_reward.py:554)"], "env: TorchRL wrapper"),
+        (["Module._wrapped_call_impl (torch/nn/modules/module.py:1778)"], "policy"),
+        (["_maybe_delay_init.<locals>.wrapper (torchrl/data/replay_buffers/replay_buffers/base.py:118)"], "replay"),
+        (["train.<locals>.run_eval (saccl/training/loop.py:443)"], "eval"),
+        (["step_mdp (torchrl/envs/utils.py:491)"], "loop glue"),
+        ([], "loop glue"),
+    ],
+)
+def test_profile_buckets(below, bucket):
+    assert profile.classify(["<module> (<string>:5)", TRAIN, *below]) == bucket
+
+
+def test_samples_outside_train_are_not_counted(tmp_path):
+    raw = tmp_path / "raw.txt"
+    raw.write_text(
+        "<module> (<string>:5);_find_and_load (<frozen importlib._bootstrap>:1176) 40\n"
+        f"<module> (<string>:5);{TRAIN};train.<locals>.update (saccl/training/loop.py:395) 7\n"
+        f"<module> (<string>:5);{TRAIN};Module._wrapped_call_impl (torch/nn/modules/module.py:1778) 3\n"
+    )
+    assert dict(profile.parse_raw(raw)) == {"update": 7, "policy": 3}
+
+
+def _write(path: Path, rows: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def test_first_reach_is_the_first_validation_at_or_above_the_level(tmp_path):
+    run = tmp_path / "run"
+    _write(run / "metrics" / "episodes.csv", [{"episode": e, "wall_s": 10.0 * e} for e in range(1, 301)])
+    _write(
+        run / "metrics" / "eval.csv",
+        [
+            {"episode": 100, "env_steps": 1000, "success_rate": 0.5, "eval_s": 3.0},
+            {"episode": 200, "env_steps": 2000, "success_rate": 0.92, "eval_s": 3.0},
+            {"episode": 300, "env_steps": 3000, "success_rate": 0.95, "eval_s": 3.0},
+        ],
+    )
+    r90 = tts.first_reach(run, 0.90)
+    assert (r90["episode"], r90["env_steps"], r90["wall_s"]) == (200, 2000, 2003.0)
+    assert tts.first_reach(run, 0.95)["episode"] == 300
+    assert tts.first_reach(run, 0.99) is None

@@ -421,3 +421,32 @@ def test_a_checkpoint_directory_loads_as_the_policy_of_that_episode(tiny, tmp_pa
     assert any(not torch.equal(a, b) for a, b in zip(earlier.state_dict().values(),
                                                       final_actor.state_dict().values(), strict=True))
     assert cfg.scenario == str(tiny)
+
+
+def test_sigterm_stops_cleanly_with_a_checkpoint_and_the_run_resumes(tiny, tmp_path):
+    over = small(tiny, tmp_path, **{"checkpoint.every_episodes": 1000, "eval.every_episodes": 1000, "log.tensorboard": False})
+    args = [PY, str(ROOT / "train" / "sac.py"), "--scenario", str(tiny), "--out", str(tmp_path), "--run-name", "term",
+            "--episodes", "100000", "--threads", "1"]
+    for key, value in over.items():
+        if key not in ("scenario", "out_dir", "run_name", "threads"):
+            args += ["--set", f"{key}={json.dumps(value)}"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    run = tmp_path / "term"
+    episodes_csv = run / "metrics" / "episodes.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not episodes_csv.exists() or len(read_csv(episodes_csv)) < 3):
+        assert proc.poll() is None, proc.stdout.read()[-2000:]
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, out[-2000:]
+    assert "SIGTERM: stopping at the end of this episode" in out
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["stop_reason"] == "signal SIGTERM" and 3 <= summary["episodes"] < 100000
+    # no periodic checkpoint was due: this one was written because of the signal, with the policy
+    ckpt = latest_checkpoint(run)
+    assert ckpt is not None and int(ckpt.name.split("_")[1]) == summary["episodes"]
+    assert (ckpt / "policy.pt").exists() and (run / "policy.pt").exists()
+    resumed = train(load_run_config(run, {"episodes": summary["episodes"] + 2}), resume=run)
+    assert resumed["episodes"] == summary["episodes"] + 2

@@ -116,9 +116,15 @@ def print_summary(summary: dict) -> None:
         f"run:        {summary['run_dir']}",
         f"stopped:    {summary['stop_reason']} after {summary['episodes']} episodes, {summary['env_steps']} env steps, "
         f"{summary['updates']} updates, {summary['wall_clock_s'] / 60:.1f} min",
-        f"validation: success {ev['success_rate']:.3f} on {ev['n_cases']} cases, final error {ev['final_error_m']:.2f} m, "
-        f"{ev['steps']:.1f} steps, path {ev['path_length_m']:.1f} m (episode {ev['episode']})",
     ]
+    if ev is None:
+        lines.append("validation: none yet (stopped before the first one)")
+    else:
+        lines.append(
+            f"validation: success {ev['success_rate']:.3f} on {ev['n_cases']} cases, final error "
+            f"{ev['final_error_m']:.2f} m, {ev['steps']:.1f} steps, path {ev['path_length_m']:.1f} m "
+            f"(episode {ev['episode']})"
+        )
     if summary.get("best_eval"):
         b = summary["best_eval"]
         lines.append(f"best:       success {b['success_rate']:.3f} at episode {b['episode']}")

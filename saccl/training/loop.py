@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 import math
 import random
+import signal
+import threading
 import time
 from collections import deque
 from contextlib import nullcontext
@@ -515,119 +517,125 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         return None
 
     stop_reason = budget_spent(elapsed())  # a resumed run may have nothing left to do
+    stop_signal = _StopOnSignal()
     td = env.reset()
     guided = guide.begin_episode(counters.episodes)
     ep_terms: TensorDictBase | None = None
-    while stop_reason is None:
-        # act (the actor also runs in the random phase, so an LSTM state keeps moving) and step
-        t0 = time.perf_counter()
-        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-            td = actor(td)
-            if guided:
-                td.set("action", guide.act(td["observation"]))
-            elif counters.env_steps < cfg.sac.random_steps:
-                td.set("action", act_spec.rand())
-        td = env.step(td)
-        td.set(EPISODE_KEY, torch.tensor(counters.episodes, device=device))
-        rb.add(td.select(*store_keys))
-        counters.env_steps += 1
-        nxt = td["next"]
-        terms = nxt["reward_terms"]
-        ep_terms = terms.clone() if ep_terms is None else ep_terms + terms
-        timers["env"] += time.perf_counter() - t0
-
-        # learn
-        if counters.env_steps >= cfg.sac.learning_starts and len(rb) >= cfg.sac.batch_size:
+    with stop_signal:  # SIGTERM / SIGINT: finish the step, checkpoint, write the policy, exit
+        while stop_reason is None:
+            # act (the actor also runs in the random phase, so an LSTM state keeps moving) and step
             t0 = time.perf_counter()
-            counters.update_debt += cfg.sac.utd_ratio
-            while counters.update_debt >= 1.0:
-                update()
-                counters.update_debt -= 1.0
-            timers["update"] += time.perf_counter() - t0
+            with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+                td = actor(td)
+                if guided:
+                    td.set("action", guide.act(td["observation"]))
+                elif counters.env_steps < cfg.sac.random_steps:
+                    td.set("action", act_spec.rand())
+            td = env.step(td)
+            td.set(EPISODE_KEY, torch.tensor(counters.episodes, device=device))
+            rb.add(td.select(*store_keys))
+            counters.env_steps += 1
+            nxt = td["next"]
+            terms = nxt["reward_terms"]
+            ep_terms = terms.clone() if ep_terms is None else ep_terms + terms
+            timers["env"] += time.perf_counter() - t0
 
-        if not bool(nxt["done"]):
-            td = step_mdp(td)
-            if cfg.max_env_steps is not None and counters.env_steps >= cfg.max_env_steps:
-                stop_reason = "max_env_steps"  # mid-episode: the partial episode is not counted
-            continue
+            # learn
+            if counters.env_steps >= cfg.sac.learning_starts and len(rb) >= cfg.sac.batch_size:
+                t0 = time.perf_counter()
+                counters.update_debt += cfg.sac.utd_ratio
+                while counters.update_debt >= 1.0:
+                    update()
+                    counters.update_debt -= 1.0
+                timers["update"] += time.perf_counter() - t0
 
-        # ---- episode end: log, curriculum, evaluate, checkpoint, stop?
-        success = bool(nxt["is_success"])
-        region_name, stage = curriculum.stage_name, curriculum.stage
-        counters.episodes += 1
-        if not guided:  # the curriculum and the success window measure the actor, not the guide
-            recent_success.append(success)
-            recent_return.append(float(nxt["episode_reward"]))
-        if not guided and curriculum.record(success):
-            raw_env(env).set_source_region(curriculum.region)
-            _say(
-                pbar,
-                f"curriculum -> {curriculum.stage_name} after episode {counters.episodes} "
-                f"({curriculum.history[-1]['reason']})",
-            )
-        wall = elapsed()
-        row = {
-            "episode": counters.episodes,
-            "env_steps": counters.env_steps,
-            "updates": counters.updates,
-            "episode_reward": float(nxt["episode_reward"]),
-            "final_error_m": float(nxt["distance_m"]),
-            "success": success,
-            "steps": int(nxt["step_count"]),
-            "path_length_m": float(nxt["path_length_m"]),
-            "collisions": int(nxt["collisions"]),
-            "region": region_name,
-            "stage": stage,
-            "guided": guided,
-            "success_rate": sum(recent_success) / len(recent_success) if recent_success else math.nan,
-            "alpha": float(loss.log_alpha.detach().exp()),
-            "loss_qvalue": last_update.get("loss_qvalue", math.nan),
-            "loss_actor": last_update.get("loss_actor", math.nan),
-            "wall_s": wall,
-            **{f"reward/{k}": float(v) for k, v in ep_terms.items()},
-        }
-        ep_terms = None
-        logger.log("episodes", row, counters.env_steps, prefix="train")
-        session = time.perf_counter() - t_start
-        speeds = {
-            "time/env_steps_per_s": (counters.env_steps - steps0) / max(session, 1e-9),
-            "time/updates_per_s": (counters.updates - updates0) / max(session, 1e-9),
-            "time/update_ms": 1e3 * timers["update"] / max(counters.updates - updates0, 1),
-            "time/env_step_ms": 1e3 * timers["env"] / max(counters.env_steps - steps0, 1),
-            "time/elapsed_s": wall,
-        }
-        logger.scalars(speeds, counters.env_steps)
-        if pbar is not None:
-            pbar.update(1)
-            pbar.set_postfix_str(
-                f"succ {row['success_rate']:.2f} | {region_name} | alpha {row['alpha']:.3f} | "
-                f"q {row['loss_qvalue']:.3g} | pi {row['loss_actor']:.3g} | "
-                f"{speeds['time/env_steps_per_s']:.0f} st/s {speeds['time/updates_per_s']:.0f} up/s",
-                refresh=False,
-            )
+            if not bool(nxt["done"]):
+                td = step_mdp(td)
+                if cfg.max_env_steps is not None and counters.env_steps >= cfg.max_env_steps:
+                    stop_reason = "max_env_steps"  # mid-episode: the partial episode is not counted
+                continue
 
-        stop_reason = budget_spent(wall)
-        if counters.episodes % cfg.eval.every_episodes == 0:
-            result = run_eval()
-            if cfg.eval.target_success is not None and result.success_rate >= cfg.eval.target_success:
-                stop_reason = "target_success"
-        if (
-            stop_reason is None
-            and cfg.checkpoint.every_episodes
-            and counters.episodes % cfg.checkpoint.every_episodes == 0
-        ):
-            checkpoint()
-        if stop_reason is None:
-            td = env.reset()
-            guided = guide.begin_episode(counters.episodes)
+            # ---- episode end: log, curriculum, evaluate, checkpoint, stop?
+            success = bool(nxt["is_success"])
+            region_name, stage = curriculum.stage_name, curriculum.stage
+            counters.episodes += 1
+            if not guided:  # the curriculum and the success window measure the actor, not the guide
+                recent_success.append(success)
+                recent_return.append(float(nxt["episode_reward"]))
+            if not guided and curriculum.record(success):
+                raw_env(env).set_source_region(curriculum.region)
+                _say(
+                    pbar,
+                    f"curriculum -> {curriculum.stage_name} after episode {counters.episodes} "
+                    f"({curriculum.history[-1]['reason']})",
+                )
+            wall = elapsed()
+            row = {
+                "episode": counters.episodes,
+                "env_steps": counters.env_steps,
+                "updates": counters.updates,
+                "episode_reward": float(nxt["episode_reward"]),
+                "final_error_m": float(nxt["distance_m"]),
+                "success": success,
+                "steps": int(nxt["step_count"]),
+                "path_length_m": float(nxt["path_length_m"]),
+                "collisions": int(nxt["collisions"]),
+                "region": region_name,
+                "stage": stage,
+                "guided": guided,
+                "success_rate": sum(recent_success) / len(recent_success) if recent_success else math.nan,
+                "alpha": float(loss.log_alpha.detach().exp()),
+                "loss_qvalue": last_update.get("loss_qvalue", math.nan),
+                "loss_actor": last_update.get("loss_actor", math.nan),
+                "wall_s": wall,
+                **{f"reward/{k}": float(v) for k, v in ep_terms.items()},
+            }
+            ep_terms = None
+            logger.log("episodes", row, counters.env_steps, prefix="train")
+            session = time.perf_counter() - t_start
+            speeds = {
+                "time/env_steps_per_s": (counters.env_steps - steps0) / max(session, 1e-9),
+                "time/updates_per_s": (counters.updates - updates0) / max(session, 1e-9),
+                "time/update_ms": 1e3 * timers["update"] / max(counters.updates - updates0, 1),
+                "time/env_step_ms": 1e3 * timers["env"] / max(counters.env_steps - steps0, 1),
+                "time/elapsed_s": wall,
+            }
+            logger.scalars(speeds, counters.env_steps)
+            if pbar is not None:
+                pbar.update(1)
+                pbar.set_postfix_str(
+                    f"succ {row['success_rate']:.2f} | {region_name} | alpha {row['alpha']:.3f} | "
+                    f"q {row['loss_qvalue']:.3g} | pi {row['loss_actor']:.3g} | "
+                    f"{speeds['time/env_steps_per_s']:.0f} st/s {speeds['time/updates_per_s']:.0f} up/s",
+                    refresh=False,
+                )
+
+            stop_reason = budget_spent(wall)
+            if stop_reason is None and stop_signal.received:
+                stop_reason = f"signal {stop_signal.received}"
+            if counters.episodes % cfg.eval.every_episodes == 0:
+                result = run_eval()
+                if cfg.eval.target_success is not None and result.success_rate >= cfg.eval.target_success:
+                    stop_reason = "target_success"
+            if (
+                stop_reason is None
+                and cfg.checkpoint.every_episodes
+                and counters.episodes % cfg.checkpoint.every_episodes == 0
+            ):
+                checkpoint()
+            if stop_reason is None:
+                td = env.reset()
+                guided = guide.begin_episode(counters.episodes)
 
     # -- the end: final evaluation, checkpoint, policy, summary
     if pbar is not None:
         pbar.close()
     final = evals[-1] if evals and last_eval_episode == counters.episodes else None
-    if final is None:
+    if final is None and not stop_signal.received:
         run_eval()
         final = evals[-1]
+    elif final is None:  # asked to stop: no final validation, report the last one (if any)
+        final = evals[-1] if evals else None
     checkpoint()
     torch.save(policy_state(), run_dir / "policy.pt")
     session = time.perf_counter() - t_session
@@ -640,6 +648,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         "early_stopped": stop_reason in ("target_success", "wall_clock"),
         "target_success": cfg.eval.target_success,
         "reached_target": cfg.eval.target_success is not None
+        and final is not None
         and final["success_rate"] >= cfg.eval.target_success,
         "max_wall_clock_s": cfg.max_wall_clock_s if math.isfinite(cfg.max_wall_clock_s) else None,
         "episodes": counters.episodes,
@@ -647,7 +656,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         "updates": counters.updates,
         "wall_clock_s": counters.elapsed_s,
         "curriculum": {"stage": curriculum.stage_name, "history": curriculum.history},
-        "final_eval": {k: final[k] for k in final if k not in ("eval_s",)},
+        "final_eval": None if final is None else {k: final[k] for k in final if k not in ("eval_s",)},
         "best_eval": best,
         "skipped_updates": counters.skipped_updates,
         "nonfinite_td_errors": counters.nonfinite_td,
@@ -667,6 +676,45 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
 
 
 # ---------------------------------------------------------------------------------------------- small bits
+class _StopOnSignal:
+    """While active, SIGTERM and SIGINT ask the loop to stop at the end of the current episode; the run then
+    writes its checkpoint, policy and summary as at any other stop (without a final validation). A second
+    signal is handled as it would have been without this (SIGINT: KeyboardInterrupt, SIGTERM: exit).
+    Signals that are ignored (SIGINT in a background shell job) stay ignored; off the main thread it does
+    nothing (Python allows handlers only there)."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self) -> None:
+        self.received: str | None = None
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _StopOnSignal:
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                old = signal.getsignal(sig)
+                if old is not signal.SIG_IGN:
+                    self._old[sig] = old
+                    signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, _frame: Any) -> None:
+        if self.received is not None:
+            self._restore()
+            signal.raise_signal(signum)
+            return
+        self.received = signal.Signals(signum).name
+        print(f"{self.received}: stopping at the end of this episode (checkpoint, policy, summary)", flush=True)
+
+    def _restore(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
+
+    def __exit__(self, *_exc: Any) -> None:
+        self._restore()
+
+
 def _plain_state(sd: dict[str, Any]) -> dict[str, Any]:
     return {k: (v.item() if isinstance(v, torch.Tensor) and v.numel() == 1 else v) for k, v in sd.items()}
 

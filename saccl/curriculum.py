@@ -218,4 +218,5 @@ class RegionCurriculum:
     def describe(self) -> str:
         """One line per stage, for logs."""
         parts = [f"U{i + 1}: {r}" for i, r in enumerate(self.regions)]
-        return "; ".join(parts) + f"; then {WHOLE_AREA}: {self.area}"
+        mode = "" if self.cfg.mode == "partition" else " (expanding: stage k draws from U1..Uk)"
+        return "; ".join(parts) + f"; then {WHOLE_AREA}: {self.area}{mode}"

@@ -114,3 +114,48 @@ def test_resume_with_a_guide_is_exact(tiny, tmp_path):
     assert a["guide"] == b["guide"]
     counts = lambda s: {k: v for k, v in s["counters"].items() if k != "elapsed_s"}  # noqa: E731
     assert counts(a) == counts(b)
+
+
+def test_bc_term_pulls_the_actor_towards_the_guide(tiny, tmp_path):
+    """With a large BC weight the actor's direction agrees with the stored guide actions far better than
+    without it (same seed, same data schedule)."""
+    from tensordict import TensorDict
+
+    from saccl.training.guide import bc_loss
+    from saccl.training.loop import load_policy
+
+    base = {**_overrides(tiny, tmp_path), "episodes": 16, "guide.start_prob": 0.8, "guide.end_prob": 0.8}
+    train(make_config(overrides={**base, "run_name": "plain"}))
+    train(make_config(overrides={**base, "run_name": "bc", "guide.bc_weight": 5.0}))
+    # score both actors on the same guided transitions: those of a fresh guide on fresh observations
+    env = RadSearchEnv(str(tiny))
+    guide = Guide(GuideConfig(policy="gradient", start_prob=1.0, action_noise=0.0), env.config, (6.0, 6.0), seed=9)
+    obs_list, act_list = [], []
+    for ep in range(6):
+        obs, _ = env.reset(seed=100 + ep)
+        guide.begin_episode(0)
+        for _ in range(20):
+            a = guide.act(torch.as_tensor(obs))
+            obs_list.append(torch.as_tensor(obs))
+            act_list.append(a)
+            obs, _, term, trunc, _ = env.step(a.numpy())
+            if term or trunc:
+                break
+    batch = TensorDict(
+        {"observation": torch.stack(obs_list), "action": torch.stack(act_list), "guided": torch.ones(len(obs_list), dtype=torch.bool)},
+        [len(obs_list)],
+    )
+    with torch.no_grad():
+        plain = float(bc_loss(load_policy(tmp_path / "plain")[0], batch))
+        cloned = float(bc_loss(load_policy(tmp_path / "bc")[0], batch))
+    assert cloned < 0.8 * plain, (cloned, plain)  # measured: 0.67 vs 1.04
+    rows = list(csv.DictReader(open(tmp_path / "bc" / "metrics" / "updates.csv")))
+    assert rows and "loss_bc" in rows[0]
+
+
+def test_bc_weight_fades_with_the_guide():
+    cfg = GuideConfig(policy="gradient", start_prob=0.5, end_prob=0.0, decay_episodes=100, bc_weight=2.0)
+    assert cfg.bc_weight_at(0) == pytest.approx(2.0)
+    assert cfg.bc_weight_at(50) == pytest.approx(1.0)
+    assert cfg.bc_weight_at(100) == 0.0
+    assert GuideConfig(bc_weight=2.0).bc_weight_at(0) == 0.0  # no guide, no cloning

@@ -238,6 +238,8 @@ class TrainConfig:
                     "use variant='custom' to combine the flags freely",
                     "variant",
                 )
+        if self.agent.lstm and self.guide.bc_weight > 0:
+            raise ConfigError("the behaviour-cloning term is not supported with agent.lstm", "guide.bc_weight")
         if self.agent.lstm and self.replay.prioritized:
             raise ConfigError("prioritized replay with agent.lstm is not supported", "replay.prioritized")
         if self.agent.lstm and self.sac.batch_size % self.agent.lstm_slice_len:

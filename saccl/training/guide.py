@@ -22,7 +22,7 @@ import torch
 
 from saccl.config import ConfigError
 
-__all__ = ["Guide", "GuideConfig"]
+__all__ = ["Guide", "GuideConfig", "bc_loss"]
 
 
 @dataclass(frozen=True)
@@ -40,6 +40,10 @@ class GuideConfig:
     action_noise: float = 0.2
     """Std of Gaussian noise added to each component of the guide's unit direction (then clipped to
     [-1, 1]), so that the critic also sees actions around the guide's."""
+    bc_weight: float = 0.0
+    """Weight of a behaviour-cloning term in the actor loss: ``bc_weight * prob(episode) / start_prob *
+    mean(1 - cos(actor direction, guide direction))`` over the guided transitions of each batch, so it
+    fades out with the guide (0 = off: the guide's data only enters the replay buffer)."""
 
     def __post_init__(self) -> None:
         for name in ("start_prob", "end_prob"):
@@ -50,6 +54,8 @@ class GuideConfig:
             raise ConfigError(f"must be >= 1, got {self.decay_episodes}", "decay_episodes")
         if not (self.action_noise >= 0 and math.isfinite(self.action_noise)):
             raise ConfigError(f"must be a finite std >= 0, got {self.action_noise}", "action_noise")
+        if not (self.bc_weight >= 0 and math.isfinite(self.bc_weight)):
+            raise ConfigError(f"must be a finite weight >= 0, got {self.bc_weight}", "bc_weight")
 
     @property
     def enabled(self) -> bool:
@@ -61,6 +67,29 @@ class GuideConfig:
             return 0.0
         f = min(1.0, episode / self.decay_episodes)
         return self.start_prob + f * (self.end_prob - self.start_prob)
+
+    def bc_weight_at(self, episode: int) -> float:
+        """The behaviour-cloning weight at episode ``episode``: ``bc_weight``, fading with ``prob``."""
+        if not self.enabled or self.bc_weight == 0:
+            return 0.0
+        return self.bc_weight * self.prob(episode) / max(self.start_prob, self.end_prob)
+
+
+def bc_loss(actor, batch) -> torch.Tensor | None:
+    """Mean ``1 - cos`` between the actor's deterministic direction and the stored guide action, over the
+    guided transitions of ``batch`` (key ``"guided"``); None if the batch has none. Differentiable in the
+    actor's parameters (which the SAC loss shares)."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    mask = batch.get("guided").reshape(-1)
+    if not bool(mask.any()):
+        return None
+    sub = batch.reshape(-1)[mask]
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        mine = actor(sub.select("observation").clone())["action"]
+    theirs = sub.get("action")
+    cos = (mine * theirs).sum(-1) / (mine.norm(dim=-1) * theirs.norm(dim=-1)).clamp_min(1e-6)
+    return (1.0 - cos).mean()
 
 
 class Guide:

@@ -60,7 +60,7 @@ from saccl.training.checkpoint import (
 from saccl.training.config import TrainConfig, make_config
 from saccl.training.envs import make_env, make_validation_cases, raw_env
 from saccl.training.evaluate import EvalResult, evaluate
-from saccl.training.guide import Guide
+from saccl.training.guide import Guide, bc_loss
 from saccl.training.metrics import MetricLogger
 
 __all__ = ["RESUMABLE_FIELDS", "Counters", "load_policy", "load_run_config", "run_dir_name", "train"]
@@ -333,7 +333,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         device=device,
     )
     beta_scheduler = make_beta_scheduler(cfg.replay, rb)
-    store_keys: list[Any] = ["observation", "action", "is_init", EPISODE_KEY]
+    store_keys: list[Any] = ["observation", "action", "is_init", "guided", EPISODE_KEY]
     store_keys += [("next", k) for k in ("observation", "reward", "done", "terminated", "truncated")]
     if lstm is not None:
         store_keys += [*RECURRENT_KEYS, *[("next", k) for k in RECURRENT_KEYS], ("next", "is_init")]
@@ -396,6 +396,10 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             embed_batch(actor, batch)
             out = loss_fn(batch)
         total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+        bc_weight = cfg.guide.bc_weight_at(counters.episodes)
+        bc = bc_loss(actor, batch) if bc_weight > 0 else None
+        if bc is not None:
+            total = total + bc_weight * bc
         if torch.isfinite(total):
             optim.zero_grad()
             total.backward()
@@ -414,6 +418,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
                 "loss_actor": float(out["loss_actor"].detach()),
                 "loss_alpha": float(out["loss_alpha"].detach()),
                 "alpha": float(out["alpha"]),
+                **({"loss_bc": float(bc.detach()) if bc is not None else 0.0} if cfg.guide.bc_weight > 0 else {}),
                 "entropy": float(out["entropy"]),
                 "td_error": float(td_error[torch.isfinite(td_error)].mean())
                 if td_error is not None
@@ -533,6 +538,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
                     td.set("action", act_spec.rand())
             td = env.step(td)
             td.set(EPISODE_KEY, torch.tensor(counters.episodes, device=device))
+            td.set("guided", torch.tensor(guided, device=device))
             rb.add(td.select(*store_keys))
             counters.env_steps += 1
             nxt = td["next"]

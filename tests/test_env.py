@@ -121,6 +121,22 @@ def test_reward_is_the_sum_of_its_terms_and_success_terminates():
     assert any(t["rise"] > 0 for t in total_terms) and any(t["new_max"] > 0 for t in total_terms)
 
 
+def test_approach_shaping_pays_progress_towards_the_source_and_is_off_by_default():
+    case = free_case(source=(10.0, 10.0), start=(10.0, 2.0))
+    env = RadSearchEnv("free", config={"reward": {"approach": 0.3}})
+    env.reset(seed=0, options={"case": case})
+    d0 = 8.0
+    for action, sign in (([0.0, 1.0], 1), ([0.0, -1.0], -1)):
+        _, r, _, _, info = env.step(np.array(action))
+        d1 = info["distance_m"]
+        assert info["reward_terms"]["approach"] == pytest.approx(0.3 * (d0 - d1))
+        assert np.sign(info["reward_terms"]["approach"]) == sign and r == pytest.approx(sum(info["reward_terms"].values()))
+        d0 = d1
+    plain = RadSearchEnv("free")
+    plain.reset(seed=0, options={"case": case})
+    assert plain.step(np.array([0.0, 1.0]))[4]["reward_terms"]["approach"] == 0.0
+
+
 def test_truncation_at_max_steps():
     env = RadSearchEnv("free")
     env.reset(seed=0, options={"case": free_case(max_steps=4)})

@@ -69,9 +69,14 @@ class RewardConfig:
     """R_o activation distance, m (the paper's 1.2 m)."""
     time: float = 0.05
     """R_t: cost of every step."""
+    approach: float = 0.0
+    """R_p (not in the paper; 0 = off): potential-based shaping ``approach * (d_before - d_after)`` per m
+    of progress towards the source, with d the true robot-source distance. Only the reward uses it (the
+    simulator knows the source; the policy never sees it); a potential-based term leaves the optimal policy
+    unchanged (Ng et al. 1999) while telling the critic on every step whether the robot got closer."""
 
     def __post_init__(self) -> None:
-        for name in ("success", "rise", "new_max", "obstacle", "time"):
+        for name in ("success", "rise", "new_max", "obstacle", "time", "approach"):
             if getattr(self, name) < 0 or not math.isfinite(getattr(self, name)):
                 raise ConfigError("must be a finite weight >= 0 (each term's sign is fixed)", path=name)
         if not self.obstacle_range_m > 0:
@@ -151,7 +156,8 @@ class RadSearchEnv(gym.Env):
     **Rewards** (weights in ``RewardConfig``; each term is in ``info["reward_terms"]``, and they sum to
     the reward): ``success`` R_s on reaching the source; ``rise`` R_d when the reading rises; ``new_max``
     R_i for a new episode maximum; ``obstacle`` R_o (<= 0) when a wall or obstacle lies within 1.2 m along
-    the commanded direction; ``time`` R_t (< 0) every step.
+    the commanded direction; ``time`` R_t (< 0) every step; ``approach`` R_p, optional potential-based
+    shaping on the true distance (not in the paper, weight 0 unless configured).
 
     **Starting state**: a case (source, start pose, obstacles, intensity, background) is sampled from the
     scenario with ``self.np_random``, or given by ``reset(options={"case": ...})``.
@@ -263,6 +269,7 @@ class RadSearchEnv(gym.Env):
         tier = cfg.speed.tier(self._reading_cpm)
         # R_o looks along the intended path from where the robot is now.
         x0, y0, _ = w.robot_pose()
+        distance_before = math.hypot(x0 - self.case.source_xy[0], y0 - self.case.source_xy[1])
         obstacle_term = 0.0
         if heading is not None and cfg.reward.obstacle > 0:
             origin = w.data.site_xpos[w.lidar_site_id]
@@ -294,6 +301,7 @@ class RadSearchEnv(gym.Env):
             "new_max": rw.new_max if reading.cpm > self._max_reading_cpm else 0.0,
             "obstacle": obstacle_term,
             "time": -rw.time,
+            "approach": rw.approach * (distance_before - distance),
         }
         self._max_reading_cpm = max(self._max_reading_cpm, reading.cpm)
         reward = float(sum(terms.values()))
@@ -416,7 +424,7 @@ class RadSearchEnv(gym.Env):
 
 
 def _zero_terms() -> dict[str, float]:
-    return {"success": 0.0, "rise": 0.0, "new_max": 0.0, "obstacle": 0.0, "time": 0.0}
+    return {"success": 0.0, "rise": 0.0, "new_max": 0.0, "obstacle": 0.0, "time": 0.0, "approach": 0.0}
 
 
 def _as_region(region) -> Region | None:

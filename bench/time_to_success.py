@@ -43,6 +43,17 @@ def first_reach(run_dir: Path, level: float) -> dict | None:
     return None
 
 
+def success_at(run_dir: Path, minutes: float) -> float | None:
+    """Validation success of the last validation that ended within ``minutes`` of wall clock."""
+    evals = list(csv.DictReader(open(run_dir / "metrics" / "eval.csv", newline="")))
+    walls = {int(r["episode"]): float(r["wall_s"]) for r in csv.DictReader(open(run_dir / "metrics" / "episodes.csv", newline=""))}
+    best = None
+    for r in evals:
+        if walls.get(int(r["episode"]), float("inf")) + float(r["eval_s"]) <= 60.0 * minutes:
+            best = float(r["success_rate"])
+    return best
+
+
 def run_summary(run_dir: Path) -> dict:
     evals = list(csv.DictReader(open(run_dir / "metrics" / "eval.csv", newline="")))
     eps = list(csv.DictReader(open(run_dir / "metrics" / "episodes.csv", newline="")))
@@ -72,9 +83,12 @@ def fmt_min(s: float) -> str:
     return f"{s / 60:.1f}"
 
 
-def report(runs: list[Path]) -> None:
-    print("| run | " + " | ".join(f"{int(lv * 100)}%: episode / env steps / min" for lv in LEVELS) + " | best | last | episodes | min |")
-    print("|---|" + "---|" * len(LEVELS) + "---|---|---|---|")
+def report(runs: list[Path], at_min: tuple[float, ...] = (10, 20, 30)) -> None:
+    print(
+        "| run | " + " | ".join(f"{int(lv * 100)}%: episode / env steps / min" for lv in LEVELS)
+        + "".join(f" | at {m:g} min" for m in at_min) + " | best | last | episodes | min |"
+    )
+    print("|---|" + "---|" * len(LEVELS) + "---|" * len(at_min) + "---|---|---|---|")
     reached: dict[float, list[dict | None]] = {lv: [] for lv in LEVELS}
     for run in runs:
         cells = []
@@ -83,6 +97,9 @@ def report(runs: list[Path]) -> None:
             reached[lv].append(r)
             cells.append("not reached" if r is None else f"{r['episode']} / {r['env_steps']} / {fmt_min(r['wall_s'])}")
         s = run_summary(run)
+        for m in at_min:
+            v = success_at(run, m) if s["wall_s"] >= 60.0 * m * 0.98 else None  # "-": the run was shorter
+            cells.append("-" if v is None else f"{v:.2f}")
         print(f"| {run.name} | " + " | ".join(cells) + f" | {s['best']:.2f} | {s['last']:.2f} | {s['episodes']} | {fmt_min(s['wall_s'])} |")
     for lv in LEVELS:
         got = [r for r in reached[lv] if r is not None]

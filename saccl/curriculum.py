@@ -51,18 +51,18 @@ class CurriculumConfig:
     order: tuple[int, ...] | None = None
     """Order in which the regions are visited, as indices into ``regions``; None = by the distance of
     the region centre from the entrance (y), ties by x."""
-    episodes_per_region: int = 500
-    """N: episodes per region at most."""
-    success_threshold: float | None = 0.9
+    episodes_per_region: int = 200
+    """N: episodes per region at most (the paper: 500, ``train/configs/paper.yaml``)."""
+    success_threshold: float | None = 0.8
     """Advance early once the success rate over the last ``window`` episodes of the stage reaches this;
     None = advance only after ``episodes_per_region``."""
     window: int = 50
     """Moving window of the success-rate rule, episodes (the stage needs this many before it can
     advance early)."""
-    mode: Literal["partition", "expanding"] = "partition"
-    """``partition`` (the paper): stage k draws sources from Uk alone. ``expanding``: stage k draws from
-    the bounding box of U1..Uk, so earlier regions stay in the mix and are not forgotten (with the
-    default y-bands this is exactly their union)."""
+    mode: Literal["partition", "expanding"] = "expanding"
+    """``partition`` (the paper): stage k draws sources from Uk alone. ``expanding`` (default): stage k
+    draws from the bounding box of U1..Uk, so earlier regions stay in the mix and are not forgotten (with
+    the default y-bands this is exactly their union)."""
 
     def __post_init__(self) -> None:
         if not self.regions:

@@ -60,8 +60,10 @@ RECURRENT_KEYS = ("recurrent_state_h", "recurrent_state_c")
 class AgentConfig:
     """Network architecture (identical across variants, except the LSTM switch)."""
 
-    hidden_sizes: tuple[int, ...] = (256, 256)
-    """Hidden layer widths of the actor and of each critic MLP."""
+    hidden_sizes: tuple[int, ...] = (128, 128)
+    """Hidden layer widths of the actor and of each critic MLP. 128x128 (the paper: 256x256, see
+    ``train/configs/paper.yaml``): about 2x the updates per second here, and it reached the same
+    validation success sooner (docs/performance.md)."""
     activation: Literal["relu", "tanh", "elu", "silu"] = "relu"
     """Hidden activation of all MLPs."""
     scale_lb: float = 1e-4
@@ -92,8 +94,8 @@ class AgentConfig:
 class SACConfig:
     """SAC hyperparameters (identical across variants)."""
 
-    batch_size: int = 256
-    """Transitions per gradient step."""
+    batch_size: int = 128
+    """Transitions per gradient step (the paper: 256; 128 is ~1.3x faster per update here)."""
     utd_ratio: float = 1.0
     """Gradient steps per environment step (update-to-data ratio); fractions allowed (0.5 = every 2nd step)."""
     random_steps: int = 2000

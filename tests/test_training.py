@@ -450,3 +450,16 @@ def test_sigterm_stops_cleanly_with_a_checkpoint_and_the_run_resumes(tiny, tmp_p
     assert (ckpt / "policy.pt").exists() and (run / "policy.pt").exists()
     resumed = train(load_run_config(run, {"episodes": summary["episodes"] + 2}), resume=run)
     assert resumed["episodes"] == summary["episodes"] + 2
+
+
+def test_a_checkpoint_from_before_new_config_fields_still_resumes(tiny, tmp_path):
+    """Fields added later (the guide, the approach term) default to the old behaviour, so a checkpoint
+    written without them is the same run."""
+    base = small(tiny, tmp_path)
+    train(make_config(overrides={**base, "episodes": 4, "run_name": "old"}))
+    ckpt = latest_checkpoint(tmp_path / "old")
+    state = load_state(ckpt)
+    del state["config"]["guide"], state["config"]["env"]["reward"]["approach"], state["guide"]
+    torch.save(state, ckpt / "state.pt")
+    resumed = train(load_run_config(tmp_path / "old", {"episodes": 6}), resume=tmp_path / "old")
+    assert resumed["episodes"] == 6

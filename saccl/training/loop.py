@@ -166,8 +166,14 @@ def _as_tuple(x: Any) -> Any:
 
 
 def _check_same_run(saved: dict[str, Any], cfg: TrainConfig, where: Path) -> None:
-    """A checkpoint must come from this run's config, up to the resumable fields."""
+    """A checkpoint must come from this run's config, up to the resumable fields. The saved config is
+    read through ``TrainConfig`` first, so fields added since (with their old behaviour as default) are
+    not differences."""
     now = to_dict(cfg)
+    try:
+        saved = to_dict(from_dict(TrainConfig, saved))
+    except ConfigError as err:
+        raise CheckpointError(f"{where}: the checkpoint's config is not a valid TrainConfig: {err}") from None
 
     def strip(d: dict[str, Any]) -> dict[str, Any]:
         d = json.loads(json.dumps(d))
@@ -227,7 +233,8 @@ def _restore(state, ckpt: Path, loss, optim, curriculum, guide, rb, beta_schedul
         beta_scheduler.load_state_dict(state["replay"]["beta_scheduler"])
         rb.sampler.beta = state["replay"]["beta"]
     _set_rng_state(state["rng"], env_raw, rb)
-    guide.load_state_dict(state["guide"])
+    if "guide" in state:  # checkpoints from before the guide existed have none (and no guide)
+        guide.load_state_dict(state["guide"])
 
 
 
@@ -333,7 +340,9 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         device=device,
     )
     beta_scheduler = make_beta_scheduler(cfg.replay, rb)
-    store_keys: list[Any] = ["observation", "action", "is_init", "guided", EPISODE_KEY]
+    store_keys: list[Any] = ["observation", "action", "is_init", EPISODE_KEY]
+    if cfg.guide.enabled:  # the flag only exists in runs with a guide (older buffers stay loadable)
+        store_keys.append("guided")
     store_keys += [("next", k) for k in ("observation", "reward", "done", "terminated", "truncated")]
     if lstm is not None:
         store_keys += [*RECURRENT_KEYS, *[("next", k) for k in RECURRENT_KEYS], ("next", "is_init")]

@@ -93,11 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     if "env" not in args.skip:
         rc |= section("Environment", "bench_env.py", ["--steps", "300" if q else "3000"])
     if "train" not in args.skip:
+        sizes = ["--threads", "1", "--updates", "30" if q else "300", "--env-steps", "100" if q else "1000",
+                 "--train-steps", "300" if q else "3000"]
+        rc |= section("Training throughput (defaults: 128x128, batch 128)", "bench_train.py", sizes)
         rc |= section(
-            "Training throughput",
-            "bench_train.py",
-            ["--threads", "1", "--updates", "30" if q else "300", "--env-steps", "100" if q else "1000",
-             "--train-steps", "300" if q else "3000"],
+            "Training throughput (the paper's 256x256, batch 256)", "bench_train.py", [*sizes, "--hidden", "256", "--batch", "256"]
         )
     if "profile" not in args.skip:
         rc |= section("Profile", "profile_train.py", ["--steps", "300" if q else "3000"])

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -31,37 +30,24 @@ BENCH = ROOT / "bench"
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    mem = ""
+    """``saccl.reports.machine_description()`` plus memory, load and the bench-only versions."""
+    sys.path.insert(0, str(ROOT))
+    from saccl.reports import machine_description
+
+    extra = []
     try:
         kb = int(next(ln for ln in Path("/proc/meminfo").read_text().splitlines() if ln.startswith("MemTotal")).split()[1])
-        mem = f", {kb / 2**20:.0f} GiB"
+        extra.append(f"{kb / 2**20:.0f} GiB")
     except (OSError, StopIteration, ValueError):
         pass
-    load = f", load average {os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else ""
-    return f"{os.cpu_count()} cores of {cpu}{mem}{load}"
-
-
-def versions() -> str:
-    import mujoco
-    import torch
-    import torchrl
-
-    out = f"python {platform.python_version()}, mujoco {mujoco.__version__}, torch {torch.__version__}, torchrl {torchrl.__version__}"
-    try:
-        import stable_baselines3
-
-        out += f", stable-baselines3 {stable_baselines3.__version__}"
-    except ImportError:
-        pass
-    return out
+    if hasattr(os, "getloadavg"):
+        extra.append(f"load average {os.getloadavg()[0]:.2f}")
+    for mod in ("torchrl", "stable_baselines3"):
+        try:
+            extra.append(f"{mod} {__import__(mod).__version__}")
+        except ImportError:
+            pass
+    return machine_description() + "; " + ", ".join(extra)
 
 
 def section(title: str, script: str, args: list[str]) -> int:
@@ -86,7 +72,6 @@ def main(argv: list[str] | None = None) -> int:
     print("# saccl benchmarks\n")
     print(f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}")
     print(f"- machine: {machine()}")
-    print(f"- versions: {versions()}")
     print(f"- command: python bench/run_all.py {' '.join(argv if argv is not None else sys.argv[1:])}".rstrip())
     q = args.quick
     rc = 0

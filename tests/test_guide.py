@@ -6,10 +6,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from test_training import small  # the training tests' quick-run overrides
 
 from saccl.config import ConfigError
 from saccl.envs.rad_search import EnvConfig, RadSearchEnv
-from saccl.scenario import Region, Scenario, save_scenario
 from saccl.training import load_run_config, make_config, train
 from saccl.training.checkpoint import latest_checkpoint, load_state
 from saccl.training.guide import Guide, GuideConfig
@@ -53,38 +53,9 @@ def test_guide_acts_like_the_gradient_baseline_plus_noise():
     assert torch.linalg.vector_norm(a) == pytest.approx(1.0, abs=1e-5)  # a unit direction
 
 
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory) -> Path:
-    scenario = Scenario(
-        name="tiny",
-        arena=(6.0, 6.0),
-        success_radius_m=1.0,
-        max_steps=20,
-        start_region=Region((0.0, 6.0), (0.0, 1.5)),
-        source_region=Region((2.0, 4.0), (3.5, 5.0)),
-    )
-    return save_scenario(scenario, tmp_path_factory.mktemp("scenario") / "tiny.yaml")
-
-
 def _overrides(tiny: Path, out: Path, **extra) -> dict:
-    return {
-        "scenario": str(tiny),
-        "out_dir": str(out),
-        "agent.hidden_sizes": [16, 16],
-        "sac.batch_size": 32,
-        "sac.random_steps": 20,
-        "sac.learning_starts": 20,
-        "replay.capacity": 5000,
-        "eval.n_cases": 3,
-        "eval.every_episodes": 4,
-        "log.progress": False,
-        "checkpoint.every_episodes": 4,
-        "curriculum.episodes_per_region": 3,
-        "guide.policy": "gradient",
-        "guide.start_prob": 0.5,
-        "guide.end_prob": 0.5,
-        **extra,
-    }
+    """``test_training.small`` with a guide driving half of the episodes."""
+    return small(tiny, out, **{"guide.policy": "gradient", "guide.start_prob": 0.5, "guide.end_prob": 0.5, **extra})
 
 
 def test_guided_episodes_are_marked_and_left_out_of_the_curriculum(tiny, tmp_path):

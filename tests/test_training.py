@@ -16,7 +16,6 @@ import torch
 
 from saccl.config import ConfigError
 from saccl.envs.rad_search import EnvConfig
-from saccl.scenario import Region, Scenario, save_scenario
 from saccl.training import (
     VARIANTS,
     CheckpointError,
@@ -32,20 +31,6 @@ from saccl.training.checkpoint import latest_checkpoint, list_checkpoints, load_
 
 ROOT = Path(__file__).resolve().parents[1]
 PY = sys.executable
-
-
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory) -> Path:
-    """6 m x 6 m free arena; start near the entrance, the source in a 2 m x 1.5 m patch; radius 1 m, 20 steps."""
-    scenario = Scenario(
-        name="tiny",
-        arena=(6.0, 6.0),
-        success_radius_m=1.0,
-        max_steps=20,
-        start_region=Region((0.0, 6.0), (0.0, 1.5)),
-        source_region=Region((2.0, 4.0), (3.5, 5.0)),
-    )
-    return save_scenario(scenario, tmp_path_factory.mktemp("scenario") / "tiny.yaml")
 
 
 def small(tiny: Path, out: Path, **extra) -> dict:

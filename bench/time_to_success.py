@@ -27,41 +27,44 @@ ROOT = Path(__file__).resolve().parents[1]
 LEVELS = (0.90, 0.95)
 
 
+def _read(run_dir: Path, name: str) -> list[dict]:
+    with open(run_dir / "metrics" / f"{name}.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def validations(run_dir: Path) -> list[dict]:
+    """Each validation of a run: episode, env steps, success rate and the wall clock (s) at its end."""
+    walls = {int(r["episode"]): float(r["wall_s"]) for r in _read(run_dir, "episodes")}
+    return [
+        {
+            "episode": int(r["episode"]),
+            "env_steps": int(r["env_steps"]),
+            "success_rate": float(r["success_rate"]),
+            "wall_s": walls.get(int(r["episode"]), float("nan")) + float(r["eval_s"]),
+        }
+        for r in _read(run_dir, "eval")
+    ]
+
+
 def first_reach(run_dir: Path, level: float) -> dict | None:
     """Episode, env steps and wall time (s) at the end of the first validation with success >= level."""
-    evals = list(csv.DictReader(open(run_dir / "metrics" / "eval.csv", newline="")))
-    walls = {int(r["episode"]): float(r["wall_s"]) for r in csv.DictReader(open(run_dir / "metrics" / "episodes.csv", newline=""))}
-    for r in evals:
-        if float(r["success_rate"]) >= level - 1e-12:
-            ep = int(r["episode"])
-            return {
-                "episode": ep,
-                "env_steps": int(r["env_steps"]),
-                "wall_s": walls.get(ep, float("nan")) + float(r["eval_s"]),
-                "success_rate": float(r["success_rate"]),
-            }
-    return None
+    return next((v for v in validations(run_dir) if v["success_rate"] >= level - 1e-12), None)
 
 
 def success_at(run_dir: Path, minutes: float) -> float | None:
     """Validation success of the last validation that ended within ``minutes`` of wall clock."""
-    evals = list(csv.DictReader(open(run_dir / "metrics" / "eval.csv", newline="")))
-    walls = {int(r["episode"]): float(r["wall_s"]) for r in csv.DictReader(open(run_dir / "metrics" / "episodes.csv", newline=""))}
-    best = None
-    for r in evals:
-        if walls.get(int(r["episode"]), float("inf")) + float(r["eval_s"]) <= 60.0 * minutes:
-            best = float(r["success_rate"])
-    return best
+    done = [v["success_rate"] for v in validations(run_dir) if v["wall_s"] <= 60.0 * minutes]
+    return done[-1] if done else None
 
 
 def run_summary(run_dir: Path) -> dict:
-    evals = list(csv.DictReader(open(run_dir / "metrics" / "eval.csv", newline="")))
-    eps = list(csv.DictReader(open(run_dir / "metrics" / "episodes.csv", newline="")))
+    evals = validations(run_dir)
+    eps = _read(run_dir, "episodes")
     return {
         "episodes": int(eps[-1]["episode"]) if eps else 0,
         "wall_s": float(eps[-1]["wall_s"]) if eps else 0.0,
-        "best": max((float(r["success_rate"]) for r in evals), default=float("nan")),
-        "last": float(evals[-1]["success_rate"]) if evals else float("nan"),
+        "best": max((v["success_rate"] for v in evals), default=float("nan")),
+        "last": evals[-1]["success_rate"] if evals else float("nan"),
     }
 
 

@@ -41,9 +41,9 @@ class GuideConfig:
     """Std of Gaussian noise added to each component of the guide's unit direction (then clipped to
     [-1, 1]), so that the critic also sees actions around the guide's."""
     bc_weight: float = 0.0
-    """Weight of a behaviour-cloning term in the actor loss: ``bc_weight * prob(episode) / start_prob *
-    mean(1 - cos(actor direction, guide direction))`` over the guided transitions of each batch, so it
-    fades out with the guide (0 = off: the guide's data only enters the replay buffer)."""
+    """Weight of a behaviour-cloning term in the actor loss: ``bc_weight * prob(episode) / max(start_prob,
+    end_prob) * mean(1 - cos(actor direction, guide direction))`` over the guided transitions of each
+    batch, so it fades out with the guide (0 = off: the guide's data only enters the replay buffer)."""
 
     def __post_init__(self) -> None:
         for name in ("start_prob", "end_prob"):
@@ -106,14 +106,13 @@ class Guide:
         self.cfg = cfg
         self.rng = np.random.default_rng([seed, 0x6D1DE])
         self.policy = make_baseline(cfg.policy, env_config=env_config, arena_m=arena_m) if cfg.enabled else None
-        self.active = False
 
     def begin_episode(self, episode: int) -> bool:
         """Draw whether episode ``episode`` (0-based) is guided; resets the guide's memory if so."""
-        self.active = self.policy is not None and bool(self.rng.random() < self.cfg.prob(episode))
-        if self.active:
+        guided = self.policy is not None and bool(self.rng.random() < self.cfg.prob(episode))
+        if guided:
             self.policy.reset(int(self.rng.integers(2**31)))
-        return self.active
+        return guided
 
     def act(self, observation: torch.Tensor) -> torch.Tensor:
         """The guide's action for one observation, with the configured noise, as a float32 tensor."""

@@ -237,7 +237,6 @@ def _restore(state, ckpt: Path, loss, optim, curriculum, guide, rb, beta_schedul
         guide.load_state_dict(state["guide"])
 
 
-
 class _EpisodeRecording:
     """``--record-every N``: a rerun recorder around the training env. It records training episodes 1,
     N+1, 2N+1, ... counted over the whole run (a resumed run keeps the rhythm) and names the files by them."""
@@ -421,19 +420,19 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             beta_scheduler.step()
         counters.updates += 1
         td_error = batch.get("td_error")
-        means.add(
-            {
-                "loss_qvalue": float(out["loss_qvalue"].detach()),
-                "loss_actor": float(out["loss_actor"].detach()),
-                "loss_alpha": float(out["loss_alpha"].detach()),
-                "alpha": float(out["alpha"]),
-                **({"loss_bc": float(bc.detach()) if bc is not None else 0.0} if cfg.guide.bc_weight > 0 else {}),
-                "entropy": float(out["entropy"]),
-                "td_error": float(td_error[torch.isfinite(td_error)].mean())
-                if td_error is not None
-                else math.nan,
-            }
-        )
+        values = {
+            "loss_qvalue": float(out["loss_qvalue"].detach()),
+            "loss_actor": float(out["loss_actor"].detach()),
+            "loss_alpha": float(out["loss_alpha"].detach()),
+            "alpha": float(out["alpha"]),
+            "entropy": float(out["entropy"]),
+            "td_error": float(td_error[torch.isfinite(td_error)].mean())
+            if td_error is not None
+            else math.nan,
+        }
+        if cfg.guide.bc_weight > 0:  # a fixed column: 0 when the batch held no guided transition
+            values["loss_bc"] = float(bc.detach()) if bc is not None else 0.0
+        means.add(values)
         if counters.updates % cfg.log.update_every == 0:
             row = {"update": counters.updates, "env_steps": counters.env_steps, **means.pop()}
             if beta_scheduler is not None:
@@ -535,7 +534,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     td = env.reset()
     guided = guide.begin_episode(counters.episodes)
     ep_terms: TensorDictBase | None = None
-    with stop_signal:  # SIGTERM / SIGINT: finish the step, checkpoint, write the policy, exit
+    with stop_signal:  # SIGTERM / SIGINT: finish the episode, checkpoint, write the policy, exit
         while stop_reason is None:
             # act (the actor also runs in the random phase, so an LSTM state keeps moving) and step
             t0 = time.perf_counter()
@@ -547,7 +546,8 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
                     td.set("action", act_spec.rand())
             td = env.step(td)
             td.set(EPISODE_KEY, torch.tensor(counters.episodes, device=device))
-            td.set("guided", torch.tensor(guided, device=device))
+            if cfg.guide.enabled:
+                td.set("guided", torch.tensor(guided, device=device))
             rb.add(td.select(*store_keys))
             counters.env_steps += 1
             nxt = td["next"]
@@ -719,7 +719,9 @@ class _StopOnSignal:
             signal.raise_signal(signum)
             return
         self.received = signal.Signals(signum).name
-        print(f"{self.received}: stopping at the end of this episode (checkpoint, policy, summary)", flush=True)
+        print(
+            f"{self.received}: stopping at the end of this episode (checkpoint, policy, summary)", flush=True
+        )
 
     def _restore(self) -> None:
         for sig, old in self._old.items():

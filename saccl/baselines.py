@@ -58,7 +58,7 @@ class ObservationDecoder:
         self._log_scale = math.log10(1.0 + self.cfg.reading_scale_cpm)
         n = self.cfg.n_ranges
         self.ray_offsets_rad = 2.0 * np.pi * np.arange(n) / max(n, 1)
-        self.obs_dim = 5 + n + 3 * self.cfg.history_steps
+        self.obs_dim = self.cfg.size()
 
     def __call__(self, obs: np.ndarray) -> Decoded:
         o = np.asarray(obs, dtype=np.float64).reshape(-1)

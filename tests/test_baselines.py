@@ -80,9 +80,12 @@ def test_random_policy_is_seeded():
     assert np.ptp(angles) > 2.0  # directions spread over the circle
 
 
-@pytest.mark.parametrize("history,ranges", [(3, 8), (0, 8), (2, 16)])
-def test_decoder_recovers_pose_reading_and_ranges(history, ranges):
-    cfg = EnvConfig(observation=ObservationConfig(history_steps=history, n_ranges=ranges))
+@pytest.mark.parametrize(
+    "history,ranges,extras",
+    [(3, 8, {}), (0, 8, {}), (2, 16, {}), (3, 8, {"time_feature": True, "visit_grid": 4})],
+)
+def test_decoder_recovers_pose_reading_and_ranges(history, ranges, extras):
+    cfg = EnvConfig(observation=ObservationConfig(history_steps=history, n_ranges=ranges, **extras))
     env = RadSearchEnv("fixed", config=cfg)
     dec = ObservationDecoder(cfg.observation, (20.0, 20.0))
     obs, info = env.reset(seed=2, options={"case": case(source=(10.0, 5.0), start=(4.5, 9.7), yaw=0.3)})

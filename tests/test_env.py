@@ -15,8 +15,16 @@ from saccl.scenario import Case, load_scenario
 
 def free_case(source=(10.0, 18.0), start=(10.0, 2.0), yaw=math.pi / 2, **kw):
     d = dict(
-        arena=(20.0, 20.0), source_xy=source, intensity_cpm=5520.0, background_cpm=20.0, start_xy=start,
-        start_yaw=yaw, obstacles=(), success_radius_m=0.5, max_steps=150, dwell_s=1.0,
+        arena=(20.0, 20.0),
+        source_xy=source,
+        intensity_cpm=5520.0,
+        background_cpm=20.0,
+        start_xy=start,
+        start_yaw=yaw,
+        obstacles=(),
+        success_radius_m=0.5,
+        max_steps=150,
+        dwell_s=1.0,
     )
     d.update(kw)
     return Case(**d)
@@ -29,18 +37,49 @@ def test_check_env_passes(name):
     env.close()
 
 
-@pytest.mark.parametrize("history,ranges", [(3, 8), (0, 8), (0, 0), (10, 4)])
-def test_observation_layout_matches_the_documented_table(history, ranges):
-    cfg = EnvConfig(observation=ObservationConfig(history_steps=history, n_ranges=ranges))
-    env = RadSearchEnv("free", config=cfg)
-    # The docstring states n = 5 + n_ranges + 3 * history_steps; keep the spec and the space in step.
+@pytest.mark.parametrize(
+    "history,ranges,time_feature,grid",
+    [
+        (3, 8, False, 0),
+        (0, 8, False, 0),
+        (0, 0, False, 0),
+        (10, 4, False, 0),
+        (3, 8, True, 0),
+        (3, 8, True, 4),
+        (0, 0, False, 3),
+    ],
+)
+def test_observation_layout_matches_the_documented_table(history, ranges, time_feature, grid):
+    obs_cfg = ObservationConfig(
+        history_steps=history, n_ranges=ranges, time_feature=time_feature, visit_grid=grid
+    )
+    env = RadSearchEnv("free", config=EnvConfig(observation=obs_cfg))
+    # The docstring states n = 5 + n_ranges + 3 * history_steps (+ 1, + G^2); keep the spec and the space in step.
     assert re.search(r"n = 5 \+ n_ranges \+ 3 \* history_steps", RadSearchEnv.__doc__)
-    assert env.observation_space.shape == (5 + ranges + 3 * history,)
+    expected = 5 + ranges + 3 * history + int(time_feature) + grid * grid
+    assert env.observation_space.shape == (expected,) and obs_cfg.size() == expected
     obs, _ = env.reset(seed=1)
     assert env.observation_space.contains(obs)
     for _ in range(5):
         obs, *_ = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
+
+
+def test_time_feature_is_the_elapsed_fraction_and_visit_grid_remembers_the_path():
+    case = free_case(start=(2.5, 2.5), yaw=math.pi / 2, max_steps=40)
+    env = RadSearchEnv("free", config={"observation": {"time_feature": True, "visit_grid": 4}})
+    obs, _ = env.reset(seed=0, options={"case": case})
+    grid = obs[-16:].reshape(4, 4)  # [y cell, x cell] of 5 m cells
+    assert obs[-17] == 0.0 and grid.sum() == 1 and grid[0, 0] == 1
+    for k in range(1, 9):  # north along x = 2.5 m: about 7-8 m in 8 s
+        obs, *_ = env.step(np.array([0.0, 1.0], dtype=np.float32))
+        assert obs[-17] == pytest.approx(k / 40)
+    grid = obs[-16:].reshape(4, 4)
+    y = env.unwrapped.world.robot_pose()[1]
+    assert y > 5.0
+    assert grid[:, 0].sum() == 1 + int(y // 5.0) and grid[:, 1:].sum() == 0  # only the cells driven through
+    obs, _ = env.reset(seed=0, options={"case": case})
+    assert obs[-16:].sum() == 1 and obs[-17] == 0.0  # a new episode forgets
 
 
 def test_same_seed_same_trajectory_and_different_seed_differs():
@@ -130,7 +169,9 @@ def test_approach_shaping_pays_progress_towards_the_source_and_is_off_by_default
         _, r, _, _, info = env.step(np.array(action))
         d1 = info["distance_m"]
         assert info["reward_terms"]["approach"] == pytest.approx(0.3 * (d0 - d1))
-        assert np.sign(info["reward_terms"]["approach"]) == sign and r == pytest.approx(sum(info["reward_terms"].values()))
+        assert np.sign(info["reward_terms"]["approach"]) == sign and r == pytest.approx(
+            sum(info["reward_terms"].values())
+        )
         d0 = d1
     plain = RadSearchEnv("free")
     plain.reset(seed=0, options={"case": case})
@@ -151,8 +192,12 @@ def test_obstacle_penalty_only_within_range_and_larger_when_closer():
     west_face = ob.center[0] - ob.size[0] / 2
     penalties = []
     for gap in (3.0, 1.0, 0.5):
-        env.reset(seed=0, options={"case": free_case(start=(west_face - gap, ob.center[1]), yaw=0.0,
-                                                     obstacles=scen.obstacles)})
+        env.reset(
+            seed=0,
+            options={
+                "case": free_case(start=(west_face - gap, ob.center[1]), yaw=0.0, obstacles=scen.obstacles)
+            },
+        )
         _, _, _, _, info = env.step(np.array([1.0, 0.0]))
         penalties.append(info["reward_terms"]["obstacle"])
     assert penalties[0] == 0.0
@@ -202,7 +247,9 @@ def test_field_queries_agree_with_the_measurement_model():
     chords = env.chords_at(behind)
     assert sum(chords.values()) == pytest.approx(ob.size[0], abs=1e-9)
     free_rate = 5520.0 * (1.0 / 4.0) ** 2
-    assert env.expected_cpm_at(behind) - 20.0 == pytest.approx(free_rate * math.exp(-ob.mu_per_m * ob.size[0]))
+    assert env.expected_cpm_at(behind) - 20.0 == pytest.approx(
+        free_rate * math.exp(-ob.mu_per_m * ob.size[0])
+    )
 
 
 def test_bad_actions_and_options_are_rejected_clearly():
@@ -245,6 +292,8 @@ def test_rendered_frame_changes_when_the_robot_moves():
 def test_bad_env_config_names_the_field():
     from saccl.config import ConfigError
 
+    with pytest.raises(ConfigError, match=r"observation\.visit_grid: must be in \[0, 20\]"):
+        RadSearchEnv("free", config={"observation": {"visit_grid": -1}})
     with pytest.raises(ConfigError, match=r"observation\.history_steps: must be >= 0"):
         RadSearchEnv("free", config={"observation": {"history_steps": -1}})
     with pytest.raises(ConfigError, match=r"reward.*unknown key.*succes"):

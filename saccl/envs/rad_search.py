@@ -38,7 +38,9 @@ class SpeedConfig:
         if not 0 <= lo <= hi:
             raise ConfigError(f"need 0 <= low <= high, got {self.thresholds_cpm}", path="thresholds_cpm")
         if any(not 0 < s <= 2.0 for s in (*self.speeds_m_s, self.constant_speed_m_s)):
-            raise ConfigError("speeds must lie in (0, 2] m/s (the wheels top out near 1.6 m/s)", path="speeds_m_s")
+            raise ConfigError(
+                "speeds must lie in (0, 2] m/s (the wheels top out near 1.6 m/s)", path="speeds_m_s"
+            )
 
     def tier(self, reading_cpm: float) -> int:
         """0 = low, 1 = medium, 2 = high radiation tier."""
@@ -96,6 +98,17 @@ class ObservationConfig:
     """Range cap, m (the paper needs at least 1.2 m)."""
     reading_scale_cpm: float = 1.0e6
     """Readings enter as log10(1 + cpm) / log10(1 + reading_scale_cpm)."""
+    time_feature: bool = False
+    """Append the elapsed fraction of the episode, steps / max_steps in [0, 1] (not in the paper). With a
+    step limit the task is not Markov without it (Pardo et al. 2018, "Time limits in RL")."""
+    visit_grid: int = 0
+    """G > 0 appends a G x G grid over the arena (row-major from the corner at the origin, x fastest): a
+    cell is 1 once the robot has been in it this episode, else 0 (not in the paper). It is an episode memory
+    of the searched area, so that a feed-forward policy can tell 'searched here already'; 0 = off."""
+
+    def size(self) -> int:
+        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + time_feature + visit_grid^2."""
+        return 5 + self.n_ranges + 3 * self.history_steps + int(self.time_feature) + self.visit_grid**2
 
     def __post_init__(self) -> None:
         if self.history_steps < 0:
@@ -106,6 +119,10 @@ class ObservationConfig:
             raise ConfigError(f"must be >= 1.2 m (R_o's range), got {self.range_max_m}", path="range_max_m")
         if not self.reading_scale_cpm > 1:
             raise ConfigError(f"must be > 1, got {self.reading_scale_cpm}", path="reading_scale_cpm")
+        if not 0 <= self.visit_grid <= 20:
+            raise ConfigError(
+                f"must be in [0, 20] cells per side (0 = off), got {self.visit_grid}", path="visit_grid"
+            )
 
 
 @dataclass(frozen=True)
@@ -140,7 +157,8 @@ class RadSearchEnv(gym.Env):
     up to 5000 / above 5000 CPM). A heading controller turns direction + speed into wheel speeds and
     MuJoCo simulates the whole control period (1 s); the displacement is MuJoCo's.
 
-    **Observation** ``Box(float32)``, ``n = 5 + n_ranges + 3 * history_steps``:
+    **Observation** ``Box(float32)``, ``n = 5 + n_ranges + 3 * history_steps`` (+ 1 with ``time_feature``,
+    + G^2 with ``visit_grid = G``; both off by default):
 
     | index | meaning | range | unit / scaling |
     |---|---|---|---|
@@ -150,6 +168,8 @@ class RadSearchEnv(gym.Env):
     | 5 .. 5+R-1 | range readings, ahead first, counter-clockwise | [0, 1] | distance / range_max_m |
     | next K | readings of the previous K steps, newest first | [0, 1.5] | as index 0; 0 before the start |
     | next 2K | actions of the previous K steps, newest first, (x, y) each | [-1, 1] | unit direction; 0 before the start |
+    | next 1 | elapsed fraction (``time_feature`` only) | [0, 1] | steps / max_steps |
+    | next G^2 | visited cells (``visit_grid = G`` only), row-major, x fastest | {0, 1} | 1 = visited this episode |
 
     R = ``n_ranges`` (default 8), K = ``history_steps`` (default 3, the paper's selective history).
 
@@ -191,8 +211,11 @@ class RadSearchEnv(gym.Env):
 
         obs_cfg = config.observation
         k, r = obs_cfg.history_steps, obs_cfg.n_ranges
-        low = np.concatenate([[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k)])
-        high = np.concatenate([[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k)])
+        extra = int(obs_cfg.time_feature) + obs_cfg.visit_grid**2
+        low = np.concatenate([[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k), np.zeros(extra)])
+        high = np.concatenate(
+            [[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k), np.ones(extra)]
+        )
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._obs_low, self._obs_high = low, high
@@ -248,8 +271,12 @@ class RadSearchEnv(gym.Env):
         self._collisions = 0
         self._history_readings.fill(0.0)
         self._history_actions.fill(0.0)
+        self._visited.fill(0.0)
+        self._mark_visited()
         obs = self._observation()
-        info = self._info(reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0)
+        info = self._info(
+            reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0
+        )
         return obs, info
 
     def step(self, action):
@@ -273,7 +300,9 @@ class RadSearchEnv(gym.Env):
         obstacle_term = 0.0
         if heading is not None and cfg.reward.obstacle > 0:
             origin = w.data.site_xpos[w.lidar_site_id]
-            d = w.ray_distance(origin, np.array([direction[0], direction[1], 0.0]), cfg.reward.obstacle_range_m)
+            d = w.ray_distance(
+                origin, np.array([direction[0], direction[1], 0.0]), cfg.reward.obstacle_range_m
+            )
             if d < cfg.reward.obstacle_range_m:
                 obstacle_term = -cfg.reward.obstacle * (1.0 - d / cfg.reward.obstacle_range_m)
 
@@ -289,6 +318,7 @@ class RadSearchEnv(gym.Env):
         self._path_length_m += math.hypot(x1 - x0, y1 - y0)
         self._collisions += int(collision)
         self._steps += 1
+        self._mark_visited()
 
         reading = self._measure()
         previous, self._reading_cpm = self._reading_cpm, reading.cpm
@@ -314,7 +344,9 @@ class RadSearchEnv(gym.Env):
         terminated = bool(success)
         truncated = bool(not success and self._steps >= self.case.max_steps)
         obs = self._observation()
-        info = self._info(reading, self._last_expected, collision=collision, terms=terms, speed=speed, tier=tier)
+        info = self._info(
+            reading, self._last_expected, collision=collision, terms=terms, speed=speed, tier=tier
+        )
         return obs, reward, terminated, truncated, info
 
     def render(self):
@@ -340,7 +372,11 @@ class RadSearchEnv(gym.Env):
 
     def _load_case(self, case: Case) -> None:
         n = len(case.obstacles)
-        if self.world is None or self.world.arena_size_m != tuple(case.arena) or n > self.world.obstacle_slots:
+        if (
+            self.world is None
+            or self.world.arena_size_m != tuple(case.arena)
+            or n > self.world.obstacle_slots
+        ):
             slots = max(n, len(self.scenario.obstacles) + self.scenario.unknown_obstacles.count[1])
             self.world = World(arena_size_m=tuple(case.arena), obstacle_slots=slots)
             self._build_sensors()
@@ -370,6 +406,8 @@ class RadSearchEnv(gym.Env):
         k = cfg.observation.history_steps
         self._history_readings = np.zeros(k)
         self._history_actions = np.zeros((k, 2))
+        g = cfg.observation.visit_grid
+        self._visited = np.zeros((g, g))  # [row = y cell, column = x cell]
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -378,6 +416,15 @@ class RadSearchEnv(gym.Env):
         expected = self.field.expected_cpm(self.world.detector_position())
         self._last_expected = expected
         return measure(expected, self.case.dwell_s, self.np_random)
+
+    def _mark_visited(self) -> None:
+        g = self.config.observation.visit_grid
+        if g:
+            x, y, _ = self.world.robot_pose()
+            width, height = self.world.arena_size_m
+            col = min(g - 1, max(0, int(x / width * g)))
+            row = min(g - 1, max(0, int(y / height * g)))
+            self._visited[row, col] = 1.0
 
     def _scaled_reading(self, cpm: float) -> float:
         return min(1.5, math.log10(1.0 + cpm) * self._log_scale)
@@ -388,7 +435,13 @@ class RadSearchEnv(gym.Env):
         width, height = w.arena_size_m
         cfg = self.config.observation
         parts = [
-            [self._scaled_reading(self._reading_cpm), math.cos(yaw), math.sin(yaw), 2 * x / width - 1, 2 * y / height - 1]
+            [
+                self._scaled_reading(self._reading_cpm),
+                math.cos(yaw),
+                math.sin(yaw),
+                2 * x / width - 1,
+                2 * y / height - 1,
+            ]
         ]
         if cfg.n_ranges:
             ang = self._range_angles_rad + yaw
@@ -397,6 +450,10 @@ class RadSearchEnv(gym.Env):
         if cfg.history_steps:
             parts.append(self._history_readings)
             parts.append(self._history_actions.reshape(-1))
+        if cfg.time_feature:
+            parts.append([min(1.0, self._steps / self.case.max_steps)])
+        if cfg.visit_grid:
+            parts.append(self._visited.reshape(-1))
         obs = np.concatenate(parts)
         # Clip only guards the declared bounds (e.g. a robot pushed onto a wall edge); values are already scaled.
         return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
@@ -433,5 +490,7 @@ def _as_region(region) -> Region | None:
     try:
         (x0, x1), (y0, y1) = region
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"source_region must be a Region or ((x0, x1), (y0, y1)) in m, got {region!r}") from exc
+        raise ValueError(
+            f"source_region must be a Region or ((x0, x1), (y0, y1)) in m, got {region!r}"
+        ) from exc
     return Region(x=(float(x0), float(x1)), y=(float(y0), float(y1)))

@@ -9,6 +9,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import saccl  # noqa: F401  (registers the envs)
+from saccl.config import ConfigError
 from saccl.envs.rad_search import EnvConfig, ObservationConfig, RadSearchEnv, SpeedConfig
 from saccl.scenario import Case, load_scenario
 
@@ -80,6 +81,24 @@ def test_time_feature_is_the_elapsed_fraction_and_visit_grid_remembers_the_path(
     assert grid[:, 0].sum() == 1 + int(y // 5.0) and grid[:, 1:].sum() == 0  # only the cells driven through
     obs, _ = env.reset(seed=0, options={"case": case})
     assert obs[-16:].sum() == 1 and obs[-17] == 0.0  # a new episode forgets
+
+
+def test_explore_bonus_pays_once_per_new_cell_and_needs_the_grid():
+    case = free_case(start=(2.5, 2.5), yaw=math.pi / 2, max_steps=40)
+    env = RadSearchEnv("free", config={"observation": {"visit_grid": 4}, "reward": {"explore": 0.3}})
+    obs, _ = env.reset(seed=0, options={"case": case})
+    paid = []
+    for _ in range(8):
+        obs, r, *_, info = env.step(np.array([0.0, 1.0], dtype=np.float32))
+        paid.append(info["reward_terms"]["explore"])
+        assert r == pytest.approx(sum(info["reward_terms"].values()))
+    for _ in range(8):  # back over the same cells: nothing more
+        obs, r, *_, info = env.step(np.array([0.0, -1.0], dtype=np.float32))
+        paid.append(info["reward_terms"]["explore"])
+    assert sum(paid) == pytest.approx(0.3 * (obs[-16:].sum() - 1)) and sum(paid) > 0
+    assert all(p == 0.0 for p in paid[8:])
+    with pytest.raises(ConfigError, match=r"reward\.explore: needs observation\.visit_grid > 0"):
+        RadSearchEnv("free", config={"reward": {"explore": 0.3}})
 
 
 def test_same_seed_same_trajectory_and_different_seed_differs():

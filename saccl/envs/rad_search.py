@@ -77,8 +77,13 @@ class RewardConfig:
     simulator knows the source; the policy never sees it); a potential-based term leaves the optimal policy
     unchanged (Ng et al. 1999) while telling the critic on every step whether the robot got closer."""
 
+    explore: float = 0.0
+    """R_e (not in the paper; 0 = off): paid when the robot enters a cell of the observation's visit grid
+    for the first time in the episode (needs ``observation.visit_grid > 0``). A count-based coverage
+    bonus: far sources give no signal until the robot is near, so covering the area must pay on its own."""
+
     def __post_init__(self) -> None:
-        for name in ("success", "rise", "new_max", "obstacle", "time", "approach"):
+        for name in ("success", "rise", "new_max", "obstacle", "time", "approach", "explore"):
             if getattr(self, name) < 0 or not math.isfinite(getattr(self, name)):
                 raise ConfigError("must be a finite weight >= 0 (each term's sign is fixed)", path=name)
         if not self.obstacle_range_m > 0:
@@ -145,6 +150,11 @@ class EnvConfig:
             raise ConfigError(f"must be > 0, got {self.r_min_m}", path="r_min_m")
         if not self.control_period_s > 0:
             raise ConfigError(f"must be > 0, got {self.control_period_s}", path="control_period_s")
+        if self.reward.explore > 0 and self.observation.visit_grid == 0:
+            raise ConfigError(
+                "needs observation.visit_grid > 0 (the cells it pays for are the observation's)",
+                path="reward.explore",
+            )
 
 
 # ---------------------------------------------------------------------------------------------- env
@@ -177,7 +187,8 @@ class RadSearchEnv(gym.Env):
     the reward): ``success`` R_s on reaching the source; ``rise`` R_d when the reading rises; ``new_max``
     R_i for a new episode maximum; ``obstacle`` R_o (<= 0) when a wall or obstacle lies within 1.2 m along
     the commanded direction; ``time`` R_t (< 0) every step; ``approach`` R_p, optional potential-based
-    shaping on the true distance (not in the paper, weight 0 unless configured).
+    shaping on the true distance, and ``explore`` R_e, a bonus for each newly visited cell of the visit
+    grid (neither in the paper; weight 0 unless configured).
 
     **Starting state**: a case (source, start pose, obstacles, intensity, background) is sampled from the
     scenario with ``self.np_random``, or given by ``reset(options={"case": ...})``.
@@ -318,7 +329,7 @@ class RadSearchEnv(gym.Env):
         self._path_length_m += math.hypot(x1 - x0, y1 - y0)
         self._collisions += int(collision)
         self._steps += 1
-        self._mark_visited()
+        new_cell = self._mark_visited()
 
         reading = self._measure()
         previous, self._reading_cpm = self._reading_cpm, reading.cpm
@@ -332,6 +343,7 @@ class RadSearchEnv(gym.Env):
             "obstacle": obstacle_term,
             "time": -rw.time,
             "approach": rw.approach * (distance_before - distance),
+            "explore": rw.explore if new_cell else 0.0,
         }
         self._max_reading_cpm = max(self._max_reading_cpm, reading.cpm)
         reward = float(sum(terms.values()))
@@ -417,14 +429,18 @@ class RadSearchEnv(gym.Env):
         self._last_expected = expected
         return measure(expected, self.case.dwell_s, self.np_random)
 
-    def _mark_visited(self) -> None:
+    def _mark_visited(self) -> bool:
+        """Mark the robot's visit-grid cell; True if it was not visited before in this episode."""
         g = self.config.observation.visit_grid
-        if g:
-            x, y, _ = self.world.robot_pose()
-            width, height = self.world.arena_size_m
-            col = min(g - 1, max(0, int(x / width * g)))
-            row = min(g - 1, max(0, int(y / height * g)))
-            self._visited[row, col] = 1.0
+        if not g:
+            return False
+        x, y, _ = self.world.robot_pose()
+        width, height = self.world.arena_size_m
+        col = min(g - 1, max(0, int(x / width * g)))
+        row = min(g - 1, max(0, int(y / height * g)))
+        new = self._visited[row, col] == 0.0
+        self._visited[row, col] = 1.0
+        return bool(new)
 
     def _scaled_reading(self, cpm: float) -> float:
         return min(1.5, math.log10(1.0 + cpm) * self._log_scale)
@@ -481,7 +497,15 @@ class RadSearchEnv(gym.Env):
 
 
 def _zero_terms() -> dict[str, float]:
-    return {"success": 0.0, "rise": 0.0, "new_max": 0.0, "obstacle": 0.0, "time": 0.0, "approach": 0.0}
+    return {
+        "success": 0.0,
+        "rise": 0.0,
+        "new_max": 0.0,
+        "obstacle": 0.0,
+        "time": 0.0,
+        "approach": 0.0,
+        "explore": 0.0,
+    }
 
 
 def _as_region(region) -> Region | None:

@@ -42,6 +42,7 @@ from saccl.config import ConfigError, from_dict, load_file, save_file, to_dict
 from saccl.curriculum import RegionCurriculum
 from saccl.replay import (
     EPISODE_KEY,
+    NStepWriter,
     make_beta_scheduler,
     make_replay_buffer,
     require_segment_tree,
@@ -338,6 +339,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         generator=rb_generator,
         device=device,
     )
+    writer = NStepWriter(rb, cfg.replay.n_step, cfg.sac.gamma)
     beta_scheduler = make_beta_scheduler(cfg.replay, rb)
     store_keys: list[Any] = ["observation", "action", "is_init", EPISODE_KEY]
     if cfg.guide.enabled:  # the flag only exists in runs with a guide (older buffers stay loadable)
@@ -548,7 +550,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             td.set(EPISODE_KEY, torch.tensor(counters.episodes, device=device))
             if cfg.guide.enabled:
                 td.set("guided", torch.tensor(guided, device=device))
-            rb.add(td.select(*store_keys))
+            writer.add(td.select(*store_keys))
             counters.env_steps += 1
             nxt = td["next"]
             terms = nxt["reward_terms"]

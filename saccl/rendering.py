@@ -49,9 +49,7 @@ class WorldRenderer:
             )
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
-        except (
-            Exception
-        ) as exc:  # mujoco raises plain Exceptions (ImportError, RuntimeError) from the GL layer
+        except Exception as exc:  # mujoco raises plain Exceptions (ImportError, RuntimeError) from the GL layer
             backend = os.environ.get("MUJOCO_GL", "<unset>")
             reason = str(exc).strip().rstrip(".") or type(exc).__name__
             msg = f"cannot create a MuJoCo renderer (MUJOCO_GL={backend}): {reason}. {EGL_HELP}"

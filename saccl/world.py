@@ -125,10 +125,7 @@ class World:
         for i in range(slots):
             body = wb.add_body(name=f"obstacle_{i}", mocap=True, pos=[0.0, 0.0, _PARKED_Z_M])
             body.add_geom(
-                name=f"obstacle_{i}",
-                default=obstacle_cls,
-                type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=[0.5, 0.5, 0.5],
+                name=f"obstacle_{i}", default=obstacle_cls, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.5]
             )
         # Top-down camera: high enough that the whole arena fits the vertical field of view.
         cam = spec.camera("topdown")

@@ -111,9 +111,7 @@ def test_expanding_mode_keeps_the_earlier_regions_in_the_mix():
         cur.record(success=True)
     assert seen == [(0.0, 5.0)] * 2 + [(0.0, 10.0)] * 2 + [(0.0, 15.0)] * 2 + [(0.0, 20.0)] * 2 + [None] * 2
     # the partition mode (the paper's) draws from the current band alone
-    part = RegionCurriculum(
-        CurriculumConfig(episodes_per_region=2, success_threshold=None, mode="partition"), AREA
-    )
+    part = RegionCurriculum(CurriculumConfig(episodes_per_region=2, success_threshold=None, mode="partition"), AREA)
     for _ in range(4):
         part.record(success=True)
     assert part.region.y == (10.0, 15.0)

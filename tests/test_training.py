@@ -404,40 +404,20 @@ def test_a_checkpoint_directory_loads_as_the_policy_of_that_episode(tiny, tmp_pa
     for a, b in zip(final_actor.state_dict().values(), last_actor.state_dict().values(), strict=True):
         assert torch.equal(a, b)
     earlier, _ = load_policy(ckpts[0])  # an earlier one differs: it is that episode's policy
-    assert any(
-        not torch.equal(a, b)
-        for a, b in zip(earlier.state_dict().values(), final_actor.state_dict().values(), strict=True)
-    )
+    assert any(not torch.equal(a, b) for a, b in zip(earlier.state_dict().values(),
+                                                      final_actor.state_dict().values(), strict=True))
     assert cfg.scenario == str(tiny)
 
 
 def test_sigterm_stops_cleanly_with_a_checkpoint_and_the_run_resumes(tiny, tmp_path):
-    over = small(
-        tiny,
-        tmp_path,
-        **{"checkpoint.every_episodes": 1000, "eval.every_episodes": 1000, "log.tensorboard": False},
-    )
-    args = [
-        PY,
-        str(ROOT / "train" / "sac.py"),
-        "--scenario",
-        str(tiny),
-        "--out",
-        str(tmp_path),
-        "--run-name",
-        "term",
-        "--episodes",
-        "100000",
-        "--threads",
-        "1",
-    ]
+    over = small(tiny, tmp_path, **{"checkpoint.every_episodes": 1000, "eval.every_episodes": 1000, "log.tensorboard": False})
+    args = [PY, str(ROOT / "train" / "sac.py"), "--scenario", str(tiny), "--out", str(tmp_path), "--run-name", "term",
+            "--episodes", "100000", "--threads", "1"]
     for key, value in over.items():
         if key not in ("scenario", "out_dir", "run_name", "threads"):
             args += ["--set", f"{key}={json.dumps(value)}"]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(
-        args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )
+    proc = subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     run = tmp_path / "term"
     episodes_csv = run / "metrics" / "episodes.csv"
     deadline = time.time() + 120

@@ -38,9 +38,7 @@ class SpeedConfig:
         if not 0 <= lo <= hi:
             raise ConfigError(f"need 0 <= low <= high, got {self.thresholds_cpm}", path="thresholds_cpm")
         if any(not 0 < s <= 2.0 for s in (*self.speeds_m_s, self.constant_speed_m_s)):
-            raise ConfigError(
-                "speeds must lie in (0, 2] m/s (the wheels top out near 1.6 m/s)", path="speeds_m_s"
-            )
+            raise ConfigError("speeds must lie in (0, 2] m/s (the wheels top out near 1.6 m/s)", path="speeds_m_s")
 
     def tier(self, reading_cpm: float) -> int:
         """0 = low, 1 = medium, 2 = high radiation tier."""
@@ -125,9 +123,7 @@ class ObservationConfig:
         if not self.reading_scale_cpm > 1:
             raise ConfigError(f"must be > 1, got {self.reading_scale_cpm}", path="reading_scale_cpm")
         if not 0 <= self.visit_grid <= 20:
-            raise ConfigError(
-                f"must be in [0, 20] cells per side (0 = off), got {self.visit_grid}", path="visit_grid"
-            )
+            raise ConfigError(f"must be in [0, 20] cells per side (0 = off), got {self.visit_grid}", path="visit_grid")
 
 
 @dataclass(frozen=True)
@@ -152,8 +148,7 @@ class EnvConfig:
             raise ConfigError(f"must be > 0, got {self.control_period_s}", path="control_period_s")
         if self.reward.explore > 0 and self.observation.visit_grid == 0:
             raise ConfigError(
-                "needs observation.visit_grid > 0 (the cells it pays for are the observation's)",
-                path="reward.explore",
+                "needs observation.visit_grid > 0 (the cells it pays for are the observation's)", path="reward.explore"
             )
 
 
@@ -224,9 +219,7 @@ class RadSearchEnv(gym.Env):
         k, r = obs_cfg.history_steps, obs_cfg.n_ranges
         extra = int(obs_cfg.time_feature) + obs_cfg.visit_grid**2
         low = np.concatenate([[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k), np.zeros(extra)])
-        high = np.concatenate(
-            [[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k), np.ones(extra)]
-        )
+        high = np.concatenate([[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k), np.ones(extra)])
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._obs_low, self._obs_high = low, high
@@ -285,9 +278,7 @@ class RadSearchEnv(gym.Env):
         self._visited.fill(0.0)
         self._mark_visited()
         obs = self._observation()
-        info = self._info(
-            reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0
-        )
+        info = self._info(reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0)
         return obs, info
 
     def step(self, action):
@@ -311,9 +302,7 @@ class RadSearchEnv(gym.Env):
         obstacle_term = 0.0
         if heading is not None and cfg.reward.obstacle > 0:
             origin = w.data.site_xpos[w.lidar_site_id]
-            d = w.ray_distance(
-                origin, np.array([direction[0], direction[1], 0.0]), cfg.reward.obstacle_range_m
-            )
+            d = w.ray_distance(origin, np.array([direction[0], direction[1], 0.0]), cfg.reward.obstacle_range_m)
             if d < cfg.reward.obstacle_range_m:
                 obstacle_term = -cfg.reward.obstacle * (1.0 - d / cfg.reward.obstacle_range_m)
 
@@ -356,9 +345,7 @@ class RadSearchEnv(gym.Env):
         terminated = bool(success)
         truncated = bool(not success and self._steps >= self.case.max_steps)
         obs = self._observation()
-        info = self._info(
-            reading, self._last_expected, collision=collision, terms=terms, speed=speed, tier=tier
-        )
+        info = self._info(reading, self._last_expected, collision=collision, terms=terms, speed=speed, tier=tier)
         return obs, reward, terminated, truncated, info
 
     def render(self):
@@ -384,11 +371,7 @@ class RadSearchEnv(gym.Env):
 
     def _load_case(self, case: Case) -> None:
         n = len(case.obstacles)
-        if (
-            self.world is None
-            or self.world.arena_size_m != tuple(case.arena)
-            or n > self.world.obstacle_slots
-        ):
+        if self.world is None or self.world.arena_size_m != tuple(case.arena) or n > self.world.obstacle_slots:
             slots = max(n, len(self.scenario.obstacles) + self.scenario.unknown_obstacles.count[1])
             self.world = World(arena_size_m=tuple(case.arena), obstacle_slots=slots)
             self._build_sensors()
@@ -451,13 +434,7 @@ class RadSearchEnv(gym.Env):
         width, height = w.arena_size_m
         cfg = self.config.observation
         parts = [
-            [
-                self._scaled_reading(self._reading_cpm),
-                math.cos(yaw),
-                math.sin(yaw),
-                2 * x / width - 1,
-                2 * y / height - 1,
-            ]
+            [self._scaled_reading(self._reading_cpm), math.cos(yaw), math.sin(yaw), 2 * x / width - 1, 2 * y / height - 1]
         ]
         if cfg.n_ranges:
             ang = self._range_angles_rad + yaw
@@ -497,15 +474,7 @@ class RadSearchEnv(gym.Env):
 
 
 def _zero_terms() -> dict[str, float]:
-    return {
-        "success": 0.0,
-        "rise": 0.0,
-        "new_max": 0.0,
-        "obstacle": 0.0,
-        "time": 0.0,
-        "approach": 0.0,
-        "explore": 0.0,
-    }
+    return {"success": 0.0, "rise": 0.0, "new_max": 0.0, "obstacle": 0.0, "time": 0.0, "approach": 0.0, "explore": 0.0}
 
 
 def _as_region(region) -> Region | None:
@@ -514,7 +483,5 @@ def _as_region(region) -> Region | None:
     try:
         (x0, x1), (y0, y1) = region
     except (TypeError, ValueError) as exc:
-        raise ValueError(
-            f"source_region must be a Region or ((x0, x1), (y0, y1)) in m, got {region!r}"
-        ) from exc
+        raise ValueError(f"source_region must be a Region or ((x0, x1), (y0, y1)) in m, got {region!r}") from exc
     return Region(x=(float(x0), float(x1)), y=(float(y0), float(y1)))

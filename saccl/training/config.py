@@ -150,9 +150,7 @@ class LogConfig:
         if self.record_every < 0:
             raise ConfigError(f"must be >= 0 (0 = off), got {self.record_every}", "record_every")
         if self.record_frames_every < 0:
-            raise ConfigError(
-                f"must be >= 0 (0 = off), got {self.record_frames_every}", "record_frames_every"
-            )
+            raise ConfigError(f"must be >= 0 (0 = off), got {self.record_frames_every}", "record_frames_every")
 
 
 @dataclass(frozen=True)
@@ -241,9 +239,7 @@ class TrainConfig:
                     "variant",
                 )
         if self.agent.lstm and self.guide.bc_weight > 0:
-            raise ConfigError(
-                "the behaviour-cloning term is not supported with agent.lstm", "guide.bc_weight"
-            )
+            raise ConfigError("the behaviour-cloning term is not supported with agent.lstm", "guide.bc_weight")
         if self.agent.lstm and self.replay.prioritized:
             raise ConfigError("prioritized replay with agent.lstm is not supported", "replay.prioritized")
         if self.agent.lstm and self.sac.batch_size % self.agent.lstm_slice_len:

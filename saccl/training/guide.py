@@ -105,9 +105,7 @@ class Guide:
 
         self.cfg = cfg
         self.rng = np.random.default_rng([seed, 0x6D1DE])
-        self.policy = (
-            make_baseline(cfg.policy, env_config=env_config, arena_m=arena_m) if cfg.enabled else None
-        )
+        self.policy = make_baseline(cfg.policy, env_config=env_config, arena_m=arena_m) if cfg.enabled else None
 
     def begin_episode(self, episode: int) -> bool:
         """Draw whether episode ``episode`` (0-based) is guided; resets the guide's memory if so."""

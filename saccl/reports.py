@@ -254,17 +254,21 @@ def ablation_markdown(
 
 
 def budget_note(episodes_by_variant: Mapping[str, int | None], paper_episodes: int) -> str:
-    """``"SHORTENED budget: ..."`` when any variant trained fewer episodes than the paper, else ``""``."""
+    """``"SHORTENED budget: ..."`` when any variant trained fewer episodes than the paper, and
+    ``"UNEQUAL budgets ..."`` when the variants' budgets differ; ``""`` when neither."""
     known = {v: e for v, e in episodes_by_variant.items() if e is not None}
+    notes = []
     short = {v: e for v, e in known.items() if e < paper_episodes}
-    if not short:
-        return ""
-    budgets = sorted(set(short.values()))
-    text = ", ".join(str(b) for b in budgets)
-    return (
-        f"SHORTENED budget: {text} training episodes per variant (paper: {paper_episodes}); "
-        "these numbers are not comparable with the paper's"
-    )
+    if short:
+        text = ", ".join(str(b) for b in sorted(set(short.values())))
+        notes.append(
+            f"SHORTENED budget: {text} training episodes per variant (paper: {paper_episodes}); "
+            "these numbers are not comparable with the paper's"
+        )
+    if len(set(known.values())) > 1:  # a table of unequal budgets is not an ablation
+        text = ", ".join(f"{v} {e}" for v, e in known.items())
+        notes.append(f"UNEQUAL budgets ({text} episodes): the variants are not compared on equal terms")
+    return ". ".join(notes)
 
 
 # ---------------------------------------------------------------------------------------------- plots

@@ -98,6 +98,8 @@ def test_budget_note():
     assert budget_note({"a": 8000, "b": 8000}, 8000) == ""
     assert budget_note({"a": None}, 8000) == ""
     assert "100, 200" in budget_note({"a": 100, "b": 200, "c": 8000}, 8000)
+    assert "UNEQUAL" in budget_note({"a": 300, "b": 8000}, 8000)
+    assert "UNEQUAL" not in budget_note({"a": 300, "b": 300}, 8000)
 
 
 def test_plots_are_written(tmp_path, result):

@@ -16,16 +16,8 @@ from saccl.scenario import Case, load_scenario
 
 def free_case(source=(10.0, 18.0), start=(10.0, 2.0), yaw=math.pi / 2, **kw):
     d = dict(
-        arena=(20.0, 20.0),
-        source_xy=source,
-        intensity_cpm=5520.0,
-        background_cpm=20.0,
-        start_xy=start,
-        start_yaw=yaw,
-        obstacles=(),
-        success_radius_m=0.5,
-        max_steps=150,
-        dwell_s=1.0,
+        arena=(20.0, 20.0), source_xy=source, intensity_cpm=5520.0, background_cpm=20.0, start_xy=start,
+        start_yaw=yaw, obstacles=(), success_radius_m=0.5, max_steps=150, dwell_s=1.0,
     )
     d.update(kw)
     return Case(**d)

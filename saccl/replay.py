@@ -22,6 +22,7 @@
   ``steps_to_next_obs = k``, which TorchRL's TD(0) target reads as ``gamma^k``. It is ours rather than
   TorchRL's ``MultiStepTransform`` because that transform (0.15) keeps the done flags of step ``t``, so
   a window that reaches a terminal step would bootstrap from the terminal state.
+
 PER never falls back to uniform sampling: ``make_replay_buffer`` checks the segment tree first and
 raises ``ReplayError`` if TorchRL's extension is missing (run ``scripts/build_torchrl_ext.py``).
 """
@@ -187,8 +188,9 @@ def make_replay_buffer(
 class NStepWriter:
     """Writes transitions into a buffer, as n-step transitions when ``n_step > 1`` (see the module doc).
 
-    It holds back at most ``n_step - 1`` transitions, and none after an episode's last step, which is
-    when checkpoints are written; so it has no state to save.
+    It holds back at most ``n_step - 1`` transitions: none after an episode's last step, and ``flush``
+    stores the rest (with shorter windows, which bootstrap from the last state seen) before a run's
+    final checkpoint; so it has no state to save.
     """
 
     def __init__(self, rb: TensorDictReplayBuffer, n_step: int, gamma: float) -> None:
@@ -202,9 +204,13 @@ class NStepWriter:
             return
         self._pending.append(td.clone())
         if bool(td["next", "done"]):
-            while self._pending:
-                self.rb.add(self._pop())
+            self.flush()
         elif len(self._pending) == self.n_step:
+            self.rb.add(self._pop())
+
+    def flush(self) -> None:
+        """Store every held-back transition now (e.g. when a run stops in the middle of an episode)."""
+        while self._pending:
             self.rb.add(self._pop())
 
     @property
@@ -213,11 +219,11 @@ class NStepWriter:
 
     def _pop(self) -> TensorDictBase:
         window = self._pending[: self.n_step]
-        out = window[0].clone()
+        reward = sum(self.gamma**j * w["next", "reward"] for j, w in enumerate(window))
+        out = self._pending.pop(0)  # already a private copy (``add`` cloned it)
         out["next"] = window[-1]["next"].clone()  # observation and done flags of step t+k-1
-        out["next", "reward"] = sum(self.gamma**j * w["next", "reward"] for j, w in enumerate(window))
+        out["next", "reward"] = reward
         out["steps_to_next_obs"] = torch.tensor(len(window), device=out.device)
-        self._pending.pop(0)
         return out
 
 

@@ -180,6 +180,14 @@ def test_metrics_curriculum_region_and_run_layout(tiny, tmp_path):
         assert tag in tags, tag
 
 
+def test_a_mid_episode_stop_keeps_every_n_step_transition(tiny, tmp_path):
+    over = small(tiny, tmp_path, episodes=50, max_env_steps=57, run_name="n", **{"replay.n_step": 5})
+    summary = train(make_config(overrides=over))
+    assert summary["stop_reason"] == "max_env_steps" and summary["env_steps"] == 57
+    state = load_state(latest_checkpoint(tmp_path / "n"))
+    assert state["replay"]["len"] == 57  # the held-back tail of the cut episode was flushed, not lost
+
+
 def test_wall_clock_limit_stops_and_is_recorded(tiny, tmp_path):
     cfg = make_config(overrides=small(tiny, tmp_path, episodes=50, run_name="w", max_wall_clock_s=1e-3))
     summary = train(cfg)

@@ -653,6 +653,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         final = evals[-1]
     elif final is None:  # asked to stop: no final validation, report the last one (if any)
         final = evals[-1] if evals else None
+    writer.flush()  # a stop in mid-episode (max_env_steps) leaves n-step transitions held back
     checkpoint()
     torch.save(policy_state(), run_dir / "policy.pt")
     session = time.perf_counter() - t_session

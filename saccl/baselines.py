@@ -5,6 +5,13 @@ range readings; history entries are ignored) and keep their own memory of it. No
 no access to the case, the source or the obstacle list.
 
 * ``random``: a uniformly random unit direction every step (seeded by ``reset(seed)``).
+* ``pf_greedy`` and ``pf_infotaxis``: a particle filter over the source (``saccl.estimation``) absorbs
+  every reading; ``pf_greedy`` drives toward the posterior mean, ``pf_infotaxis`` to the neighbouring
+  position (one control period away along a free range ray) with the most expected information, plus the
+  chance of finding the source there (Vergassola et al. 2007), and toward the mean once the posterior is
+  concentrated. Both avoid obstacles like ``gradient``. They also need the site map (arena, dwell,
+  background, *known* obstacles), which ``saccl.evaluation`` passes through ``set_site`` before each
+  episode: the map a responder has, never the source or the unknown obstacles.
 * ``gradient``: a sweep-and-climb heuristic. It drives a lawn-mower sweep of the arena (lanes along x,
   ``lane_spacing_m`` apart, from the start side) until the recent readings rise clearly above background,
   then climbs the gradient of log(rate), estimated by least squares from the last few (position, reading)
@@ -24,12 +31,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from saccl.config import ConfigError
-from saccl.envs.rad_search import EnvConfig, ObservationConfig
+from saccl.envs.rad_search import EnvConfig, ObservationConfig, SpeedConfig
+from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
 
 __all__ = [
     "BASELINES",
     "GradientConfig",
     "GradientPolicy",
+    "PFGreedyPolicy",
+    "PFInfotaxisPolicy",
     "ObservationDecoder",
     "RandomPolicy",
     "make_baseline",
@@ -346,8 +356,148 @@ class GradientPolicy:
         return _unit(s.heading)
 
 
+# ---------------------------------------------------------------------------------------------- particle filter
+class PFGreedyPolicy(GradientPolicy):
+    """Drive toward the posterior mean of a particle filter over the source (see the module docstring).
+
+    It keeps ``GradientPolicy``'s obstacle avoidance and its stuck detection (which flips the side of the
+    wall follower). Reproducible: the filter's generator is seeded by ``reset(seed)``.
+    """
+
+    name = "pf_greedy"
+
+    def __init__(
+        self,
+        estimator: EstimatorConfig | None = None,
+        obs_config: ObservationConfig | None = None,
+        arena_m: Sequence[float] = (20.0, 20.0),
+        speed: SpeedConfig | None = None,
+        seed: int = 0,
+    ) -> None:
+        super().__init__(obs_config=obs_config, arena_m=arena_m)
+        self.estimator_config = estimator or EstimatorConfig()
+        self.speed = speed or SpeedConfig()
+        self._base_seed = int(seed)
+        self.site: SiteMap | None = None
+        self.filter: ParticleFilter | None = None
+        self._seed: int | None = None
+
+    def set_site(self, site: SiteMap) -> None:
+        """The map of the next episodes (call before ``reset``)."""
+        self.site = site
+        self.decode.arena_m = site.arena_m
+
+    def reset(self, seed: int | None) -> None:
+        super().reset(seed)
+        if self.site is None:
+            raise RuntimeError(f"{self.name} needs the site map: call set_site(SiteMap) before reset")
+        rng = np.random.default_rng([self._base_seed if seed is None else int(seed), 0x9F])
+        self.filter = ParticleFilter(self.site, self.estimator_config, rng)
+
+    def _absorb(self, d: Decoded) -> None:
+        counts = round(d.reading_cpm * self.site.dwell_s / 60.0)  # the reading is counts * 60 / dwell
+        self.filter.update((d.x_m, d.y_m), counts)
+        s = self.state
+        s.xs.append(d.x_m)
+        s.ys.append(d.y_m)
+        s.step += 1
+        n = self.config.stuck_window
+        if len(s.xs) > n and s.step - s.unstuck_at > n:
+            if math.hypot(s.xs[-1] - s.xs[-1 - n], s.ys[-1] - s.ys[-1 - n]) < self.config.stuck_distance_m:
+                s.side = -s.side if s.side else 1
+                s.unstuck_at = s.step
+
+    def _toward_mean(self, d: Decoded) -> float:
+        mx, my = self.filter.estimate().mean_xy
+        return math.atan2(my - d.y_m, mx - d.x_m)
+
+    def _wanted(self, d: Decoded) -> float:
+        return self._toward_mean(d)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        d = self.decode(obs)
+        self._absorb(d)
+        heading = self._avoid(_wrap(self._wanted(d)), d)
+        self.state.heading = _wrap(heading)
+        return _unit(self.state.heading)
+
+
+class PFInfotaxisPolicy(PFGreedyPolicy):
+    """Move where the next reading is expected to tell the most about the source (infotaxis).
+
+    Candidates: ``n_directions`` headings, each one control period of the speed rule long (shortened to
+    the free range). For each, with ``n_samples`` particles drawn by weight, the mutual information between
+    the next reading and the source position is estimated by Monte Carlo (one Poisson draw per particle,
+    the marginal as the mixture over the same particles), in nats. The score adds the probability that
+    the source lies within ``find_radius_m`` of the candidate times the current entropy proxy
+    ``ln(area of the 95% region / area of the find disc)`` (the entropy that finding it removes). Once
+    ``concentrated`` of the posterior mass lies within 1 m of its mean the policy drives to the mean.
+    """
+
+    name = "pf_infotaxis"
+
+    def __init__(
+        self,
+        *args,
+        n_directions: int = 8,
+        n_samples: int = 256,
+        find_radius_m: float = 0.5,
+        concentrated: float = 0.8,
+        **kwargs,
+    ) -> None:
+        super().__init__(*args, **kwargs)
+        self.n_directions = int(n_directions)
+        self.n_samples = int(n_samples)
+        self.find_radius_m = float(find_radius_m)
+        self.concentrated = float(concentrated)
+        self._plan_rng = np.random.default_rng(0)
+
+    def reset(self, seed: int | None) -> None:
+        super().reset(seed)
+        self._plan_rng = np.random.default_rng([self._base_seed if seed is None else int(seed), 0x1F0])
+
+    def _wanted(self, d: Decoded) -> float:
+        f = self.filter
+        est = f.estimate()
+        if est.mass_within_1m >= self.concentrated:
+            return self._toward_mean(d)
+        # Hypotheses drawn from the posterior, then equally weighted.
+        sample_xy, sample_i, sample_b = f.sample(self.n_samples, self._plan_rng)
+        dwell_min = self.site.dwell_s / 60.0
+        step = self.speed.speed(d.reading_cpm)
+        angles = 2.0 * np.pi * np.arange(self.n_directions) / self.n_directions
+        hits = self._hit_points(d)
+        major, minor, _ = est.region_axes()
+        entropy = max(0.0, math.log(max(major * minor, 1e-12) / self.find_radius_m**2))
+        best, best_score = None, -math.inf
+        for a in angles:
+            if self._blocked(float(a), hits):
+                continue
+            p = np.array([d.x_m + step * math.cos(a), d.y_m + step * math.sin(a)])
+            lam = np.maximum((sample_i * f.geometry(p, sample_xy) + sample_b) * dwell_min, 1e-12)
+            counts = self._plan_rng.poisson(lam)
+            # log p(c_i | i) - log p(c_i), with lgamma(c + 1) cancelling; the marginal is the mixture.
+            log_cond = counts * np.log(lam) - lam
+            table = counts[:, None] * np.log(lam)[None, :] - lam[None, :]
+            top = table.max(axis=1)
+            log_marg = top + np.log(np.mean(np.exp(table - top[:, None]), axis=1))
+            info = float(np.mean(log_cond - log_marg))
+            found = float(np.mean(np.hypot(sample_xy[:, 0] - p[0], sample_xy[:, 1] - p[1]) <= self.find_radius_m))
+            score = found * entropy + (1.0 - found) * info
+            if score > best_score:
+                best, best_score = float(a), score
+        return self._toward_mean(d) if best is None else best
+
+    def _hit_points(self, d: Decoded) -> np.ndarray:
+        angles = d.yaw_rad + self.decode.ray_offsets_rad
+        near = d.ranges_m < self.decode.cfg.range_max_m - 1e-6
+        if not np.any(near):
+            return np.zeros((0, 2))
+        return np.stack([np.cos(angles[near]), np.sin(angles[near])], axis=1) * d.ranges_m[near, None]
+
+
 # ---------------------------------------------------------------------------------------------- registry
-BASELINES = ("random", "gradient")
+BASELINES = ("random", "gradient", "pf_greedy", "pf_infotaxis")
 
 
 def make_baseline(
@@ -357,10 +507,15 @@ def make_baseline(
     env_config: EnvConfig | None = None,
     arena_m: Sequence[float] = (20.0, 20.0),
 ):
-    """A baseline ``Policy`` by name; ``env_config`` gives the observation layout it decodes."""
-    obs_cfg = (env_config or EnvConfig()).observation
+    """A baseline ``Policy`` by name; ``env_config`` gives the observation layout it decodes (and the
+    speed rule that the infotaxis planner assumes)."""
+    env_config = env_config or EnvConfig()
+    obs_cfg = env_config.observation
     if name == "random":
         return RandomPolicy(seed)
     if name == "gradient":
         return GradientPolicy(obs_config=obs_cfg, arena_m=arena_m)
+    if name in ("pf_greedy", "pf_infotaxis"):
+        cls = PFGreedyPolicy if name == "pf_greedy" else PFInfotaxisPolicy
+        return cls(obs_cfg.estimator, obs_config=obs_cfg, arena_m=arena_m, speed=env_config.speed, seed=seed)
     raise ConfigError(f"unknown baseline {name!r}; valid: {', '.join(BASELINES)}")

@@ -9,6 +9,12 @@ config give identical numbers, whatever the order or subset of cases run.
 Metrics per test set and per subgroup (``TestCase.group``): success rate; mean and median localization
 error (the final robot-source distance, m, as in the paper); steps; path length (m); collisions (control
 periods with contact). Writers for CSV/Markdown/plots live in ``saccl.reports``.
+
+Every episode also carries an *observer*: a particle filter (``saccl.estimation``) that absorbs each
+reading the policy's robot takes, with the case's site map (known obstacles only) and a generator seeded
+by the episode seed, whatever the policy is. It gives the estimate columns: the posterior-mean error at
+the end, whether the 95% credible region covers the source, and the first step from which the estimate
+stays within 0.5 m until the end.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import numpy as np
 
 from saccl.config import ConfigError
 from saccl.envs.rad_search import EnvConfig, RadSearchEnv
+from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
 from saccl.testset import TestCase, TestSet, replica_seed
 
 __all__ = [
@@ -45,6 +52,7 @@ __all__ = [
 ]
 
 ALL = "all"  #: the label of the whole-test-set row in summaries
+SETTLE_RADIUS_M = 0.5  #: the estimate has "settled" once it stays this close to the source, m
 
 
 # ---------------------------------------------------------------------------------------------- policy
@@ -236,6 +244,13 @@ class EpisodeResult:
     source_xy: tuple[float, float]
     start_xy: tuple[float, float]
     end_xy: tuple[float, float]
+    estimate_error_m: float = math.nan
+    """Observer's posterior-mean error at the end of the episode, m."""
+    estimate_covered: bool = False
+    """The observer's 95% credible region at the end contains the source."""
+    estimate_settled_step: int = -1
+    """First step from which the observer's estimate stays within ``SETTLE_RADIUS_M`` of the source to the
+    end (0 = from the first reading); -1 if it is not within it at the end."""
     path_xy: np.ndarray | None = field(default=None, repr=False, compare=False)
     """(steps + 1, 2) robot positions, m, start first; None unless ``keep_paths``."""
 
@@ -259,6 +274,9 @@ class EpisodeResult:
             "start_y_m": self.start_xy[1],
             "end_x_m": self.end_xy[0],
             "end_y_m": self.end_xy[1],
+            "estimate_error_m": self.estimate_error_m,
+            "estimate_covered": int(self.estimate_covered),
+            "estimate_settled_step": self.estimate_settled_step,
         }
 
 
@@ -279,6 +297,13 @@ class GroupMetrics:
     mean_path_length_m: float
     mean_collisions: float
     mean_return: float
+    mean_estimate_error_m: float = math.nan
+    """Observer's final posterior-mean error, mean over episodes, m."""
+    median_estimate_error_m: float = math.nan
+    estimate_coverage: float = math.nan
+    """Fraction of episodes whose final 95% credible region covers the source."""
+    mean_settled_step: float = math.nan
+    """Mean first step of a settled estimate, over the episodes that settled (NaN if none)."""
 
     def row(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -302,6 +327,10 @@ def summarize(episodes: Sequence[EpisodeResult], group: str = ALL) -> GroupMetri
         mean_path_length_m=float(np.mean([e.path_length_m for e in episodes])),
         mean_collisions=float(np.mean([e.collisions for e in episodes])),
         mean_return=float(np.mean([e.episode_return for e in episodes])),
+        mean_estimate_error_m=float(np.mean([e.estimate_error_m for e in episodes])),
+        median_estimate_error_m=float(statistics.median([e.estimate_error_m for e in episodes])),
+        estimate_coverage=float(np.mean([e.estimate_covered for e in episodes])),
+        mean_settled_step=float(np.mean(settled)) if (settled := [e.estimate_settled_step for e in episodes if e.estimate_settled_step >= 0]) else math.nan,
     )
 
 
@@ -352,8 +381,15 @@ def run_episode(
 ) -> EpisodeResult:
     """Run one case to its end with ``policy`` (``env`` may be wrapped, e.g. by a recorder)."""
     seed = replica_seed(entry.seed, replica)
+    site = SiteMap.from_case(entry.case)
+    if hasattr(policy, "set_site"):  # map-aware policies (pf_*) get what a responder knows
+        policy.set_site(site)
     policy.reset(seed)
     obs, info = env.reset(seed=seed, options={"case": entry.case})
+    observer = ParticleFilter(site, EstimatorConfig(), np.random.default_rng([seed, 0x0B5E]))
+    source = entry.case.source_xy
+    observer.update(info["detector_xy"], info["counts"])
+    settled = 0 if observer.estimate().error_m(source) <= SETTLE_RADIUS_M else -1
     path = [info["pose"][:2]]
     min_err = info["distance_m"]
     ret = 0.0
@@ -363,9 +399,15 @@ def run_episode(
         obs, reward, terminated, truncated, info = env.step(action)
         ret += float(reward)
         min_err = min(min_err, info["distance_m"])
+        observer.update(info["detector_xy"], info["counts"])
+        if observer.estimate().error_m(source) <= SETTLE_RADIUS_M:
+            settled = info["steps"] if settled < 0 else settled
+        else:
+            settled = -1
         if keep_path:
             path.append(info["pose"][:2])
     x, y = info["pose"][:2]
+    estimate = observer.estimate()
     return EpisodeResult(
         case_id=entry.id,
         group=entry.group,
@@ -381,6 +423,9 @@ def run_episode(
         source_xy=tuple(entry.case.source_xy),
         start_xy=tuple(entry.case.start_xy),
         end_xy=(float(x), float(y)),
+        estimate_error_m=estimate.error_m(source),
+        estimate_covered=estimate.region_contains(source),
+        estimate_settled_step=settled,
         path_xy=np.asarray(path, dtype=np.float64) if keep_path else None,
     )
 

@@ -252,6 +252,10 @@ class ChordTracer:
                     break
                 g = int(gid[0])
                 leaving = nrm[0] * vx + nrm[1] * vy + nrm[2] * vz > 0.0
+                if leaving and self._ray_one(data, g, start, rv)[0] < 0.0:
+                    # A ray that grazes a corner or an edge reports an arbitrary normal there. The start is
+                    # inside g only if the ray backwards from it leaves g too; else this is a touch (chord 0).
+                    leaving = False
                 if t < 1.0:
                     # Leaving g at its first surface ahead: the start is inside g.
                     spans[g] = (0.0, t) if leaving else (t, self._exit(data, g, t, length))

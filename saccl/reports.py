@@ -112,7 +112,7 @@ def write_episodes_csv(result: EvalResult, path: str | Path) -> Path:
 
 def read_episodes_csv(path: str | Path) -> list[dict[str, Any]]:
     """The rows of ``write_episodes_csv`` with numbers parsed."""
-    ints = {"replica", "seed", "success", "steps", "collisions"}
+    ints = {"replica", "seed", "success", "steps", "collisions", "estimate_covered", "estimate_settled_step"}
     rows = []
     with Path(path).open(newline="", encoding="utf-8") as f:
         for row in csv.DictReader(f):
@@ -136,7 +136,8 @@ def _num(x: float | None, digits: int = 2) -> str:
 
 _SUMMARY_HEADER = (
     "| policy | test set | group | cases | episodes | success | mean error (m) | median error (m) "
-    "| steps | steps (successes) | path (m) | collisions |"
+    "| steps | steps (successes) | path (m) | collisions | estimate error mean / median (m) | 95% region covers "
+    "| estimate settled at step |"
 )
 
 
@@ -147,7 +148,8 @@ def _summary_rows(result: EvalResult) -> list[str]:
             f"| {result.policy} | {result.testset.name} | {m.group} | {m.n_cases} | {m.n_episodes} "
             f"| {_pct(m.success_rate)} | {_num(m.mean_error_m)} | {_num(m.median_error_m)} "
             f"| {_num(m.mean_steps, 1)} | {_num(m.mean_steps_success, 1)} | {_num(m.mean_path_length_m, 1)} "
-            f"| {_num(m.mean_collisions, 2)} |"
+            f"| {_num(m.mean_collisions, 2)} | {_num(m.mean_estimate_error_m)} / {_num(m.median_estimate_error_m)} "
+            f"| {_pct(m.estimate_coverage)} | {_num(m.mean_settled_step, 1)} |"
         )
     return lines
 
@@ -156,13 +158,15 @@ def summary_markdown(results: EvalResult | Sequence[EvalResult], title: str | No
     """A Markdown table, one row per (policy, test set, group); ``all`` first within each result."""
     results = [results] if isinstance(results, EvalResult) else list(results)
     lines = [f"## {title}", ""] if title else []
-    lines += [_SUMMARY_HEADER, "|" + "---|" * 12]
+    lines += [_SUMMARY_HEADER, "|" + "---|" * 15]
     for r in results:
         lines += _summary_rows(r)
     lines += [
         "",
         "Error: final robot-source distance. Steps and path: means over all episodes (a failure counts its "
-        "full length); collisions: control periods with wall/obstacle contact, per episode.",
+        "full length); collisions: control periods with wall/obstacle contact, per episode. Estimate: the "
+        "observer particle filter's posterior mean at the end (saccl.estimation), its 95% credible region, and "
+        "the mean first step from which it stays within 0.5 m of the source (over the episodes where it does).",
     ]
     return "\n".join(lines) + "\n"
 

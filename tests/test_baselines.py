@@ -53,6 +53,10 @@ def test_baselines_are_policies_with_unit_actions(name):
     assert isinstance(pol, Policy)
     env = RadSearchEnv("fixed")
     obs, _ = env.reset(seed=3)
+    if hasattr(pol, "set_site"):  # the estimator baselines get the map, as the evaluation gives it
+        from saccl.estimation import SiteMap
+
+        pol.set_site(SiteMap.from_case(env.case))
     pol.reset(3)
     for _ in range(15):
         a = np.asarray(pol.act(obs))

@@ -12,11 +12,14 @@ from gymnasium import spaces
 
 from saccl.config import ConfigError, from_dict
 from saccl.drive import DiffDriveController, DriveConfig
+from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
 from saccl.radiation import AnalyticField, ChordTracer, PointSource, measure
 from saccl.scenario import Case, Region, Scenario, load_scenario
 from saccl.world import GROUP_OBSTACLES, World
 
 _NEAR_ZERO_ACTION = 1e-6  # |a| below this means "hold still for this period"
+BELIEF_SIZE = 8  # entries of the belief block (ObservationConfig.belief)
+_NEAR_FIELD_M = 3.0  # scale of the belief block's near-field distance, m
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -109,9 +112,24 @@ class ObservationConfig:
     cell is 1 once the robot has been in it this episode, else 0 (not in the paper). It is an episode memory
     of the searched area, so that a feed-forward policy can tell 'searched here already'; 0 = off."""
 
+    belief: bool = False
+    """Append the source estimate of a particle filter over all readings so far (``saccl.estimation``,
+    not in the paper): 8 values, see the table in ``RadSearchEnv``. The filter knows the arena, the dwell,
+    the background and the *known* obstacles, never the source or the unknown obstacles."""
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    """The filter behind ``belief`` (unused when it is off)."""
+
     def size(self) -> int:
-        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + time_feature + visit_grid^2."""
-        return 5 + self.n_ranges + 3 * self.history_steps + int(self.time_feature) + self.visit_grid**2
+        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + time_feature + visit_grid^2
+        + 8 * belief."""
+        return (
+            5
+            + self.n_ranges
+            + 3 * self.history_steps
+            + int(self.time_feature)
+            + self.visit_grid**2
+            + BELIEF_SIZE * int(self.belief)
+        )
 
     def __post_init__(self) -> None:
         if self.history_steps < 0:
@@ -163,7 +181,7 @@ class RadSearchEnv(gym.Env):
     MuJoCo simulates the whole control period (1 s); the displacement is MuJoCo's.
 
     **Observation** ``Box(float32)``, ``n = 5 + n_ranges + 3 * history_steps`` (+ 1 with ``time_feature``,
-    + G^2 with ``visit_grid = G``; both off by default):
+    + G^2 with ``visit_grid = G``, + 8 with ``belief``; all off by default):
 
     | index | meaning | range | unit / scaling |
     |---|---|---|---|
@@ -175,6 +193,12 @@ class RadSearchEnv(gym.Env):
     | next 2K | actions of the previous K steps, newest first, (x, y) each | [-1, 1] | unit direction; 0 before the start |
     | next 1 | elapsed fraction (``time_feature`` only) | [0, 1] | steps / max_steps |
     | next G^2 | visited cells (``visit_grid = G`` only), row-major, x fastest | {0, 1} | 1 = visited this episode |
+    | next 2 | unit vector robot -> posterior mean (``belief`` only) | [-1, 1] | arena frame; 0 when on it |
+    | next 1 | distance to the posterior mean (``belief``) | [0, 1.5] | m / max(W, H) |
+    | next 1 | the same, near field (``belief``) | [0, 1] | min(d, 3 m) / 3 m |
+    | next 2 | posterior standard deviation of x, y (``belief``) | [0, 1] | m / max(W, H) |
+    | next 1 | log-intensity estimate (``belief``) | [0, 1] | position in the log-uniform prior range |
+    | next 1 | posterior mass within 1 m of the mean (``belief``) | [0, 1] | probability |
 
     R = ``n_ranges`` (default 8), K = ``history_steps`` (default 3, the paper's selective history).
 
@@ -218,8 +242,13 @@ class RadSearchEnv(gym.Env):
         obs_cfg = config.observation
         k, r = obs_cfg.history_steps, obs_cfg.n_ranges
         extra = int(obs_cfg.time_feature) + obs_cfg.visit_grid**2
-        low = np.concatenate([[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k), np.zeros(extra)])
-        high = np.concatenate([[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k), np.ones(extra)])
+        b_low, b_high = ([-1.0, -1.0, 0, 0, 0, 0, 0, 0], [1.0, 1.0, 1.5, 1, 1, 1, 1, 1]) if obs_cfg.belief else ([], [])
+        low = np.concatenate(
+            [[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k), np.zeros(extra), b_low]
+        )
+        high = np.concatenate(
+            [[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k), np.ones(extra), b_high]
+        )
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._obs_low, self._obs_high = low, high
@@ -228,6 +257,9 @@ class RadSearchEnv(gym.Env):
         self._log_scale = 1.0 / math.log10(1.0 + obs_cfg.reading_scale_cpm)
 
         self._source_region: Region | None = None
+        self.estimator: ParticleFilter | None = None
+        """The belief's particle filter in this episode (``observation.belief`` only)."""
+        self._estimator_rng: np.random.Generator | None = None
         self.world: World | None = None
         self._renderer = None
         self.case: Case | None = None
@@ -266,6 +298,15 @@ class RadSearchEnv(gym.Env):
             region = _as_region(options.get("source_region")) or self.source_region
             case = self.scenario.sample_case(self.np_random, source_region=region)
         self._load_case(case)
+        if self.config.observation.belief:
+            # Its own stream, so that switching the belief on leaves cases and readings unchanged.
+            if seed is not None or self._estimator_rng is None:
+                self._estimator_rng = np.random.default_rng(
+                    [seed if seed is not None else int(self.np_random.integers(2**63)), 0xBE1]
+                )
+            self.estimator = ParticleFilter(
+                SiteMap.from_case(case), self.config.observation.estimator, self._estimator_rng
+            )
 
         reading = self._measure()
         self._reading_cpm = reading.cpm
@@ -408,9 +449,14 @@ class RadSearchEnv(gym.Env):
             self._renderer = None
 
     def _measure(self):
-        expected = self.field.expected_cpm(self.world.detector_position())
+        detector = self.world.detector_position()
+        expected = self.field.expected_cpm(detector)
         self._last_expected = expected
-        return measure(expected, self.case.dwell_s, self.np_random)
+        reading = measure(expected, self.case.dwell_s, self.np_random)
+        if self.estimator is not None:
+            self.estimator.update(detector[:2], reading.counts, self.case.dwell_s)
+            self._estimate = self.estimator.estimate()
+        return reading
 
     def _mark_visited(self) -> bool:
         """Mark the robot's visit-grid cell; True if it was not visited before in this episode."""
@@ -447,15 +493,27 @@ class RadSearchEnv(gym.Env):
             parts.append([min(1.0, self._steps / self.case.max_steps)])
         if cfg.visit_grid:
             parts.append(self._visited.reshape(-1))
+        if cfg.belief:
+            parts.append(self._belief(x, y, max(width, height)))
         obs = np.concatenate(parts)
         # Clip only guards the declared bounds (e.g. a robot pushed onto a wall edge); values are already scaled.
         return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
+
+    def _belief(self, x: float, y: float, side_m: float) -> list[float]:
+        est = self._estimate
+        dx, dy = est.mean_xy[0] - x, est.mean_xy[1] - y
+        d = math.hypot(dx, dy)
+        ux, uy = (dx / d, dy / d) if d > 1e-6 else (0.0, 0.0)
+        lo, hi = (math.log(v) for v in self.config.observation.estimator.intensity_prior_cpm)
+        log_i = (math.log(est.intensity_cpm) - lo) / (hi - lo) if hi > lo else 0.5
+        sx, sy = (math.sqrt(max(float(v), 0.0)) for v in np.diag(est.cov_xy))
+        return [ux, uy, d / side_m, min(d, _NEAR_FIELD_M) / _NEAR_FIELD_M, sx / side_m, sy / side_m, log_i, est.mass_within_1m]
 
     def _info(self, reading, expected: float, collision: bool, terms: dict, speed: float, tier: int) -> dict:
         x, y, yaw = self.world.robot_pose()
         distance = math.hypot(x - self.case.source_xy[0], y - self.case.source_xy[1])
         region = self.source_region
-        return {
+        info = {
             "distance_m": distance,
             "is_success": distance <= self.case.success_radius_m,
             "reading_cpm": reading.cpm,
@@ -470,7 +528,11 @@ class RadSearchEnv(gym.Env):
             "steps": self._steps,
             "region": (tuple(region.x), tuple(region.y)),
             "reward_terms": terms,
+            "detector_xy": tuple(float(v) for v in self.world.detector_position()[:2]),
         }
+        if self.estimator is not None:
+            info["estimate"] = self._estimate
+        return info
 
 
 def _zero_terms() -> dict[str, float]:

@@ -44,7 +44,7 @@ __all__ = [
     "variant_flags",
 ]
 
-Variant = Literal["sac", "sac_cl", "sac_lstm", "saccl", "custom"]
+Variant = Literal["sac", "sac_cl", "sac_lstm", "saccl", "saccl_belief", "custom"]
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "sac": {
@@ -53,6 +53,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
         "env.observation.history_steps": 0,
         "env.speed.adaptive": False,
         "agent.lstm": False,
+        "env.observation.belief": False,
     },
     "sac_cl": {
         "curriculum.enabled": True,
@@ -60,6 +61,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
         "env.observation.history_steps": 0,
         "env.speed.adaptive": False,
         "agent.lstm": False,
+        "env.observation.belief": False,
     },
     "sac_lstm": {
         "curriculum.enabled": True,
@@ -67,6 +69,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
         "env.observation.history_steps": 0,
         "env.speed.adaptive": False,
         "agent.lstm": True,
+        "env.observation.belief": False,
     },
     "saccl": {
         "curriculum.enabled": True,
@@ -74,8 +77,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
         "env.observation.history_steps": 3,
         "env.speed.adaptive": True,
         "agent.lstm": False,
+        "env.observation.belief": False,
     },
 }
+VARIANTS["saccl_belief"] = {**VARIANTS["saccl"], "env.observation.belief": True}
 """The flags each variant sets (dotted paths into ``TrainConfig``)."""
 
 

@@ -467,6 +467,11 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         }
         evals.append(row)
         last_eval_episode = counters.episodes
+        # Every validated policy is kept (small: the actor only), so a later test-set evaluation can pick
+        # the policy of any moment of the run (bench/time_to_success.py scores them at fixed wall times).
+        snapshots = run_dir / "snapshots"
+        snapshots.mkdir(exist_ok=True)
+        torch.save(policy_state(), snapshots / f"policy_ep{counters.episodes:06d}.pt")
         if best is None or row["success_rate"] > best["success_rate"]:
             best = row
         logger.log("eval", row, counters.env_steps, prefix="eval")

@@ -1,7 +1,7 @@
 #!/usr/bin/env python
-"""Time to success: wall time and episodes until the validation success rate first reaches 90% and 95%.
+"""Time to success: validation success over wall time, and the shipped test set's score at fixed wall times.
 
-    python bench/time_to_success.py                          # default SACCL on fixed, seeds 0 1 2, 30 min each
+    python bench/time_to_success.py                          # the default run on fixed, seeds 0 1 2, 30 min each
     python bench/time_to_success.py --seeds 0 1 2 --parallel 2 --wall-clock-s 1800 --set sac.batch_size=128
     python bench/time_to_success.py --analyze runs/tts/fixed__saccl__0 runs/tts/fixed__saccl__1   # no training
 
@@ -11,6 +11,11 @@ limit), at most ``--parallel`` at a time (2 on the 2-core machine: one core each
 (training, evaluations and checkpoints, as the user waits for them) at the end of the first validation
 that reached it. The table gives each seed and the median and range over seeds; a seed that never reached a
 level counts as "not reached" and the median is then reported only if more than half reached it.
+
+The second table is the one that counts: the policy a user holds after 5 / 10 / 15 / 30 minutes (the last
+validated snapshot, ``RUN_DIR/snapshots/``, whose validation ended by then; the final policy if the run
+stopped earlier) scored on the scenario's shipped test set (``eval/testsets/<scenario>.json``), which no
+run sees. Scores are cached in ``RUN_DIR/test_at_minutes.json``.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 LEVELS = (0.90, 0.95)
+TEST_AT_MIN = (5, 10, 15, 30)
 
 
 def _read(run_dir: Path, name: str) -> list[dict]:
@@ -68,14 +74,75 @@ def run_summary(run_dir: Path) -> dict:
     }
 
 
+def snapshot_at(run_dir: Path, minutes: float) -> Path | None:
+    """The policy a user holds at ``minutes`` of wall clock: the last validated snapshot by then (the
+    final policy when the run had already ended), or None before the first validation."""
+    by_episode = {v["episode"]: v for v in validations(run_dir)}
+    ended = run_summary(run_dir)["wall_s"] <= 60.0 * minutes and (run_dir / "policy.pt").exists()
+    if ended:
+        return run_dir / "policy.pt"
+    best = None
+    for snap in sorted((run_dir / "snapshots").glob("policy_ep*.pt")):
+        v = by_episode.get(int(snap.stem.removeprefix("policy_ep")))
+        if v is not None and v["wall_s"] <= 60.0 * minutes:
+            best = snap
+    return best
+
+
+def test_scores(run_dir: Path, scenario: str, at_min: tuple[float, ...] = TEST_AT_MIN) -> dict[str, dict]:
+    """Shipped test-set metrics of the policy held at each wall time (cached in the run directory)."""
+    import json
+
+    from saccl.evaluation import EvalConfig, evaluate, load_policy
+    from saccl.testset import load_testset
+
+    cache_file = run_dir / "test_at_minutes.json"
+    cache = json.loads(cache_file.read_text()) if cache_file.exists() else {}
+    testset = load_testset(scenario)
+    out = {}
+    for m in at_min:
+        snap = snapshot_at(run_dir, m)
+        if snap is None or run_summary(run_dir)["wall_s"] < 60.0 * m * 0.98 and snap.name != "policy.pt":
+            continue  # the run is shorter than m and did not end early: no policy "at m minutes"
+        key = f"{m:g}"
+        if key not in cache or cache[key]["policy"] != snap.name:
+            result = evaluate(load_policy(snap), testset, EvalConfig(progress=False, keep_paths=False))
+            all_row = result.summary()[0]
+            cache[key] = {"policy": snap.name, **{k: v for k, v in all_row.row().items() if k != "group"}}
+            cache_file.write_text(json.dumps(cache, indent=1))
+        out[key] = cache[key]
+    return out
+
+
+def test_report(runs: list[Path], scenario: str, at_min: tuple[float, ...] = TEST_AT_MIN) -> None:
+    print(f"\nShipped `{scenario}` test set (100 cases): success / mean steps of the policy held at each wall time")
+    print("| run | " + " | ".join(f"at {m:g} min" for m in at_min) + " |")
+    print("|---|" + "---|" * len(at_min))
+    per_min: dict[str, list[float]] = {f"{m:g}": [] for m in at_min}
+    for run in runs:
+        scores = test_scores(run, scenario, at_min)
+        cells = []
+        for m in at_min:
+            r = scores.get(f"{m:g}")
+            cells.append("-" if r is None else f"{100 * r['success_rate']:.0f}% / {r['mean_steps']:.0f}")
+            if r is not None:
+                per_min[f"{m:g}"].append(r["success_rate"])
+        print(f"| {run.name} | " + " | ".join(cells) + " |")
+    for key, vals in per_min.items():
+        if vals:
+            print(f"at {key} min: {len(vals)} runs, min {min(vals):.2f}, median {statistics.median(vals):.2f}, max {max(vals):.2f}")
+
+
 def launch(args, seed: int, out: Path) -> tuple[subprocess.Popen, Path]:
-    name = f"{args.scenario}__saccl__{seed}"
+    name = f"{args.scenario}__{args.variant or 'default'}__{seed}"
     cmd = [
         sys.executable, str(ROOT / "train" / "sac.py"),
         "--scenario", args.scenario, "--seed", str(seed), "--out", str(out), "--run-name", name,
-        "--wall-clock-s", str(args.wall_clock_s), "--target-success", str(max(LEVELS)), "--threads", "1",
+        "--wall-clock-s", str(args.wall_clock_s), "--threads", "1",
         "--set", "log.progress=false",
     ]
+    if args.variant:
+        cmd += ["--variant", args.variant]
     for s in args.set:
         cmd += ["--set", s]
     log = open(out / f"{name}.log", "w")
@@ -128,10 +195,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--wall-clock-s", type=float, default=1800.0, help="limit per run, s (default 1800)")
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "tts", help="parent of the run dirs")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
+    p.add_argument("--variant", default=None, help="training variant (default: train/sac.py's default)")
     p.add_argument("--analyze", type=Path, nargs="+", default=None, help="only report on these run dirs")
     args = p.parse_args(argv)
     if args.analyze:
         report(args.analyze)
+        test_report(args.analyze, args.scenario)
         return 0
     args.out.mkdir(parents=True, exist_ok=True)
     pending, running, done = list(args.seeds), [], []
@@ -151,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
                 if proc.returncode != 0:
                     print(f"  see {args.out / (run.name + '.log')}", flush=True)
     report(sorted(done))
+    test_report(sorted(done), args.scenario)
     return 0
 
 

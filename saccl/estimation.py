@@ -63,29 +63,30 @@ def slab_chords(
     a = np.atleast_2d(np.asarray(start_xy, dtype=float))
     b = np.atleast_2d(np.asarray(end_xy, dtype=float))
     a, b = np.broadcast_arrays(a, b)
+    if boxes.shape[0] == 0:
+        return np.zeros((a.shape[0], 0))
     d = b - a
-    length = np.hypot(d[:, 0], d[:, 1])
-    out = np.zeros((a.shape[0], boxes.shape[0]))
-    for k, (cx, cy, hx, hy, yaw) in enumerate(boxes):
-        c, s = math.cos(yaw), math.sin(yaw)
-        # Into the box frame (world = R @ local).
-        ox, oy = (a[:, 0] - cx) * c + (a[:, 1] - cy) * s, -(a[:, 0] - cx) * s + (a[:, 1] - cy) * c
-        dx, dy = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
-        t_lo = np.zeros_like(ox)
-        t_hi = np.ones_like(ox)
-        for o, dd, h in ((ox, dx, hx), (oy, dy, hy)):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t1 = (-h - o) / dd
-                t2 = (h - o) / dd
+    length = np.hypot(d[:, 0], d[:, 1])[:, None]
+    c, s = np.cos(boxes[:, 4])[None, :], np.sin(boxes[:, 4])[None, :]
+    rx, ry = a[:, :1] - boxes[None, :, 0], a[:, 1:] - boxes[None, :, 1]
+    # (N, K) segment starts and directions in each box's frame (world = R @ local).
+    local = ((rx * c + ry * s, d[:, :1] * c + d[:, 1:] * s, boxes[None, :, 2]),
+             (-rx * s + ry * c, -d[:, :1] * s + d[:, 1:] * c, boxes[None, :, 3]))
+    t_lo = np.zeros((a.shape[0], boxes.shape[0]))
+    t_hi = np.ones_like(t_lo)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for o, dd, h in local:
+            t1 = (-h - o) / dd
+            t2 = (h - o) / dd
             parallel = dd == 0.0
-            inside = np.abs(o) < h
-            # Parallel to this slab: the whole line inside it, or none of it (an empty interval).
-            t1 = np.where(parallel, np.where(inside, -np.inf, np.inf), t1)
-            t2 = np.where(parallel, np.where(inside, np.inf, np.inf), t2)
-            t_lo = np.maximum(t_lo, np.minimum(t1, t2))
-            t_hi = np.minimum(t_hi, np.maximum(t1, t2))
-        out[:, k] = np.clip(t_hi - t_lo, 0.0, None) * length
-    return out
+            if parallel.any():
+                # Parallel to this slab: the whole line inside it, or none of it (an empty interval).
+                inside = np.abs(o) < h
+                t1 = np.where(parallel, np.where(inside, -np.inf, np.inf), t1)
+                t2 = np.where(parallel, np.inf, t2)
+            np.maximum(t_lo, np.minimum(t1, t2), out=t_lo)
+            np.minimum(t_hi, np.maximum(t1, t2), out=t_hi)
+    return np.clip(t_hi - t_lo, 0.0, None) * length
 
 
 # ---------------------------------------------------------------------------------------------- site

@@ -43,6 +43,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from saccl.config import ConfigError
+from saccl.estimation import ParticleFilter, SiteMap
 from saccl.rendering import WorldRenderer, make_renderer
 from saccl.world import GROUP_WALLS, obstacle_rgba
 
@@ -72,6 +73,10 @@ _RGB_ACTION = (255, 140, 0)
 _RGB_RAY_HIT = (220, 40, 160)
 _RGB_RAY_FREE = (150, 150, 150)
 _RGB_REGION = (20, 160, 160)
+_RGB_PARTICLES = (120, 60, 200)
+_RGB_ESTIMATE = (255, 215, 0)
+_ESTIMATE_Z_M = 0.04  # particles, the estimate and its region lie just above the path
+_PARTICLES_SHOWN = 300  # per step, drawn by weight: enough to see the cloud, small files
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -256,6 +261,8 @@ class EpisodeLogger:
         self._step = 0
         self._sim_time_s = 0.0
         self._rows: dict[str, _Rows] = {}
+        self._observer: ParticleFilter | None = None
+        self._own_observer = False
         self.ended = False
 
     def _p(self, sub: str) -> str:
@@ -264,6 +271,12 @@ class EpisodeLogger:
     # -------------------------------------------------------------------------------- public
     def log_reset(self, info: dict[str, Any]) -> None:
         """Log the static scene and the state at step 0."""
+        # The source estimate: the env's own filter when it has one (``observation.belief``), else an
+        # observer over the same readings, as the evaluation runs one.
+        self._observer = getattr(self.env, "estimator", None)
+        self._own_observer = self._observer is None
+        if self._own_observer:
+            self._observer = ParticleFilter(SiteMap.from_case(self.env.case), rng=np.random.default_rng(0x0B5E))
         self._log_static()
         self._set_time(0)
         self._log_state(info)
@@ -531,6 +544,7 @@ class EpisodeLogger:
         self._scalar("detector/expected_cpm", float(info["expected_cpm"]))
         self._scalar("episode/distance_m", float(info["distance_m"]))
         self._scalar("episode/collisions", float(info["collisions"]))
+        self._log_estimate(info)
 
         region = info.get("region")
         if region is not None and region != self._region:
@@ -559,6 +573,44 @@ class EpisodeLogger:
                     self._p("camera/chase"),
                     rr.Image(r.render_chase(d, trail_m=trail)).compress(cfg.jpeg_quality),
                 )
+
+
+    def _log_estimate(self, info: dict[str, Any]) -> None:
+        pf = self._observer
+        if pf is None:
+            return
+        if self._own_observer:
+            pf.update(info["detector_xy"], info["counts"])
+        est = pf.estimate()
+        xy, _, _ = pf.sample(_PARTICLES_SHOWN, np.random.default_rng(self._step))
+        z = np.full((len(xy), 1), _ESTIMATE_Z_M)
+        self._row(
+            "world/estimate/particles",
+            rr.Points3D,
+            positions=list(np.hstack([xy, z])),
+            colors=[_RGB_PARTICLES] * len(xy),  # one per instance: rows are sent as columns
+        )
+        self._row(
+            "world/estimate/mean",
+            rr.Points3D,
+            positions=[np.array((*est.mean_xy, _ESTIMATE_Z_M))],
+            colors=[_RGB_ESTIMATE],
+            radii=[0.12],
+            labels=[f"estimate, {est.intensity_cpm:.0f} CPM at 1 m"],
+        )
+        major, minor, angle = est.region_axes()
+        t = np.linspace(0.0, 2.0 * math.pi, 65)
+        ca, sa = math.cos(angle), math.sin(angle)
+        ex, ey = major * np.cos(t), minor * np.sin(t)
+        ring = np.column_stack(
+            [est.mean_xy[0] + ca * ex - sa * ey, est.mean_xy[1] + sa * ex + ca * ey, np.full(t.shape, _ESTIMATE_Z_M)]
+        )
+        self._row("world/estimate/region95", rr.LineStrips3D, strips=[ring], colors=[_RGB_ESTIMATE])
+        src = self.env.case.source_xy
+        self._scalar("estimate/error_m", est.error_m(src))
+        self._scalar("estimate/intensity_cpm", est.intensity_cpm)
+        self._scalar("estimate/ess", est.ess)
+        self._scalar("estimate/region95_major_m", major)
 
 
 # ---------------------------------------------------------------------------------------------- wrapper

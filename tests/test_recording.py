@@ -22,6 +22,8 @@ SMALL = (96, 96)  # frames in tests: content is checked in test_rendering.py, he
 STATE = [  # logged at reset and after every step
     "/world/robot", "/world/path", "/world/ranges", "/detector/counts", "/detector/reading_cpm",
     "/detector/expected_cpm", "/episode/distance_m", "/episode/collisions",
+    "/world/estimate/particles", "/world/estimate/mean", "/world/estimate/region95", "/estimate/error_m",
+    "/estimate/intensity_cpm", "/estimate/ess",
 ]
 TRANSITION = [  # logged after every step
     "/world/action", "/drive/speed_m_s", "/drive/speed_tier", "/reward/success", "/reward/rise",

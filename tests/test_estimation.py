@@ -197,7 +197,8 @@ def test_belief_block_follows_the_env_filter_and_leaves_readings_unchanged():
     block = o2[-BELIEF_SIZE:]
     d = math.hypot(est.mean_xy[0] - x, est.mean_xy[1] - y)
     np.testing.assert_allclose(block[:2], [(est.mean_xy[0] - x) / d, (est.mean_xy[1] - y) / d], atol=1e-5)
-    np.testing.assert_allclose(block[2], d / 20.0, atol=1e-5)
+    np.testing.assert_allclose(block[4], d / 20.0, atol=1e-5)
+    assert np.hypot(*block[2:4]) == pytest.approx(1.0, abs=1e-5)
     assert belief.observation_space.contains(o2)
     assert belief.estimator.n_updates == 16  # the reset reading and one per step
     assert "estimate" not in i1
@@ -222,3 +223,23 @@ def test_estimator_baseline_needs_the_site_map():
     policy = make_baseline("pf_greedy")
     with pytest.raises(RuntimeError, match="set_site"):
         policy.reset(0)
+
+
+# ---------------------------------------------------------------------------------------------- planning
+def test_first_leg_goes_round_a_box_and_straight_when_clear():
+    from saccl.planning import first_leg
+
+    boxes = np.array([[6.0, 10.0, 1.0, 1.0, 0.0], [14.0, 12.0, 1.0, 1.0, 0.0]])
+    leg, length = first_leg((10.0, 2.0), (10.0, 18.0), boxes, 0.45, (20.0, 20.0))
+    np.testing.assert_allclose(leg, [0.0, 1.0])
+    assert length == pytest.approx(16.0)
+    leg, length = first_leg((6.0, 7.0), (6.0, 13.0), boxes, 0.45, (20.0, 20.0))  # the west box in the way
+    corner = np.array([7.45, 8.55])  # or its mirror: both are shortest; one must be chosen
+    mirrored = np.array([4.55, 8.55])
+    start = np.array([6.0, 7.0])
+    want = [(c - start) / np.hypot(*(c - start)) for c in (corner, mirrored)]
+    assert any(np.allclose(leg, w, atol=1e-6) for w in want)
+    assert length == pytest.approx(2 * math.hypot(1.45, 1.55) + 2.9, rel=1e-6)
+    # The goal inside a box: straight there (the estimate may sit in a shielded spot).
+    leg, _ = first_leg((6.0, 7.0), (6.0, 10.0), boxes, 0.45, (20.0, 20.0))
+    np.testing.assert_allclose(leg, [0.0, 1.0])

@@ -13,12 +13,14 @@ from gymnasium import spaces
 from saccl.config import ConfigError, from_dict
 from saccl.drive import DiffDriveController, DriveConfig
 from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
+from saccl.planning import first_leg
 from saccl.radiation import AnalyticField, ChordTracer, PointSource, measure
 from saccl.scenario import Case, Region, Scenario, load_scenario
 from saccl.world import GROUP_OBSTACLES, World
 
 _NEAR_ZERO_ACTION = 1e-6  # |a| below this means "hold still for this period"
-BELIEF_SIZE = 8  # entries of the belief block (ObservationConfig.belief)
+BELIEF_SIZE = 10  # entries of the belief block (ObservationConfig.belief)
+_PATH_CLEARANCE_M = 0.45  # the belief's path keeps this far from known obstacles (robot half width ~0.25 m)
 _NEAR_FIELD_M = 3.0  # scale of the belief block's near-field distance, m
 
 
@@ -114,14 +116,14 @@ class ObservationConfig:
 
     belief: bool = False
     """Append the source estimate of a particle filter over all readings so far (``saccl.estimation``,
-    not in the paper): 8 values, see the table in ``RadSearchEnv``. The filter knows the arena, the dwell,
+    not in the paper): 10 values, see the table in ``RadSearchEnv``. The filter knows the arena, the dwell,
     the background and the *known* obstacles, never the source or the unknown obstacles."""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     """The filter behind ``belief`` (unused when it is off)."""
 
     def size(self) -> int:
         """Length of the observation vector: 5 + n_ranges + 3 * history_steps + time_feature + visit_grid^2
-        + 8 * belief."""
+        + 10 * belief."""
         return (
             5
             + self.n_ranges
@@ -181,7 +183,7 @@ class RadSearchEnv(gym.Env):
     MuJoCo simulates the whole control period (1 s); the displacement is MuJoCo's.
 
     **Observation** ``Box(float32)``, ``n = 5 + n_ranges + 3 * history_steps`` (+ 1 with ``time_feature``,
-    + G^2 with ``visit_grid = G``, + 8 with ``belief``; all off by default):
+    + G^2 with ``visit_grid = G``, + 10 with ``belief``; all off by default):
 
     | index | meaning | range | unit / scaling |
     |---|---|---|---|
@@ -194,6 +196,7 @@ class RadSearchEnv(gym.Env):
     | next 1 | elapsed fraction (``time_feature`` only) | [0, 1] | steps / max_steps |
     | next G^2 | visited cells (``visit_grid = G`` only), row-major, x fastest | {0, 1} | 1 = visited this episode |
     | next 2 | unit vector robot -> posterior mean (``belief`` only) | [-1, 1] | arena frame; 0 when on it |
+    | next 2 | first leg of the shortest path there around the known obstacles (``belief``) | [-1, 1] | unit vector |
     | next 1 | distance to the posterior mean (``belief``) | [0, 1.5] | m / max(W, H) |
     | next 1 | the same, near field (``belief``) | [0, 1] | min(d, 3 m) / 3 m |
     | next 2 | posterior standard deviation of x, y (``belief``) | [0, 1] | m / max(W, H) |
@@ -242,7 +245,7 @@ class RadSearchEnv(gym.Env):
         obs_cfg = config.observation
         k, r = obs_cfg.history_steps, obs_cfg.n_ranges
         extra = int(obs_cfg.time_feature) + obs_cfg.visit_grid**2
-        b_low, b_high = ([-1.0, -1.0, 0, 0, 0, 0, 0, 0], [1.0, 1.0, 1.5, 1, 1, 1, 1, 1]) if obs_cfg.belief else ([], [])
+        b_low, b_high = ([-1.0] * 4 + [0.0] * 6, [1.0] * 4 + [1.5, 1, 1, 1, 1, 1]) if obs_cfg.belief else ([], [])
         low = np.concatenate(
             [[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k), np.zeros(extra), b_low]
         )
@@ -504,10 +507,12 @@ class RadSearchEnv(gym.Env):
         dx, dy = est.mean_xy[0] - x, est.mean_xy[1] - y
         d = math.hypot(dx, dy)
         ux, uy = (dx / d, dy / d) if d > 1e-6 else (0.0, 0.0)
+        site = self.estimator.site
+        leg, _ = first_leg((x, y), est.mean_xy, site.boxes, _PATH_CLEARANCE_M, site.arena_m)
         lo, hi = (math.log(v) for v in self.config.observation.estimator.intensity_prior_cpm)
         log_i = (math.log(est.intensity_cpm) - lo) / (hi - lo) if hi > lo else 0.5
         sx, sy = (math.sqrt(max(float(v), 0.0)) for v in np.diag(est.cov_xy))
-        return [ux, uy, d / side_m, min(d, _NEAR_FIELD_M) / _NEAR_FIELD_M, sx / side_m, sy / side_m, log_i, est.mass_within_1m]
+        return [ux, uy, float(leg[0]), float(leg[1]), d / side_m, min(d, _NEAR_FIELD_M) / _NEAR_FIELD_M, sx / side_m, sy / side_m, log_i, est.mass_within_1m]
 
     def _info(self, reading, expected: float, collision: bool, terms: dict, speed: float, tier: int) -> dict:
         x, y, yaw = self.world.robot_pose()

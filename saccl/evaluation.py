@@ -589,7 +589,7 @@ def set_single_thread() -> None:
 
 # ---------------------------------------------------------------------------------------------- ablation
 #: The paper's variants, in its table order.
-ABLATION_VARIANTS = ("sac", "sac_cl", "sac_lstm", "saccl")
+ABLATION_VARIANTS = ("sac", "sac_cl", "sac_lstm", "saccl", "saccl_belief")
 #: The paper's training budget for the obstacle protocols (section IV: 8000 episodes), episodes.
 PAPER_EPISODES = 8000
 #: The paper's curriculum: 500 episodes per region U1..U4 of the 8000 (Appendix 1, section IV.1).

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from saccl.config import ConfigError
-from saccl.envs.rad_search import EnvConfig
+from saccl.envs.rad_search import BELIEF_SIZE, EnvConfig
 from saccl.training import (
     VARIANTS,
     CheckpointError,
@@ -125,7 +125,8 @@ def test_every_variant_trains_through_the_same_loop(tiny, tmp_path, variant):
     saved = load_run_config(tmp_path / variant)
     assert saved == cfg
     obs_dim = make_env(str(tiny), cfg.env).observation_spec["observation"].shape[-1]
-    assert obs_dim == 13 + 3 * cfg.env.observation.history_steps
+    belief = BELIEF_SIZE if cfg.env.observation.belief else 0
+    assert obs_dim == 13 + 3 * cfg.env.observation.history_steps + belief
     # reward, budgets and networks identical across variants
     ref = make_config(overrides=small(tiny, tmp_path, episodes=5, run_name=variant, **extra))
     assert (cfg.env.reward, cfg.agent.hidden_sizes, cfg.episodes, cfg.curriculum.regions) == (

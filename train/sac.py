@@ -48,9 +48,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--config", type=Path, help="YAML/JSON file with (nested) TrainConfig overrides")
     p.add_argument("--scenario", help="built-in scenario (free, fixed, unknown) or a scenario file")
-    p.add_argument("--variant", help="sac | sac_cl | sac_lstm | saccl (default) | custom")
+    p.add_argument("--variant", help="sac | sac_cl | sac_lstm | saccl | saccl_belief (default) | custom")
     p.add_argument("--seed", type=int)
-    p.add_argument("--episodes", type=int, help="episode budget (default 8000)")
+    p.add_argument("--episodes", type=int, help="episode budget (default 3000)")
     p.add_argument("--out", help="parent directory of run directories (default runs/)")
     p.add_argument("--run-name", dest="run_name", help="run directory name instead of the generated one")
     p.add_argument("--device", help="cpu (default) or cuda[:N]")
@@ -59,7 +59,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--target-success",
         dest="target_success",
-        help="early-stop at this validation success rate (default 0.95; 'none' to disable)",
+        help="early-stop at this validation success rate (default 0.98; 'none' to disable)",
     )
     p.add_argument(
         "--record-every",

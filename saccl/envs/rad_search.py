@@ -262,7 +262,6 @@ class RadSearchEnv(gym.Env):
         self._source_region: Region | None = None
         self.estimator: ParticleFilter | None = None
         """The belief's particle filter in this episode (``observation.belief`` only)."""
-        self._estimator_rng: np.random.Generator | None = None
         self.world: World | None = None
         self._renderer = None
         self.case: Case | None = None
@@ -294,6 +293,10 @@ class RadSearchEnv(gym.Env):
         unknown = set(options) - {"case", "source_region"}
         if unknown:
             raise ValueError(f"reset options: unknown keys {sorted(unknown)}; valid: 'case', 'source_region'")
+        # The belief's filter draws from its own generator, seeded from the env's generator state without
+        # advancing it: switching the belief on leaves cases and readings unchanged, and a checkpoint that
+        # restores np_random restores the filter's draws too.
+        estimator_seed = _state_seed(self.np_random) if self.config.observation.belief else None
         if options.get("case") is not None:
             case = options["case"]
             case = case if isinstance(case, Case) else Case.from_dict(case)
@@ -301,14 +304,9 @@ class RadSearchEnv(gym.Env):
             region = _as_region(options.get("source_region")) or self.source_region
             case = self.scenario.sample_case(self.np_random, source_region=region)
         self._load_case(case)
-        if self.config.observation.belief:
-            # Its own stream, so that switching the belief on leaves cases and readings unchanged.
-            if seed is not None or self._estimator_rng is None:
-                self._estimator_rng = np.random.default_rng(
-                    [seed if seed is not None else int(self.np_random.integers(2**63)), 0xBE1]
-                )
+        if estimator_seed is not None:
             self.estimator = ParticleFilter(
-                SiteMap.from_case(case), self.config.observation.estimator, self._estimator_rng
+                SiteMap.from_case(case), self.config.observation.estimator, np.random.default_rng(estimator_seed)
             )
 
         reading = self._measure()
@@ -538,6 +536,22 @@ class RadSearchEnv(gym.Env):
         if self.estimator is not None:
             info["estimate"] = self._estimate
         return info
+
+
+def _state_seed(rng: np.random.Generator) -> list[int]:
+    """Seed words that are a function of ``rng``'s state (which is not advanced)."""
+    state = rng.bit_generator.state
+    inner = state.get("state", {})
+    if isinstance(inner, dict) and isinstance(inner.get("state"), int):  # PCG64 and its kin
+        words = [inner["state"], int(inner.get("inc", 0))]
+    else:
+        import hashlib
+
+        words = [int.from_bytes(hashlib.sha256(repr(state).encode()).digest()[:16], "little")]
+    out = []
+    for w in words:
+        out += [w & (2**64 - 1), (w >> 64) & (2**64 - 1)]
+    return [*out, 0xBE1]
 
 
 def _zero_terms() -> dict[str, float]:

@@ -13,7 +13,12 @@ reward, region sizes, budgets and network sizes stay identical:
 | ``sac`` | False | False | 0 | False | False |
 | ``sac_cl`` | True | False | 0 | False | False |
 | ``sac_lstm`` | True | False | 0 | False | True |
-| ``saccl`` (default) | True | True | 3 | True | False |
+| ``saccl`` | True | True | 3 | True | False |
+| ``saccl_belief`` (default) | True | True | 3 | True | False |
+
+All but ``saccl_belief`` set ``env.observation.belief`` False; ``saccl_belief`` is ``saccl`` plus the belief
+block (a particle filter's source estimate and the first leg of the path to it, ``saccl.estimation``), which
+is what makes learning fast (docs/performance.md, "Fast learning").
 
 ``variant="custom"`` lifts the check, for other combinations.
 """
@@ -30,7 +35,7 @@ from typing import Any, Literal
 from saccl.agents.sac import AgentConfig, SACConfig
 from saccl.config import ConfigError, from_dict, override, to_dict
 from saccl.curriculum import CurriculumConfig
-from saccl.envs.rad_search import EnvConfig
+from saccl.envs.rad_search import EnvConfig, ObservationConfig
 from saccl.replay import ReplayConfig
 from saccl.training.guide import GuideConfig
 
@@ -113,7 +118,7 @@ class EvalConfig:
     seed: int = 20_251_213
     """Seed of the validation set and of each validation episode's measurement noise (case i uses
     ``seed + i``), independent of the training seed: every run of a scenario sees the same set."""
-    target_success: float | None = 0.95
+    target_success: float | None = 0.98
     """Early stopping: stop once a validation success rate reaches this (None = never)."""
 
     def __post_init__(self) -> None:
@@ -181,12 +186,14 @@ class TrainConfig:
 
     scenario: str = "fixed"
     """Built-in scenario name (free, fixed, unknown) or a path to a scenario file."""
-    variant: Variant = "saccl"
-    """Which method: sac, sac_cl, sac_lstm, saccl (see ``VARIANTS``), or custom (flags set freely)."""
+    variant: Variant = "saccl_belief"
+    """Which method: sac, sac_cl, sac_lstm, saccl (the paper's), saccl_belief (the default: saccl with the
+    belief observation; see ``VARIANTS``), or custom (flags set freely)."""
     seed: int = 0
     """Seed of the whole run (torch, numpy, the env, the replay sampler)."""
-    episodes: int = 8000
-    """Episode budget."""
+    episodes: int = 3000
+    """Episode budget (the paper's stabilisation point; the default reaches its validation target long before,
+    docs/performance.md)."""
     max_env_steps: int | None = None
     """Optional budget in environment steps (None: none)."""
     max_wall_clock_s: float = math.inf
@@ -217,8 +224,8 @@ class TrainConfig:
     """Metrics and progress bar."""
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     """Checkpoints."""
-    env: EnvConfig = field(default_factory=EnvConfig)
-    """The task's interface (observation, reward, speed rule, drive)."""
+    env: EnvConfig = field(default_factory=lambda: EnvConfig(observation=ObservationConfig(belief=True)))
+    """The task's interface (observation, reward, speed rule, drive); the default variant's belief is on."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:

@@ -789,6 +789,12 @@ def load_policy(path: Path | str, device: str = "cpu") -> tuple[torch.nn.Module,
     file = path / "policy.pt" if path.is_dir() else path
     state = load_state(file, expected_format=POLICY_FORMAT)
     cfg = from_dict(TrainConfig, state["config"])
+    if int(state["observation_dim"]) != cfg.env.observation.size():
+        raise CheckpointError(
+            f"{file}: the policy takes {state['observation_dim']} observation entries but its config gives "
+            f"{cfg.env.observation.size()} with this version of saccl (the observation layout changed since "
+            "it was trained); retrain it"
+        )
     actor = make_actor(
         cfg.agent, Unbounded((state["observation_dim"],)), Bounded(-1.0, 1.0, (state["action_dim"],))
     )

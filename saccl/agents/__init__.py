@@ -1,5 +1,6 @@
-"""Agents: SAC built from TorchRL parts (``saccl.agents.sac``)."""
+"""Agents: SAC networks from TorchRL parts (``saccl.agents.sac``) and the update (``saccl.agents.learner``)."""
 
+from saccl.agents.learner import Learner, SACLossLearner, TwinQ, make_learner
 from saccl.agents.sac import (
     AgentConfig,
     Optimizers,
@@ -14,12 +15,16 @@ from saccl.agents.sac import (
 
 __all__ = [
     "AgentConfig",
+    "Learner",
     "Optimizers",
     "SACConfig",
+    "SACLossLearner",
+    "TwinQ",
     "embed_batch",
     "find_lstm",
     "make_actor",
     "make_critic",
+    "make_learner",
     "make_loss",
     "make_optimizers",
 ]

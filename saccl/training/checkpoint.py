@@ -3,8 +3,8 @@
 Layout of one checkpoint, ``RUN_DIR/checkpoints/ckpt_<episode:08d>/``:
 
 - ``state.pt``: a plain dict of tensors, numbers, strings, lists and dicts, written by ``torch.save`` and
-  read with ``torch.load(weights_only=True)`` (no pickled code): the format tag, the config, the loss
-  module's state (actor, twin critics, target critics, log-alpha), the optimisers, the curriculum,
+  read with ``torch.load(weights_only=True)`` (no pickled code): the format tag, the config, the
+  learner's state (actor, twin critics, target critics, log-alpha, its three Adams), the curriculum,
   the counters, the statistics windows, the RNG states and the beta schedule;
 - ``replay/`` (if ``replay.save_in_checkpoint``): the buffer's storage as memory-mapped tensors with JSON
   metadata, the sampler's priority trees and the sampler RNG (TorchRL's ``dumps``, minus its pickled

@@ -17,7 +17,6 @@ import signal
 import threading
 import time
 from collections import deque
-from contextlib import nullcontext
 from dataclasses import asdict, dataclass
 from datetime import datetime
 from pathlib import Path
@@ -27,17 +26,9 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
-from torchrl.modules import set_recurrent_mode
 
-from saccl.agents.sac import (
-    RECURRENT_KEYS,
-    embed_batch,
-    find_lstm,
-    make_actor,
-    make_critic,
-    make_loss,
-    make_optimizers,
-)
+from saccl.agents.learner import make_learner
+from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
 from saccl.config import ConfigError, from_dict, load_file, save_file, to_dict
 from saccl.curriculum import RegionCurriculum
 from saccl.replay import (
@@ -61,7 +52,7 @@ from saccl.training.checkpoint import (
 from saccl.training.config import TrainConfig, make_config
 from saccl.training.envs import make_env, make_validation_cases, raw_env
 from saccl.training.evaluate import EvalResult, evaluate
-from saccl.training.guide import Guide, bc_loss
+from saccl.training.guide import Guide
 from saccl.training.metrics import MetricLogger
 
 __all__ = ["RESUMABLE_FIELDS", "Counters", "load_policy", "load_run_config", "run_dir_name", "train"]
@@ -222,10 +213,12 @@ class _Means:
         return out
 
 
-def _restore(state, ckpt: Path, loss, optim, curriculum, guide, rb, beta_scheduler, env_raw) -> None:
+def _restore(state, ckpt: Path, learner, curriculum, guide, rb, beta_scheduler, env_raw) -> None:
     """Load a checkpoint's state into freshly built parts (networks, optimisers, curriculum, buffer, RNGs)."""
-    loss.load_state_dict(state["loss"])
-    optim.load_state_dict(state["optimizers"])
+    if "learner" in state:
+        learner.load_state_dict(state["learner"])
+    else:  # written before the Learner: SACLoss's state, which the learners map
+        learner.load_state_dict({"loss": state["loss"], "optimizers": state["optimizers"]})
     curriculum.load_state_dict(state["curriculum"])
     if state["replay"]["saved"]:
         check_replay_dir(ckpt / "replay")
@@ -316,19 +309,14 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     if state is None:
         (run_dir / "validation_cases.json").write_text(json.dumps([c.to_dict() for c in validation]))
 
-    # -- agent: actor, twin critics, SAC loss with auto temperature, target updates, Adam
+    # -- agent: actor, and the learner (twin critics, SAC losses with auto temperature, targets, Adams)
     obs_spec, act_spec = env.observation_spec["observation"], env.action_spec
     actor = make_actor(cfg.agent, obs_spec, act_spec).to(device)
-    critic = make_critic(cfg.agent, obs_spec, act_spec).to(device)
     lstm = find_lstm(actor)
     if lstm is not None:  # the env carries (and resets) the recurrent state
         env.append_transform(lstm.make_tensordict_primer())
         eval_env.append_transform(lstm.make_tensordict_primer())
-    loss, target_updater = make_loss(cfg.sac, actor, critic, act_spec)
-    loss.to(device)
-    optim = make_optimizers(cfg.sac, loss)
-    loss_fn = torch.compile(loss) if cfg.sac.compile else loss
-    recurrent = set_recurrent_mode(True) if lstm is not None else nullcontext()
+    learner = make_learner(cfg.agent, cfg.sac, actor, obs_spec, act_spec)
 
     # -- replay buffer (PER / uniform / LSTM slices)
     rb_generator = torch.Generator().manual_seed(cfg.seed)
@@ -361,7 +349,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     # -- resume
     if state is not None:
         try:
-            _restore(state, ckpt, loss, optim, curriculum, guide, rb, beta_scheduler, raw_env(env))
+            _restore(state, ckpt, learner, curriculum, guide, rb, beta_scheduler, raw_env(env))
             counters = Counters(**state["counters"])
             recent_success.extend(state["stats"]["recent_success"])
             recent_return.extend(state["stats"]["recent_return"])
@@ -402,38 +390,14 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
 
     def update() -> None:
         batch = rb.sample()
-        with recurrent:
-            embed_batch(actor, batch)
-            out = loss_fn(batch)
-        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
-        bc_weight = cfg.guide.bc_weight_at(counters.episodes)
-        bc = bc_loss(actor, batch) if bc_weight > 0 else None
-        if bc is not None:
-            total = total + bc_weight * bc
-        if torch.isfinite(total):
-            optim.zero_grad()
-            total.backward()
-            optim.step()
-            target_updater.step()
-        else:
-            counters.skipped_updates += 1
+        values = learner.update(batch, cfg.guide.bc_weight_at(counters.episodes))  # writes td_error
+        counters.skipped_updates += int(values.pop("skipped"))
         counters.nonfinite_td += update_priorities(rb, batch)
         if beta_scheduler is not None:
             beta_scheduler.step()
         counters.updates += 1
-        td_error = batch.get("td_error")
-        values = {
-            "loss_qvalue": float(out["loss_qvalue"].detach()),
-            "loss_actor": float(out["loss_actor"].detach()),
-            "loss_alpha": float(out["loss_alpha"].detach()),
-            "alpha": float(out["alpha"]),
-            "entropy": float(out["entropy"]),
-            "td_error": float(td_error[torch.isfinite(td_error)].mean())
-            if td_error is not None
-            else math.nan,
-        }
         if cfg.guide.bc_weight > 0:  # a fixed column: 0 when the batch held no guided transition
-            values["loss_bc"] = float(bc.detach()) if bc is not None else 0.0
+            values.setdefault("loss_bc", 0.0)
         means.add(values)
         if counters.updates % cfg.log.update_every == 0:
             row = {"update": counters.updates, "env_steps": counters.env_steps, **means.pop()}
@@ -492,8 +456,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         ckpt_state = {
             "format": CHECKPOINT_FORMAT,
             "config": to_dict(cfg),
-            "loss": loss.state_dict(),
-            "optimizers": optim.state_dict(),
+            "learner": learner.state_dict(),
             "curriculum": curriculum.state_dict(),
             "guide": guide.state_dict(),
             "counters": asdict(counters),
@@ -601,7 +564,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
                 "stage": stage,
                 "guided": guided,
                 "success_rate": sum(recent_success) / len(recent_success) if recent_success else math.nan,
-                "alpha": float(loss.log_alpha.detach().exp()),
+                "alpha": learner.alpha,
                 "loss_qvalue": last_update.get("loss_qvalue", math.nan),
                 "loss_actor": last_update.get("loss_actor", math.nan),
                 "wall_s": wall,

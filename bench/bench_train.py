@@ -3,12 +3,12 @@
 
     python bench/bench_train.py                          # default config (saccl, fixed), 1 and 2 threads
     python bench/bench_train.py --hidden 128 --batch 128 --threads 1
-    python bench/bench_train.py --compile --updates 300  # torch.compile the loss (first call ~20-30 s)
+    python bench/bench_train.py --compile --updates 300  # torch.compile the learner's loss (first call ~20-40 s)
     python bench/bench_train.py --variant sac_lstm --train-steps 0
 
 Three measurements per thread count:
 
-1. ``update``: one gradient step (sample + loss + backward + Adam + target update + priority update),
+1. ``update``: one gradient step as training does it (sample + ``learner.update`` + priority update),
    on a buffer filled with real observations, averaged over ``--updates`` steps after a warm-up;
 2. ``step``: one env step while acting (actor forward + TorchRL env step + replay add);
 3. ``train``: ``train()`` itself for ``--train-steps`` env steps (updates from step 1, UTD as configured),
@@ -26,16 +26,14 @@ import statistics
 import sys
 import tempfile
 import time
-from contextlib import nullcontext
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp  # noqa: E402
-from torchrl.modules import set_recurrent_mode  # noqa: E402
 
-from saccl.agents import embed_batch, find_lstm, make_actor, make_critic, make_loss, make_optimizers  # noqa: E402
+from saccl.agents import find_lstm, make_actor, make_learner  # noqa: E402
 from saccl.config import override, parse_overrides  # noqa: E402
 from saccl.replay import EPISODE_KEY, make_replay_buffer, update_priorities  # noqa: E402
 from saccl.training import make_config, make_env, train  # noqa: E402
@@ -80,13 +78,11 @@ def bench_components(cfg, n_updates: int, n_steps: int) -> dict[str, float]:
     torch.manual_seed(0)
     env = make_env(cfg.scenario, cfg.env, seed=0)
     obs_spec, act_spec = env.observation_spec["observation"], env.action_spec
-    actor, critic = make_actor(cfg.agent, obs_spec, act_spec), make_critic(cfg.agent, obs_spec, act_spec)
+    actor = make_actor(cfg.agent, obs_spec, act_spec)
     lstm = find_lstm(actor)
     if lstm is not None:
         env.append_transform(lstm.make_tensordict_primer())
-    loss, updater = make_loss(cfg.sac, actor, critic, act_spec)
-    optim = make_optimizers(cfg.sac, loss)
-    loss_fn = torch.compile(loss) if cfg.sac.compile else loss
+    learner = make_learner(cfg.agent, cfg.sac, actor, obs_spec, act_spec)
     rb = make_replay_buffer(
         cfg.replay,
         cfg.sac.batch_size,
@@ -123,13 +119,7 @@ def bench_components(cfg, n_updates: int, n_steps: int) -> dict[str, float]:
 
     def one_update() -> None:
         batch = rb.sample()
-        with set_recurrent_mode(True) if lstm is not None else nullcontext():
-            embed_batch(actor, batch)
-            out = loss_fn(batch)
-        optim.zero_grad()
-        (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
-        optim.step()
-        updater.step()
+        learner.update(batch)
         update_priorities(rb, batch)
 
     t0 = time.perf_counter()

@@ -9,9 +9,10 @@ Sections, each a script of its own that can be run alone (see its docstring):
 
 1. ``bench_env.py``: env steps/s, reset cost, the physics floor and the step/floor ratio per scenario;
 2. ``bench_train.py``: SAC updates/s and env steps/s, separately and together, at 1 thread;
-3. ``profile_train.py``: py-spy shares of env, policy, replay and update in ``train()``;
-4. ``bench_sb3.py``: Stable-Baselines3 SAC against ours, same env, nets, batch and UTD;
-5. ``time_to_success.py`` (``--time-to-success``): episodes and wall time to 90% / 95% validation success.
+3. ``bench_update.py``: one update, TorchRL's ``SACLoss`` vs the lean ``Learner`` vs plain PyTorch;
+4. ``profile_train.py``: py-spy shares of env, policy, replay and update in ``train()``;
+5. ``bench_sb3.py``: Stable-Baselines3 SAC against ours, same env, nets, batch and UTD;
+6. ``time_to_success.py`` (``--time-to-success``): episodes and wall time to 90% / 95% validation success.
 
 The header records the date, the machine and the package versions; every section prints its own command.
 """
@@ -67,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="small sizes: checks that everything runs")
     p.add_argument("--time-to-success", action="store_true", help="also the 3-seed time-to-success runs")
-    p.add_argument("--skip", nargs="*", default=[], choices=["env", "train", "profile", "sb3"])
+    p.add_argument("--skip", nargs="*", default=[], choices=["env", "train", "update", "profile", "sb3"])
     args = p.parse_args(argv)
     print("# saccl benchmarks\n")
     print(f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}")
@@ -83,6 +84,10 @@ def main(argv: list[str] | None = None) -> int:
         rc |= section("Training throughput (defaults: 128x128, batch 128)", "bench_train.py", sizes)
         rc |= section(
             "Training throughput (the paper's 256x256, batch 256)", "bench_train.py", [*sizes, "--hidden", "256", "--batch", "256"]
+        )
+    if "update" not in args.skip:
+        rc |= section(
+            "One update: SACLoss vs Learner vs plain PyTorch", "bench_update.py", ["--rounds", "2" if q else "10"]
         )
     if "profile" not in args.skip:
         rc |= section("Profile", "profile_train.py", ["--steps", "300" if q else "3000"])

@@ -65,7 +65,7 @@ def classify(frames: list[str]) -> str | None:
         return "eval"
     if child.startswith("train.<locals>.checkpoint ("):
         return "checkpoint"
-    if child.startswith(("make_env (", "make_actor (", "make_critic (", "make_loss (", "make_replay_buffer (")):
+    if child.startswith(("make_env (", "make_actor (", "make_learner (", "make_replay_buffer (")):
         return "setup"
     if child.startswith(("EnvBase.step (", "EnvBase.reset (", "TransformedEnv.", "GymWrapper.")):
         return "env: simulation" if any(f.startswith("RadSearchEnv.") for f in below) else "env: TorchRL wrapper"

@@ -10,6 +10,10 @@ Builders, each a small function of a typed config (no hyperparameter is hard-cod
   temperature (``target_entropy="auto"`` = -dim(A)), plus the ``SoftUpdate`` of the target critics.
 - ``make_optimizers(cfg, loss)``: three Adams (actor, critics, log-alpha).
 
+Training updates through ``saccl.agents.learner`` (``make_learner``): the lean ``Learner`` for feed-forward
+actors, and ``make_loss``/``make_optimizers`` behind ``SACLossLearner`` for the LSTM variant; ``make_loss``
+is also the reference that ``tests/test_learner.py`` checks the Learner against.
+
 Tensordict keys: ``"observation"`` in, ``"action"`` out; the recurrent variant adds ``"embed"`` (the LSTM
 output) and the LSTM's ``"recurrent_state_h"``/``"recurrent_state_c"`` (carried by the env's primer
 transform and stored in the replay buffer; see ``saccl.replay``).
@@ -123,7 +127,7 @@ class SACConfig:
     grad_clip_norm: float | None = None
     """Clip each network's gradient to this global norm (None: no clipping)."""
     compile: bool = False
-    """``torch.compile`` the loss (default inductor mode; CPU). First call costs ~20 s."""
+    """``torch.compile`` the learner's loss computation (default inductor mode; CPU). First call costs ~20 s."""
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:

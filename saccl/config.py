@@ -108,8 +108,10 @@ class ConfigError(ValueError):
 
 
 def _short_repr(value: Any, limit: int = 80) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+    """A bounded repr (never renders the whole value: a huge or alias-expanded one would take minutes)."""
+    from saccl.safeio import short
+
+    return short(value, limit)
 
 
 def _type_name(tp: Any) -> str:
@@ -449,28 +451,23 @@ def _json_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 
 def _parse_text(text: str, suffix: str, source: str) -> Any:
+    from saccl.safeio import parse_json_bounded, parse_yaml_bounded
+
     if suffix == ".json":
         try:
-            return json.loads(text, object_pairs_hook=_json_pairs)
-        except json.JSONDecodeError as err:
-            raise ConfigError(
-                f"line {err.lineno}, column {err.colno}: invalid JSON: {err.msg}", source=source
-            ) from None
-        except ValueError as err:
-            raise ConfigError(f"invalid JSON: {err}", source=source) from None
-    try:
-        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
-    except yaml.MarkedYAMLError as err:
-        mark = err.problem_mark or err.context_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-        problem = " ".join(p for p in (err.context, err.problem) if p)
-        raise ConfigError(f"{where}invalid YAML: {problem}", source=source) from None
-    except yaml.YAMLError as err:
-        raise ConfigError(f"invalid YAML: {err}", source=source) from None
+            return parse_json_bounded(text, source, object_pairs_hook=_json_pairs)
+        except ConfigError:
+            raise
+        except ValueError as err:  # pragma: no cover - parse_json_bounded maps these
+            raise ConfigError(f"invalid JSON: {_short_repr(str(err), 200)}", source=source) from None
+    return parse_yaml_bounded(text, _Loader, source)
 
 
-def load_file(path: str | Path) -> dict[str, Any]:
+def load_file(path: str | Path, max_bytes: int | None = None) -> dict[str, Any]:
     """Read a ``.yaml``/``.yml``/``.json`` file whose top level is a mapping.
+
+    The file is bounded before it is parsed (``saccl.safeio``): at most ``max_bytes`` (default
+    ``MAX_FILE_BYTES``), ``MAX_DEPTH`` levels of nesting, and ``MAX_NODES`` values after YAML aliases.
 
     Raises:
         ConfigError: naming the file (and the line, where the parser gives one) if it is missing,
@@ -482,12 +479,9 @@ def load_file(path: str | Path) -> dict[str, Any]:
         raise ConfigError(
             f"unsupported file type {path.suffix!r}; use one of {', '.join(_SUFFIXES)}", source=str(path)
         )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError("no such file", source=str(path)) from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"cannot read: {err}", source=str(path)) from None
+    from saccl.safeio import MAX_FILE_BYTES, read_text_bounded
+
+    text = read_text_bounded(path, MAX_FILE_BYTES if max_bytes is None else max_bytes)
     data = _parse_text(text, suffix, str(path))
     if data is None:
         raise ConfigError("empty file; the top level must be a mapping", source=str(path))
@@ -509,8 +503,10 @@ def save_file(obj: Any, path: str | Path) -> Path:
         raise ConfigError(
             f"unsupported file type {path.suffix!r}; use one of {', '.join(_SUFFIXES)}", source=str(path)
         )
+    from saccl.safeio import atomic_write_text
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text, encoding="utf-8")
+    atomic_write_text(path, text)  # a temporary sibling and a rename: never a half-written file
     return path
 
 
@@ -580,6 +576,17 @@ def override(obj: T, dotted: Mapping[str, Any]) -> T:
     return from_dict(type(obj), data)
 
 
+def _parse_override_value(text: str) -> Any:
+    from saccl.safeio import parse_yaml_bounded
+
+    try:
+        return parse_yaml_bounded(text, _Loader, "--set")
+    except ConfigError as err:
+        if "invalid YAML" in err.message:
+            return text  # not YAML: the value is the string itself
+        raise
+
+
 def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
     """Parse CLI overrides ``["sac.lr=1e-3", "name=run1", "arena=[10, 10]"]`` into a dict for ``override``.
 
@@ -592,7 +599,7 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
         if not sep or not key.strip():
             raise ConfigError(f"expected KEY=VALUE, got {item!r}")
         try:
-            value = yaml.load(text, Loader=_Loader) if text.strip() else ""  # noqa: S506
+            value = _parse_override_value(text) if text.strip() else ""
         except yaml.YAMLError:
             value = text
         if isinstance(value, str):

@@ -1,6 +1,7 @@
 """Training end to end on a tiny scenario: learning, variants, metrics, resume (also after a kill), errors."""
 
 import csv
+import hashlib
 import importlib.util
 import json
 import math
@@ -229,6 +230,12 @@ def test_resume_continues_with_identical_state(tiny, tmp_path, n_step):
     b = load_state(latest_checkpoint(tmp_path / "split"))
     # weights, target nets, log-alpha, optimisers, curriculum, counters, RNG states, statistics: all equal
     _assert_same(a, b)
+    # and the replay buffer: the filled rows, the cursor, the PER tree leaves and max priority
+    ra, rb = (
+        torch.load(latest_checkpoint(tmp_path / r) / "replay.pt", weights_only=True) for r in ("straight", "split")
+    )
+    _assert_same(ra, rb)
+    assert 0 < ra["len"] == a["counters"]["env_steps"] < 5000  # sized to its content, not the capacity
     # one consistent metrics record
     eps = read_csv(tmp_path / "split" / "metrics" / "episodes.csv")
     assert [int(r["episode"]) for r in eps] == list(range(1, 9))
@@ -286,6 +293,15 @@ def test_killed_run_can_be_resumed(tiny, tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------- errors
+def reseal(ckpt: Path) -> None:
+    """Rewrite a checkpoint's manifest to match its files as they are now (to test what lies past it)."""
+    manifest = json.loads((ckpt / "manifest.json").read_text())
+    for name in list(manifest["files"]):
+        data = (ckpt / name).read_bytes()
+        manifest["files"][name] = {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    (ckpt / "manifest.json").write_text(json.dumps(manifest))
+
+
 def load_state_dict_config(raw: bytes, tmp_path: Path) -> dict:
     copy = tmp_path / "copy.pt"
     copy.write_bytes(raw)
@@ -342,27 +358,39 @@ def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path
     ckpt = latest_checkpoint(run)
     state = ckpt / "state.pt"
     original = state.read_bytes()
-    # truncated / corrupt
+    # truncated / corrupt: the manifest's size and checksum catch it before anything is parsed
     state.write_bytes(original[: len(original) // 2])
-    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+    with pytest.raises(CheckpointError, match="truncated or padded"):
         train(load_run_config(run), resume=run)
+    flipped = bytearray(original)
+    flipped[len(flipped) // 2] ^= 0x10
+    state.write_bytes(bytes(flipped))
+    assert cli.main(["--resume", str(run)]) == 2
+    err = capsys.readouterr().err
+    assert "checksum mismatch" in err and "Traceback" not in err
+    # files that match their (re-sealed) manifest but are not readable checkpoints
     state.write_bytes(b"garbage" * 100)
+    reseal(ckpt)
     assert cli.main(["--resume", str(run)]) == 2
     err = capsys.readouterr().err
     assert "not a readable checkpoint" in err and "Traceback" not in err
     # foreign: another format, or a pickled object that weights_only refuses
     torch.save({"format": "something-else"}, state)
+    reseal(ckpt)
     with pytest.raises(CheckpointError, match="not a saccl-checkpoint-v1 file"):
         train(load_run_config(run), resume=run)
     torch.save({"format": "saccl-checkpoint-v1", "x": EnvConfig()}, state)
+    reseal(ckpt)
     with pytest.raises(CheckpointError, match="not a readable checkpoint"):
         train(load_run_config(run), resume=run)
     # the right format but a part missing
     torch.save({"format": "saccl-checkpoint-v1", "config": load_state_dict_config(original, tmp_path)}, state)
-    with pytest.raises(CheckpointError, match="incomplete or incompatible checkpoint"):
+    reseal(ckpt)
+    with pytest.raises(CheckpointError, match="incomplete checkpoint|incomplete or incompatible checkpoint"):
         train(load_run_config(run), resume=run)
     # a checkpoint of another configuration
     state.write_bytes(original)
+    reseal(ckpt)
     other = make_config(
         overrides=small(tiny, tmp_path, episodes=2, run_name="r", **{"agent.hidden_sizes": [8]})
     )
@@ -455,5 +483,6 @@ def test_a_checkpoint_from_before_new_config_fields_still_resumes(tiny, tmp_path
     state = load_state(ckpt)
     del state["config"]["guide"], state["config"]["env"]["reward"]["approach"], state["guide"]
     torch.save(state, ckpt / "state.pt")
+    reseal(ckpt)
     resumed = train(load_run_config(tmp_path / "old", {"episodes": 6}), resume=tmp_path / "old")
     assert resumed["episodes"] == 6

@@ -1,25 +1,41 @@
-"""Checkpoints: atomic, safe to load, and checked against the run's config.
+"""Checkpoints: nothing in them can run code, every file is checksummed, writes are all-or-nothing.
 
-Layout of one checkpoint, ``RUN_DIR/checkpoints/ckpt_<episode:08d>/``:
+Layout of one checkpoint, ``RUN_DIR/checkpoints/ckpt_<episode:08d>/`` (format ``saccl-checkpoint-v2``):
 
 - ``state.pt``: a plain dict of tensors, numbers, strings, lists and dicts, written by ``torch.save`` and
   read with ``torch.load(weights_only=True)`` (no pickled code): the format tag, the config, the loss
   module's state (actor, twin critics, target critics, log-alpha), the optimisers, the curriculum,
   the counters, the statistics windows, the RNG states and the beta schedule;
-- ``replay/`` (if ``replay.save_in_checkpoint``): the buffer's storage as memory-mapped tensors with JSON
-  metadata, the sampler's priority trees and the sampler RNG (TorchRL's ``dumps``, minus its pickled
-  prefetch queue, which is refused on load).
+- ``policy.pt``: the actor alone (``load_policy`` and ``eval/evaluate.py`` accept a checkpoint folder);
+- ``replay.pt`` (if ``replay.save_in_checkpoint``): the *filled* part of the replay buffer, its write
+  cursor, the PER tree leaves and max priority (``saccl.replay.replay_state``), also ``weights_only``
+  and checked against an explicit schema on load;
+- ``manifest.json``: the format, the episode and, per file, its size and SHA-256.
 
-A checkpoint is written into ``ckpt_<episode>.tmp/`` and renamed into place, so a run killed while
-saving leaves at worst a ``.tmp`` folder, which is ignored and cleaned up.
+Loading verifies the manifest first: a file that is missing, truncated, bit-flipped or not listed (e.g.
+a TorchRL ``replay/`` folder, whose ``loads`` would unpickle ``NonTensorData`` and ``rng_state``) is
+refused. ``load_checkpoint`` falls back from a corrupt newest checkpoint to the previous one and says so.
+
+Writing: free space is checked first; the files go into ``ckpt_<episode>.tmp/``, are fsynced, the
+manifest last, and the folder is renamed into place. A failed write (ENOSPC, EIO, EFBIG) removes the
+``.tmp`` folder, leaves the previous checkpoints untouched and raises ``CheckpointError`` (one line).
+
+Checkpoints of format v1 (TorchRL's ``dumps`` folder, no manifest) are refused with a clear error:
+their replay folder is restored with pickle, which can run code.
 """
 
 from __future__ import annotations
 
+import errno
+import hashlib
+import json
+import math
 import os
 import pickle
 import shutil
 import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,16 +44,43 @@ import torch
 __all__ = [
     "CHECKPOINT_FORMAT",
     "CheckpointError",
+    "LoadedCheckpoint",
     "latest_checkpoint",
     "list_checkpoints",
+    "load_checkpoint",
     "load_state",
     "save_checkpoint",
+    "verify_checkpoint",
 ]
 
 CHECKPOINT_FORMAT = "saccl-checkpoint-v1"
+"""The format tag inside ``state.pt`` (its content; unchanged since v1)."""
+LAYOUT_FORMAT = "saccl-checkpoint-v2"
+"""The folder layout: checksummed manifest, pickle-free ``replay.pt``."""
 POLICY_FORMAT = "saccl-policy-v1"
+REPLAY_FILE = "replay.pt"
+MANIFEST = "manifest.json"
+ALLOWED_FILES = ("state.pt", "policy.pt", REPLAY_FILE)
 _PREFIX = "ckpt_"
-_UNSAFE_FILES = ("prefetch.pkl", "transform.t")
+_MAX_MANIFEST_BYTES = 64 * 1024
+_MAX_PT_BYTES = 64 * 1024**3
+_LOAD_ERRORS = (
+    RuntimeError,
+    pickle.UnpicklingError,
+    EOFError,
+    zipfile.BadZipFile,
+    ValueError,
+    OSError,
+    AttributeError,
+    IndexError,
+    KeyError,
+    TypeError,
+    UnicodeDecodeError,
+    MemoryError,
+    OverflowError,
+    ImportError,
+)
+"""What ``torch.load(weights_only=True)`` raises on files it cannot read (random bytes give IndexError)."""
 
 
 class CheckpointError(RuntimeError):
@@ -54,14 +97,59 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
     if not root.is_dir():
         return []
     found = [
-        p for p in root.iterdir() if p.is_dir() and p.name.startswith(_PREFIX) and not p.name.endswith(".tmp")
+        p
+        for p in root.iterdir()
+        if p.is_dir() and p.name.startswith(_PREFIX) and not p.name.endswith(".tmp") and _episode_of(p) >= 0
     ]
     return sorted(found, key=lambda p: p.name)
+
+
+def _episode_of(path: Path) -> int:
+    tail = path.name[len(_PREFIX) :]
+    return int(tail) if tail.isdigit() and len(tail) == 8 else -1
 
 
 def latest_checkpoint(run_dir: Path) -> Path | None:
     ckpts = list_checkpoints(run_dir)
     return ckpts[-1] if ckpts else None
+
+
+# ---------------------------------------------------------------------------------------------- writing
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _write_pt(obj: Any, path: Path) -> dict[str, Any]:
+    """``torch.save`` then fsync; the manifest entry (size, sha256)."""
+    torch.save(obj, path)
+    with open(path, "rb") as f:
+        os.fsync(f.fileno())
+    return {"bytes": path.stat().st_size, "sha256": _sha256(path)}
+
+
+def _tensor_bytes(obj: Any) -> int:
+    if isinstance(obj, torch.Tensor):
+        return obj.element_size() * obj.numel()
+    if isinstance(obj, dict):
+        return sum(_tensor_bytes(v) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return sum(_tensor_bytes(v) for v in obj)
+    return 64
+
+
+def check_free_space(folder: Path, need: int) -> None:
+    """``CheckpointError`` unless ``folder``'s filesystem has ``need`` bytes (plus 10% and 1 MiB) free."""
+    free = shutil.disk_usage(folder).free
+    want = int(need * 1.1) + (1 << 20)
+    if free < want:
+        raise CheckpointError(
+            f"{folder}: not enough free disk space for a checkpoint (needs about {want / 2**20:.1f} MiB, "
+            f"{free / 2**20:.1f} MiB free); the previous checkpoint is intact"
+        )
 
 
 def save_checkpoint(
@@ -78,11 +166,16 @@ def save_checkpoint(
         run_dir: the run directory.
         episode: the episode count, used in the folder name.
         state: a ``weights_only``-loadable dict (tensors, numbers, strings, lists, dicts).
-        replay: a TorchRL replay buffer to dump alongside, or None.
+        replay: a TorchRL replay buffer (saved as ``saccl.replay.replay_state``), or None.
         keep: how many of the newest checkpoints to keep.
-        extra: more ``weights_only``-loadable files to write into the checkpoint, by file name (the
-            policy, so that ``load_policy`` and ``eval/evaluate.py`` accept a checkpoint directory).
+        extra: more ``weights_only``-loadable files by name (only ``policy.pt``).
+
+    Raises:
+        CheckpointError: not enough free space, or a write failed (ENOSPC, EIO...); the partial folder
+            is removed and earlier checkpoints are untouched.
     """
+    from saccl.replay import replay_nbytes, replay_state
+
     root = checkpoint_root(run_dir)
     root.mkdir(parents=True, exist_ok=True)
     name = f"{_PREFIX}{episode:08d}"
@@ -91,29 +184,53 @@ def save_checkpoint(
         shutil.rmtree(leftover, ignore_errors=True)
     if final.exists():  # already saved at this episode (e.g. periodic + final)
         return final
+    files: dict[str, Any] = {"state.pt": state, **(extra or {})}
+    unknown = set(files) - set(ALLOWED_FILES)
+    if unknown:
+        raise ValueError(f"unexpected checkpoint files {sorted(unknown)}")
+    need = sum(_tensor_bytes(v) for v in files.values()) + (replay_nbytes(replay) if replay is not None else 0)
+    check_free_space(root, need)
     tmp = root / f"{name}.tmp"
-    tmp.mkdir()
-    torch.save(state, tmp / "state.pt")
-    for file_name, content in (extra or {}).items():
-        torch.save(content, tmp / file_name)
-    if replay is not None:
-        replay.dumps(tmp / "replay")
-        for unsafe in _UNSAFE_FILES:
-            (tmp / "replay" / unsafe).unlink(missing_ok=True)
-    _fsync_dir(tmp)
-    os.replace(tmp, final)
-    _fsync_dir(root)
+    try:
+        tmp.mkdir()
+        manifest: dict[str, Any] = {"format": LAYOUT_FORMAT, "episode": int(episode), "files": {}}
+        for file_name, content in files.items():
+            manifest["files"][file_name] = _write_pt(content, tmp / file_name)
+        if replay is not None:
+            manifest["files"][REPLAY_FILE] = _write_pt(replay_state(replay), tmp / REPLAY_FILE)
+        with open(tmp / MANIFEST, "w") as f:
+            json.dump(manifest, f, indent=1)
+            f.flush()
+            os.fsync(f.fileno())
+        _fsync_dir(tmp)
+        os.replace(tmp, final)
+        _fsync_dir(root)
+    except (OSError, RuntimeError) as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise CheckpointError(
+            f"{final}: writing the checkpoint failed ({_why(err)}); removed the partial folder, the "
+            "previous checkpoint is intact"
+        ) from None
     for old in list_checkpoints(run_dir)[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
     return final
 
 
+def _why(err: BaseException) -> str:
+    code = getattr(err, "errno", None)
+    if code is None:  # torch.save wraps the OS error in a RuntimeError: look for the errno's text
+        text = str(err)
+        for code_ in (errno.ENOSPC, errno.EIO, errno.EFBIG, errno.EDQUOT, errno.EROFS):
+            if os.strerror(code_) in text:
+                code = code_
+                break
+        else:
+            return text.strip().splitlines()[0][:200] if text.strip() else type(err).__name__
+    return f"{errno.errorcode.get(code, code)}: {os.strerror(code)}"
+
+
 def _fsync_dir(path: Path) -> None:
     try:
-        for child in path.iterdir():
-            if child.is_file():
-                with open(child, "rb") as f:
-                    os.fsync(f.fileno())
         fd = os.open(path, os.O_RDONLY)
         try:
             os.fsync(fd)
@@ -123,41 +240,214 @@ def _fsync_dir(path: Path) -> None:
         pass
 
 
+def write_policy_file(obj: dict[str, Any], path: Path) -> None:
+    """The run's final ``policy.pt`` plus ``policy.pt.sha256``, each through a temporary file and a rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        entry = _write_pt(obj, tmp)
+        os.replace(tmp, path)
+        side = path.with_name(path.name + ".sha256")
+        side_tmp = side.with_name(f".{side.name}.tmp")
+        side_tmp.write_text(f"{entry['sha256']}  {entry['bytes']}\n")
+        os.replace(side_tmp, side)
+    except (OSError, RuntimeError) as err:
+        tmp.unlink(missing_ok=True)
+        raise CheckpointError(f"{path}: writing the policy failed ({_why(err)})") from None
+
+
+# ---------------------------------------------------------------------------------------------- reading
+def verify_checkpoint(ckpt: Path) -> dict[str, Any]:
+    """Check a checkpoint folder against its manifest; returns the manifest.
+
+    Raises:
+        CheckpointError: no or a malformed manifest (a v1 checkpoint), a file not listed in it (e.g. a
+            grafted TorchRL ``replay/`` folder), or a listed file missing, of the wrong size or checksum.
+    """
+    ckpt = Path(ckpt)
+    mpath = ckpt / MANIFEST
+    if not mpath.is_file():
+        if (ckpt / "replay").exists() or (ckpt / "state.pt").exists():
+            raise CheckpointError(
+                f"{ckpt}: a checkpoint of the old format (v1, no {MANIFEST}) is not loaded: its replay "
+                "folder is restored by TorchRL with pickle, which can run code; retrain, or resume from a "
+                "v2 checkpoint"
+            )
+        raise CheckpointError(f"{ckpt}: no {MANIFEST} (incomplete or not a saccl checkpoint)")
+    try:
+        if mpath.stat().st_size > _MAX_MANIFEST_BYTES:
+            raise ValueError("manifest too large")
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+        files = manifest["files"]
+        if manifest.get("format") != LAYOUT_FORMAT or not isinstance(files, dict):
+            raise ValueError(f"format {str(manifest.get('format'))[:40]!r}")
+        for fname, entry in files.items():
+            if fname not in ALLOWED_FILES:
+                raise ValueError(f"lists an unexpected file {fname[:40]!r}")
+            if not (
+                isinstance(entry, dict)
+                and type(entry.get("bytes")) is int
+                and 0 <= entry["bytes"] <= _MAX_PT_BYTES
+                and isinstance(entry.get("sha256"), str)
+                and len(entry["sha256"]) == 64
+            ):
+                raise ValueError(f"bad entry for {fname}")
+        if "state.pt" not in files:
+            raise ValueError("no state.pt")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError) as err:
+        raise CheckpointError(f"{mpath}: malformed manifest ({str(err)[:120]})") from None
+    present = {p.name for p in ckpt.iterdir()}
+    unexpected = sorted(present - set(files) - {MANIFEST})
+    if unexpected:
+        raise CheckpointError(
+            f"{ckpt}: unexpected entr{'y' if len(unexpected) == 1 else 'ies'} {', '.join(unexpected[:4])} "
+            "(not in the manifest); refusing to load anything else from a checkpoint"
+        )
+    for fname, entry in files.items():
+        p = ckpt / fname
+        if not p.is_file() or p.is_symlink():
+            raise CheckpointError(f"{p}: missing (listed in the manifest)")
+        size = p.stat().st_size
+        if size != entry["bytes"]:
+            raise CheckpointError(f"{p}: truncated or padded ({size} bytes, the manifest says {entry['bytes']})")
+        if _sha256(p) != entry["sha256"]:
+            raise CheckpointError(f"{p}: checksum mismatch (corrupt: bit flips or a modified file)")
+    return manifest
+
+
+def _torch_load(file: Path) -> Any:
+    try:
+        return torch.load(file, map_location="cpu", weights_only=True)
+    except _LOAD_ERRORS as err:
+        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(
+            f"{file}: not a readable checkpoint (corrupt, truncated, or not written by saccl): {reason[:200]}"
+        ) from None
+
+
 def load_state(path: Path, expected_format: str = CHECKPOINT_FORMAT) -> dict[str, Any]:
     """Read ``state.pt`` of a checkpoint folder (or a ``.pt`` file) with ``weights_only=True``.
 
+    A folder is verified against its manifest first; a ``.pt`` file with a ``<file>.sha256`` sidecar
+    (the run's final ``policy.pt``) against that. Floating-point tensors must be finite.
+
     Raises:
-        CheckpointError: the file is missing, truncated/corrupt, not a saccl file, or of another format.
+        CheckpointError: the file is missing, truncated/corrupt, not a saccl file, of another format,
+            or holds non-finite weights.
     """
     path = Path(path)
-    file = path / "state.pt" if path.is_dir() else path
-    if not file.exists():
-        raise CheckpointError(f"{file}: no such checkpoint file")
-    try:
-        state = torch.load(file, map_location="cpu", weights_only=True)
-    except (
-        RuntimeError,
-        pickle.UnpicklingError,
-        EOFError,
-        zipfile.BadZipFile,
-        ValueError,
-        OSError,
-        AttributeError,
-    ) as err:
-        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise CheckpointError(
-            f"{file}: not a readable checkpoint (corrupt, truncated, or not written by saccl): {reason[:300]}"
-        ) from None
+    if path.is_dir():
+        verify_checkpoint(path)
+        file = path / "state.pt"
+    else:
+        file = path
+        if not file.exists():
+            raise CheckpointError(f"{file}: no such checkpoint file")
+        _verify_sidecar(file)
+    state = _torch_load(file)
     if not isinstance(state, dict) or state.get("format") != expected_format:
         found = state.get("format") if isinstance(state, dict) else type(state).__name__
-        raise CheckpointError(f"{file}: not a {expected_format} file (found format {found!r})")
+        raise CheckpointError(f"{file}: not a {expected_format} file (found format {str(found)[:40]!r})")
+    bad = _nonfinite(state)
+    if bad:
+        raise CheckpointError(f"{file}: non-finite values in {bad} (a diverged or corrupt checkpoint)")
     return state
 
 
-def check_replay_dir(path: Path) -> None:
-    """Refuse replay folders carrying pickled files (TorchRL's prefetch queue or transforms)."""
-    for unsafe in _UNSAFE_FILES:
-        if (path / unsafe).exists():
-            raise CheckpointError(f"{path / unsafe}: refusing to load a pickled file from a checkpoint")
-    if not (path / "storage").is_dir():
-        raise CheckpointError(f"{path}: replay folder without storage/ (incomplete checkpoint?)")
+def _verify_sidecar(file: Path) -> None:
+    side = file.with_name(file.name + ".sha256")
+    if not side.is_file():
+        return
+    try:
+        digest, size = side.read_text()[:200].split()
+        size = int(size)
+    except (OSError, ValueError):
+        raise CheckpointError(f"{side}: malformed checksum file") from None
+    if file.stat().st_size != size:
+        raise CheckpointError(f"{file}: truncated or padded ({file.stat().st_size} bytes, {side.name} says {size})")
+    if _sha256(file) != digest:
+        raise CheckpointError(f"{file}: checksum mismatch against {side.name} (corrupt)")
+
+
+def _nonfinite(obj: Any, where: str = "") -> str | None:
+    if isinstance(obj, torch.Tensor):
+        if obj.is_floating_point() and not bool(torch.isfinite(obj).all()):
+            return where or "<root>"
+        return None
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, (list, tuple)):
+        items = enumerate(obj)
+    else:
+        return None
+    for k, v in items:
+        if k in ("stats", "rng"):  # statistics may hold NaN (no eval yet); RNG states are bytes
+            continue
+        found = _nonfinite(v, f"{where}.{k}" if where else str(k))
+        if found:
+            return found
+    return None
+
+
+def _check_counters(state: dict[str, Any], file: Path) -> None:
+    counters = state.get("counters")
+    if not isinstance(counters, dict):
+        raise CheckpointError(f"{file}: incomplete checkpoint (no counters)")
+    for k, v in counters.items():
+        ok = (type(v) is int and v >= 0) or (type(v) is float and math.isfinite(v) and v >= 0)
+        if not ok:
+            raise CheckpointError(f"{file}: counter {str(k)[:40]} = {str(v)[:40]} is not a finite number >= 0")
+
+
+@dataclass
+class LoadedCheckpoint:
+    """What ``load_checkpoint`` found: the folder, its state, its replay dict (or None) and the checkpoints
+    it skipped on the way (newest first, with the reason)."""
+
+    path: Path
+    state: dict[str, Any]
+    replay: dict[str, Any] | None
+    skipped: list[str] = field(default_factory=list)
+
+
+def load_one(ckpt: Path) -> LoadedCheckpoint:
+    """Verify and read one checkpoint folder (state, counters, replay schema)."""
+    from saccl.replay import ReplayError, check_replay_state
+
+    state = load_state(ckpt)
+    _check_counters(state, ckpt / "state.pt")
+    replay = None
+    if (ckpt / REPLAY_FILE).exists():
+        replay = _torch_load(ckpt / REPLAY_FILE)
+        try:
+            check_replay_state(replay)
+        except ReplayError as err:
+            raise CheckpointError(f"{ckpt / REPLAY_FILE}: {err}") from None
+    elif isinstance(state.get("replay"), dict) and state["replay"].get("saved"):
+        raise CheckpointError(f"{ckpt}: the state says the replay buffer was saved, but {REPLAY_FILE} is missing")
+    return LoadedCheckpoint(ckpt, state, replay)
+
+
+def load_checkpoint(run_dir: Path, say: Callable[[str], None] | None = None) -> LoadedCheckpoint:
+    """The newest checkpoint of ``run_dir`` that verifies; corrupt newer ones are skipped (and ``say``-ed).
+
+    Raises:
+        CheckpointError: no checkpoint, or none that verifies (the message lists why each failed).
+    """
+    ckpts = list_checkpoints(run_dir)
+    if not ckpts:
+        raise CheckpointError(f"{run_dir}: no checkpoint to resume from (checkpoints/ckpt_* missing)")
+    skipped: list[str] = []
+    for ckpt in reversed(ckpts):
+        try:
+            loaded = load_one(ckpt)
+        except CheckpointError as err:
+            skipped.append(str(err))
+            if say is not None and ckpt != ckpts[0]:
+                say(f"warning: {err}; falling back to the previous checkpoint")
+            continue
+        loaded.skipped = skipped
+        return loaded
+    if len(skipped) == 1:
+        raise CheckpointError(skipped[0])
+    raise CheckpointError(f"{run_dir}: no usable checkpoint ({len(skipped)} tried; newest: {skipped[0]})")

@@ -17,7 +17,7 @@ import signal
 import threading
 import time
 from collections import deque
-from contextlib import nullcontext
+from contextlib import ExitStack, nullcontext
 from dataclasses import asdict, dataclass
 from datetime import datetime
 from pathlib import Path
@@ -44,19 +44,22 @@ from saccl.replay import (
     EPISODE_KEY,
     NStepWriter,
     make_beta_scheduler,
+    ReplayError,
+    load_replay_state,
     make_replay_buffer,
     require_segment_tree,
     update_priorities,
 )
+from saccl.safeio import RunLock
 from saccl.scenario import Case, load_scenario
 from saccl.training.checkpoint import (
     CHECKPOINT_FORMAT,
     POLICY_FORMAT,
     CheckpointError,
-    check_replay_dir,
-    latest_checkpoint,
+    load_checkpoint,
     load_state,
     save_checkpoint,
+    write_policy_file,
 )
 from saccl.training.config import TrainConfig, make_config
 from saccl.training.envs import make_env, make_validation_cases, raw_env
@@ -222,14 +225,16 @@ class _Means:
         return out
 
 
-def _restore(state, ckpt: Path, loss, optim, curriculum, guide, rb, beta_scheduler, env_raw) -> None:
+def _restore(state, replay, loss, optim, curriculum, guide, rb, beta_scheduler, env_raw) -> None:
     """Load a checkpoint's state into freshly built parts (networks, optimisers, curriculum, buffer, RNGs)."""
     loss.load_state_dict(state["loss"])
     optim.load_state_dict(state["optimizers"])
     curriculum.load_state_dict(state["curriculum"])
     if state["replay"]["saved"]:
-        check_replay_dir(ckpt / "replay")
-        rb.loads(ckpt / "replay")
+        try:
+            load_replay_state(rb, replay)
+        except ReplayError as err:
+            raise CheckpointError(str(err)) from None
     if beta_scheduler is not None and state["replay"]["beta_scheduler"] is not None:
         beta_scheduler.load_state_dict(state["replay"]["beta_scheduler"])
         rb.sampler.beta = state["replay"]["beta"]
@@ -267,15 +272,24 @@ class _EpisodeRecording:
 def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, Any]:
     """Train one variant; returns the summary (also written to ``RUN_DIR/summary.json``).
 
+    The run directory is locked (``RUN_DIR/.lock``) from before its checkpoint is read until the run
+    ends, so a second ``--resume`` of it fails at once, naming the holder's pid.
+
     Args:
         cfg: the run's config (for a resume: ``load_run_config(run_dir, overrides)``).
-        resume: a run directory to continue from its newest checkpoint.
+        resume: a run directory to continue from its newest usable checkpoint.
 
     Raises:
-        ConfigError: invalid config or run directory.
-        CheckpointError: missing, corrupt or foreign checkpoint.
+        ConfigError: invalid config or run directory, or the run directory in use.
+        CheckpointError: no usable, or a foreign, checkpoint; a failed checkpoint write.
         ReplayError: PER without TorchRL's segment tree.
     """
+    with ExitStack() as locks:
+        return _train(cfg, resume=resume, locks=locks)
+
+
+def _train(cfg: TrainConfig, *, resume: Path | str | None, locks: ExitStack) -> dict[str, Any]:
+    """``train``'s body; ``locks`` holds the run directory's lock until ``train`` returns."""
     t_session = time.perf_counter()
     # -- fail before touching the disk: device, scenario, PER's segment tree
     if cfg.device.startswith("cuda") and not torch.cuda.is_available():
@@ -288,20 +302,28 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     # -- run directory
     if resume is not None:
         run_dir = Path(resume)
-        ckpt = latest_checkpoint(run_dir)
-        if ckpt is None:
-            raise CheckpointError(f"{run_dir}: no checkpoint to resume from (checkpoints/ckpt_* missing)")
-        state = load_state(ckpt)
+        if not run_dir.is_dir():
+            raise ConfigError(f"{run_dir}: no such run directory")
+        locks.enter_context(RunLock(run_dir))
+        loaded = load_checkpoint(run_dir, say=lambda msg: print(msg, flush=True))
+        ckpt, state = loaded.path, loaded.state
         _check_same_run(state["config"], cfg, ckpt)
+        done = state["counters"]["episodes"]
+        if cfg.episodes < done:
+            raise ConfigError(
+                f"{cfg.episodes} is below the {done} episodes the run has done; give more to continue it",
+                "episodes",
+            )
     else:
         run_dir = Path(cfg.out_dir) / (cfg.run_name or run_dir_name(cfg))
-        if run_dir.exists() and any(run_dir.iterdir()):
+        if run_dir.exists() and any(p.name != RunLock.NAME for p in run_dir.iterdir()):
             raise ConfigError(
                 f"{run_dir}: run directory exists and is not empty (use --resume to continue it)"
             )
         run_dir.mkdir(parents=True, exist_ok=True)
+        locks.enter_context(RunLock(run_dir))
         state = None
-    save_file(cfg, run_dir / "config.yaml")
+    save_file(cfg, run_dir / "config.yaml")  # after every check: a refused resume leaves it as it was
 
     # -- seeding, threads
     torch.set_num_threads(cfg.threads)
@@ -361,7 +383,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
     # -- resume
     if state is not None:
         try:
-            _restore(state, ckpt, loss, optim, curriculum, guide, rb, beta_scheduler, raw_env(env))
+            _restore(state, loaded.replay, loss, optim, curriculum, guide, rb, beta_scheduler, raw_env(env))
             counters = Counters(**state["counters"])
             recent_success.extend(state["stats"]["recent_success"])
             recent_return.extend(state["stats"]["recent_return"])
@@ -655,7 +677,7 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         final = evals[-1] if evals else None
     writer.flush()  # a stop in mid-episode (max_env_steps) leaves n-step transitions held back
     checkpoint()
-    torch.save(policy_state(), run_dir / "policy.pt")
+    write_policy_file(policy_state(), run_dir / "policy.pt")
     session = time.perf_counter() - t_session
     summary = {
         "run_dir": str(run_dir),

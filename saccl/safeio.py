@@ -1,0 +1,282 @@
+"""Bounded input and checked output: what every user-supplied file and path goes through.
+
+- ``read_text_bounded``: a size limit before anything is parsed.
+- ``parse_yaml_bounded`` / ``parse_json_bounded``: nesting depth and (for YAML) the size of the alias-
+  expanded document are checked on the event stream / node graph *before* Python objects are built,
+  so a "billion laughs" file or ``[[[[...]]]]`` fails in milliseconds with a one-line ``ConfigError``
+  instead of a RecursionError or gigabytes of memory.
+- ``short``: a bounded ``repr`` (``reprlib``) for error messages, which never renders a whole value.
+- ``safe_name``: names and ids that become file names: ``[A-Za-z0-9._-]``, no leading dot, <= 100 chars.
+- ``inside``: the resolved path of a child, refused if it leaves its folder.
+- ``check_writable_dir``: an output folder is creatable and writable (probed with a real file, which
+  also catches read-only filesystems and root's bypass of permission bits).
+- ``RunLock``: one writer per run directory (``fcntl.flock`` on ``RUN_DIR/.lock``, released by the kernel
+  even on SIGKILL), naming the holder's pid when taken.
+- ``atomic_write_text``: write to a temporary sibling, fsync, rename.
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import json
+import os
+import re
+import reprlib
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from saccl.config import ConfigError
+
+__all__ = [
+    "MAX_DEPTH",
+    "MAX_FILE_BYTES",
+    "MAX_NODES",
+    "RunLock",
+    "RunLockedError",
+    "atomic_write_text",
+    "check_writable_dir",
+    "inside",
+    "parse_json_bounded",
+    "parse_yaml_bounded",
+    "read_text_bounded",
+    "safe_name",
+    "short",
+]
+
+MAX_FILE_BYTES = 4 * 1024 * 1024
+"""Largest config / scenario file read, bytes (test sets have their own, larger limit)."""
+MAX_DEPTH = 32
+"""Deepest nesting of mappings and lists in a config, scenario or test-set file."""
+MAX_NODES = 2_000_000
+"""Most scalars + collections in a YAML document once its aliases are expanded."""
+
+_repr = reprlib.Repr()
+_repr.maxlevel, _repr.maxdict, _repr.maxlist, _repr.maxtuple, _repr.maxset = 3, 6, 6, 6, 6
+_repr.maxstring, _repr.maxother, _repr.maxlong = 60, 60, 40
+
+
+def short(value: Any, limit: int = 80) -> str:
+    """A repr of ``value`` of at most ``limit`` characters, built without rendering the whole value."""
+    try:
+        text = _repr.repr(value)
+    except Exception:  # noqa: BLE001 - a repr must never be the error
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+# ---------------------------------------------------------------------------------------------- reading
+def read_text_bounded(path: Path, limit: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of ``path``; ``ConfigError`` naming the file if missing, too big or not text."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            if not os.path.isfile(path):
+                raise ConfigError("not a regular file", source=str(path))
+            raw = f.read(limit + 1)
+    except FileNotFoundError:
+        raise ConfigError("no such file", source=str(path)) from None
+    except IsADirectoryError:
+        raise ConfigError("is a directory, expected a file", source=str(path)) from None
+    except OSError as err:
+        raise ConfigError(f"cannot read: {err.strerror or err}", source=str(path)) from None
+    if len(raw) > limit:
+        raise ConfigError(f"file larger than the {limit // 1024} KiB limit", source=str(path))
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"not UTF-8 text (byte {err.start})", source=str(path)) from None
+
+
+def parse_yaml_bounded(text: str, loader: type, source: str = "") -> Any:
+    """``yaml.load(text, loader)`` after checking depth on the event stream and the alias-expanded size on
+    the node graph (aliases are shared nodes there, so the check is linear in the file)."""
+    depth = 0
+    try:
+        for event in yaml.parse(text, Loader=loader):
+            if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise ConfigError(f"nested deeper than {MAX_DEPTH} levels", source=source)
+            elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+                depth -= 1
+        node = yaml.compose(text, Loader=loader)
+    except yaml.YAMLError as err:
+        raise _yaml_error(err, source) from None
+    if node is None:
+        return None
+    _check_expanded_size(node, source)
+    try:
+        return yaml.load(text, Loader=loader)  # noqa: S506 - loader is a SafeLoader subclass
+    except yaml.YAMLError as err:
+        raise _yaml_error(err, source) from None
+
+
+def _yaml_error(err: yaml.YAMLError, source: str) -> ConfigError:
+    if isinstance(err, yaml.MarkedYAMLError):
+        mark = err.problem_mark or err.context_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = " ".join(p for p in (err.context, err.problem) if p)
+        return ConfigError(f"{where}invalid YAML: {short(problem, 200)[1:-1]}", source=source)
+    return ConfigError(f"invalid YAML: {short(str(err), 200)}", source=source)
+
+
+def _check_expanded_size(root: yaml.Node, source: str) -> None:
+    sizes: dict[int, int] = {}
+    order: list[yaml.Node] = []
+    stack = [root]
+    while stack:  # iterative post-order, memoised by node identity (aliases = shared nodes)
+        node = stack.pop()
+        if id(node) in sizes:
+            continue
+        sizes[id(node)] = -1
+        order.append(node)
+        if isinstance(node, yaml.MappingNode):
+            stack.extend(x for kv in node.value for x in kv)
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+    for node in reversed(order):
+        if isinstance(node, yaml.MappingNode):
+            total = 1 + sum(sizes[id(k)] + sizes[id(v)] for k, v in node.value)
+        elif isinstance(node, yaml.SequenceNode):
+            total = 1 + sum(sizes[id(v)] for v in node.value)
+        else:
+            total = 1
+        if total > MAX_NODES:
+            raise ConfigError(
+                f"the document expands (through YAML aliases) to more than {MAX_NODES} values", source=source
+            )
+        sizes[id(node)] = total
+
+
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
+_JSON_BRACKETS = re.compile(r"[\[\]{}]")
+
+
+def parse_json_bounded(text: str, source: str = "", **kwargs: Any) -> Any:
+    """``json.loads`` after a nesting-depth check (strings stripped first, so brackets in them don't count)."""
+    depth = 0
+    for m in _JSON_BRACKETS.finditer(_JSON_STRING.sub("", text)):
+        depth += 1 if m.group() in "[{" else -1
+        if depth > MAX_DEPTH:
+            raise ConfigError(f"nested deeper than {MAX_DEPTH} levels", source=source)
+    try:
+        return json.loads(text, **kwargs)
+    except json.JSONDecodeError as err:
+        raise ConfigError(
+            f"line {err.lineno}, column {err.colno}: invalid JSON: {err.msg}", source=source
+        ) from None
+    except (ValueError, RecursionError) as err:
+        raise ConfigError(f"invalid JSON: {short(str(err), 200)}", source=source) from None
+
+
+# ---------------------------------------------------------------------------------------------- names
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9._-]{0,99}$")
+
+
+def safe_name(text: Any, what: str = "name") -> str:
+    """``text`` if usable as a file name (``[A-Za-z0-9._-]``, 1-100 chars, no leading dot, not ``..``)."""
+    if not isinstance(text, str) or not _SAFE_NAME.match(text) or ".." in text:
+        raise ConfigError(
+            f"{short(text, 60)} is not a safe file name: use 1-100 of A-Z a-z 0-9 . _ - "
+            "(no leading dot, no '..', no path separators)",
+            what,
+        )
+    return text
+
+
+def inside(base: Path, child: str | Path, what: str = "path") -> Path:
+    """``base / child``, resolved; ``ConfigError`` if it is outside ``base``."""
+    base_r = Path(base).resolve()
+    out = (base_r / child).resolve()
+    if out != base_r and base_r not in out.parents:
+        raise ConfigError(f"{short(str(child), 60)} would write outside {base}", what)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- writing
+def check_writable_dir(path: Path, what: str) -> None:
+    """``ConfigError`` unless ``path`` is (or can be created as) a writable folder. Creates nothing."""
+    path = Path(path)
+    probe_dir = path
+    while not probe_dir.exists():
+        if probe_dir.parent == probe_dir:
+            break
+        probe_dir = probe_dir.parent
+    if not probe_dir.is_dir():
+        raise ConfigError(f"{path}: cannot create a folder here ({probe_dir} is not a directory)", what)
+    try:
+        fd, name = tempfile.mkstemp(prefix=".saccl-probe-", dir=probe_dir)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as err:
+        raise ConfigError(f"{path}: not writable ({err.strerror or err})", what) from None
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary sibling and a rename (no partial file on failure)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+class RunLockedError(ConfigError):
+    """Another process holds the run directory's lock."""
+
+
+class RunLock:
+    """An exclusive, non-blocking ``flock`` on ``RUN_DIR/.lock`` for as long as the context is open.
+
+    The file keeps the holder's pid. The kernel drops the lock when the process ends in any way, so a
+    killed run never leaves a stale lock behind (the file stays, unlocked).
+    """
+
+    NAME = ".lock"
+
+    def __init__(self, run_dir: Path) -> None:
+        self.path = Path(run_dir) / self.NAME
+        self._fd: int | None = None
+
+    def __enter__(self) -> RunLock:
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:
+            raise ConfigError(f"{self.path}: cannot create the run lock ({err.strerror or err})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            holder = ""
+            try:
+                holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            except OSError:
+                pass
+            os.close(fd)
+            if err.errno in (errno.EWOULDBLOCK, errno.EACCES, errno.EAGAIN):
+                raise RunLockedError(
+                    f"{self.path.parent}: run directory is in use by another training process "
+                    f"(pid {holder if holder.isdigit() else 'unknown'}, lock {self.path})"
+                ) from None
+            raise ConfigError(f"{self.path}: cannot lock ({err.strerror or err})") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self._fd = fd
+        return self
+
+    def __exit__(self, *_exc: Any) -> None:
+        if self._fd is not None:
+            try:
+                fcntl.flock(self._fd, fcntl.LOCK_UN)
+            finally:
+                os.close(self._fd)
+                self._fd = None

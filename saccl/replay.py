@@ -266,8 +266,18 @@ REPLAY_FORMAT = "saccl-replay-v1"
 _KEY_PART = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
 _DTYPES = {
     str(t): t
-    for t in (torch.float16, torch.bfloat16, torch.float32, torch.float64, torch.int8, torch.int16,
-              torch.int32, torch.int64, torch.uint8, torch.bool)
+    for t in (
+        torch.float16,
+        torch.bfloat16,
+        torch.float32,
+        torch.float64,
+        torch.int8,
+        torch.int16,
+        torch.int32,
+        torch.int64,
+        torch.uint8,
+        torch.bool,
+    )
 }
 _REPLAY_KEYS = {"format", "capacity", "len", "cursor", "write_count", "last_cursor", "entries", "sampler"}
 
@@ -367,8 +377,10 @@ def check_replay_state(state: object, capacity: int | None = None) -> dict:
     if capacity is not None and cap != capacity:
         raise bad(f"capacity {cap} differs from the configured replay.capacity {capacity}")
     if not (1 <= cap and 0 <= n <= cap and 0 <= ints["cursor"] < cap and ints["write_count"] >= n):
-        raise bad(f"inconsistent counters (capacity {cap}, len {n}, cursor {ints['cursor']}, "
-                  f"write_count {ints['write_count']})")
+        raise bad(
+            f"inconsistent counters (capacity {cap}, len {n}, cursor {ints['cursor']}, "
+            f"write_count {ints['write_count']})"
+        )
     if n < cap and ints["cursor"] != n % cap:
         raise bad(f"cursor {ints['cursor']} does not follow len {n} of a buffer that is not full")
     if not -1 <= ints["last_cursor"] < cap:
@@ -381,8 +393,11 @@ def check_replay_state(state: object, capacity: int | None = None) -> dict:
         if not (isinstance(e, dict) and set(e) == {"key", "tensor"}):
             raise bad(f"entries[{i}] must be a dict with 'key' and 'tensor'")
         key, t = e["key"], e["tensor"]
-        if not (isinstance(key, list) and 1 <= len(key) <= 4
-                and all(isinstance(p, str) and _KEY_PART.match(p) for p in key)):
+        if not (
+            isinstance(key, list)
+            and 1 <= len(key) <= 4
+            and all(isinstance(p, str) and _KEY_PART.match(p) for p in key)
+        ):
             raise bad(f"entries[{i}].key must be 1-4 identifiers, got {str(key)[:60]!r}")
         if tuple(key) in seen:
             raise bad(f"duplicate entry {'.'.join(key)}")
@@ -409,8 +424,9 @@ def check_replay_state(state: object, capacity: int | None = None) -> dict:
             if n and not bool((t > 0).all()):
                 raise bad(f"sampler.{name} holds zero priorities for stored transitions")
         mp, mpi = sampler["max_priority"], sampler["max_priority_index"]
-        if mp is not None and not (type(mp) is torch.Tensor and mp.numel() == 1 and bool(torch.isfinite(mp).all())
-                                   and float(mp) >= 0):
+        if mp is not None and not (
+            type(mp) is torch.Tensor and mp.numel() == 1 and bool(torch.isfinite(mp).all()) and float(mp) >= 0
+        ):
             raise bad("sampler.max_priority must be None or a finite scalar tensor >= 0")
         if mpi is not None and not (type(mpi) is int and 0 <= mpi < cap):
             raise bad("sampler.max_priority_index must be None or an index into the buffer")
@@ -428,7 +444,9 @@ def load_replay_state(rb: TensorDictReplayBuffer, state: dict) -> None:
     check_replay_state(state, capacity=int(rb.storage.max_size))
     kind = _sampler_kind(rb)
     if state["sampler"]["kind"] != kind:
-        raise ReplayError(f"replay state: saved with a {state['sampler']['kind']} sampler, this buffer has {kind}")
+        raise ReplayError(
+            f"replay state: saved with a {state['sampler']['kind']} sampler, this buffer has {kind}"
+        )
     if len(rb.storage):
         raise ReplayError("replay state: the buffer to restore into is not empty")
     n = state["len"]

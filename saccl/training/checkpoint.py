@@ -123,12 +123,45 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+class _HashingWriter:
+    """The file object ``torch.save`` writes to: every byte goes to the fd (whole, or an ``OSError`` with its
+    errno, which torch would otherwise wrap into an opaque RuntimeError) and into a SHA-256."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd, self.hash, self.size, self.error = fd, hashlib.sha256(), 0, None
+
+    def write(self, data: Any) -> int:
+        view = memoryview(data).cast("B")
+        done = 0
+        try:
+            while done < len(view):
+                done += os.write(self.fd, view[done:])
+        except OSError as err:
+            self.error = err
+            raise
+        self.hash.update(view)
+        self.size += len(view)
+        return len(view)
+
+    def flush(self) -> None:
+        pass
+
+
 def _write_pt(obj: Any, path: Path) -> dict[str, Any]:
-    """``torch.save`` then fsync; the manifest entry (size, sha256)."""
-    torch.save(obj, path)
-    with open(path, "rb") as f:
-        os.fsync(f.fileno())
-    return {"bytes": path.stat().st_size, "sha256": _sha256(path)}
+    """``torch.save`` through ``_HashingWriter``, then fsync; the manifest entry (size, sha256)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    try:
+        out = _HashingWriter(fd)
+        try:
+            torch.save(obj, out)
+        except RuntimeError:
+            if out.error is not None:
+                raise out.error from None
+            raise
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    return {"bytes": out.size, "sha256": out.hash.hexdigest()}
 
 
 def _tensor_bytes(obj: Any) -> int:
@@ -188,7 +221,9 @@ def save_checkpoint(
     unknown = set(files) - set(ALLOWED_FILES)
     if unknown:
         raise ValueError(f"unexpected checkpoint files {sorted(unknown)}")
-    need = sum(_tensor_bytes(v) for v in files.values()) + (replay_nbytes(replay) if replay is not None else 0)
+    need = sum(_tensor_bytes(v) for v in files.values()) + (
+        replay_nbytes(replay) if replay is not None else 0
+    )
     check_free_space(root, need)
     tmp = root / f"{name}.tmp"
     try:
@@ -309,7 +344,9 @@ def verify_checkpoint(ckpt: Path) -> dict[str, Any]:
             raise CheckpointError(f"{p}: missing (listed in the manifest)")
         size = p.stat().st_size
         if size != entry["bytes"]:
-            raise CheckpointError(f"{p}: truncated or padded ({size} bytes, the manifest says {entry['bytes']})")
+            raise CheckpointError(
+                f"{p}: truncated or padded ({size} bytes, the manifest says {entry['bytes']})"
+            )
         if _sha256(p) != entry["sha256"]:
             raise CheckpointError(f"{p}: checksum mismatch (corrupt: bit flips or a modified file)")
     return manifest
@@ -319,7 +356,13 @@ def _torch_load(file: Path) -> Any:
     try:
         return torch.load(file, map_location="cpu", weights_only=True)
     except _LOAD_ERRORS as err:
-        reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        text = str(err).strip()
+        if "Weights only load failed" in text:  # torch's advice to unpickle anyway is not for us
+            detail = next((ln for ln in text.splitlines() if "WeightsUnpickler error" in ln), "")
+            reason = "holds pickled objects other than tensors and plain data, refused (they could run code)"
+            reason += f"; {detail.split('error:', 1)[-1].strip()[:120]}" if detail else ""
+        else:
+            reason = text.splitlines()[0] if text else type(err).__name__
         raise CheckpointError(
             f"{file}: not a readable checkpoint (corrupt, truncated, or not written by saccl): {reason[:200]}"
         ) from None
@@ -364,7 +407,9 @@ def _verify_sidecar(file: Path) -> None:
     except (OSError, ValueError):
         raise CheckpointError(f"{side}: malformed checksum file") from None
     if file.stat().st_size != size:
-        raise CheckpointError(f"{file}: truncated or padded ({file.stat().st_size} bytes, {side.name} says {size})")
+        raise CheckpointError(
+            f"{file}: truncated or padded ({file.stat().st_size} bytes, {side.name} says {size})"
+        )
     if _sha256(file) != digest:
         raise CheckpointError(f"{file}: checksum mismatch against {side.name} (corrupt)")
 
@@ -396,7 +441,9 @@ def _check_counters(state: dict[str, Any], file: Path) -> None:
     for k, v in counters.items():
         ok = (type(v) is int and v >= 0) or (type(v) is float and math.isfinite(v) and v >= 0)
         if not ok:
-            raise CheckpointError(f"{file}: counter {str(k)[:40]} = {str(v)[:40]} is not a finite number >= 0")
+            raise CheckpointError(
+                f"{file}: counter {str(k)[:40]} = {str(v)[:40]} is not a finite number >= 0"
+            )
 
 
 @dataclass
@@ -424,7 +471,9 @@ def load_one(ckpt: Path) -> LoadedCheckpoint:
         except ReplayError as err:
             raise CheckpointError(f"{ckpt / REPLAY_FILE}: {err}") from None
     elif isinstance(state.get("replay"), dict) and state["replay"].get("saved"):
-        raise CheckpointError(f"{ckpt}: the state says the replay buffer was saved, but {REPLAY_FILE} is missing")
+        raise CheckpointError(
+            f"{ckpt}: the state says the replay buffer was saved, but {REPLAY_FILE} is missing"
+        )
     return LoadedCheckpoint(ckpt, state, replay)
 
 

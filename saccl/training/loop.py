@@ -43,9 +43,9 @@ from saccl.curriculum import RegionCurriculum
 from saccl.replay import (
     EPISODE_KEY,
     NStepWriter,
-    make_beta_scheduler,
     ReplayError,
     load_replay_state,
+    make_beta_scheduler,
     make_replay_buffer,
     require_segment_tree,
     update_priorities,

@@ -194,3 +194,35 @@ def test_replay_config_rejects_bad_values():
         from_dict(ReplayConfig, {"n_step": 0})
     with pytest.raises(ConfigError, match="n_step"):
         make_replay_buffer(ReplayConfig(prioritized=False, n_step=3), 32, slice_len=8)
+
+
+@pytest.mark.parametrize("prioritized", [True, False])
+@pytest.mark.parametrize("n_added", [7, 23])  # part-filled, and wrapped past the capacity of 10
+def test_replay_state_round_trips_exactly_and_is_sized_to_its_content(prioritized, n_added):
+    from saccl.replay import load_replay_state, replay_state
+
+    def build():
+        return make_replay_buffer(
+            ReplayConfig(capacity=10, prioritized=prioritized), 4, generator=torch.Generator().manual_seed(3)
+        )
+
+    a = build()
+    for i in range(n_added):
+        a.add(TensorDict({"observation": torch.full((3,), float(i)), ("next", "reward"): torch.ones(1)}, []))
+        if len(a) >= 4:
+            s = a.sample()
+            s["td_error"] = torch.rand(4, generator=torch.Generator().manual_seed(i))
+            update_priorities(a, s)
+    saved = replay_state(a)
+    assert saved["len"] == min(n_added, 10) and all(e["tensor"].shape[0] == saved["len"] for e in saved["entries"])
+    b = build()
+    load_replay_state(b, saved)
+    b._rng.set_state(a._rng.get_state())
+    for _ in range(3):  # the same draws, weights and (after an add) the same cursor and priorities
+        x, y = a.sample(), b.sample()
+        assert torch.equal(x["index"], y["index"]) and torch.equal(x["observation"], y["observation"])
+        if prioritized:
+            assert torch.equal(x["priority_weight"], y["priority_weight"])
+        td = TensorDict({"observation": torch.zeros(3), ("next", "reward"): torch.ones(1)}, [])
+        a.add(td.clone())
+        b.add(td.clone())

@@ -55,6 +55,16 @@ Point = tuple[float, float]
 LAYOUT_TRIES = 20
 _TOL = 1e-9  # m; slack for "inside the arena" checks of rotated boxes
 
+#: Physically sensible bounds (beyond them numpy's Poisson sampler or the physics break, e.g. "lam value
+#: too large"): the source and background rates, CPM; the dwell, s; an arena side, m; episode steps.
+MAX_INTENSITY_CPM = 1e9
+MAX_BACKGROUND_CPM = 1e7
+MAX_DWELL_S = 3600.0
+MAX_ARENA_M = 1000.0
+MAX_STEPS = 100_000
+#: Cases ``check_sampling`` draws (per source region) when a scenario is loaded, each with the usual budget.
+PROBE_CASES = 3
+
 
 class SamplingError(RuntimeError):
     """``Scenario.sample_case`` found no valid case: a region is blocked or the constraints conflict."""
@@ -99,6 +109,17 @@ def _positive(name: str, value: float) -> None:
 def _nonneg(name: str, value: float) -> None:
     if not (math.isfinite(value) and value >= 0):
         raise ConfigError(f"must be >= 0 and finite, got {value!r}", name)
+
+
+def _at_most(name: str, value: float, limit: float, unit: str) -> None:
+    if value > limit:
+        raise ConfigError(f"must be <= {limit:g} {unit}, got {value!r}", name)
+
+
+def _check_arena(arena: tuple[float, float]) -> tuple[float, float]:
+    if not all(math.isfinite(v) and 0 < v <= MAX_ARENA_M for v in arena):
+        raise ConfigError(f"both sides must be > 0 and finite, at most {MAX_ARENA_M:g} m, got {arena!r}", "arena")
+    return arena
 
 
 def _fmt(x: float) -> str:
@@ -504,11 +525,15 @@ class SourceSpec:
         _set(self, "intensity_cpm", Range.of(self.intensity_cpm, "intensity_cpm"))
         _set(self, "background_cpm", Range.of(self.background_cpm, "background_cpm"))
         r = self.intensity_cpm
-        if not (r.lo > 0 and math.isfinite(r.hi)):
-            raise ConfigError(f"must be > 0 and finite, got [{r.lo!r}, {r.hi!r}]", "intensity_cpm")
+        if not (r.lo > 0 and r.hi <= MAX_INTENSITY_CPM):
+            raise ConfigError(
+                f"must be > 0 and <= {MAX_INTENSITY_CPM:g} CPM, got [{r.lo!r}, {r.hi!r}]", "intensity_cpm"
+            )
         r = self.background_cpm
-        if not (r.lo >= 0 and math.isfinite(r.hi)):
-            raise ConfigError(f"must be >= 0 and finite, got [{r.lo!r}, {r.hi!r}]", "background_cpm")
+        if not (r.lo >= 0 and r.hi <= MAX_BACKGROUND_CPM):
+            raise ConfigError(
+                f"must be >= 0 and <= {MAX_BACKGROUND_CPM:g} CPM, got [{r.lo!r}, {r.hi!r}]", "background_cpm"
+            )
 
 
 # ---------------------------------------------------------------------------------------------- Case
@@ -545,9 +570,7 @@ class Case:
     """Name of the scenario it was sampled from (provenance only)."""
 
     def __post_init__(self) -> None:
-        arena = _pair(self.arena, "arena")
-        if not all(math.isfinite(v) and v > 0 for v in arena):
-            raise ConfigError(f"both sides must be > 0 and finite, got {arena!r}", "arena")
+        arena = _check_arena(_pair(self.arena, "arena"))
         _set(self, "arena", arena)
         whole = Region.whole(arena)
         for name in ("source_xy", "start_xy"):
@@ -559,17 +582,20 @@ class Case:
             _set(self, name, p)
         _set(self, "intensity_cpm", _float(self.intensity_cpm, "intensity_cpm"))
         _positive("intensity_cpm", self.intensity_cpm)
+        _at_most("intensity_cpm", self.intensity_cpm, MAX_INTENSITY_CPM, "CPM")
         _set(self, "background_cpm", _float(self.background_cpm, "background_cpm"))
         _nonneg("background_cpm", self.background_cpm)
+        _at_most("background_cpm", self.background_cpm, MAX_BACKGROUND_CPM, "CPM")
         _set(self, "start_yaw", _float(self.start_yaw, "start_yaw"))
         _finite("start_yaw", self.start_yaw)
         _set(self, "success_radius_m", _float(self.success_radius_m, "success_radius_m"))
         _positive("success_radius_m", self.success_radius_m)
         _set(self, "max_steps", convert(int, self.max_steps, "max_steps"))
-        if self.max_steps < 1:
-            raise ConfigError(f"must be >= 1, got {self.max_steps}", "max_steps")
+        if not 1 <= self.max_steps <= MAX_STEPS:
+            raise ConfigError(f"must be >= 1 and <= {MAX_STEPS}, got {self.max_steps}", "max_steps")
         _set(self, "dwell_s", _float(self.dwell_s, "dwell_s"))
         _positive("dwell_s", self.dwell_s)
+        _at_most("dwell_s", self.dwell_s, MAX_DWELL_S, "s")
         obstacles = convert(tuple[Obstacle, ...], tuple(self.obstacles), "obstacles")
         _check_inside_arena(obstacles, arena, "obstacles")
         for i, ob in enumerate(obstacles):
@@ -638,9 +664,7 @@ class Scenario:
         if not self.name.strip():
             raise ConfigError("must not be empty", "name")
         _set(self, "description", convert(str, self.description, "description"))
-        arena = _pair(self.arena, "arena")
-        if not all(math.isfinite(v) and v > 0 for v in arena):
-            raise ConfigError(f"both sides must be > 0 and finite, got {arena!r}", "arena")
+        arena = _check_arena(_pair(self.arena, "arena"))
         _set(self, "arena", arena)
         w, h = arena
         whole = Region.whole(arena)
@@ -663,8 +687,9 @@ class Scenario:
             )
         _positive("success_radius_m", self.success_radius_m)
         _positive("dwell_s", self.dwell_s)
-        if self.max_steps < 1:
-            raise ConfigError(f"must be >= 1, got {self.max_steps}", "max_steps")
+        _at_most("dwell_s", self.dwell_s, MAX_DWELL_S, "s")
+        if not 1 <= self.max_steps <= MAX_STEPS:
+            raise ConfigError(f"must be >= 1 and <= {MAX_STEPS}, got {self.max_steps}", "max_steps")
 
         obstacles = convert(tuple[Obstacle, ...], tuple(self.obstacles), "obstacles")
         _check_inside_arena(obstacles, arena, "obstacles")
@@ -853,6 +878,22 @@ class Scenario:
                 )
         return tuple(placed)
 
+    def check_sampling(self, source_regions: Sequence[Region | None] = (None,), seed: int = 0) -> None:
+        """Draw ``PROBE_CASES`` cases from each source region (None: the scenario's own) with the usual
+        attempt budget; a scenario that cannot produce a case fails here, before anything is written.
+
+        Raises:
+            ConfigError: a region yields no case (the message is ``sample_case``'s, with the counts).
+        """
+        rng = np.random.default_rng(seed)
+        for region in source_regions:
+            for _ in range(PROBE_CASES):
+                try:
+                    self.sample_case(rng, region)
+                except SamplingError as err:
+                    where = "" if region is None else f" (source region {region})"
+                    raise ConfigError(f"cannot produce a case{where}: {err}") from None
+
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:
         """Plain, JSON/YAML-safe dict; ``Scenario.from_dict(s.to_dict()) == s``."""
@@ -918,7 +959,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 def _load_scenario_file(path: Path) -> Scenario:
     data = load_file(path)
     try:
-        return Scenario.from_dict(data)
+        scenario = Scenario.from_dict(data)
+        scenario.check_sampling()
+        return scenario
     except ConfigError as err:
         raise err.in_file(path) from None
 

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from saccl.config import ConfigError, load_file, override
+from saccl.safeio import safe_name, short
 from saccl.scenario import Case, Scenario, load_scenario
 
 __all__ = [
@@ -69,6 +70,8 @@ __all__ = [
 ]
 
 FORMAT = "saccl-testset"
+MAX_TESTSET_BYTES = 64 * 1024 * 1024
+"""Largest test-set file read (about 60,000 cases)."""
 VERSION = 1
 
 _TOP_KEYS = {"format", "version", "name", "description", "generator", "cases"}
@@ -195,10 +198,18 @@ def _int_field(value: Any, path: str) -> int:
 
 def _str_field(value: Any, path: str, *, nonempty: bool = True) -> str:
     if not isinstance(value, str):
-        raise _fail(f"expected a string, got {value!r}", path)
+        raise _fail(f"expected a string, got {short(value)}", path)
     if nonempty and not value.strip():
         raise _fail("must not be empty", path)
     return value
+
+
+def _safe(value: Any, path: str, source: str = "") -> str:
+    """A name or id that becomes part of a file name (``saccl.safeio.safe_name``)."""
+    try:
+        return safe_name(value)
+    except ConfigError as err:
+        raise _fail(err.message, path, source) from None
 
 
 def testset_from_dict(data: Any, source: str = "") -> TestSet:
@@ -216,12 +227,12 @@ def testset_from_dict(data: Any, source: str = "") -> TestSet:
     if missing:
         raise _fail(f"missing required key(s): {', '.join(missing)}", source=source)
     if data["format"] != FORMAT:
-        raise _fail(f"expected {FORMAT!r}, got {data['format']!r}", "format", source)
+        raise _fail(f"expected {FORMAT!r}, got {short(data['format'])}", "format", source)
     if data["version"] != VERSION or isinstance(data["version"], bool):
         raise _fail(
-            f"unsupported version {data['version']!r}; this saccl reads version {VERSION}", "version", source
+            f"unsupported version {short(data['version'])}; this saccl reads version {VERSION}", "version", source
         )
-    name = _str_field(data["name"], "name")
+    name = _safe(data["name"], "name", source)
     description = _str_field(data.get("description", ""), "description", nonempty=False)
     generator = data.get("generator", {})
     if not isinstance(generator, Mapping):
@@ -235,7 +246,7 @@ def testset_from_dict(data: Any, source: str = "") -> TestSet:
     for i, entry in enumerate(raw_cases):
         label = f"cases[{i}]"
         if isinstance(entry, Mapping) and isinstance(entry.get("id"), str):
-            label = f"cases[{i}] (id {entry['id']!r})"
+            label = f"cases[{i}] (id {short(entry['id'], 60)})"
         try:
             if not isinstance(entry, Mapping):
                 raise _fail(f"expected a mapping, got {type(entry).__name__}")
@@ -245,7 +256,7 @@ def testset_from_dict(data: Any, source: str = "") -> TestSet:
             missing = sorted(_ENTRY_KEYS - set(entry))
             if missing:
                 raise _fail(f"missing required key(s): {', '.join(missing)}")
-            case_id = _str_field(entry["id"], "id")
+            case_id = _safe(entry["id"], "id")  # names recordings and videos
             if case_id in seen:
                 raise _fail(f"duplicate id (also cases[{seen[case_id]}])", "id")
             group = _str_field(entry["group"], "group")
@@ -286,7 +297,7 @@ def load_testset(name_or_path: str | Path) -> TestSet:
     path = resolve_testset_path(name_or_path)
     if path.suffix.lower() != ".json":
         raise ConfigError(f"a test set is a .json file, got {path.suffix!r}", source=str(path))
-    data = load_file(path)
+    data = load_file(path, max_bytes=MAX_TESTSET_BYTES)
     return testset_from_dict(data, source=str(path))
 
 
@@ -373,6 +384,7 @@ def generate_testset(
     Case ids are ``<name>-<index:03d>`` in file order (groups one after another). The noise seed of each
     case is drawn from the group's stream too, so the whole file is a function of (scenarios, seed).
     """
+    safe_name(name, "name")
     if not groups:
         raise ValueError("generate_testset needs at least one group")
     if len({g.label for g in groups}) != len(groups):

@@ -297,6 +297,7 @@ def _train(cfg: TrainConfig, *, resume: Path | str | None, locks: ExitStack) -> 
             f"device: {cfg.device!r} requested but CUDA is not available (torch {torch.__version__})"
         )
     scenario = load_scenario(cfg.scenario)
+    scenario.check_sampling((None, *RegionCurriculum(cfg.curriculum, scenario.source_region).regions))
     if cfg.replay.prioritized:
         require_segment_tree()
     # -- run directory

@@ -20,6 +20,7 @@ import numpy as np
 
 import saccl  # noqa: F401
 from saccl.envs.rad_search import RadSearchEnv
+from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
 
 
 def bench_scenario(name: str, steps: int, blocks: int = 20) -> dict:
@@ -62,8 +63,8 @@ def bench_scenario(name: str, steps: int, blocks: int = 20) -> dict:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--steps", type=int, default=3000)
+    p = CliParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--steps", type=int_in(1), default=3000)
     p.add_argument("--scenarios", nargs="+", default=["free", "fixed", "unknown"])
     args = p.parse_args()
     print(f"# bench_env  {time.strftime('%Y-%m-%d %H:%M')}  {platform.processor() or platform.machine()}  "
@@ -77,4 +78,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_cli(main))

@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 
 from saccl.envs.rad_search import RadSearchEnv  # noqa: E402
 from saccl.recording import RecordingConfig, RerunRecorder  # noqa: E402
+from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
 from saccl.video import VideoRecorder  # noqa: E402
 
 
@@ -64,8 +65,8 @@ def time_episode(env, actions: np.ndarray, seed: int) -> tuple[float, int]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--episodes", type=int, default=3)
+    ap = CliParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--episodes", type=int_in(1), default=3)
     ap.add_argument("--scenario", default="unknown")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
@@ -96,4 +97,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_cli(main))

@@ -21,7 +21,6 @@ Stable-Baselines3 is a bench-only dependency (``pip install stable-baselines3``)
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
@@ -35,6 +34,7 @@ import torch  # noqa: E402
 
 from saccl.envs.rad_search import RadSearchEnv  # noqa: E402
 from saccl.evaluation import EvalConfig, evaluate, load_policy  # noqa: E402
+from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
 from saccl.testset import load_testset  # noqa: E402
 from saccl.training import make_config, train  # noqa: E402
 
@@ -147,9 +147,9 @@ def run_sb3(args) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--steps", type=int, default=20_000, help="env steps per training (default 20000)")
-    p.add_argument("--seed", type=int, default=0)
+    p = CliParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--steps", type=int_in(1), default=20_000, help="env steps per training (default 20000)")
+    p.add_argument("--seed", type=int_in(0), default=0)
     p.add_argument("--scenario", default="fixed")
     p.add_argument("--testset", default="fixed", help="shipped test set name or file (default fixed)")
     p.add_argument("--runs", default=",".join(RUNS), help=f"comma-separated subset of {','.join(RUNS)}")
@@ -198,4 +198,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_cli(main))

@@ -26,13 +26,15 @@ py-spy (``pip install py-spy``) is a bench-only dependency.
 
 from __future__ import annotations
 
-import argparse
 import shutil
 import subprocess
 import sys
 import tempfile
 from collections import Counter
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout
+from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
 
 ROOT = Path(__file__).resolve().parents[1]
 BUCKETS = (
@@ -106,9 +108,9 @@ train(make_config(overrides=over))
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--steps", type=int, default=3000, help="env steps to profile after 256 warm-up steps")
-    p.add_argument("--rate", type=int, default=100, help="py-spy samples per second")
+    p = CliParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--steps", type=int_in(1), default=3000, help="env steps to profile after 256 warm-up steps")
+    p.add_argument("--rate", type=int_in(1), default=100, help="py-spy samples per second")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
     p.add_argument("--raw", type=Path, default=None, help="keep py-spy's raw samples in this file")
     args = p.parse_args(argv)
@@ -134,4 +136,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_cli(main))

@@ -18,12 +18,14 @@ The header records the date, the machine and the package versions; every section
 
 from __future__ import annotations
 
-import argparse
 import os
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout
+from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "bench"
@@ -64,7 +66,7 @@ def section(title: str, script: str, args: list[str]) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = CliParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="small sizes: checks that everything runs")
     p.add_argument("--time-to-success", action="store_true", help="also the 3-seed time-to-success runs")
     p.add_argument("--skip", nargs="*", default=[], choices=["env", "train", "profile", "sb3"])
@@ -96,4 +98,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_cli(main))

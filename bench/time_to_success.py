@@ -15,13 +15,15 @@ level counts as "not reached" and the median is then reported only if more than 
 
 from __future__ import annotations
 
-import argparse
 import csv
 import statistics
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout
+from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
 
 ROOT = Path(__file__).resolve().parents[1]
 LEVELS = (0.90, 0.95)
@@ -121,11 +123,11 @@ def report(runs: list[Path], at_min: tuple[float, ...] = (10, 20, 30)) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = CliParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="fixed")
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    p.add_argument("--parallel", type=int, default=2, help="runs at a time (default 2: one per core)")
-    p.add_argument("--wall-clock-s", type=float, default=1800.0, help="limit per run, s (default 1800)")
+    p.add_argument("--seeds", type=int_in(0), nargs="+", default=[0, 1, 2])
+    p.add_argument("--parallel", type=int_in(1), default=2, help="runs at a time (default 2: one per core)")
+    p.add_argument("--wall-clock-s", type=float_in(0.0, 1e12), default=1800.0, help="limit per run, s (default 1800)")
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "tts", help="parent of the run dirs")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
     p.add_argument("--analyze", type=Path, nargs="+", default=None, help="only report on these run dirs")
@@ -155,4 +157,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_cli(main))

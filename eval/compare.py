@@ -25,9 +25,11 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
+from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(
+    p = CliParser(
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument(
@@ -42,9 +44,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--variants", default="sac,sac_cl,sac_lstm,saccl", help="comma-separated (default all four)"
     )
     p.add_argument(
-        "--episodes", type=int, default=8000, help="training budget per variant (default 8000, the paper's)"
+        "--episodes", type=int_in(1), default=8000, help="training budget per variant (default 8000, the paper's)"
     )
-    p.add_argument("--seed", type=int, default=0, help="training seed, the same for every variant")
+    p.add_argument("--seed", type=int_in(0), default=0, help="training seed, the same for every variant")
     p.add_argument("--runs-dir", type=Path, default=Path("runs/compare"))
     p.add_argument(
         "--run",
@@ -77,7 +79,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--baselines", default="gradient,random", help="baselines to add to the table ('' for none)"
     )
-    p.add_argument("--noise-seeds", type=int, default=1)
+    p.add_argument("--noise-seeds", type=int_in(1), default=1)
     p.add_argument("--plot-cases", default="0,1,2,3,4,5", help="test-set indices for paths.png")
     p.add_argument("--out", type=Path, default=None)
     p.add_argument("--no-progress", action="store_true")
@@ -128,4 +130,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_cli(main))

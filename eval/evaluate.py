@@ -23,18 +23,21 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
+from saccl.safeio import CliParser, check_writable_dir, int_in, pop_invalid_gl_backend, user_errors  # noqa: E402
+
 
 def _ints(text: str) -> list[int]:
     try:
-        return [int(t) for t in text.split(",") if t.strip()]
+        out = [int(t) for t in text.split(",") if t.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text[:40]!r}") from None
+    if not out:
+        raise argparse.ArgumentTypeError(f"expected at least one index, got {text[:40]!r}")
+    return out
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(
-        description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = CliParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("policy", help="a baseline (random, gradient) or a trained run directory / checkpoint")
     p.add_argument(
         "testset", help="free | fixed | unknown (the shipped eval/testsets/*.json) or a test-set .json"
@@ -44,13 +47,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument(
         "--noise-seeds",
-        type=int,
+        type=int_in(1, 10_000),
         default=1,
         help="episodes per case, each with its own noise seed (default 1)",
     )
     p.add_argument("--cases", type=_ints, default=None, help="only these test-set indices, e.g. 0,3,7")
-    p.add_argument("--limit", type=int, default=None, help="only the first N cases (smoke runs)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of a random baseline (default 0)")
+    p.add_argument("--limit", type=int_in(1), default=None, help="only the first N cases (smoke runs)")
+    p.add_argument(
+        "--seed", type=int_in(0, 2**63 - 1), default=0, help="base seed of a random baseline (default 0)"
+    )
     p.add_argument(
         "--plot-cases", type=_ints, default=None, help="test-set indices for paths.png (default first 6)"
     )
@@ -64,20 +69,24 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument(
         "--record-frames-every",
-        type=int,
+        type=int_in(0),
         default=1,
         help="camera frames in recordings every N steps (0: none)",
     )
     p.add_argument("--video", type=Path, default=None, metavar="DIR", help="write videos of --video-cases")
     p.add_argument("--video-cases", type=_ints, default=[], help="test-set indices to film, e.g. 0,3,7")
-    p.add_argument("--video-fps", type=int, default=4)
+    p.add_argument("--video-fps", type=int_in(1, 120), default=4)
     p.add_argument("--video-format", default="gif", choices=("gif", "mp4"))
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+    try:
+        args = parse_args(argv)
+    except SystemExit as done:  # --help, or a usage error (already printed as one line)
+        return int(done.code or 0)
+    gl_problem = pop_invalid_gl_backend()  # before anything imports mujoco
 
     from saccl.config import ConfigError
     from saccl.evaluation import EvalConfig, RecordingEnvs, evaluate, load_policy, set_single_thread
@@ -97,6 +106,15 @@ def main(argv: list[str] | None = None) -> int:
         plot_cases = None if args.plot_cases is None else _positions(args.plot_cases, chosen, "--plot-cases")
         video_cases = _positions(args.video_cases, chosen, "--video-cases")
         loaded = load_policy(args.policy, seed=args.seed, arena_m=testset[0].case.arena)
+        renders = args.video is not None or bool(args.video_cases) or (
+            args.record is not None and args.record_frames_every > 0
+        )
+        if gl_problem and renders:
+            raise ConfigError(gl_problem, "--video" if args.video is not None else "--record")
+        out = args.out or Path("runs") / "eval" / f"{testset.name}__{_slug(loaded.name)}"
+        for flag, folder in (("--out", out), ("--record", args.record), ("--video", args.video)):
+            if folder is not None:  # before the evaluation, not after it
+                check_writable_dir(folder, flag)
         set_single_thread()  # after loading: a trained policy brings torch
         config = EvalConfig(noise_seeds=args.noise_seeds, progress=not args.no_progress)
         env_for_case = None
@@ -111,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
                 video_fps=args.video_fps,
                 video_format=args.video_format,
             )
-    except ConfigError as err:
+    except user_errors() as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
@@ -120,8 +138,11 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if env_for_case is not None:
             env_for_case.close()
-    out = args.out or Path("runs") / "eval" / f"{testset.name}__{_slug(loaded.name)}"
-    write_report(result, out, plot_cases=plot_cases, plots=not args.no_plots)
+    try:
+        write_report(result, out, plot_cases=plot_cases, plots=not args.no_plots)
+    except OSError as err:
+        print(f"error: {err.filename or out}: {err.strerror or err}", file=sys.stderr)
+        return 2
     print(summary_markdown(result))
     print(
         f"{len(result.episodes)} episodes in {result.wall_time_s:.1f} s ({result.episodes_per_s:.2f} episodes/s); wrote {out}"

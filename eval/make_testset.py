@@ -18,17 +18,21 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
+from saccl.safeio import CliParser, check_writable_dir, int_in, user_errors  # noqa: E402
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(
+    p = CliParser(
         description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--paper", action="store_true", help="write the three shipped protocols into --out-dir")
     p.add_argument("--out-dir", type=Path, default=None, help="with --paper: folder (default eval/testsets)")
     p.add_argument("--scenario", help="built-in scenario name or scenario file")
     p.add_argument("--name", help="test-set name (default: the scenario's name)")
-    p.add_argument("--n", type=int, default=100, help="cases when no --group is given (default 100)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--n", type=int_in(1, 100_000), default=100, help="cases when no --group is given (default 100)"
+    )
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1), default=0)
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override (repeatable)"
     )
@@ -41,7 +45,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+    try:
+        args = parse_args(argv)
+    except SystemExit as done:  # --help, or a usage error (already printed as one line)
+        return int(done.code or 0)
     from saccl.config import ConfigError, parse_overrides
     from saccl.testset import (
         PAPER_TESTSETS,
@@ -55,6 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.paper:
             out_dir = args.out_dir or shipped_testsets_dir()
+            check_writable_dir(out_dir, "--out-dir")
             for name in PAPER_TESTSETS:
                 path = save_testset(paper_testset(name), out_dir / f"{name}.json")
                 print(f"wrote {path}")
@@ -62,12 +70,13 @@ def main(argv: list[str] | None = None) -> int:
         if not args.scenario or not args.out:
             print("error: give --paper, or --scenario and --out", file=sys.stderr)
             return 2
+        check_writable_dir(args.out.parent, "--out")
         common = parse_overrides(args.set)
         groups = []
         for text in args.group:
             label, _, rest = text.partition(":")
             n_text, _, over = rest.partition(":")
-            if not label or not n_text.isdigit():
+            if not label or not n_text.isdigit() or not 1 <= int(n_text) <= 100_000:
                 raise ConfigError(f"expected LABEL:N[:KEY=VALUE;...], got {text!r}", "--group")
             extra = parse_overrides([o for o in over.split(";") if o.strip()])
             groups.append(GroupSpec(label, int(n_text), args.scenario, {**common, **extra}))
@@ -76,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         name = args.name or groups[0].resolved().name
         ts = generate_testset(name, groups, args.seed, description=args.description)
         print(f"wrote {save_testset(ts, args.out)} ({len(ts)} cases, groups {', '.join(ts.groups)})")
-    except (ConfigError, ValueError) as err:
+    except (*user_errors(), ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     return 0

@@ -7,18 +7,19 @@ with the curriculum's region changes marked.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
+from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
+
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = CliParser(description=__doc__.split("\n\n")[0])
     p.add_argument("run", type=Path, help="a run directory (its metrics/episodes.csv) or a per-episode CSV")
     p.add_argument("--out", type=Path, default=None, help="image path (default RUN/training_curves.png)")
-    p.add_argument("--window", type=int, default=50, help="rolling-mean window, episodes (default 50)")
+    p.add_argument("--window", type=int_in(1), default=50, help="rolling-mean window, episodes (default 50)")
     args = p.parse_args(argv)
     from saccl.reports import plot_training_curves
 
@@ -38,4 +39,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_cli(main))

@@ -17,12 +17,14 @@
 
 from __future__ import annotations
 
+import argparse
 import errno
 import fcntl
 import json
 import os
 import re
 import reprlib
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -280,3 +282,84 @@ class RunLock:
             finally:
                 os.close(self._fd)
                 self._fd = None
+
+
+# ---------------------------------------------------------------------------------------------- CLIs
+_GL_DISABLED = ("disable", "disabled", "off", "false", "0")
+_GL_VALID = ("enable", "enabled", "on", "true", "1", "glfw", "", "glx", "egl", "osmesa")
+
+
+def pop_invalid_gl_backend() -> str | None:
+    """If ``MUJOCO_GL`` holds a value MuJoCo rejects at import, remove it (so a run that renders nothing
+    works) and return the error to raise should rendering be asked for; None when the value is fine."""
+    value = os.environ.get("MUJOCO_GL")
+    if value is None or value.lower().strip() in _GL_VALID + _GL_DISABLED:
+        return None
+    del os.environ["MUJOCO_GL"]
+    return f"MUJOCO_GL={short(value, 40)[1:-1]}: not a MuJoCo GL backend; use egl (offscreen), osmesa or glfw"
+
+
+class CliParser(argparse.ArgumentParser):
+    """``argparse`` whose last line on a usage error is ``error: <what>: <why>`` (exit status 2)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(2, f"error: {message} (see {self.prog} --help)\n")
+
+
+def int_in(lo: int, hi: int | None = None):
+    """An argparse ``type``: an integer in ``[lo, hi]``."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {short(text, 40)}") from None
+        if value < lo or (hi is not None and value > hi):
+            bound = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {value}")
+        return value
+
+    parse.__name__ = "int"
+    return parse
+
+
+def float_in(lo: float, hi: float):
+    """An argparse ``type``: a finite float in ``[lo, hi]``."""
+
+    def parse(text: str) -> float:
+        import math
+
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {short(text, 40)}") from None
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise argparse.ArgumentTypeError(f"must be a finite number in [{lo:g}, {hi:g}], got {value}")
+        return value
+
+    parse.__name__ = "float"
+    return parse
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions a CLI reports as ``error: ...`` with exit status 2 (bad input, not a bug)."""
+    from saccl.scenario import SamplingError
+
+    out: list[type[BaseException]] = [ConfigError, SamplingError]
+    try:
+        from saccl.replay import ReplayError
+        from saccl.training.checkpoint import CheckpointError
+
+        out += [CheckpointError, ReplayError]
+    except ImportError:  # pragma: no cover - training extras missing
+        pass
+    return tuple(out)
+
+
+def run_cli(main: Any, *args: Any) -> int:
+    """``main(*args)``, with user errors (``user_errors``) printed as one ``error:`` line and exit status 2."""
+    try:
+        return main(*args) or 0
+    except user_errors() as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2

@@ -23,6 +23,14 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
 from saccl.config import ConfigError, load_file, parse_overrides, to_dict  # noqa: E402
+from saccl.safeio import (  # noqa: E402
+    CliParser,
+    check_writable_dir,
+    float_in,
+    int_in,
+    pop_invalid_gl_backend,
+    user_errors,
+)
 
 FLAG_FIELDS = {  # CLI flag -> config field
     "scenario": "scenario",
@@ -41,7 +49,7 @@ NOT_WITH_RESUME = ("scenario", "variant", "seed", "out", "run_name", "config")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(
+    p = CliParser(
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Config reference: docs/training.md",
@@ -49,13 +57,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--config", type=Path, help="YAML/JSON file with (nested) TrainConfig overrides")
     p.add_argument("--scenario", help="built-in scenario (free, fixed, unknown) or a scenario file")
     p.add_argument("--variant", help="sac | sac_cl | sac_lstm | saccl (default) | custom")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--episodes", type=int, help="episode budget (default 8000)")
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1))
+    p.add_argument("--episodes", type=int_in(1), help="episode budget (default 8000)")
     p.add_argument("--out", help="parent directory of run directories (default runs/)")
     p.add_argument("--run-name", dest="run_name", help="run directory name instead of the generated one")
     p.add_argument("--device", help="cpu (default) or cuda[:N]")
-    p.add_argument("--threads", type=int, help="torch.set_num_threads (default 1; 2 only on an idle machine)")
-    p.add_argument("--wall-clock-s", dest="wall_clock_s", type=float, help="stop after this many seconds")
+    p.add_argument("--threads", type=int_in(1, 1024), help="torch.set_num_threads (default 1; 2 only on an idle machine)")
+    p.add_argument(
+        "--wall-clock-s", dest="wall_clock_s", type=float_in(1e-3, 1e9), help="stop after this many seconds"
+    )
     p.add_argument(
         "--target-success",
         dest="target_success",
@@ -64,7 +74,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--record-every",
         dest="record_every",
-        type=int,
+        type=int_in(0),
         metavar="N",
         help="record every N-th training episode to RUN_DIR/recordings/*.rrd (default 0 = off)",
     )
@@ -136,18 +146,27 @@ def print_summary(summary: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
-    from saccl.replay import ReplayError
-    from saccl.training import CheckpointError, train
+    try:
+        args = parse_args(argv)
+    except SystemExit as done:  # --help, or a usage error (already printed as one line)
+        return int(done.code or 0)
+    gl_problem = pop_invalid_gl_backend()  # before anything imports mujoco
+    from saccl.training import train
 
     try:
         cfg = build_config(args)
         if args.print_config:
             print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
             return 0
+        if gl_problem and cfg.log.record_every:  # only recording renders (camera frames)
+            raise ConfigError(gl_problem, "--record-every")
+        check_writable_dir(args.resume if args.resume is not None else Path(cfg.out_dir), "--out")
         summary = train(cfg, resume=args.resume)
-    except (ConfigError, CheckpointError, ReplayError) as err:
+    except user_errors() as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:  # the disk, mid-run (a checkpoint's own failures are CheckpointErrors)
+        print(f"error: {err.filename or 'I/O'}: {err.strerror or err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted; resume with --resume RUN_DIR (from the newest checkpoint)", file=sys.stderr)

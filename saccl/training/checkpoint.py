@@ -359,8 +359,9 @@ def _torch_load(file: Path) -> Any:
         text = str(err).strip()
         if "Weights only load failed" in text:  # torch's advice to unpickle anyway is not for us
             detail = next((ln for ln in text.splitlines() if "WeightsUnpickler error" in ln), "")
-            reason = "holds pickled objects other than tensors and plain data, refused (they could run code)"
-            reason += f"; {detail.split('error:', 1)[-1].strip()[:120]}" if detail else ""
+            detail = detail.split("error:", 1)[-1].strip()[:120]
+            reason = "refused by the weights-only loader (not only tensors and plain data; unpickling it could run code)"
+            reason += f": {detail}" if detail else ""
         else:
             reason = text.splitlines()[0] if text else type(err).__name__
         raise CheckpointError(

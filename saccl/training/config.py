@@ -32,6 +32,7 @@ from saccl.config import ConfigError, from_dict, override, to_dict
 from saccl.curriculum import CurriculumConfig
 from saccl.envs.rad_search import EnvConfig
 from saccl.replay import ReplayConfig
+from saccl.safeio import safe_name
 from saccl.training.guide import GuideConfig
 
 __all__ = [
@@ -228,8 +229,10 @@ class TrainConfig:
             raise ConfigError(f"must be >= 1, got {self.threads}", "threads")
         if not (self.device == "cpu" or self.device.startswith("cuda")):
             raise ConfigError(f"expected 'cpu' or 'cuda[:N]', got {self.device!r}", "device")
-        if self.run_name is not None and (not self.run_name.strip() or "/" in self.run_name):
-            raise ConfigError(f"must be a plain directory name, got {self.run_name!r}", "run_name")
+        if self.run_name is not None:
+            safe_name(self.run_name, "run_name")  # a directory name: no '..', no separators
+        if not 0 <= self.seed < 2**63:
+            raise ConfigError(f"must be in [0, 2^63), got {self.seed}", "seed")
         for key, want in variant_flags(self.variant).items():
             have = _get(self, key)
             if have != want:

@@ -32,7 +32,7 @@ from saccl.config import ConfigError, from_dict, override, to_dict
 from saccl.curriculum import CurriculumConfig
 from saccl.envs.rad_search import EnvConfig
 from saccl.replay import ReplayConfig
-from saccl.safeio import safe_name
+from saccl.safeio import safe_name, short
 from saccl.training.guide import GuideConfig
 
 __all__ = [
@@ -90,9 +90,9 @@ def variant_flags(variant: str) -> dict[str, Any]:
     """The dotted overrides of ``variant`` (empty for ``custom``)."""
     if variant == "custom":
         return {}
-    if variant not in VARIANTS:
+    if not isinstance(variant, str) or variant not in VARIANTS:
         raise ConfigError(
-            f"unknown variant {variant!r}; valid: {', '.join([*VARIANTS, 'custom'])}", "variant"
+            f"unknown variant {short(variant)}; valid: {', '.join([*VARIANTS, 'custom'])}", "variant"
         )
     return dict(VARIANTS[variant])
 

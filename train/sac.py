@@ -69,7 +69,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--target-success",
         dest="target_success",
-        help="early-stop at this validation success rate (default 0.98; 'none' to disable)",
+        help="early-stop at this validation success rate (default 1.0: a perfect validation; 'none' to disable)",
     )
     p.add_argument(
         "--record-every",

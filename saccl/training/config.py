@@ -119,8 +119,10 @@ class EvalConfig:
     seed: int = 20_251_213
     """Seed of the validation set and of each validation episode's measurement noise (case i uses
     ``seed + i``), independent of the training seed: every run of a scenario sees the same set."""
-    target_success: float | None = 0.98
-    """Early stopping: stop once a validation success rate reaches this (None = never)."""
+    target_success: float | None = 1.0
+    """Early stopping: stop once a validation success rate reaches this (None = never). 1.0: a validation
+    with no failure; at 0.95 the first belief runs stopped on policies that scored 96% on the test set,
+    against 100% a few hundred episodes later (docs/performance.md)."""
 
     def __post_init__(self) -> None:
         if self.every_episodes < 1:

@@ -148,8 +148,8 @@ def test_nonsense_values_are_refused_at_load(run, what):
     ckpt = newest(run)
     state = torch.load(ckpt / "state.pt", weights_only=True)
     if what == "nan_weights":
-        next(v for v in state["loss"].values() if v.is_floating_point()).fill_(float("nan"))
-        match = "non-finite values in loss"
+        next(v for v in state["learner"]["actor"].values() if v.is_floating_point()).fill_(float("nan"))
+        match = "non-finite values in learner"
     else:
         state["counters"]["episodes"] = -5
         match = "counter episodes = -5"

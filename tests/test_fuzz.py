@@ -277,9 +277,13 @@ def test_sigkill_at_random_moments_then_resume_leaves_one_consistent_record(tiny
     cmd = args
     for _attempt in range(2):
         proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        start = len(list_checkpoints(run)) if run.exists() else 0
+        # Wait for a newer checkpoint than the ones there (compare names: only `keep` of them are kept).
+        def newest() -> str:
+            return max((p.name for p in list_checkpoints(run)), default="") if run.exists() else ""
+
+        start = newest()
         deadline = time.time() + 120
-        while time.time() < deadline and (len(list_checkpoints(run)) if run.exists() else 0) < start + 1:
+        while time.time() < deadline and newest() <= start:
             assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
             time.sleep(0.02)
         time.sleep(rng.uniform(0.0, 0.8))  # somewhere in the next episode or checkpoint

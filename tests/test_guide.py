@@ -99,7 +99,7 @@ def test_bc_term_pulls_the_actor_towards_the_guide(tiny, tmp_path):
     train(make_config(overrides={**base, "run_name": "plain"}))
     train(make_config(overrides={**base, "run_name": "bc", "guide.bc_weight": 5.0}))
     # score both actors on the same guided transitions: those of a fresh guide on fresh observations
-    env = RadSearchEnv(str(tiny))
+    env = RadSearchEnv(str(tiny), config=load_policy(tmp_path / "plain")[1].env)
     guide = Guide(GuideConfig(policy="gradient", start_prob=1.0, action_noise=0.0), env.config, (6.0, 6.0), seed=9)
     obs_list, act_list = [], []
     for ep in range(6):

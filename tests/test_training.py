@@ -50,6 +50,7 @@ def small(tiny: Path, out: Path, **extra) -> dict:
         "log.progress": False,
         "checkpoint.every_episodes": 4,
         "curriculum.episodes_per_region": 3,
+        "eval.target_success": None,  # runs spend their budgets (the belief solves tiny cases at once)
         **extra,
     }
 

@@ -231,8 +231,9 @@ def ablation_markdown(
         lines += [f"**{budget_note}**", ""]
     lines += [
         "| method | group | trained episodes | success (paper) | success (ours) | mean error m (paper) "
-        "| mean error m (ours) | median error m (ours) | steps (ours) | path m (ours) | collisions (ours) |",
-        "|" + "---|" * 11,
+        "| mean error m (ours) | median error m (ours) | steps (ours) | path m (ours) | collisions (ours) "
+        "| estimate error mean / median m (ours) | 95% region covers (ours) |",
+        "|" + "---|" * 13,
     ]
     for v in variants:
         label = VARIANT_LABELS.get(v, v)
@@ -247,12 +248,15 @@ def ablation_markdown(
                 f"| {_pct(m.success_rate) if m else 'not run'} "
                 f"| {_num(p.mean_error_m)} | {_num(m.mean_error_m) if m else '—'} "
                 f"| {_num(m.median_error_m) if m else '—'} | {_num(m.mean_steps, 1) if m else '—'} "
-                f"| {_num(m.mean_path_length_m, 1) if m else '—'} | {_num(m.mean_collisions) if m else '—'} |"
+                f"| {_num(m.mean_path_length_m, 1) if m else '—'} | {_num(m.mean_collisions) if m else '—'} "
+                f"| {f'{_num(m.mean_estimate_error_m)} / {_num(m.median_estimate_error_m)}' if m else '—'} "
+                f"| {_pct(m.estimate_coverage) if m else '—'} |"
             )
     lines += [
         "",
         "Paper columns: the numbers its text gives (— where it gives none). Ours: error = final robot-source "
-        "distance, all episodes; steps and path: means over all episodes; collisions: steps in contact, per episode.",
+        "distance, all episodes; steps and path: means over all episodes; collisions: steps in contact, per episode; "
+        "estimate: the observer particle filter's posterior mean at the end and its 95% region (docs/estimation.md).",
     ]
     return "\n".join(lines) + "\n"
 

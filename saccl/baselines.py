@@ -6,7 +6,8 @@ no access to the case, the source or the obstacle list.
 
 * ``random``: a uniformly random unit direction every step (seeded by ``reset(seed)``).
 * ``pf_greedy`` and ``pf_infotaxis``: a particle filter over the source (``saccl.estimation``) absorbs
-  every reading; ``pf_greedy`` drives toward the posterior mean, ``pf_infotaxis`` to the neighbouring
+  every reading; ``pf_greedy`` drives toward the posterior mean (along the shortest path around the known
+  obstacles), ``pf_infotaxis`` to the neighbouring
   position (one control period away along a free range ray) with the most expected information, plus the
   chance of finding the source there (Vergassola et al. 2007), and toward the mean once the posterior is
   concentrated. Both avoid obstacles like ``gradient``. They also need the site map (arena, dwell,
@@ -33,6 +34,7 @@ import numpy as np
 from saccl.config import ConfigError
 from saccl.envs.rad_search import EnvConfig, ObservationConfig, SpeedConfig
 from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
+from saccl.planning import first_leg
 
 __all__ = [
     "BASELINES",
@@ -408,8 +410,9 @@ class PFGreedyPolicy(GradientPolicy):
                 s.unstuck_at = s.step
 
     def _toward_mean(self, d: Decoded) -> float:
-        mx, my = self.filter.estimate().mean_xy
-        return math.atan2(my - d.y_m, mx - d.x_m)
+        """Along the first leg of the shortest path to the posterior mean around the known obstacles."""
+        leg, _ = first_leg((d.x_m, d.y_m), self.filter.estimate().mean_xy, self.site.boxes, 0.45, self.site.arena_m)
+        return math.atan2(leg[1], leg[0])
 
     def _wanted(self, d: Decoded) -> float:
         return self._toward_mean(d)

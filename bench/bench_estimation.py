@@ -43,7 +43,7 @@ def time_updates(n: int, k: int, repeats: int, rounds: int, background_known: bo
         path = np.column_stack([np.full(repeats, 10.0), np.linspace(1.0, 15.0, repeats)])
         counts = rng.poisson(np.maximum(1.0, 92.0 / np.maximum((path[:, 1] - 16.0) ** 2, 0.25)) + 0.33)
         t0 = time.process_time()
-        for det, c in zip(path, counts):
+        for det, c in zip(path, counts, strict=True):
             pf.update(det, int(c))
         per.append((time.process_time() - t0) / repeats * 1e3)
     return statistics.median(per)
@@ -90,8 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     for p0 in a[:500]:
         tracer.chords(w.data, (*p0, z), (*det, z))
     ray_us = (time.process_time() - t0) / 500 * 1e6
-    print(f"\nchords of 2000 segments through 7 boxes: slab {slab_us:.2f} us per segment (vectorised), "
-          f"mj_ray tracer {ray_us:.1f} us per segment ({ray_us / slab_us:.0f}x)")
+    print(
+        f"\nchords of 2000 segments through 7 boxes: slab {slab_us:.2f} us per segment (vectorised), "
+        f"mj_ray tracer {ray_us:.1f} us per segment ({ray_us / slab_us:.0f}x)"
+    )
     return 0
 
 

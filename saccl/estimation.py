@@ -42,9 +42,7 @@ CHI2_2DOF_95 = 5.991464547107979
 
 
 # ---------------------------------------------------------------------------------------------- geometry
-def slab_chords(
-    boxes: np.ndarray, start_xy: np.ndarray, end_xy: np.ndarray
-) -> np.ndarray:
+def slab_chords(boxes: np.ndarray, start_xy: np.ndarray, end_xy: np.ndarray) -> np.ndarray:
     """Chord lengths (m) of 2-D segments through oriented boxes, for many segments at once.
 
     Args:
@@ -70,8 +68,10 @@ def slab_chords(
     c, s = np.cos(boxes[:, 4])[None, :], np.sin(boxes[:, 4])[None, :]
     rx, ry = a[:, :1] - boxes[None, :, 0], a[:, 1:] - boxes[None, :, 1]
     # (N, K) segment starts and directions in each box's frame (world = R @ local).
-    local = ((rx * c + ry * s, d[:, :1] * c + d[:, 1:] * s, boxes[None, :, 2]),
-             (-rx * s + ry * c, -d[:, :1] * s + d[:, 1:] * c, boxes[None, :, 3]))
+    local = (
+        (rx * c + ry * s, d[:, :1] * c + d[:, 1:] * s, boxes[None, :, 2]),
+        (-rx * s + ry * c, -d[:, :1] * s + d[:, 1:] * c, boxes[None, :, 3]),
+    )
     t_lo = np.zeros((a.shape[0], boxes.shape[0]))
     t_hi = np.ones_like(t_lo)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -243,14 +243,18 @@ class ParticleFilter:
         rng: the generator of the prior draws and of the resampling (seed it for reproducible estimates).
     """
 
-    def __init__(self, site: SiteMap, config: EstimatorConfig | None = None, rng: np.random.Generator | None = None):
+    def __init__(
+        self, site: SiteMap, config: EstimatorConfig | None = None, rng: np.random.Generator | None = None
+    ):
         self.site = site
         self.config = config or EstimatorConfig()
         self.rng = rng if rng is not None else np.random.default_rng(0)
         cfg, n = self.config, self.config.n_particles
         w, h = site.arena_m
         lo_i, hi_i = np.log(cfg.intensity_prior_cpm)
-        self.log_intensity_grid = np.linspace(lo_i, hi_i, cfg.intensity_bins) if hi_i > lo_i else np.array([lo_i])
+        self.log_intensity_grid = (
+            np.linspace(lo_i, hi_i, cfg.intensity_bins) if hi_i > lo_i else np.array([lo_i])
+        )
         self._intensity_grid = np.exp(self.log_intensity_grid)
         self._intensity_grid_f32 = self._intensity_grid.astype(np.float32)
         self._bounds = np.array([[0.0, w], [0.0, h], list(np.log(cfg.background_prior_cpm))])
@@ -277,7 +281,9 @@ class ParticleFilter:
         """(N,) rate per unit intensity at ``detector_xy`` (m) from each hypothesis' position (of
         ``source_xy``, (M, 2), when given): ``(r0 / max(r, r_min))**2 * exp(-sum mu l)``."""
         cfg = self.config
-        src = self.particles[:, :2] if source_xy is None else np.asarray(source_xy, dtype=float).reshape(-1, 2)
+        src = (
+            self.particles[:, :2] if source_xy is None else np.asarray(source_xy, dtype=float).reshape(-1, 2)
+        )
         det = np.asarray(detector_xy, dtype=float).reshape(2)
         r2 = np.maximum((src[:, 0] - det[0]) ** 2 + (src[:, 1] - det[1]) ** 2, cfg.r_min_m**2)
         g = cfg.r0_m**2 / r2

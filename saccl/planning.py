@@ -81,14 +81,16 @@ def first_leg(
     corners = _corners(grown)
     keep = (corners[:, 0] > 0) & (corners[:, 0] < w) & (corners[:, 1] > 0) & (corners[:, 1] < h)
     corners = corners[keep]
-    corners = corners[~np.array([_inside(test, c).any() for c in corners], dtype=bool)] if len(corners) else corners
+    corners = (
+        corners[~np.array([_inside(test, c).any() for c in corners], dtype=bool)] if len(corners) else corners
+    )
     nodes = np.vstack([a, g, corners])
     n = len(nodes)
     i, j = np.triu_indices(n, 1)
     blocked = (slab_chords(test, nodes[i], nodes[j]) > _EPS_M).any(axis=1)
     lengths = np.hypot(*(nodes[j] - nodes[i]).T)
     adj: list[list[tuple[int, float]]] = [[] for _ in range(n)]
-    for u, v, ln, b in zip(i, j, lengths, blocked):
+    for u, v, ln, b in zip(i, j, lengths, blocked, strict=True):
         if not b:
             adj[u].append((v, ln))
             adj[v].append((u, ln))

@@ -20,7 +20,10 @@ I_CPM, B_CPM = 5520.0, 20.0
 # ---------------------------------------------------------------------------------------------- chords
 @pytest.fixture(scope="module")
 def world_two_boxes():
-    obstacles = [Obstacle(center=(6.0, 10.0), size=(2.0, 2.0)), Obstacle(center=(14.0, 12.0), size=(2.0, 3.0), yaw=0.3)]
+    obstacles = [
+        Obstacle(center=(6.0, 10.0), size=(2.0, 2.0)),
+        Obstacle(center=(14.0, 12.0), size=(2.0, 3.0), yaw=0.3),
+    ]
     w = World(arena_size_m=(20.0, 20.0), obstacle_slots=2)
     w.set_obstacles(obstacles)
     boxes = np.array([[*o.center, o.size[0] / 2, o.size[1] / 2, o.yaw] for o in obstacles])
@@ -37,7 +40,10 @@ def test_slab_chords_match_the_3d_oracle_on_random_segments(world_two_boxes):
     z = 0.2
     for k, (cx, cy, hx, hy, yaw) in enumerate(boxes):
         rot = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])
-        ref = [box_chord_analytic((cx, cy, 0.5), (hx, hy, 0.5), rot, (*p, z), (*q, z)) for p, q in zip(a, b)]
+        ref = [
+            box_chord_analytic((cx, cy, 0.5), (hx, hy, 0.5), rot, (*p, z), (*q, z))
+            for p, q in zip(a, b, strict=True)
+        ]
         np.testing.assert_allclose(ours[:, k], ref, atol=1e-12)
     assert (ours > 0).any(), "no segment crossed a box: the test would prove nothing"
 
@@ -67,7 +73,9 @@ def test_mj_ray_tracer_and_slab_agree_through_corners(world_two_boxes):
 
 # ---------------------------------------------------------------------------------------------- filter
 def _site(boxes=(), mu=(), background=B_CPM) -> SiteMap:
-    return SiteMap((20.0, 20.0), np.asarray(boxes, float).reshape(-1, 5), np.asarray(mu, float), 1.0, background)
+    return SiteMap(
+        (20.0, 20.0), np.asarray(boxes, float).reshape(-1, 5), np.asarray(mu, float), 1.0, background
+    )
 
 
 def _expected_counts(site: SiteMap, det, source=SOURCE, intensity=I_CPM, background=B_CPM) -> float:

@@ -156,6 +156,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=None, help="keep saccl's run dirs here (default: a temp dir)")
     p.add_argument("--json", type=Path, default=None, help="also write the results as JSON")
     args = p.parse_args(argv)
+    from saccl.safeio import check_writable_dir
+
+    for flag, folder in (("--out", args.out), ("--json", args.json.parent if args.json else None)):
+        if folder is not None:  # before the runs, not after them
+            check_writable_dir(folder, flag)
     runs = [r.strip() for r in args.runs.split(",") if r.strip()]
     bad = sorted(set(runs) - set(RUNS))
     if bad:

@@ -185,6 +185,10 @@ def bench_train(cfg, steps: int, episode_len: float) -> dict[str, float]:
 
 def main() -> int:
     args = parse_args()
+    if args.json is not None:  # before the measurement, not after it
+        from saccl.safeio import check_writable_dir
+
+        check_writable_dir(args.json.parent, "--json")
     results = []
     for threads in args.threads:
         cfg = build_cfg(args, threads)

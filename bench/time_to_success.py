@@ -107,10 +107,15 @@ def test_scores(run_dir: Path, scenario: str, at_min: tuple[float, ...] = TEST_A
         if snap is None or run_summary(run_dir)["wall_s"] < 60.0 * m * 0.98 and snap.name != "policy.pt":
             continue  # the run is shorter than m and did not end early: no policy "at m minutes"
         key = f"{m:g}"
-        if key not in cache or cache[key]["policy"] != snap.name:
+        stamp = snap.stat().st_mtime_ns  # a resumed run rewrites policy.pt: its old score is stale
+        fresh = [v for v in cache.values() if v["policy"] == snap.name and v.get("mtime_ns", stamp) == stamp]
+        if fresh:  # the same policy held at another wall time (the run had ended)
+            cache[key] = fresh[0]
+        if key not in cache or cache[key]["policy"] != snap.name or cache[key].get("mtime_ns", stamp) != stamp:
             result = evaluate(load_policy(snap), testset, EvalConfig(progress=False, keep_paths=False))
             all_row = result.summary()[0]
-            cache[key] = {"policy": snap.name, **{k: v for k, v in all_row.row().items() if k != "group"}}
+            row = {k: v for k, v in all_row.row().items() if k != "group"}
+            cache[key] = {"policy": snap.name, "mtime_ns": stamp, **row}
             cache_file.write_text(json.dumps(cache, indent=1))
         out[key] = cache[key]
     return out
@@ -200,6 +205,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--variant", default=None, help="training variant (default: train/sac.py's default)")
     p.add_argument("--analyze", type=Path, nargs="+", default=None, help="only report on these run dirs")
     args = p.parse_args(argv)
+    from saccl.safeio import check_writable_dir
+
+    if not args.analyze:
+        check_writable_dir(args.out, "--out")  # before any run starts
     if args.analyze:
         report(args.analyze)
         test_report(args.analyze, args.scenario)

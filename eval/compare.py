@@ -88,6 +88,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from saccl.safeio import check_writable_dir
+
+    if args.out is not None:  # before any training starts
+        check_writable_dir(args.out, "--out")
     from saccl.config import ConfigError, parse_overrides
     from saccl.evaluation import AblationConfig, EvalConfig
     from saccl.reports import run_ablation

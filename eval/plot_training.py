@@ -22,6 +22,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--window", type=int_in(1), default=50, help="rolling-mean window, episodes (default 50)")
     args = p.parse_args(argv)
     from saccl.reports import plot_training_curves
+    from saccl.safeio import check_writable_dir
+
+    if args.out is not None:
+        check_writable_dir(args.out.parent, "--out")
 
     csv_path = args.run / "metrics" / "episodes.csv" if args.run.is_dir() else args.run
     if not csv_path.is_file():

@@ -43,6 +43,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from saccl.safeio import check_writable_dir
+
+    check_writable_dir(args.out.parent, "--out")  # before the evaluations run
+    check_writable_dir(args.work, "--work")
     from saccl.config import ConfigError
     from saccl.evaluation import ABLATION_VARIANTS, AblationConfig, EvalConfig
     from saccl.reports import find_runs, results_markdown, run_ablation

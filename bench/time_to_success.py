@@ -95,8 +95,10 @@ def test_scores(run_dir: Path, scenario: str, at_min: tuple[float, ...] = TEST_A
     """Shipped test-set metrics of the policy held at each wall time (cached in the run directory)."""
     import json
 
-    from saccl.evaluation import EvalConfig, evaluate, load_policy
+    from saccl.evaluation import EvalConfig, evaluate, load_policy, set_single_thread
     from saccl.testset import load_testset
+
+    set_single_thread()  # as eval/evaluate.py: the same numbers as a user's evaluation of that policy
 
     cache_file = run_dir / "test_at_minutes.json"
     cache = json.loads(cache_file.read_text()) if cache_file.exists() else {}

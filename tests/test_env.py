@@ -313,3 +313,34 @@ def test_bad_env_config_names_the_field():
         RadSearchEnv("free", config={"drive": {"control_hz": 0}})
     env = RadSearchEnv("free", config={"speed": {"adaptive": False}, "observation": {"history_steps": 0}})
     assert env.observation_space.shape == (13,) and not env.config.speed.adaptive
+
+
+def test_history_blocks_hold_the_last_three_readings_and_actions_newest_first():
+    """The paper's selective history: after each step the blocks hold exactly the previous 3 readings and
+    the last 3 unit actions, newest first, zero before the start (a mutation that only fills the newest
+    entry, or does not shift, fails here)."""
+    import math
+
+    env = RadSearchEnv("fixed")
+    k, r = env.config.observation.history_steps, env.config.observation.n_ranges
+    assert k == 3
+    scale = math.log10(1.0 + env.config.observation.reading_scale_cpm)
+    obs, info = env.reset(seed=11)
+    readings = [info["reading_cpm"]]
+    actions = []
+    np.testing.assert_array_equal(obs[5 + r : 5 + r + 3 * k], 0.0)
+    rng = np.random.default_rng(3)
+    for t in range(6):
+        a = rng.uniform(-1, 1, 2)
+        obs, *_, info = env.step(a.astype(np.float32))
+        readings.append(info["reading_cpm"])
+        actions.append(a / np.hypot(*a))
+        hist_r = obs[5 + r : 5 + r + k]
+        hist_a = obs[5 + r + k : 5 + r + 3 * k].reshape(k, 2)
+        want_r = [min(1.5, math.log10(1.0 + c) / scale) for c in readings[-2::-1][:k]]
+        want_a = actions[::-1][:k]
+        want_r += [0.0] * (k - len(want_r))
+        want_a += [np.zeros(2)] * (k - len(want_a))
+        np.testing.assert_allclose(hist_r, want_r, atol=1e-6)
+        np.testing.assert_allclose(hist_a, np.asarray(want_a), atol=1e-6)
+        assert obs[0] == pytest.approx(min(1.5, math.log10(1.0 + readings[-1]) / scale), abs=1e-6)

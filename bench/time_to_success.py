@@ -15,7 +15,7 @@ level counts as "not reached" and the median is then reported only if more than 
 The second table is the one that counts: the policy a user holds after 5 / 10 / 15 / 30 minutes (the last
 validated snapshot, ``RUN_DIR/snapshots/``, whose validation ended by then; the final policy if the run
 stopped earlier) scored on the scenario's shipped test set (``eval/testsets/<scenario>.json``), which no
-run sees. Scores are cached in ``RUN_DIR/test_at_minutes.json``.
+run sees. Scores are cached in ``RUN_DIR/test_scores.json``.
 """
 
 from __future__ import annotations
@@ -76,13 +76,13 @@ def run_summary(run_dir: Path) -> dict:
     }
 
 
-def snapshot_at(run_dir: Path, minutes: float) -> Path | None:
-    """The policy a user holds at ``minutes`` of wall clock: the last validated snapshot by then (the
-    final policy when the run had already ended), or None before the first validation."""
-    by_episode = {v["episode"]: v for v in validations(run_dir)}
-    ended = run_summary(run_dir)["wall_s"] <= 60.0 * minutes and (run_dir / "policy.pt").exists()
-    if ended:
+def snapshot_at(run_dir: Path, minutes: float, wall_s: float) -> Path | None:
+    """The policy a user holds at ``minutes`` of wall clock in a run of ``wall_s`` seconds: the last
+    validated snapshot by then (the final policy when the run had already ended), or None before the first
+    validation."""
+    if wall_s <= 60.0 * minutes and (run_dir / "policy.pt").exists():
         return run_dir / "policy.pt"
+    by_episode = {v["episode"]: v for v in validations(run_dir)}
     best = None
     for snap in sorted((run_dir / "snapshots").glob("policy_ep*.pt")):
         v = by_episode.get(int(snap.stem.removeprefix("policy_ep")))
@@ -92,7 +92,8 @@ def snapshot_at(run_dir: Path, minutes: float) -> Path | None:
 
 
 def test_scores(run_dir: Path, scenario: str, at_min: tuple[float, ...] = TEST_AT_MIN) -> dict[str, dict]:
-    """Shipped test-set metrics of the policy held at each wall time (cached in the run directory)."""
+    """Shipped test-set metrics of the policy held at each wall time (cached in the run directory, per
+    policy file and modification time: a resumed run rewrites policy.pt)."""
     import json
 
     from saccl.evaluation import EvalConfig, evaluate, load_policy, set_single_thread
@@ -100,26 +101,21 @@ def test_scores(run_dir: Path, scenario: str, at_min: tuple[float, ...] = TEST_A
 
     set_single_thread()  # as eval/evaluate.py: the same numbers as a user's evaluation of that policy
 
-    cache_file = run_dir / "test_at_minutes.json"
+    cache_file = run_dir / "test_scores.json"
     cache = json.loads(cache_file.read_text()) if cache_file.exists() else {}
     testset = load_testset(scenario)
+    wall_s = run_summary(run_dir)["wall_s"]
     out = {}
     for m in at_min:
-        snap = snapshot_at(run_dir, m)
-        if snap is None or run_summary(run_dir)["wall_s"] < 60.0 * m * 0.98 and snap.name != "policy.pt":
+        snap = snapshot_at(run_dir, m, wall_s)
+        if snap is None or wall_s < 60.0 * m * 0.98 and snap.name != "policy.pt":
             continue  # the run is shorter than m and did not end early: no policy "at m minutes"
-        key = f"{m:g}"
-        stamp = snap.stat().st_mtime_ns  # a resumed run rewrites policy.pt: its old score is stale
-        fresh = [v for v in cache.values() if v["policy"] == snap.name and v.get("mtime_ns", stamp) == stamp]
-        if fresh:  # the same policy held at another wall time (the run had ended)
-            cache[key] = fresh[0]
-        if key not in cache or cache[key]["policy"] != snap.name or cache[key].get("mtime_ns", stamp) != stamp:
+        key = f"{snap.name}@{snap.stat().st_mtime_ns}"
+        if key not in cache:
             result = evaluate(load_policy(snap), testset, EvalConfig(progress=False, keep_paths=False))
-            all_row = result.summary()[0]
-            row = {k: v for k, v in all_row.row().items() if k != "group"}
-            cache[key] = {"policy": snap.name, "mtime_ns": stamp, **row}
+            cache[key] = {k: v for k, v in result.summary()[0].row().items() if k != "group"}
             cache_file.write_text(json.dumps(cache, indent=1))
-        out[key] = cache[key]
+        out[f"{m:g}"] = {"policy": snap.name, **cache[key]}
     return out
 
 

@@ -34,7 +34,7 @@ import numpy as np
 from saccl.config import ConfigError
 from saccl.envs.rad_search import EnvConfig, ObservationConfig, SpeedConfig
 from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
-from saccl.planning import first_leg
+from saccl.planning import PATH_CLEARANCE_M, first_leg
 
 __all__ = [
     "BASELINES",
@@ -298,8 +298,7 @@ class GradientPolicy:
             return wanted
         angles = d.yaw_rad + self.decode.ray_offsets_rad
         units = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-        near = ranges < self.decode.cfg.range_max_m - 1e-6
-        hits = (ranges[near, None] * units[near]) if np.any(near) else np.zeros((0, 2))
+        hits = self._hit_points(d)
         push = np.clip((c.repulse_m - ranges) / c.repulse_m, 0.0, None)
         v = _unit(wanted) - c.repulse_gain * (push[:, None] * units).sum(axis=0)
         bent = math.atan2(v[1], v[0]) if float(np.hypot(*v)) > 1e-3 else wanted
@@ -319,6 +318,26 @@ class GradientPolicy:
                 return angle
         return float(angles[int(np.argmin(ranges))] + math.pi)  # boxed in: back off the nearest hit
 
+    def _hit_points(self, d: Decoded) -> np.ndarray:
+        """(M, 2) range hits relative to the robot, m (rays that reached their cap are not hits)."""
+        angles = d.yaw_rad + self.decode.ray_offsets_rad
+        near = d.ranges_m < self.decode.cfg.range_max_m - 1e-6
+        if not np.any(near):
+            return np.zeros((0, 2))
+        return np.stack([np.cos(angles[near]), np.sin(angles[near])], axis=1) * d.ranges_m[near, None]
+
+    def _stuck(self) -> bool:
+        """After each position is recorded: True (and the wall-following side flipped) when the last
+        ``stuck_window`` steps made less than ``stuck_distance_m`` of progress."""
+        s, c = self.state, self.config
+        n = c.stuck_window
+        if len(s.xs) > n and s.step - s.unstuck_at > n:
+            if math.hypot(s.xs[-1] - s.xs[-1 - n], s.ys[-1] - s.ys[-1 - n]) < c.stuck_distance_m:
+                s.side = -s.side if s.side else 1
+                s.unstuck_at = s.step
+                return True
+        return False
+
     # ------------------------------------------------------------------ act
     def act(self, obs: np.ndarray) -> np.ndarray:
         d = self.decode(obs)
@@ -335,14 +354,9 @@ class GradientPolicy:
             if float(np.mean(s.cpm[-c.lose_window :])) < c.lose_cpm:
                 s.climbing = False  # resume the sweep where it was left
 
-        n = c.stuck_window
-        if len(s.xs) > n and s.step - s.unstuck_at > n:
-            if math.hypot(s.xs[-1] - s.xs[-1 - n], s.ys[-1] - s.ys[-1 - n]) < c.stuck_distance_m:
-                s.side = -s.side if s.side else 1
-                s.unstuck_at = s.step
-                if not s.climbing and s.waypoints:
-                    s.waypoints.pop(0)
-                    s.waypoint_steps = 0
+        if self._stuck() and not s.climbing and s.waypoints:
+            s.waypoints.pop(0)
+            s.waypoint_steps = 0
 
         wanted: float | None = None
         if s.climbing:
@@ -403,15 +417,12 @@ class PFGreedyPolicy(GradientPolicy):
         s.xs.append(d.x_m)
         s.ys.append(d.y_m)
         s.step += 1
-        n = self.config.stuck_window
-        if len(s.xs) > n and s.step - s.unstuck_at > n:
-            if math.hypot(s.xs[-1] - s.xs[-1 - n], s.ys[-1] - s.ys[-1 - n]) < self.config.stuck_distance_m:
-                s.side = -s.side if s.side else 1
-                s.unstuck_at = s.step
+        self._stuck()
 
     def _toward_mean(self, d: Decoded) -> float:
         """Along the first leg of the shortest path to the posterior mean around the known obstacles."""
-        leg, _ = first_leg((d.x_m, d.y_m), self.filter.estimate().mean_xy, self.site.boxes, 0.45, self.site.arena_m)
+        est = self.filter.estimate()
+        leg, _ = first_leg((d.x_m, d.y_m), est.mean_xy, self.site.boxes, PATH_CLEARANCE_M, self.site.arena_m)
         return math.atan2(leg[1], leg[0])
 
     def _wanted(self, d: Decoded) -> float:
@@ -490,13 +501,6 @@ class PFInfotaxisPolicy(PFGreedyPolicy):
             if score > best_score:
                 best, best_score = float(a), score
         return self._toward_mean(d) if best is None else best
-
-    def _hit_points(self, d: Decoded) -> np.ndarray:
-        angles = d.yaw_rad + self.decode.ray_offsets_rad
-        near = d.ranges_m < self.decode.cfg.range_max_m - 1e-6
-        if not np.any(near):
-            return np.zeros((0, 2))
-        return np.stack([np.cos(angles[near]), np.sin(angles[near])], axis=1) * d.ranges_m[near, None]
 
 
 # ---------------------------------------------------------------------------------------------- registry

@@ -125,11 +125,10 @@ class SiteMap:
             raise ValueError(f"SiteMap.background_cpm must be finite and >= 0 CPM or None, got {b!r}")
 
     @classmethod
-    def from_case(cls, case, *, background_known: bool = True) -> SiteMap:
-        """The map of a ``saccl.scenario.Case``: its arena, dwell and *known* obstacles only.
-
-        ``background_known``: the searcher was told the site's background (a survey before the search).
-        """
+    def from_case(cls, case) -> SiteMap:
+        """The map of a ``saccl.scenario.Case``: its arena, dwell, background (the site's survey before the
+        search) and *known* obstacles only. For an unknown background build ``SiteMap`` with
+        ``background_cpm=None``."""
         known = case.known_obstacles
         boxes = [(*ob.center, ob.size[0] / 2, ob.size[1] / 2, ob.yaw) for ob in known]
         return cls(
@@ -137,7 +136,7 @@ class SiteMap:
             boxes=np.asarray(boxes, dtype=float).reshape(-1, 5),
             mu_per_m=np.asarray([ob.mu_per_m for ob in known], dtype=float),
             dwell_s=float(case.dwell_s),
-            background_cpm=float(case.background_cpm) if background_known else None,
+            background_cpm=float(case.background_cpm),
         )
 
 

@@ -17,8 +17,10 @@ import numpy as np
 
 from saccl.estimation import slab_chords
 
-__all__ = ["first_leg"]
+__all__ = ["PATH_CLEARANCE_M", "first_leg"]
 
+PATH_CLEARANCE_M = 0.45
+"""Default clearance of a path from the known boxes, m: the robot's half width (~0.25 m) plus a margin."""
 _EPS_M = 1e-6
 
 

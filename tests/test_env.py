@@ -330,7 +330,7 @@ def test_history_blocks_hold_the_last_three_readings_and_actions_newest_first():
     actions = []
     np.testing.assert_array_equal(obs[5 + r : 5 + r + 3 * k], 0.0)
     rng = np.random.default_rng(3)
-    for t in range(6):
+    for _ in range(6):
         a = rng.uniform(-1, 1, 2)
         obs, *_, info = env.step(a.astype(np.float32))
         readings.append(info["reading_cpm"])

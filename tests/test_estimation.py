@@ -116,12 +116,22 @@ def test_converges_with_a_known_obstacle_between_path_and_source():
     assert (slab_chords(site.boxes, np.asarray(SOURCE)[None], path)[:, 0] > 0).sum() >= 3
     est = _run(site, seed=3, path=path).estimate()
     assert est.error_m(SOURCE) < 0.25
-    # Ignoring the box the same readings say "a weaker source": the model must use the attenuation.
+    # A filter without the box absorbs the same readings too (the near loop dominates its estimate), but
+    # only the aware one predicts the attenuated rate behind the box for a hypothesis at the source.
     unaware = ParticleFilter(_site(), EstimatorConfig(), np.random.default_rng(1003))
     rng = np.random.default_rng(3)
     for det in path:
         unaware.update(det, int(rng.poisson(_expected_counts(site, det))))
     assert unaware.n_updates == len(path)
+    chords = slab_chords(site.boxes, np.asarray(SOURCE)[None], path)[:, 0]
+    shadowed = path[int(np.argmax(chords))]
+    chord = float(chords.max())
+    assert chord > 0
+    at_source = np.asarray([SOURCE])
+    aware_rate = float(ParticleFilter(site).geometry(shadowed, at_source)[0])
+    free_rate = float(unaware.geometry(shadowed, at_source)[0])
+    assert aware_rate == pytest.approx(free_rate * math.exp(-20.0 * chord), rel=1e-9)
+    assert aware_rate < 0.1 * free_rate
 
 
 def test_credible_region_coverage_lies_in_its_band():

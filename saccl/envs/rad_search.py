@@ -13,14 +13,13 @@ from gymnasium import spaces
 from saccl.config import ConfigError, from_dict
 from saccl.drive import DiffDriveController, DriveConfig
 from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
-from saccl.planning import first_leg
+from saccl.planning import PATH_CLEARANCE_M, first_leg
 from saccl.radiation import AnalyticField, ChordTracer, PointSource, measure
 from saccl.scenario import Case, Region, Scenario, load_scenario
 from saccl.world import GROUP_OBSTACLES, World
 
 _NEAR_ZERO_ACTION = 1e-6  # |a| below this means "hold still for this period"
 BELIEF_SIZE = 10  # entries of the belief block (ObservationConfig.belief)
-_PATH_CLEARANCE_M = 0.45  # the belief's path keeps this far from known obstacles (robot half width ~0.25 m)
 _NEAR_FIELD_M = 3.0  # scale of the belief block's near-field distance, m
 
 
@@ -258,6 +257,7 @@ class RadSearchEnv(gym.Env):
         angles = 2.0 * np.pi * np.arange(r) / max(r, 1)
         self._range_angles_rad = angles
         self._log_scale = 1.0 / math.log10(1.0 + obs_cfg.reading_scale_cpm)
+        self._log_intensity_prior = tuple(math.log(v) for v in obs_cfg.estimator.intensity_prior_cpm)
 
         self._source_region: Region | None = None
         self.estimator: ParticleFilter | None = None
@@ -506,8 +506,8 @@ class RadSearchEnv(gym.Env):
         d = math.hypot(dx, dy)
         ux, uy = (dx / d, dy / d) if d > 1e-6 else (0.0, 0.0)
         site = self.estimator.site
-        leg, _ = first_leg((x, y), est.mean_xy, site.boxes, _PATH_CLEARANCE_M, site.arena_m)
-        lo, hi = (math.log(v) for v in self.config.observation.estimator.intensity_prior_cpm)
+        leg, _ = first_leg((x, y), est.mean_xy, site.boxes, PATH_CLEARANCE_M, site.arena_m)
+        lo, hi = self._log_intensity_prior
         log_i = (math.log(est.intensity_cpm) - lo) / (hi - lo) if hi > lo else 0.5
         sx, sy = (math.sqrt(max(float(v), 0.0)) for v in np.diag(est.cov_xy))
         return [ux, uy, float(leg[0]), float(leg[1]), d / side_m, min(d, _NEAR_FIELD_M) / _NEAR_FIELD_M, sx / side_m, sy / side_m, log_i, est.mass_within_1m]

@@ -1,0 +1,197 @@
+"""The ablation grid: every (scenario, variant, seed) trained with one budget, resumably, N at a time.
+
+Each job is one ``train/sac.py`` process with one torch thread, in ``<runs_dir>/<scenario>__<variant>__<seed>``
+(the name ``find_runs`` and ``bench/time_to_success.py`` expect). A job whose run finished (``summary.json``
+with a budget, target or wall-clock stop) is skipped; one with a checkpoint resumes from it (``--resume``);
+anything else starts over. So a sweep stopped at any moment (a session's end, SIGTERM, a crash) continues
+where it was when the same command runs again.
+
+Jobs run in a fixed order: scenario by scenario, seed 0 of every variant before seed 1, so a stopped sweep
+leaves the most complete table it could.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+
+from saccl.config import ConfigError
+
+__all__ = ["Job", "SweepConfig", "job_state", "plan", "run_sweep"]
+
+ROOT = Path(__file__).resolve().parents[2]
+TRAIN_SCRIPT = ROOT / "train" / "sac.py"
+
+#: Seeds per variant: at least 3 for the paper's method and ours, 2 for the other ablations (issue #15).
+DEFAULT_SEEDS: Mapping[str, int] = MappingProxyType(
+    {"saccl": 3, "sac_lstm": 2, "sac_cl": 2, "sac": 2, "saccl_belief": 3}
+)
+
+
+@dataclass(frozen=True)
+class SweepConfig:
+    """The grid and its budget (identical for every job)."""
+
+    scenarios: tuple[str, ...] = ("fixed", "unknown", "free")
+    """Training scenarios, in the order they are run."""
+    seeds: Mapping[str, int] = field(default_factory=lambda: dict(DEFAULT_SEEDS))
+    """Variant -> number of seeds (0 .. n-1), in the order the variants are run within a seed."""
+    episodes: int = 3000
+    """Episode budget per job (the paper's stabilisation point)."""
+    max_wall_clock_s: float = 7200.0
+    """Wall-clock budget per job, s (the same for all; counted across resumes)."""
+    runs_dir: Path = Path("runs/ablation")
+    """Parent of the run directories."""
+    parallel: int = 2
+    """Jobs at once (one core each)."""
+    checkpoint_every: int = 100
+    """Episodes between checkpoints: at most this much is retrained after a stop."""
+
+    def __post_init__(self) -> None:
+        from saccl.training import VARIANTS
+
+        bad = [v for v in self.seeds if v not in VARIANTS]
+        if bad:
+            raise ConfigError(f"unknown variant(s) {bad}; valid: {', '.join(VARIANTS)}", "seeds")
+        if any(n < 0 for n in self.seeds.values()):
+            raise ConfigError("seed counts must be >= 0", "seeds")
+        if self.episodes < 1:
+            raise ConfigError(f"must be >= 1, got {self.episodes}", "episodes")
+        if not self.max_wall_clock_s > 0:
+            raise ConfigError(f"must be > 0, got {self.max_wall_clock_s}", "max_wall_clock_s")
+        if self.parallel < 1:
+            raise ConfigError(f"must be >= 1, got {self.parallel}", "parallel")
+
+
+@dataclass(frozen=True)
+class Job:
+    scenario: str
+    variant: str
+    seed: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.scenario}__{self.variant}__{self.seed}"
+
+
+def plan(cfg: SweepConfig) -> list[Job]:
+    """Every job of the grid, in run order."""
+    jobs = []
+    for scenario in cfg.scenarios:
+        for seed in range(max(cfg.seeds.values(), default=0)):
+            jobs += [Job(scenario, v, seed) for v, n in cfg.seeds.items() if seed < n]
+    return jobs
+
+
+def job_state(run_dir: Path) -> str:
+    """``done`` (a finished run), ``partial`` (a checkpoint to resume) or ``new``."""
+    summary = run_dir / "summary.json"
+    if summary.is_file() and (run_dir / "policy.pt").is_file():
+        try:
+            reason = str(json.loads(summary.read_text()).get("stop_reason", ""))
+        except (OSError, ValueError):
+            reason = ""
+        if reason and not reason.startswith("signal"):
+            return "done"
+    ckpts = run_dir / "checkpoints"
+    if ckpts.is_dir() and any(p.name.startswith("ckpt_") for p in ckpts.iterdir()):
+        return "partial"
+    return "new"
+
+
+def _command(cfg: SweepConfig, job: Job, state: str) -> list[str]:
+    run_dir = cfg.runs_dir / job.name
+    if state == "partial":
+        return [sys.executable, str(TRAIN_SCRIPT), "--resume", str(run_dir)]
+    return [
+        sys.executable,
+        str(TRAIN_SCRIPT),
+        "--scenario", job.scenario,
+        "--variant", job.variant,
+        "--seed", str(job.seed),
+        "--episodes", str(cfg.episodes),
+        "--wall-clock-s", str(cfg.max_wall_clock_s),
+        "--threads", "1",
+        "--out", str(cfg.runs_dir),
+        "--run-name", job.name,
+        "--set", f"checkpoint.every_episodes={cfg.checkpoint_every}",
+    ]  # fmt: skip
+
+
+def run_sweep(cfg: SweepConfig, *, log: Callable[[str], None] = print) -> dict[str, str]:
+    """Train every job that is not done, ``cfg.parallel`` at a time. Returns job name -> final state.
+
+    SIGTERM / SIGINT are passed on to the running trainings, which checkpoint and exit; the sweep then
+    returns, and the same call later resumes them.
+    """
+    cfg.runs_dir.mkdir(parents=True, exist_ok=True)
+    pending = [j for j in plan(cfg) if job_state(cfg.runs_dir / j.name) != "done"]
+    log(f"[sweep] {len(plan(cfg)) - len(pending)} of {len(plan(cfg))} jobs done; {len(pending)} to run")
+    running: dict[str, tuple[subprocess.Popen[bytes], object]] = {}
+    stopping = False
+
+    def stop(signum: int, _frame: object) -> None:
+        nonlocal stopping
+        stopping = True
+        for proc, _ in running.values():
+            proc.send_signal(signum)
+
+    old = {s: signal.signal(s, stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MUJOCO_GL": "egl"}
+    try:
+        while pending or running:
+            while pending and not stopping and len(running) < cfg.parallel:
+                job = pending.pop(0)
+                run_dir = cfg.runs_dir / job.name
+                state = job_state(run_dir)
+                if state == "new" and run_dir.exists():
+                    shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to keep
+                logf = open(cfg.runs_dir / f"{job.name}.log", "ab")  # noqa: SIM115 (closed on exit)
+                log(f"[sweep] {'resume' if state == 'partial' else 'start'} {job.name}")
+                proc = subprocess.Popen(
+                    _command(cfg, job, state), stdout=logf, stderr=subprocess.STDOUT, env=env, cwd=ROOT
+                )
+                running[job.name] = (proc, logf)
+            time.sleep(2.0)
+            for name, (proc, logf) in list(running.items()):
+                if proc.poll() is not None:
+                    logf.close()  # type: ignore[attr-defined]
+                    del running[name]
+                    log(f"[sweep] {name}: exit {proc.returncode}, {job_state(cfg.runs_dir / name)}")
+            if stopping and not running:
+                break
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+    return {j.name: job_state(cfg.runs_dir / j.name) for j in plan(cfg)}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--runs-dir", type=Path, default=SweepConfig.runs_dir)
+    p.add_argument("--scenarios", default=",".join(SweepConfig.scenarios))
+    p.add_argument("--parallel", type=int, default=SweepConfig.parallel)
+    args = p.parse_args(argv)
+    cfg = SweepConfig(
+        scenarios=tuple(s for s in args.scenarios.split(",") if s),
+        runs_dir=args.runs_dir,
+        parallel=args.parallel,
+    )
+    states = run_sweep(cfg)
+    print(json.dumps(states, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

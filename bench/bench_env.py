@@ -19,8 +19,8 @@ import time
 import numpy as np
 
 import saccl  # noqa: F401
-from saccl.envs.rad_search import RadSearchEnv
 from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
+from saccl.task.env import RadSearchEnv
 
 
 def bench_scenario(name: str, steps: int, blocks: int = 20) -> dict:
@@ -57,9 +57,14 @@ def bench_scenario(name: str, steps: int, blocks: int = 20) -> dict:
         reset_t.append((time.perf_counter() - t) / 5)
     step_s, floor_s = statistics.median(step_t), statistics.median(floor_t)
     ratios = [a / b for a, b in zip(step_t, floor_t, strict=True)]
-    return {"scenario": name, "step_ms": step_s * 1e3, "steps_per_s": 1.0 / step_s,
-            "reset_ms": statistics.median(reset_t) * 1e3, "physics_ms": floor_s * 1e3,
-            "ratio": statistics.median(ratios)}
+    return {
+        "scenario": name,
+        "step_ms": step_s * 1e3,
+        "steps_per_s": 1.0 / step_s,
+        "reset_ms": statistics.median(reset_t) * 1e3,
+        "physics_ms": floor_s * 1e3,
+        "ratio": statistics.median(ratios),
+    }
 
 
 def main() -> None:
@@ -67,14 +72,20 @@ def main() -> None:
     p.add_argument("--steps", type=int_in(1), default=3000)
     p.add_argument("--scenarios", nargs="+", default=["free", "fixed", "unknown"])
     args = p.parse_args()
-    print(f"# bench_env  {time.strftime('%Y-%m-%d %H:%M')}  {platform.processor() or platform.machine()}  "
-          f"python {platform.python_version()}")
-    print("| scenario | env step (ms) | steps/s | reset (ms) | physics floor per 1 s period (ms) | step / floor |")
+    print(
+        f"# bench_env  {time.strftime('%Y-%m-%d %H:%M')}  {platform.processor() or platform.machine()}  "
+        f"python {platform.python_version()}"
+    )
+    print(
+        "| scenario | env step (ms) | steps/s | reset (ms) | physics floor per 1 s period (ms) | step / floor |"
+    )
     print("|---|---|---|---|---|---|")
     for name in args.scenarios:
         r = bench_scenario(name, args.steps)
-        print(f"| {r['scenario']} | {r['step_ms']:.3f} | {r['steps_per_s']:.0f} | {r['reset_ms']:.3f} | "
-              f"{r['physics_ms']:.3f} | {r['ratio']:.2f} |")
+        print(
+            f"| {r['scenario']} | {r['step_ms']:.3f} | {r['steps_per_s']:.0f} | {r['reset_ms']:.3f} | "
+            f"{r['physics_ms']:.3f} | {r['ratio']:.2f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap, slab_chords  # noqa: E402
+from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap, slab_chords  # noqa: E402
 
 
 def boxes(k: int, rng: np.random.Generator) -> np.ndarray:
@@ -70,9 +70,9 @@ def main(argv: list[str] | None = None) -> int:
                 ms = time_updates(n, k, args.repeats, args.rounds, known)
                 print(f"| {n} | {k} | {'given' if known else 'estimated'} | {ms:.3f} |")
     # Slab chords for many segments at once, against one mj_ray march per segment.
-    from saccl.radiation import ChordTracer
-    from saccl.scenario import Obstacle
-    from saccl.world import World
+    from saccl.sim.radiation import ChordTracer
+    from saccl.sim.world import World
+    from saccl.task.scenario import Obstacle
 
     rng = np.random.default_rng(1)
     b = boxes(7, rng)

@@ -24,10 +24,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 
-from saccl.envs.rad_search import RadSearchEnv  # noqa: E402
-from saccl.recording import RecordingConfig, RerunRecorder  # noqa: E402
+from saccl.review.recording import RecordingConfig, RerunRecorder  # noqa: E402
+from saccl.review.video import VideoRecorder  # noqa: E402
 from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
-from saccl.video import VideoRecorder  # noqa: E402
+from saccl.task.env import RadSearchEnv  # noqa: E402
 
 
 def not_recording(env, out: Path):
@@ -86,14 +86,18 @@ def main() -> None:
         sizes = {n: sum(f.stat().st_size for f in d.iterdir()) for n, d in dirs.items() if d.is_dir()}
         sizes.pop("recorder, episode not recorded", None)  # only its untimed episode 0
 
-    print(f"{platform.processor() or platform.machine()}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, "
-          f"{args.scenario}, {args.episodes} episodes, {steps} steps, 480x480 frames, JPEG 75")
+    print(
+        f"{platform.processor() or platform.machine()}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, "
+        f"{args.scenario}, {args.episodes} episodes, {steps} steps, 480x480 frames, JPEG 75"
+    )
     base = per_step["bare env"]
     print(f"{'variant':40s} {'ms/step':>8s} {'overhead ms/step':>17s} {'file kB/step':>13s}")
     for name, ts in per_step.items():
         over = statistics.median(t - b for t, b in zip(ts, base, strict=True)) * 1e3
         size = f"{sizes[name] / steps / 1e3:13.1f}" if name in sizes else ""
-        print(f"{name:40s} {statistics.median(ts) * 1e3:8.2f} {'' if name == 'bare env' else f'{over:17.2f}'} {size}")
+        print(
+            f"{name:40s} {statistics.median(ts) * 1e3:8.2f} {'' if name == 'bare env' else f'{over:17.2f}'} {size}"
+        )
 
 
 if __name__ == "__main__":

@@ -32,10 +32,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from saccl.envs.rad_search import RadSearchEnv  # noqa: E402
-from saccl.evaluation import EvalConfig, evaluate, load_policy  # noqa: E402
+from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy  # noqa: E402
 from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
-from saccl.testset import load_testset  # noqa: E402
+from saccl.task.env import RadSearchEnv  # noqa: E402
+from saccl.task.testset import load_testset  # noqa: E402
 from saccl.training import make_config, train  # noqa: E402
 
 RUNS = ("sb3", "ours_sac", "ours_saccl")
@@ -183,8 +183,12 @@ def main(argv: list[str] | None = None) -> int:
                 flush=True,
             )
 
-    print(f"\n{args.steps} env steps each, seed {args.seed}, scenario {args.scenario}, test set {args.testset}")
-    print("| run | episodes | updates | train wall (s) | env steps/s | updates/s | test success | mean error (m) |")
+    print(
+        f"\n{args.steps} env steps each, seed {args.seed}, scenario {args.scenario}, test set {args.testset}"
+    )
+    print(
+        "| run | episodes | updates | train wall (s) | env steps/s | updates/s | test success | mean error (m) |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for name, r in results.items():
         print(
@@ -198,7 +202,9 @@ def main(argv: list[str] | None = None) -> int:
                 ours = results[name]["env_steps"] / results[name]["train_s"]
                 print(f"throughput {name} / sb3: {ours / sb3:.2f}x")
     if args.json:
-        args.json.write_text(json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "results": results}, indent=2))
+        args.json.write_text(
+            json.dumps({"args": {k: str(v) for k, v in vars(args).items()}, "results": results}, indent=2)
+        )
     return 0
 
 

@@ -34,8 +34,8 @@ import torch  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp  # noqa: E402
 
 from saccl.agents import find_lstm, make_actor, make_learner  # noqa: E402
+from saccl.agents.replay import EPISODE_KEY, make_replay_buffer, update_priorities  # noqa: E402
 from saccl.config import override, parse_overrides  # noqa: E402
-from saccl.replay import EPISODE_KEY, make_replay_buffer, update_priorities  # noqa: E402
 from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
 from saccl.training import make_config, make_env, train  # noqa: E402
 
@@ -44,9 +44,13 @@ def parse_args() -> argparse.Namespace:
     p = CliParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="fixed")
     p.add_argument("--variant", default="saccl")
-    p.add_argument("--hidden", type=int_in(1), default=None, help="width of both hidden layers (default: config)")
+    p.add_argument(
+        "--hidden", type=int_in(1), default=None, help="width of both hidden layers (default: config)"
+    )
     p.add_argument("--batch", type=int_in(1), default=None, help="batch size (default: config)")
-    p.add_argument("--utd", type=float_in(0.0, 1e12), default=None, help="updates per env step (default: config)")
+    p.add_argument(
+        "--utd", type=float_in(0.0, 1e12), default=None, help="updates per env step (default: config)"
+    )
     p.add_argument("--threads", type=int_in(1), nargs="+", default=[1, 2])
     p.add_argument("--compile", action="store_true", help="torch.compile the loss")
     p.add_argument("--updates", type=int_in(1), default=200, help="timed gradient steps")
@@ -55,7 +59,10 @@ def parse_args() -> argparse.Namespace:
         "--train-steps", type=int_in(0), default=1500, help="env steps of the train() measurement (0: skip)"
     )
     p.add_argument(
-        "--episode-len", type=float_in(0.0, 1e12), default=100.0, help="steps per episode for 'per 1000 episodes'"
+        "--episode-len",
+        type=float_in(0.0, 1e12),
+        default=100.0,
+        help="steps per episode for 'per 1000 episodes'",
     )
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--json", type=Path, help="also write the results here")

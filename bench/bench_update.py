@@ -37,7 +37,7 @@ from torch import nn  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp  # noqa: E402
 
 from saccl.agents import Learner, SACLossLearner, TwinQ, make_actor  # noqa: E402
-from saccl.replay import EPISODE_KEY, make_replay_buffer, update_priorities  # noqa: E402
+from saccl.agents.replay import EPISODE_KEY, make_replay_buffer, update_priorities  # noqa: E402
 from saccl.training import make_config, make_env  # noqa: E402
 
 

@@ -70,7 +70,9 @@ def classify(frames: list[str]) -> str | None:
     if child.startswith(("make_env (", "make_actor (", "make_learner (", "make_replay_buffer (")):
         return "setup"
     if child.startswith(("EnvBase.step (", "EnvBase.reset (", "TransformedEnv.", "GymWrapper.")):
-        return "env: simulation" if any(f.startswith("RadSearchEnv.") for f in below) else "env: TorchRL wrapper"
+        return (
+            "env: simulation" if any(f.startswith("RadSearchEnv.") for f in below) else "env: TorchRL wrapper"
+        )
     if "replay_buffers" in child:
         return "replay"
     if child.startswith("Module._wrapped_call_impl ("):  # the loop's only direct module call: actor(td)
@@ -109,7 +111,9 @@ train(make_config(overrides=over))
 
 def main(argv: list[str] | None = None) -> int:
     p = CliParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--steps", type=int_in(1), default=3000, help="env steps to profile after 256 warm-up steps")
+    p.add_argument(
+        "--steps", type=int_in(1), default=3000, help="env steps to profile after 256 warm-up steps"
+    )
     p.add_argument("--rate", type=int_in(1), default=100, help="py-spy samples per second")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
     p.add_argument("--raw", type=Path, default=None, help="keep py-spy's raw samples in this file")
@@ -120,11 +124,26 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         raw = args.raw or Path(tmp) / "profile.txt"
         code = CHILD.format(root=str(ROOT), out=tmp, steps=256 + args.steps, sets=args.set)
-        cmd = [spy, "record", "--format", "raw", "-r", str(args.rate), "-o", str(raw), "--", sys.executable, "-c", code]
+        cmd = [
+            spy,
+            "record",
+            "--format",
+            "raw",
+            "-r",
+            str(args.rate),
+            "-o",
+            str(raw),
+            "--",
+            sys.executable,
+            "-c",
+            code,
+        ]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
         counts = parse_raw(raw)
     total = sum(counts.values())
-    print(f"py-spy profile of train(): {args.steps} steady-state env steps, {total} samples at {args.rate} Hz")
+    print(
+        f"py-spy profile of train(): {args.steps} steady-state env steps, {total} samples at {args.rate} Hz"
+    )
     loop = sum(v for k, v in counts.items() if k not in ("eval", "checkpoint", "setup"))
     print("| bucket | share of train() | share of the step loop (eval, checkpoint, setup left out) |")
     print("|---|---|---|")

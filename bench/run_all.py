@@ -33,13 +33,17 @@ BENCH = ROOT / "bench"
 
 
 def machine() -> str:
-    """``saccl.reports.machine_description()`` plus memory, load and the bench-only versions."""
+    """``saccl.evaluation.reports.machine_description()`` plus memory, load and the bench-only versions."""
     sys.path.insert(0, str(ROOT))
-    from saccl.reports import machine_description
+    from saccl.evaluation.reports import machine_description
 
     extra = []
     try:
-        kb = int(next(ln for ln in Path("/proc/meminfo").read_text().splitlines() if ln.startswith("MemTotal")).split()[1])
+        kb = int(
+            next(
+                ln for ln in Path("/proc/meminfo").read_text().splitlines() if ln.startswith("MemTotal")
+            ).split()[1]
+        )
         extra.append(f"{kb / 2**20:.0f} GiB")
     except (OSError, StopIteration, ValueError):
         pass
@@ -75,21 +79,35 @@ def main(argv: list[str] | None = None) -> int:
     print("# saccl benchmarks\n")
     print(f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}")
     print(f"- machine: {machine()}")
-    print(f"- command: python bench/run_all.py {' '.join(argv if argv is not None else sys.argv[1:])}".rstrip())
+    print(
+        f"- command: python bench/run_all.py {' '.join(argv if argv is not None else sys.argv[1:])}".rstrip()
+    )
     q = args.quick
     rc = 0
     if "env" not in args.skip:
         rc |= section("Environment", "bench_env.py", ["--steps", "300" if q else "3000"])
     if "train" not in args.skip:
-        sizes = ["--threads", "1", "--updates", "30" if q else "300", "--env-steps", "100" if q else "1000",
-                 "--train-steps", "300" if q else "3000"]
+        sizes = [
+            "--threads",
+            "1",
+            "--updates",
+            "30" if q else "300",
+            "--env-steps",
+            "100" if q else "1000",
+            "--train-steps",
+            "300" if q else "3000",
+        ]
         rc |= section("Training throughput (defaults: 128x128, batch 128)", "bench_train.py", sizes)
         rc |= section(
-            "Training throughput (the paper's 256x256, batch 256)", "bench_train.py", [*sizes, "--hidden", "256", "--batch", "256"]
+            "Training throughput (the paper's 256x256, batch 256)",
+            "bench_train.py",
+            [*sizes, "--hidden", "256", "--batch", "256"],
         )
     if "update" not in args.skip:
         rc |= section(
-            "One update: SACLoss vs Learner vs plain PyTorch", "bench_update.py", ["--rounds", "2" if q else "10"]
+            "One update: SACLoss vs Learner vs plain PyTorch",
+            "bench_update.py",
+            ["--rounds", "2" if q else "10"],
         )
     if "profile" not in args.skip:
         rc |= section("Profile", "profile_train.py", ["--steps", "300" if q else "3000"])
@@ -97,7 +115,9 @@ def main(argv: list[str] | None = None) -> int:
         rc |= section("Peer: Stable-Baselines3 SAC", "bench_sb3.py", ["--steps", "2300" if q else "20000"])
     if args.time_to_success:
         rc |= section(
-            "Time to success", "time_to_success.py", ["--seeds", "0", "1", "2", "--wall-clock-s", "300" if q else "1800"]
+            "Time to success",
+            "time_to_success.py",
+            ["--seeds", "0", "1", "2", "--wall-clock-s", "300" if q else "1800"],
         )
     return 1 if rc else 0
 

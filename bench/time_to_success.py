@@ -96,8 +96,8 @@ def test_scores(run_dir: Path, scenario: str, at_min: tuple[float, ...] = TEST_A
     policy file and modification time: a resumed run rewrites policy.pt)."""
     import json
 
-    from saccl.evaluation import EvalConfig, evaluate, load_policy, set_single_thread
-    from saccl.testset import load_testset
+    from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
+    from saccl.task.testset import load_testset
 
     set_single_thread()  # as eval/evaluate.py: the same numbers as a user's evaluation of that policy
 
@@ -120,7 +120,9 @@ def test_scores(run_dir: Path, scenario: str, at_min: tuple[float, ...] = TEST_A
 
 
 def test_report(runs: list[Path], scenario: str, at_min: tuple[float, ...] = TEST_AT_MIN) -> None:
-    print(f"\nShipped `{scenario}` test set (100 cases): success / mean steps of the policy held at each wall time")
+    print(
+        f"\nShipped `{scenario}` test set (100 cases): success / mean steps of the policy held at each wall time"
+    )
     print("| run | " + " | ".join(f"at {m:g} min" for m in at_min) + " |")
     print("|---|" + "---|" * len(at_min))
     per_min: dict[str, list[float]] = {f"{m:g}": [] for m in at_min}
@@ -135,16 +137,30 @@ def test_report(runs: list[Path], scenario: str, at_min: tuple[float, ...] = TES
         print(f"| {run.name} | " + " | ".join(cells) + " |")
     for key, vals in per_min.items():
         if vals:
-            print(f"at {key} min: {len(vals)} runs, min {min(vals):.2f}, median {statistics.median(vals):.2f}, max {max(vals):.2f}")
+            print(
+                f"at {key} min: {len(vals)} runs, min {min(vals):.2f}, median {statistics.median(vals):.2f}, max {max(vals):.2f}"
+            )
 
 
 def launch(args, seed: int, out: Path) -> tuple[subprocess.Popen, Path]:
     name = f"{args.scenario}__{args.variant or 'default'}__{seed}"
     cmd = [
-        sys.executable, str(ROOT / "train" / "sac.py"),
-        "--scenario", args.scenario, "--seed", str(seed), "--out", str(out), "--run-name", name,
-        "--wall-clock-s", str(args.wall_clock_s), "--threads", "1",
-        "--set", "log.progress=false",
+        sys.executable,
+        str(ROOT / "train" / "sac.py"),
+        "--scenario",
+        args.scenario,
+        "--seed",
+        str(seed),
+        "--out",
+        str(out),
+        "--run-name",
+        name,
+        "--wall-clock-s",
+        str(args.wall_clock_s),
+        "--threads",
+        "1",
+        "--set",
+        "log.progress=false",
     ]
     if args.variant:
         cmd += ["--variant", args.variant]
@@ -160,8 +176,10 @@ def fmt_min(s: float) -> str:
 
 def report(runs: list[Path], at_min: tuple[float, ...] = (10, 20, 30)) -> None:
     print(
-        "| run | " + " | ".join(f"{int(lv * 100)}%: episode / env steps / min" for lv in LEVELS)
-        + "".join(f" | at {m:g} min" for m in at_min) + " | best | last | episodes | min |"
+        "| run | "
+        + " | ".join(f"{int(lv * 100)}%: episode / env steps / min" for lv in LEVELS)
+        + "".join(f" | at {m:g} min" for m in at_min)
+        + " | best | last | episodes | min |"
     )
     print("|---|" + "---|" * len(LEVELS) + "---|" * len(at_min) + "---|---|---|---|")
     reached: dict[float, list[dict | None]] = {lv: [] for lv in LEVELS}
@@ -170,12 +188,18 @@ def report(runs: list[Path], at_min: tuple[float, ...] = (10, 20, 30)) -> None:
         for lv in LEVELS:
             r = first_reach(run, lv)
             reached[lv].append(r)
-            cells.append("not reached" if r is None else f"{r['episode']} / {r['env_steps']} / {fmt_min(r['wall_s'])}")
+            cells.append(
+                "not reached" if r is None else f"{r['episode']} / {r['env_steps']} / {fmt_min(r['wall_s'])}"
+            )
         s = run_summary(run)
         for m in at_min:
             v = success_at(run, m) if s["wall_s"] >= 60.0 * m * 0.98 else None  # "-": the run was shorter
             cells.append("-" if v is None else f"{v:.2f}")
-        print(f"| {run.name} | " + " | ".join(cells) + f" | {s['best']:.2f} | {s['last']:.2f} | {s['episodes']} | {fmt_min(s['wall_s'])} |")
+        print(
+            f"| {run.name} | "
+            + " | ".join(cells)
+            + f" | {s['best']:.2f} | {s['last']:.2f} | {s['episodes']} | {fmt_min(s['wall_s'])} |"
+        )
     for lv in LEVELS:
         got = [r for r in reached[lv] if r is not None]
         n = len(reached[lv])
@@ -186,8 +210,10 @@ def report(runs: list[Path], at_min: tuple[float, ...] = (10, 20, 30)) -> None:
             med_t, med_e = statistics.median(key), statistics.median(eps)
             rng_t = f"{fmt_min(min(r['wall_s'] for r in got))}-{fmt_min(max(r['wall_s'] for r in got))}"
             rng_e = f"{min(r['episode'] for r in got)}-{max(r['episode'] for r in got)}"
-            print(f"{int(lv * 100)}%: reached by {len(got)}/{n}; median {fmt_min(med_t)} min (range {rng_t}), "
-                  f"median {med_e:.0f} episodes (range {rng_e})")
+            print(
+                f"{int(lv * 100)}%: reached by {len(got)}/{n}; median {fmt_min(med_t)} min (range {rng_t}), "
+                f"median {med_e:.0f} episodes (range {rng_e})"
+            )
         else:
             print(f"{int(lv * 100)}%: reached by {len(got)}/{n}; no median")
 
@@ -197,7 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", default="fixed")
     p.add_argument("--seeds", type=int_in(0), nargs="+", default=[0, 1, 2])
     p.add_argument("--parallel", type=int_in(1), default=2, help="runs at a time (default 2: one per core)")
-    p.add_argument("--wall-clock-s", type=float_in(0.0, 1e12), default=1800.0, help="limit per run, s (default 1800)")
+    p.add_argument(
+        "--wall-clock-s", type=float_in(0.0, 1e12), default=1800.0, help="limit per run, s (default 1800)"
+    )
     p.add_argument("--out", type=Path, default=ROOT / "runs" / "tts", help="parent of the run dirs")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config overrides")
     p.add_argument("--variant", default=None, help="training variant (default: train/sac.py's default)")
@@ -225,7 +253,10 @@ def main(argv: list[str] | None = None) -> int:
             if proc.poll() is not None:
                 running.remove((proc, run))
                 done.append(run)
-                print(f"finished {run.name} (exit {proc.returncode}) at {fmt_min(time.perf_counter() - t0)} min", flush=True)
+                print(
+                    f"finished {run.name} (exit {proc.returncode}) at {fmt_min(time.perf_counter() - t0)} min",
+                    flush=True,
+                )
                 if proc.returncode != 0:
                     print(f"  see {args.out / (run.name + '.log')}", flush=True)
     report(sorted(done))

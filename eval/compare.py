@@ -29,9 +29,7 @@ from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = CliParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = CliParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
         "--scenario",
         default="fixed",
@@ -44,7 +42,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--variants", default="sac,sac_cl,sac_lstm,saccl", help="comma-separated (default all four)"
     )
     p.add_argument(
-        "--episodes", type=int_in(1), default=8000, help="training budget per variant (default 8000, the paper's)"
+        "--episodes",
+        type=int_in(1),
+        default=8000,
+        help="training budget per variant (default 8000, the paper's)",
     )
     p.add_argument("--seed", type=int_in(0), default=0, help="training seed, the same for every variant")
     p.add_argument("--runs-dir", type=Path, default=Path("runs/compare"))
@@ -93,8 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is not None:  # before any training starts
         check_writable_dir(args.out, "--out")
     from saccl.config import ConfigError, parse_overrides
-    from saccl.evaluation import AblationConfig, EvalConfig
-    from saccl.reports import run_ablation
+    from saccl.evaluation.protocol import AblationConfig, EvalConfig
+    from saccl.evaluation.reports import run_ablation
 
     try:
         runs = {}

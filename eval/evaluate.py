@@ -89,9 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     gl_problem = pop_invalid_gl_backend()  # before anything imports mujoco
 
     from saccl.config import ConfigError
-    from saccl.evaluation import EvalConfig, RecordingEnvs, evaluate, load_policy, set_single_thread
-    from saccl.reports import summary_markdown, write_report
-    from saccl.testset import load_testset
+    from saccl.evaluation.protocol import EvalConfig, RecordingEnvs, evaluate, load_policy, set_single_thread
+    from saccl.evaluation.reports import summary_markdown, write_report
+    from saccl.task.testset import load_testset
 
     try:
         full = load_testset(args.testset)
@@ -106,8 +106,10 @@ def main(argv: list[str] | None = None) -> int:
         plot_cases = None if args.plot_cases is None else _positions(args.plot_cases, chosen, "--plot-cases")
         video_cases = _positions(args.video_cases, chosen, "--video-cases")
         loaded = load_policy(args.policy, seed=args.seed, arena_m=testset[0].case.arena)
-        renders = args.video is not None or bool(args.video_cases) or (
-            args.record is not None and args.record_frames_every > 0
+        renders = (
+            args.video is not None
+            or bool(args.video_cases)
+            or (args.record is not None and args.record_frames_every > 0)
         )
         if gl_problem and renders:
             raise ConfigError(gl_problem, "--video" if args.video is not None else "--record")

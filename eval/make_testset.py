@@ -22,9 +22,7 @@ from saccl.safeio import CliParser, check_writable_dir, int_in, user_errors  # n
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = CliParser(
-        description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = CliParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--paper", action="store_true", help="write the three shipped protocols into --out-dir")
     p.add_argument("--out-dir", type=Path, default=None, help="with --paper: folder (default eval/testsets)")
     p.add_argument("--scenario", help="built-in scenario name or scenario file")
@@ -50,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as done:  # --help, or a usage error (already printed as one line)
         return int(done.code or 0)
     from saccl.config import ConfigError, parse_overrides
-    from saccl.testset import (
+    from saccl.task.testset import (
         PAPER_TESTSETS,
         GroupSpec,
         generate_testset,

@@ -21,7 +21,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=None, help="image path (default RUN/training_curves.png)")
     p.add_argument("--window", type=int_in(1), default=50, help="rolling-mean window, episodes (default 50)")
     args = p.parse_args(argv)
-    from saccl.reports import plot_training_curves
+    from saccl.evaluation.reports import plot_training_curves
     from saccl.safeio import check_writable_dir
 
     if args.out is not None:

@@ -27,9 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = CliParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = CliParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
         "--runs-dir", type=Path, default=Path("runs"), help="where to look for finished runs (default runs/)"
     )
@@ -48,8 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     check_writable_dir(args.out.parent, "--out")  # before the evaluations run
     check_writable_dir(args.work, "--work")
     from saccl.config import ConfigError
-    from saccl.evaluation import ABLATION_VARIANTS, AblationConfig, EvalConfig
-    from saccl.reports import find_runs, results_markdown, run_ablation
+    from saccl.evaluation.protocol import ABLATION_VARIANTS, AblationConfig, EvalConfig
+    from saccl.evaluation.reports import find_runs, results_markdown, run_ablation
 
     records = []
     try:

@@ -15,7 +15,7 @@ import gymnasium as gym
 __version__ = "0.1.0"
 
 BUILTIN_SCENARIOS = ("free", "fixed", "unknown")
-_ENTRY = "saccl.envs.rad_search:RadSearchEnv"
+_ENTRY = "saccl.task.env:RadSearchEnv"
 
 
 def _register() -> None:

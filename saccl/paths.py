@@ -34,3 +34,8 @@ def robot_xml() -> Path:
 
 def arena_xml() -> Path:
     return mjcf_dir() / ARENA_XML
+
+
+def testsets_dir() -> Path:
+    """``eval/testsets/`` of the source checkout (the shipped test sets are not in a wheel)."""
+    return _PKG.parent / "eval" / "testsets"

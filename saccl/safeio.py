@@ -343,11 +343,11 @@ def float_in(lo: float, hi: float):
 
 def user_errors() -> tuple[type[BaseException], ...]:
     """The exceptions a CLI reports as ``error: ...`` with exit status 2 (bad input, not a bug)."""
-    from saccl.scenario import SamplingError
+    from saccl.task.scenario import SamplingError
 
     out: list[type[BaseException]] = [ConfigError, SamplingError]
     try:
-        from saccl.replay import ReplayError
+        from saccl.agents.replay import ReplayError
         from saccl.training.checkpoint import CheckpointError
 
         out += [CheckpointError, ReplayError]

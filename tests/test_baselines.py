@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from saccl.baselines import (
+from saccl.config import ConfigError
+from saccl.evaluation.baselines import (
     BASELINES,
     Decoded,
     GradientPolicy,
@@ -13,10 +14,9 @@ from saccl.baselines import (
     RandomPolicy,
     make_baseline,
 )
-from saccl.config import ConfigError
-from saccl.envs.rad_search import EnvConfig, ObservationConfig, RadSearchEnv
-from saccl.evaluation import Policy
-from saccl.scenario import Case, Obstacle
+from saccl.evaluation.protocol import Policy
+from saccl.task.env import EnvConfig, ObservationConfig, RadSearchEnv
+from saccl.task.scenario import Case, Obstacle
 
 
 def case(source=(10.0, 9.0), start=(10.0, 2.0), yaw=math.pi / 2, obstacles=(), max_steps=60):
@@ -54,7 +54,7 @@ def test_baselines_are_policies_with_unit_actions(name):
     env = RadSearchEnv("fixed")
     obs, _ = env.reset(seed=3)
     if hasattr(pol, "set_site"):  # the estimator baselines get the map, as the evaluation gives it
-        from saccl.estimation import SiteMap
+        from saccl.estimation.filter import SiteMap
 
         pol.set_site(SiteMap.from_case(env.case))
     pol.reset(3)

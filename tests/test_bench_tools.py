@@ -25,13 +25,47 @@ TRAIN = "train (saccl/training/loop.py:520)"
 @pytest.mark.parametrize(
     "below, bucket",
     [
-        (["train.<locals>.update (saccl/training/loop.py:395)", "Module._call_impl (torch/nn/modules/module.py:1)"], "update"),
-        (["train.<locals>.update (saccl/training/loop.py:392)", "TensorDictReplayBuffer.sample (torchrl/data/replay_buffers/replay_buffers/tensordict.py:481)"], "replay"),
-        (["train.<locals>.update (saccl/training/loop.py:404)", "update_priorities (saccl/replay.py:195)"], "replay"),
-        (["EnvBase.step (torchrl/envs/common.py:2391)", "GymWrapper._step (torchrl/envs/libs/gym.py:1)", "RadSearchEnv.step (saccl/envs/rad_search.py:280)"], "env: simulation"),
-        (["EnvBase.step (torchrl/envs/common.py:2391)", "RewardSum._step (torchrl/envs/transforms/_reward.py:554)"], "env: TorchRL wrapper"),
+        (
+            [
+                "train.<locals>.update (saccl/training/loop.py:395)",
+                "Module._call_impl (torch/nn/modules/module.py:1)",
+            ],
+            "update",
+        ),
+        (
+            [
+                "train.<locals>.update (saccl/training/loop.py:392)",
+                "TensorDictReplayBuffer.sample (torchrl/data/replay_buffers/replay_buffers/tensordict.py:481)",
+            ],
+            "replay",
+        ),
+        (
+            [
+                "train.<locals>.update (saccl/training/loop.py:404)",
+                "update_priorities (saccl/agents/replay.py:195)",
+            ],
+            "replay",
+        ),
+        (
+            [
+                "EnvBase.step (torchrl/envs/common.py:2391)",
+                "GymWrapper._step (torchrl/envs/libs/gym.py:1)",
+                "RadSearchEnv.step (saccl/task/env.py:280)",
+            ],
+            "env: simulation",
+        ),
+        (
+            [
+                "EnvBase.step (torchrl/envs/common.py:2391)",
+                "RewardSum._step (torchrl/envs/transforms/_reward.py:554)",
+            ],
+            "env: TorchRL wrapper",
+        ),
         (["Module._wrapped_call_impl (torch/nn/modules/module.py:1778)"], "policy"),
-        (["_maybe_delay_init.<locals>.wrapper (torchrl/data/replay_buffers/replay_buffers/base.py:118)"], "replay"),
+        (
+            ["_maybe_delay_init.<locals>.wrapper (torchrl/data/replay_buffers/replay_buffers/base.py:118)"],
+            "replay",
+        ),
         (["train.<locals>.run_eval (saccl/training/loop.py:443)"], "eval"),
         (["step_mdp (torchrl/envs/utils.py:491)"], "loop glue"),
         ([], "loop glue"),

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from saccl.config import ConfigError, from_dict
-from saccl.curriculum import WHOLE_AREA, CurriculumConfig, RegionCurriculum
-from saccl.scenario import Region, Scenario
+from saccl.task.scenario import Region, Scenario
+from saccl.training.curriculum import WHOLE_AREA, CurriculumConfig, RegionCurriculum
 
 AREA = Region((0.0, 20.0), (0.0, 20.0))
 
@@ -111,7 +111,9 @@ def test_expanding_mode_keeps_the_earlier_regions_in_the_mix():
         cur.record(success=True)
     assert seen == [(0.0, 5.0)] * 2 + [(0.0, 10.0)] * 2 + [(0.0, 15.0)] * 2 + [(0.0, 20.0)] * 2 + [None] * 2
     # the partition mode (the paper's) draws from the current band alone
-    part = RegionCurriculum(CurriculumConfig(episodes_per_region=2, success_threshold=None, mode="partition"), AREA)
+    part = RegionCurriculum(
+        CurriculumConfig(episodes_per_region=2, success_threshold=None, mode="partition"), AREA
+    )
     for _ in range(4):
         part.record(success=True)
     assert part.region.y == (10.0, 15.0)

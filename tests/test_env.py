@@ -10,14 +10,22 @@ from gymnasium.utils.env_checker import check_env
 
 import saccl  # noqa: F401  (registers the envs)
 from saccl.config import ConfigError
-from saccl.envs.rad_search import EnvConfig, ObservationConfig, RadSearchEnv, SpeedConfig
-from saccl.scenario import Case, load_scenario
+from saccl.task.env import EnvConfig, ObservationConfig, RadSearchEnv, SpeedConfig
+from saccl.task.scenario import Case, load_scenario
 
 
 def free_case(source=(10.0, 18.0), start=(10.0, 2.0), yaw=math.pi / 2, **kw):
     d = dict(
-        arena=(20.0, 20.0), source_xy=source, intensity_cpm=5520.0, background_cpm=20.0, start_xy=start,
-        start_yaw=yaw, obstacles=(), success_radius_m=0.5, max_steps=150, dwell_s=1.0,
+        arena=(20.0, 20.0),
+        source_xy=source,
+        intensity_cpm=5520.0,
+        background_cpm=20.0,
+        start_xy=start,
+        start_yaw=yaw,
+        obstacles=(),
+        success_radius_m=0.5,
+        max_steps=150,
+        dwell_s=1.0,
     )
     d.update(kw)
     return Case(**d)

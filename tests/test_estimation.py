@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap, slab_chords
-from saccl.radiation import ChordTracer, box_chord_analytic
-from saccl.scenario import Obstacle
-from saccl.world import World
+from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap, slab_chords
+from saccl.sim.radiation import ChordTracer, box_chord_analytic
+from saccl.sim.world import World
+from saccl.task.scenario import Obstacle
 
 SOURCE = (12.0, 14.0)
 I_CPM, B_CPM = 5520.0, 20.0
@@ -196,7 +196,7 @@ def test_update_cost_is_small():
 
 # ---------------------------------------------------------------------------------------------- env
 def test_belief_block_follows_the_env_filter_and_leaves_readings_unchanged():
-    from saccl.envs.rad_search import BELIEF_SIZE, RadSearchEnv
+    from saccl.task.env import BELIEF_SIZE, RadSearchEnv
 
     plain = RadSearchEnv("fixed")
     belief = RadSearchEnv("fixed", config={"observation": {"belief": True}})
@@ -225,9 +225,9 @@ def test_belief_block_follows_the_env_filter_and_leaves_readings_unchanged():
 # ---------------------------------------------------------------------------------------------- baselines
 @pytest.mark.parametrize("name", ["pf_greedy", "pf_infotaxis"])
 def test_estimator_baselines_find_sources(name):
-    from saccl.baselines import make_baseline
-    from saccl.evaluation import evaluate
-    from saccl.testset import load_testset
+    from saccl.evaluation.baselines import make_baseline
+    from saccl.evaluation.protocol import evaluate
+    from saccl.task.testset import load_testset
 
     ts = load_testset("fixed").subset(range(6))
     result = evaluate(make_baseline(name), ts, config=None)
@@ -236,7 +236,7 @@ def test_estimator_baselines_find_sources(name):
 
 
 def test_estimator_baseline_needs_the_site_map():
-    from saccl.baselines import make_baseline
+    from saccl.evaluation.baselines import make_baseline
 
     policy = make_baseline("pf_greedy")
     with pytest.raises(RuntimeError, match="set_site"):
@@ -245,7 +245,7 @@ def test_estimator_baseline_needs_the_site_map():
 
 # ---------------------------------------------------------------------------------------------- planning
 def test_first_leg_goes_round_a_box_and_straight_when_clear():
-    from saccl.planning import first_leg
+    from saccl.estimation.planning import first_leg
 
     boxes = np.array([[6.0, 10.0, 1.0, 1.0, 0.0], [14.0, 12.0, 1.0, 1.0, 0.0]])
     leg, length = first_leg((10.0, 2.0), (10.0, 18.0), boxes, 0.45, (20.0, 20.0))

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from saccl.config import ConfigError
-from saccl.envs.rad_search import RadSearchEnv
-from saccl.evaluation import (
+from saccl.evaluation.protocol import (
     EpisodeResult,
     EvalConfig,
     LoadedPolicy,
@@ -20,9 +19,10 @@ from saccl.evaluation import (
     run_episode,
     summarize,
 )
-from saccl.reports import read_episodes_csv, write_report
-from saccl.scenario import Case, Obstacle
-from saccl.testset import GroupSpec, TestCase, TestSet, generate_testset, save_testset
+from saccl.evaluation.reports import read_episodes_csv, write_report
+from saccl.task.env import RadSearchEnv
+from saccl.task.scenario import Case, Obstacle
+from saccl.task.testset import GroupSpec, TestCase, TestSet, generate_testset, save_testset
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -298,8 +298,8 @@ def test_trained_policy_adapter_is_deterministic_and_uses_the_saved_env_config(t
 
 # ---------------------------------------------------------------------------------------------- recording
 def test_record_writes_one_rrd_per_case_named_by_id(tmp_path):
-    pytest.importorskip("saccl.recording")
-    from saccl.evaluation import RecordingEnvs
+    pytest.importorskip("saccl.review.recording")
+    from saccl.evaluation.protocol import RecordingEnvs
 
     ts = hand_set().subset([0, 1])
     envs = RecordingEnvs(None, ts, record_dir=tmp_path / "rrd", record_frames_every=0)
@@ -314,7 +314,7 @@ def test_record_writes_one_rrd_per_case_named_by_id(tmp_path):
 
 
 def test_video_flags_are_checked(tmp_path):
-    from saccl.evaluation import RecordingEnvs
+    from saccl.evaluation.protocol import RecordingEnvs
 
     ts = hand_set()
     with pytest.raises(ConfigError, match="outside"):
@@ -324,8 +324,8 @@ def test_video_flags_are_checked(tmp_path):
 
 
 def test_video_of_chosen_cases(tmp_path):
-    pytest.importorskip("saccl.video")
-    from saccl.evaluation import RecordingEnvs
+    pytest.importorskip("saccl.review.video")
+    from saccl.evaluation.protocol import RecordingEnvs
 
     ts = hand_set().subset([0, 1])
     envs = RecordingEnvs(None, ts, video_dir=tmp_path / "vid", video_cases=[1], video_fps=4)

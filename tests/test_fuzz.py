@@ -25,8 +25,8 @@ from hypothesis import strategies as st
 from test_training import PY, ROOT, read_csv, small
 
 from saccl.config import ConfigError, load_file, to_dict
-from saccl.scenario import load_scenario
-from saccl.testset import load_testset
+from saccl.task.scenario import load_scenario
+from saccl.task.testset import load_testset
 from saccl.training import CheckpointError, make_config, train
 from saccl.training.checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint
 
@@ -277,6 +277,7 @@ def test_sigkill_at_random_moments_then_resume_leaves_one_consistent_record(tiny
     cmd = args
     for _attempt in range(2):
         proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
         # Wait for a newer checkpoint than the ones there (compare names: only `keep` of them are kept).
         def newest() -> str:
             return max((p.name for p in list_checkpoints(run)), default="") if run.exists() else ""

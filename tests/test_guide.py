@@ -9,7 +9,7 @@ import torch
 from test_training import small  # the training tests' quick-run overrides
 
 from saccl.config import ConfigError
-from saccl.envs.rad_search import EnvConfig, RadSearchEnv
+from saccl.task.env import EnvConfig, RadSearchEnv
 from saccl.training import load_run_config, make_config, train
 from saccl.training.checkpoint import latest_checkpoint, load_state
 from saccl.training.guide import Guide, GuideConfig
@@ -26,13 +26,16 @@ def test_probability_falls_linearly_and_off_means_never():
 
 
 def test_share_of_guided_episodes_follows_the_schedule():
-    guide = Guide(GuideConfig(policy="gradient", start_prob=0.5, end_prob=0.5), EnvConfig(), (20.0, 20.0), seed=3)
+    guide = Guide(
+        GuideConfig(policy="gradient", start_prob=0.5, end_prob=0.5), EnvConfig(), (20.0, 20.0), seed=3
+    )
     share = np.mean([guide.begin_episode(i) for i in range(2000)])
     assert 0.45 < share < 0.55
 
 
 @pytest.mark.parametrize(
-    "field, value", [("start_prob", 1.5), ("end_prob", -0.1), ("decay_episodes", 0), ("action_noise", float("nan"))]
+    "field, value",
+    [("start_prob", 1.5), ("end_prob", -0.1), ("decay_episodes", 0), ("action_noise", float("nan"))],
 )
 def test_bad_guide_config_names_the_field(field, value):
     with pytest.raises(ConfigError, match=field):
@@ -42,8 +45,12 @@ def test_bad_guide_config_names_the_field(field, value):
 def test_guide_acts_like_the_gradient_baseline_plus_noise():
     env = RadSearchEnv("fixed")
     obs, _ = env.reset(seed=5)
-    quiet = Guide(GuideConfig(policy="gradient", start_prob=1.0, action_noise=0.0), env.config, (20.0, 20.0), seed=1)
-    noisy = Guide(GuideConfig(policy="gradient", start_prob=1.0, action_noise=0.3), env.config, (20.0, 20.0), seed=1)
+    quiet = Guide(
+        GuideConfig(policy="gradient", start_prob=1.0, action_noise=0.0), env.config, (20.0, 20.0), seed=1
+    )
+    noisy = Guide(
+        GuideConfig(policy="gradient", start_prob=1.0, action_noise=0.3), env.config, (20.0, 20.0), seed=1
+    )
     assert quiet.begin_episode(0) and noisy.begin_episode(0)
     a = quiet.act(torch.as_tensor(obs))
     b = noisy.act(torch.as_tensor(obs))
@@ -55,7 +62,9 @@ def test_guide_acts_like_the_gradient_baseline_plus_noise():
 
 def _overrides(tiny: Path, out: Path, **extra) -> dict:
     """``test_training.small`` with a guide driving half of the episodes."""
-    return small(tiny, out, **{"guide.policy": "gradient", "guide.start_prob": 0.5, "guide.end_prob": 0.5, **extra})
+    return small(
+        tiny, out, **{"guide.policy": "gradient", "guide.start_prob": 0.5, "guide.end_prob": 0.5, **extra}
+    )
 
 
 def test_guided_episodes_are_marked_and_left_out_of_the_curriculum(tiny, tmp_path):
@@ -78,7 +87,9 @@ def test_resume_with_a_guide_is_exact(tiny, tmp_path):
     train(make_config(overrides={**base, "episodes": 8, "run_name": "straight"}))
     train(make_config(overrides={**base, "episodes": 4, "run_name": "split"}))
     train(load_run_config(tmp_path / "split", {"episodes": 8}), resume=tmp_path / "split")
-    read = lambda run: [r["guided"] for r in csv.DictReader(open(tmp_path / run / "metrics" / "episodes.csv"))]  # noqa: E731
+    read = lambda run: [
+        r["guided"] for r in csv.DictReader(open(tmp_path / run / "metrics" / "episodes.csv"))
+    ]  # noqa: E731
     assert read("straight") == read("split")
     a = load_state(latest_checkpoint(tmp_path / "straight"))
     b = load_state(latest_checkpoint(tmp_path / "split"))
@@ -100,7 +111,9 @@ def test_bc_term_pulls_the_actor_towards_the_guide(tiny, tmp_path):
     train(make_config(overrides={**base, "run_name": "bc", "guide.bc_weight": 5.0}))
     # score both actors on the same guided transitions: those of a fresh guide on fresh observations
     env = RadSearchEnv(str(tiny), config=load_policy(tmp_path / "plain")[1].env)
-    guide = Guide(GuideConfig(policy="gradient", start_prob=1.0, action_noise=0.0), env.config, (6.0, 6.0), seed=9)
+    guide = Guide(
+        GuideConfig(policy="gradient", start_prob=1.0, action_noise=0.0), env.config, (6.0, 6.0), seed=9
+    )
     obs_list, act_list = [], []
     for ep in range(6):
         obs, _ = env.reset(seed=100 + ep)
@@ -113,7 +126,11 @@ def test_bc_term_pulls_the_actor_towards_the_guide(tiny, tmp_path):
             if term or trunc:
                 break
     batch = TensorDict(
-        {"observation": torch.stack(obs_list), "action": torch.stack(act_list), "guided": torch.ones(len(obs_list), dtype=torch.bool)},
+        {
+            "observation": torch.stack(obs_list),
+            "action": torch.stack(act_list),
+            "guided": torch.ones(len(obs_list), dtype=torch.bool),
+        },
         [len(obs_list)],
     )
     with torch.no_grad():

@@ -1,4 +1,4 @@
-"""saccl.radiation: chords by mj_ray marching vs an analytic slab oracle, the rate law, Poisson readings."""
+"""saccl.sim.radiation: chords by mj_ray marching vs an analytic slab oracle, the rate law, Poisson readings."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from saccl.radiation import (
+from saccl.sim.radiation import (
     PAPER_INTENSITY_CPM,
     AnalyticField,
     ChordTracer,

@@ -10,35 +10,74 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from saccl import video
 from saccl.config import ConfigError, from_dict
-from saccl.envs.rad_search import RadSearchEnv
-from saccl.recording import EpisodeLogger, RecordingConfig, RerunRecorder, entity_row_counts, read_recording
-from saccl.scenario import Case, Obstacle
-from saccl.video import VideoRecorder, mp4_available
+from saccl.review import video
+from saccl.review.recording import (
+    EpisodeLogger,
+    RecordingConfig,
+    RerunRecorder,
+    entity_row_counts,
+    read_recording,
+)
+from saccl.review.video import VideoRecorder, mp4_available
+from saccl.task.env import RadSearchEnv
+from saccl.task.scenario import Case, Obstacle
 
 SMALL = (96, 96)  # frames in tests: content is checked in test_rendering.py, here only that they arrive
 
 STATE = [  # logged at reset and after every step
-    "/world/robot", "/world/path", "/world/ranges", "/detector/counts", "/detector/reading_cpm",
-    "/detector/expected_cpm", "/episode/distance_m", "/episode/collisions",
-    "/world/estimate/particles", "/world/estimate/mean", "/world/estimate/region95", "/estimate/error_m",
-    "/estimate/intensity_cpm", "/estimate/ess",
+    "/world/robot",
+    "/world/path",
+    "/world/ranges",
+    "/detector/counts",
+    "/detector/reading_cpm",
+    "/detector/expected_cpm",
+    "/episode/distance_m",
+    "/episode/collisions",
+    "/world/estimate/particles",
+    "/world/estimate/mean",
+    "/world/estimate/region95",
+    "/estimate/error_m",
+    "/estimate/intensity_cpm",
+    "/estimate/ess",
 ]
 TRANSITION = [  # logged after every step
-    "/world/action", "/drive/speed_m_s", "/drive/speed_tier", "/reward/success", "/reward/rise",
-    "/reward/new_max", "/reward/obstacle", "/reward/time", "/reward/total", "/episode/return",
+    "/world/action",
+    "/drive/speed_m_s",
+    "/drive/speed_tier",
+    "/reward/success",
+    "/reward/rise",
+    "/reward/new_max",
+    "/reward/obstacle",
+    "/reward/time",
+    "/reward/total",
+    "/episode/return",
 ]
 STATIC = [
-    "/world", "/world/arena/floor", "/world/arena/walls", "/world/obstacles/known", "/world/obstacles/unknown",
-    "/world/source", "/world/source/success_radius", "/world/start", "/world/robot/body/boxes", "/case",
+    "/world",
+    "/world/arena/floor",
+    "/world/arena/walls",
+    "/world/obstacles/known",
+    "/world/obstacles/unknown",
+    "/world/source",
+    "/world/source/success_radius",
+    "/world/start",
+    "/world/robot/body/boxes",
+    "/case",
 ]
 
 
 def make_case(**kw) -> Case:
     d = dict(
-        arena=(20.0, 20.0), source_xy=(10.0, 8.0), intensity_cpm=5520.0, background_cpm=20.0,
-        start_xy=(10.0, 2.0), start_yaw=math.pi / 2, success_radius_m=0.5, max_steps=5, dwell_s=1.0,
+        arena=(20.0, 20.0),
+        source_xy=(10.0, 8.0),
+        intensity_cpm=5520.0,
+        background_cpm=20.0,
+        start_xy=(10.0, 2.0),
+        start_yaw=math.pi / 2,
+        success_radius_m=0.5,
+        max_steps=5,
+        dwell_s=1.0,
         obstacles=(
             Obstacle(center=(4.0, 12.0), size=(2.0, 2.0), mu_per_m=10.0, known=True, name="shelf"),
             Obstacle(center=(15.0, 12.0), size=(1.0, 3.0), yaw=0.5, mu_per_m=20.0, known=False, name="crate"),
@@ -68,8 +107,15 @@ def scalar_values(content, entity):
 # ---------------------------------------------------------------------------------------------- config
 @pytest.mark.parametrize(
     "field,value",
-    [("frames_every", -1), ("frames_every", 1.5), ("jpeg_quality", 0), ("jpeg_quality", 101),
-     ("frame_size", (8, 480)), ("frame_size", (480,)), ("application_id", "")],
+    [
+        ("frames_every", -1),
+        ("frames_every", 1.5),
+        ("jpeg_quality", 0),
+        ("jpeg_quality", 101),
+        ("frame_size", (8, 480)),
+        ("frame_size", (480,)),
+        ("application_id", ""),
+    ],
 )
 def test_config_rejects_bad_values(field, value):
     with pytest.raises(ConfigError, match=field):
@@ -129,12 +175,20 @@ def test_recorded_values_match_the_episode(recorded):
     content = read_recording(path)
     np.testing.assert_allclose(scalar_values(content, "/reward/total"), rewards)
     np.testing.assert_allclose(scalar_values(content, "/episode/return"), np.cumsum(rewards))
-    np.testing.assert_allclose(scalar_values(content, "/detector/reading_cpm"), [i["reading_cpm"] for i in infos])
+    np.testing.assert_allclose(
+        scalar_values(content, "/detector/reading_cpm"), [i["reading_cpm"] for i in infos]
+    )
     np.testing.assert_allclose(scalar_values(content, "/detector/counts"), [i["counts"] for i in infos])
-    np.testing.assert_allclose(scalar_values(content, "/detector/expected_cpm"), [i["expected_cpm"] for i in infos])
-    np.testing.assert_allclose(scalar_values(content, "/drive/speed_tier"), [i["speed_tier"] for i in infos[1:]])
+    np.testing.assert_allclose(
+        scalar_values(content, "/detector/expected_cpm"), [i["expected_cpm"] for i in infos]
+    )
+    np.testing.assert_allclose(
+        scalar_values(content, "/drive/speed_tier"), [i["speed_tier"] for i in infos[1:]]
+    )
     for term in ("success", "rise", "new_max", "obstacle", "time"):
-        np.testing.assert_allclose(scalar_values(content, f"/reward/{term}"), [i["reward_terms"][term] for i in infos[1:]])
+        np.testing.assert_allclose(
+            scalar_values(content, f"/reward/{term}"), [i["reward_terms"][term] for i in infos[1:]]
+        )
     ranges = [row["Scalars:scalars"] for row in content["/ranges/range_m"] if not row["static"]]
     assert all(len(r) == 8 for r in ranges)  # the env's default n_ranges
     assert [row["step"] for row in content["/world/robot"]] == list(range(6))
@@ -218,7 +272,9 @@ def test_recordings_are_deterministic_without_wall_time(tmp_path):
 
 
 def test_wall_time_adds_a_log_time_timeline(tmp_path):
-    env = RerunRecorder(RadSearchEnv("fixed"), tmp_path, config=RecordingConfig(frames_every=0, log_wall_time=True))
+    env = RerunRecorder(
+        RadSearchEnv("fixed"), tmp_path, config=RecordingConfig(frames_every=0, log_wall_time=True)
+    )
     run(env, make_case(), [(0.0, 1.0)])
     env.close()
     row = read_recording(env.last_recording_path)["/detector/counts"][0]
@@ -228,7 +284,9 @@ def test_wall_time_adds_a_log_time_timeline(tmp_path):
 def test_recording_does_not_change_the_episode(tmp_path):
     actions = [(0.3, 1.0), (1.0, -0.2), (-0.5, 0.5), (0.0, 1.0)]
     plain = RadSearchEnv("unknown")
-    wrapped = RerunRecorder(RadSearchEnv("unknown"), tmp_path, config=RecordingConfig(frames_every=1, frame_size=SMALL))
+    wrapped = RerunRecorder(
+        RadSearchEnv("unknown"), tmp_path, config=RecordingConfig(frames_every=1, frame_size=SMALL)
+    )
     o1, _ = plain.reset(seed=11)
     o2, _ = wrapped.reset(seed=11)
     np.testing.assert_array_equal(o1, o2)
@@ -245,12 +303,18 @@ def test_recording_does_not_change_the_episode(tmp_path):
 
 def test_record_every_and_names(tmp_path):
     names = lambda i, env: f"case_{i:02d}_{env.unwrapped.case.source_xy[0]:.0f}"  # noqa: E731
-    env = RerunRecorder(RadSearchEnv("fixed"), tmp_path, config=RecordingConfig(frames_every=0), record_every=2, name_fn=names)
+    env = RerunRecorder(
+        RadSearchEnv("fixed"), tmp_path, config=RecordingConfig(frames_every=0), record_every=2, name_fn=names
+    )
     for i in range(5):
         run(env, make_case(source_xy=(float(10 + i), 8.0), max_steps=2), [(0.0, 1.0)] * 2)
         assert env.recording is False
     env.close()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["case_00_10.rrd", "case_02_12.rrd", "case_04_14.rrd"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "case_00_10.rrd",
+        "case_02_12.rrd",
+        "case_04_14.rrd",
+    ]
     assert env.last_recording_path == tmp_path / "case_04_14.rrd"
 
 
@@ -268,7 +332,10 @@ def test_reset_before_the_end_finishes_the_recording(tmp_path):
 
 def test_single_file_holds_one_subtree_per_episode(tmp_path):
     env = RerunRecorder(
-        RadSearchEnv("fixed"), tmp_path, config=RecordingConfig(frames_every=0), name_fn=lambda i, e: f"case {i}",
+        RadSearchEnv("fixed"),
+        tmp_path,
+        config=RecordingConfig(frames_every=0),
+        name_fn=lambda i, e: f"case {i}",
         single_file="eval",
     )
     for _ in range(2):
@@ -284,7 +351,9 @@ def test_single_file_holds_one_subtree_per_episode(tmp_path):
 def test_bad_wrapper_arguments(tmp_path):
     with pytest.raises(ValueError, match="record_every"):
         RerunRecorder(RadSearchEnv("fixed"), tmp_path, record_every=0)
-    env = RerunRecorder(RadSearchEnv("fixed"), tmp_path, config=RecordingConfig(frames_every=0), name_fn=lambda i, e: "a/b")
+    env = RerunRecorder(
+        RadSearchEnv("fixed"), tmp_path, config=RecordingConfig(frames_every=0), name_fn=lambda i, e: "a/b"
+    )
     with pytest.raises(ValueError, match="path separators"):
         env.reset(seed=0)
     with pytest.raises(ValueError, match="renderer"):

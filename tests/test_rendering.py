@@ -11,10 +11,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from saccl.envs.rad_search import RadSearchEnv
-from saccl.rendering import TRAIL_RGBA, make_renderer
-from saccl.scenario import Case, Obstacle
-from saccl.world import World
+from saccl.sim.rendering import TRAIL_RGBA, make_renderer
+from saccl.sim.world import World
+from saccl.task.env import RadSearchEnv
+from saccl.task.scenario import Case, Obstacle
 
 pytestmark = pytest.mark.render
 
@@ -25,8 +25,15 @@ CHASSIS_TOP_Z_M = 0.16  # base origin on the axle (0.08 m) + chassis centre 0.03
 
 def make_case(**kw) -> Case:
     d = dict(
-        arena=(20.0, 20.0), source_xy=(15.0, 14.0), intensity_cpm=5520.0, background_cpm=20.0,
-        start_xy=(4.0, 5.0), start_yaw=0.3, success_radius_m=0.5, max_steps=20, dwell_s=1.0,
+        arena=(20.0, 20.0),
+        source_xy=(15.0, 14.0),
+        intensity_cpm=5520.0,
+        background_cpm=20.0,
+        start_xy=(4.0, 5.0),
+        start_yaw=0.3,
+        success_radius_m=0.5,
+        max_steps=20,
+        dwell_s=1.0,
         obstacles=(Obstacle(center=(10.0, 10.0), size=(2.0, 3.0), yaw=0.4, mu_per_m=10.0),),
     )
     d.update(kw)
@@ -73,7 +80,9 @@ def test_robot_source_and_obstacle_are_where_the_state_says(env, renderer):
     objid, objtype = seg[r, c]
     assert objtype == GEOM and w.is_robot_geom[objid], "the robot's pixel shows no robot geom"
     patch = frame[r - 3 : r + 4, c - 3 : c + 4].reshape(-1, 3).astype(int)
-    assert np.any((patch[:, 2] > patch[:, 0] + 60) & (patch[:, 2] > 120)), "no blue chassis near the robot's pixel"
+    assert np.any((patch[:, 2] > patch[:, 0] + 60) & (patch[:, 2] > 120)), (
+        "no blue chassis near the robot's pixel"
+    )
 
     sx, sy = env.case.source_xy
     r, c = renderer.project(data, (sx, sy, 0.15))
@@ -153,8 +162,8 @@ def test_closed_renderer_refuses_to_render():
 def test_missing_gl_driver_raises_render_error_naming_the_packages():
     # LIBGL_DRIVERS_PATH pointing nowhere is what a machine without libgl1-mesa-dri (swrast) looks like.
     code = (
-        "from saccl.envs.rad_search import RadSearchEnv\n"
-        "from saccl.rendering import RenderError\n"
+        "from saccl.task.env import RadSearchEnv\n"
+        "from saccl.sim.rendering import RenderError\n"
         "env = RadSearchEnv('free', render_mode='rgb_array')\n"
         "env.reset(seed=0)\n"
         "try:\n"

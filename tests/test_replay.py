@@ -6,8 +6,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from saccl.config import ConfigError, from_dict
-from saccl.replay import (
+from saccl.agents.replay import (
     EPISODE_KEY,
     NStepWriter,
     ReplayConfig,
@@ -17,6 +16,7 @@ from saccl.replay import (
     require_segment_tree,
     update_priorities,
 )
+from saccl.config import ConfigError, from_dict
 
 
 def transitions(n, episode_len=None):
@@ -199,7 +199,7 @@ def test_replay_config_rejects_bad_values():
 @pytest.mark.parametrize("prioritized", [True, False])
 @pytest.mark.parametrize("n_added", [7, 23])  # part-filled, and wrapped past the capacity of 10
 def test_replay_state_round_trips_exactly_and_is_sized_to_its_content(prioritized, n_added):
-    from saccl.replay import load_replay_state, replay_state
+    from saccl.agents.replay import load_replay_state, replay_state
 
     def build():
         return make_replay_buffer(
@@ -214,7 +214,9 @@ def test_replay_state_round_trips_exactly_and_is_sized_to_its_content(prioritize
             s["td_error"] = torch.rand(4, generator=torch.Generator().manual_seed(i))
             update_priorities(a, s)
     saved = replay_state(a)
-    assert saved["len"] == min(n_added, 10) and all(e["tensor"].shape[0] == saved["len"] for e in saved["entries"])
+    assert saved["len"] == min(n_added, 10) and all(
+        e["tensor"].shape[0] == saved["len"] for e in saved["entries"]
+    )
     b = build()
     load_replay_state(b, saved)
     b._rng.set_state(a._rng.get_state())

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from saccl.evaluation import ALL, EvalConfig, GroupMetrics, evaluate, load_policy
-from saccl.reports import (
+from saccl.evaluation.protocol import ALL, EvalConfig, GroupMetrics, evaluate, load_policy
+from saccl.evaluation.reports import (
     PAPER_RESULTS,
     ablation_markdown,
     budget_note,
@@ -20,7 +20,7 @@ from saccl.reports import (
     read_training_csv,
     summary_markdown,
 )
-from saccl.testset import GroupSpec, generate_testset, save_testset
+from saccl.task.testset import GroupSpec, generate_testset, save_testset
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -221,8 +221,8 @@ def test_compare_trains_a_short_budget_and_labels_it(tmp_path):
     for name in ("episodes.csv", "summary.md", "paths.png", "training_curves.png"):
         assert (out / "saccl" / name).is_file()
     # Again (in-process): the finished run is reused, not retrained, and evaluates to the same numbers.
-    from saccl.evaluation import AblationConfig
-    from saccl.reports import find_runs, run_ablation
+    from saccl.evaluation.protocol import AblationConfig
+    from saccl.evaluation.reports import find_runs, run_ablation
 
     said = []
     cfg = AblationConfig(

@@ -1,4 +1,4 @@
-"""saccl.scenario: validated scenarios, the built-ins, case sampling and exact case replay."""
+"""saccl.task.scenario: validated scenarios, the built-ins, case sampling and exact case replay."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from saccl.config import ConfigError, _Loader, convert, override, to_dict
-from saccl.scenario import (
+from saccl.task.scenario import (
     Case,
     Obstacle,
     Range,

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from saccl.config import ConfigError
-from saccl.envs.rad_search import RadSearchEnv
-from saccl.scenario import Case, Obstacle, load_scenario
-from saccl.testset import (
+from saccl.task.env import RadSearchEnv
+from saccl.task.scenario import Case, Obstacle, load_scenario
+from saccl.task.testset import (
     FORMAT,
     PAPER_TESTSETS,
     VERSION,
@@ -27,7 +27,7 @@ from saccl.testset import (
     save_testset,
     shipped_testsets_dir,
 )
-from saccl.testset import testset_from_dict as parse_testset
+from saccl.task.testset import testset_from_dict as parse_testset
 
 ROOT = Path(__file__).resolve().parents[1]
 

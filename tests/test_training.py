@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from saccl.config import ConfigError
-from saccl.envs.rad_search import BELIEF_SIZE, EnvConfig
+from saccl.task.env import BELIEF_SIZE, EnvConfig
 from saccl.training import (
     VARIANTS,
     CheckpointError,
@@ -96,7 +96,7 @@ def test_saccl_clearly_beats_a_random_policy_and_stops_at_the_target(tiny, tmp_p
     assert summary["env_steps"] < 3000
 
     scenario_env = make_env(str(tiny), cfg.env, seed=0)
-    from saccl.scenario import load_scenario
+    from saccl.task.scenario import load_scenario
 
     cases = make_validation_cases(load_scenario(tiny), cfg.eval.n_cases, cfg.eval.seed)
     torch.manual_seed(0)
@@ -234,7 +234,8 @@ def test_resume_continues_with_identical_state(tiny, tmp_path, n_step):
     _assert_same(a, b)
     # and the replay buffer: the filled rows, the cursor, the PER tree leaves and max priority
     ra, rb = (
-        torch.load(latest_checkpoint(tmp_path / r) / "replay.pt", weights_only=True) for r in ("straight", "split")
+        torch.load(latest_checkpoint(tmp_path / r) / "replay.pt", weights_only=True)
+        for r in ("straight", "split")
     )
     _assert_same(ra, rb)
     assert 0 < ra["len"] == a["counters"]["env_steps"] < 5000  # sized to its content, not the capacity
@@ -409,7 +410,7 @@ def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path
 
 
 def test_record_every_writes_training_episodes_and_resume_continues_the_numbering(tiny, tmp_path):
-    from saccl.recording import entity_row_counts
+    from saccl.review.recording import entity_row_counts
 
     cfg = make_config(overrides=small(tiny, tmp_path, episodes=5, run_name="rec", **{"log.record_every": 2}))
     summary = train(cfg)
@@ -442,20 +443,40 @@ def test_a_checkpoint_directory_loads_as_the_policy_of_that_episode(tiny, tmp_pa
     for a, b in zip(final_actor.state_dict().values(), last_actor.state_dict().values(), strict=True):
         assert torch.equal(a, b)
     earlier, _ = load_policy(ckpts[0])  # an earlier one differs: it is that episode's policy
-    assert any(not torch.equal(a, b) for a, b in zip(earlier.state_dict().values(),
-                                                      final_actor.state_dict().values(), strict=True))
+    assert any(
+        not torch.equal(a, b)
+        for a, b in zip(earlier.state_dict().values(), final_actor.state_dict().values(), strict=True)
+    )
     assert cfg.scenario == str(tiny)
 
 
 def test_sigterm_stops_cleanly_with_a_checkpoint_and_the_run_resumes(tiny, tmp_path):
-    over = small(tiny, tmp_path, **{"checkpoint.every_episodes": 1000, "eval.every_episodes": 1000, "log.tensorboard": False})
-    args = [PY, str(ROOT / "train" / "sac.py"), "--scenario", str(tiny), "--out", str(tmp_path), "--run-name", "term",
-            "--episodes", "100000", "--threads", "1"]
+    over = small(
+        tiny,
+        tmp_path,
+        **{"checkpoint.every_episodes": 1000, "eval.every_episodes": 1000, "log.tensorboard": False},
+    )
+    args = [
+        PY,
+        str(ROOT / "train" / "sac.py"),
+        "--scenario",
+        str(tiny),
+        "--out",
+        str(tmp_path),
+        "--run-name",
+        "term",
+        "--episodes",
+        "100000",
+        "--threads",
+        "1",
+    ]
     for key, value in over.items():
         if key not in ("scenario", "out_dir", "run_name", "threads"):
             args += ["--set", f"{key}={json.dumps(value)}"]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        args, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     run = tmp_path / "term"
     episodes_csv = run / "metrics" / "episodes.csv"
     deadline = time.time() + 120

@@ -7,8 +7,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from saccl.drive import DiffDriveController, DriveConfig
-from saccl.world import GROUP_OBSTACLES, World
+from saccl.sim.drive import DiffDriveController, DriveConfig
+from saccl.sim.world import GROUP_OBSTACLES, World
 
 
 def box(cx, cy, sx=2.0, sy=2.0, yaw=0.0, mu=10.0, known=True):

@@ -62,7 +62,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", help="parent directory of run directories (default runs/)")
     p.add_argument("--run-name", dest="run_name", help="run directory name instead of the generated one")
     p.add_argument("--device", help="cpu (default) or cuda[:N]")
-    p.add_argument("--threads", type=int_in(1, 1024), help="torch.set_num_threads (default 1; 2 only on an idle machine)")
+    p.add_argument(
+        "--threads", type=int_in(1, 1024), help="torch.set_num_threads (default 1; 2 only on an idle machine)"
+    )
     p.add_argument(
         "--wall-clock-s", dest="wall_clock_s", type=float_in(1e-3, 1e9), help="stop after this many seconds"
     )

@@ -24,9 +24,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import imageio.v3 as iio  # noqa: E402
 import numpy as np  # noqa: E402
 
-from saccl.envs.rad_search import RadSearchEnv  # noqa: E402
-from saccl.recording import RecordingConfig, RerunRecorder  # noqa: E402
-from saccl.video import VideoRecorder  # noqa: E402
+from saccl.review.recording import RecordingConfig, RerunRecorder  # noqa: E402
+from saccl.review.video import VideoRecorder  # noqa: E402
+from saccl.task.env import RadSearchEnv  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 SEED = 4

@@ -16,7 +16,7 @@ is also the reference that ``tests/test_learner.py`` checks the Learner against.
 
 Tensordict keys: ``"observation"`` in, ``"action"`` out; the recurrent variant adds ``"embed"`` (the LSTM
 output) and the LSTM's ``"recurrent_state_h"``/``"recurrent_state_c"`` (carried by the env's primer
-transform and stored in the replay buffer; see ``saccl.replay``).
+transform and stored in the replay buffer; see ``saccl.agents.replay``).
 
 Recurrent variant, design: the LSTM belongs to the actor. The critics read the actor's history
 embedding *detached* (``[observation, embed, action]``), so the LSTM is trained by the actor loss only

@@ -1,0 +1,1 @@
+"""Experiments: the ablation grid. The only package that imports both training and evaluation."""

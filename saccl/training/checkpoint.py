@@ -8,7 +8,7 @@ Layout of one checkpoint, ``RUN_DIR/checkpoints/ckpt_<episode:08d>/`` (format ``
   the counters, the statistics windows, the RNG states and the beta schedule;
 - ``policy.pt``: the actor alone (``load_policy`` and ``eval/evaluate.py`` accept a checkpoint folder);
 - ``replay.pt`` (if ``replay.save_in_checkpoint``): the *filled* part of the replay buffer, its write
-  cursor, the PER tree leaves and max priority (``saccl.replay.replay_state``), also ``weights_only``
+  cursor, the PER tree leaves and max priority (``saccl.agents.replay.replay_state``), also ``weights_only``
   and checked against an explicit schema on load;
 - ``manifest.json``: the format, the episode and, per file, its size and SHA-256.
 
@@ -199,7 +199,7 @@ def save_checkpoint(
         run_dir: the run directory.
         episode: the episode count, used in the folder name.
         state: a ``weights_only``-loadable dict (tensors, numbers, strings, lists, dicts).
-        replay: a TorchRL replay buffer (saved as ``saccl.replay.replay_state``), or None.
+        replay: a TorchRL replay buffer (saved as ``saccl.agents.replay.replay_state``), or None.
         keep: how many of the newest checkpoints to keep.
         extra: more ``weights_only``-loadable files by name (only ``policy.pt``).
 
@@ -207,7 +207,7 @@ def save_checkpoint(
         CheckpointError: not enough free space, or a write failed (ENOSPC, EIO...); the partial folder
             is removed and earlier checkpoints are untouched.
     """
-    from saccl.replay import replay_nbytes, replay_state
+    from saccl.agents.replay import replay_nbytes, replay_state
 
     root = checkpoint_root(run_dir)
     root.mkdir(parents=True, exist_ok=True)
@@ -460,7 +460,7 @@ class LoadedCheckpoint:
 
 def load_one(ckpt: Path) -> LoadedCheckpoint:
     """Verify and read one checkpoint folder (state, counters, replay schema)."""
-    from saccl.replay import ReplayError, check_replay_state
+    from saccl.agents.replay import ReplayError, check_replay_state
 
     state = load_state(ckpt)
     _check_counters(state, ckpt / "state.pt")

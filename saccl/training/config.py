@@ -17,7 +17,7 @@ reward, region sizes, budgets and network sizes stay identical:
 | ``saccl_belief`` (default) | True | True | 3 | True | False |
 
 All but ``saccl_belief`` set ``env.observation.belief`` False; ``saccl_belief`` is ``saccl`` plus the belief
-block (a particle filter's source estimate and the first leg of the path to it, ``saccl.estimation``), which
+block (a particle filter's source estimate and the first leg of the path to it, ``saccl.estimation.filter``), which
 is what makes learning fast (docs/performance.md, "Fast learning").
 
 ``variant="custom"`` lifts the check, for other combinations.
@@ -32,12 +32,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from saccl.agents.replay import ReplayConfig
 from saccl.agents.sac import AgentConfig, SACConfig
 from saccl.config import ConfigError, from_dict, override, to_dict
-from saccl.curriculum import CurriculumConfig
-from saccl.envs.rad_search import EnvConfig, ObservationConfig
-from saccl.replay import ReplayConfig
 from saccl.safeio import safe_name, short
+from saccl.task.env import EnvConfig, ObservationConfig
+from saccl.training.curriculum import CurriculumConfig
 from saccl.training.guide import GuideConfig
 
 __all__ = [
@@ -163,7 +163,9 @@ class LogConfig:
         if self.record_every < 0:
             raise ConfigError(f"must be >= 0 (0 = off), got {self.record_every}", "record_every")
         if self.record_frames_every < 0:
-            raise ConfigError(f"must be >= 0 (0 = off), got {self.record_frames_every}", "record_frames_every")
+            raise ConfigError(
+                f"must be >= 0 (0 = off), got {self.record_frames_every}", "record_frames_every"
+            )
 
 
 @dataclass(frozen=True)
@@ -256,7 +258,9 @@ class TrainConfig:
                     "variant",
                 )
         if self.agent.lstm and self.guide.bc_weight > 0:
-            raise ConfigError("the behaviour-cloning term is not supported with agent.lstm", "guide.bc_weight")
+            raise ConfigError(
+                "the behaviour-cloning term is not supported with agent.lstm", "guide.bc_weight"
+            )
         if self.agent.lstm and self.replay.prioritized:
             raise ConfigError("prioritized replay with agent.lstm is not supported", "replay.prioritized")
         if self.agent.lstm and self.sac.batch_size % self.agent.lstm_slice_len:

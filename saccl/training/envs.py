@@ -29,8 +29,8 @@ from torchrl.envs import (
 )
 from torchrl.envs.gym_like import BaseInfoDictReader
 
-from saccl.envs.rad_search import EnvConfig, RadSearchEnv
-from saccl.scenario import Case, Scenario, load_scenario
+from saccl.task.env import EnvConfig, RadSearchEnv
+from saccl.task.scenario import Case, Scenario, load_scenario
 
 __all__ = ["INFO_KEYS", "make_env", "make_validation_cases", "raw_env"]
 

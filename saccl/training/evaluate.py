@@ -10,7 +10,7 @@ import torch
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from saccl.scenario import Case
+from saccl.task.scenario import Case
 
 __all__ = ["EvalResult", "evaluate"]
 

@@ -30,7 +30,7 @@ class GuideConfig:
     """Which classical policy drives some training episodes, and how often."""
 
     policy: Literal["none", "gradient"] = "none"
-    """The guide: ``none`` (off) or ``gradient`` (the sweep-and-climb baseline of ``saccl.baselines``)."""
+    """The guide: ``none`` (off) or ``gradient`` (the sweep-and-climb baseline of ``saccl.evaluation.baselines``)."""
     start_prob: float = 0.5
     """Probability that an episode is guided, at the first episode."""
     end_prob: float = 0.0
@@ -101,11 +101,13 @@ class Guide:
     """
 
     def __init__(self, cfg: GuideConfig, env_config, arena_m, seed: int) -> None:
-        from saccl.baselines import make_baseline
+        from saccl.evaluation.baselines import make_baseline
 
         self.cfg = cfg
         self.rng = np.random.default_rng([seed, 0x6D1DE])
-        self.policy = make_baseline(cfg.policy, env_config=env_config, arena_m=arena_m) if cfg.enabled else None
+        self.policy = (
+            make_baseline(cfg.policy, env_config=env_config, arena_m=arena_m) if cfg.enabled else None
+        )
 
     def begin_episode(self, episode: int) -> bool:
         """Draw whether episode ``episode`` (0-based) is guided; resets the guide's memory if so."""

@@ -29,10 +29,7 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from saccl.agents.learner import make_learner
-from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
-from saccl.config import ConfigError, from_dict, load_file, save_file, to_dict
-from saccl.curriculum import RegionCurriculum
-from saccl.replay import (
+from saccl.agents.replay import (
     EPISODE_KEY,
     NStepWriter,
     ReplayError,
@@ -42,8 +39,10 @@ from saccl.replay import (
     require_segment_tree,
     update_priorities,
 )
+from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
+from saccl.config import ConfigError, from_dict, load_file, save_file, to_dict
 from saccl.safeio import RunLock
-from saccl.scenario import Case, load_scenario
+from saccl.task.scenario import Case, load_scenario
 from saccl.training.checkpoint import (
     CHECKPOINT_FORMAT,
     POLICY_FORMAT,
@@ -54,6 +53,7 @@ from saccl.training.checkpoint import (
     write_policy_file,
 )
 from saccl.training.config import TrainConfig, make_config
+from saccl.training.curriculum import RegionCurriculum
 from saccl.training.envs import make_env, make_validation_cases, raw_env
 from saccl.training.evaluate import EvalResult, evaluate
 from saccl.training.guide import Guide
@@ -247,7 +247,10 @@ class _EpisodeRecording:
         self.recorder = None
 
     def wrap(self, env):
-        from saccl.recording import RecordingConfig, RerunRecorder  # rerun is imported only when recording
+        from saccl.review.recording import (  # rerun is imported only when recording
+            RecordingConfig,
+            RerunRecorder,
+        )
 
         self.recorder = RerunRecorder(
             env,

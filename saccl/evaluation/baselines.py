@@ -5,13 +5,13 @@ range readings; history entries are ignored) and keep their own memory of it. No
 no access to the case, the source or the obstacle list.
 
 * ``random``: a uniformly random unit direction every step (seeded by ``reset(seed)``).
-* ``pf_greedy`` and ``pf_infotaxis``: a particle filter over the source (``saccl.estimation``) absorbs
+* ``pf_greedy`` and ``pf_infotaxis``: a particle filter over the source (``saccl.estimation.filter``) absorbs
   every reading; ``pf_greedy`` drives toward the posterior mean (along the shortest path around the known
   obstacles), ``pf_infotaxis`` to the neighbouring
   position (one control period away along a free range ray) with the most expected information, plus the
   chance of finding the source there (Vergassola et al. 2007), and toward the mean once the posterior is
   concentrated. Both avoid obstacles like ``gradient``. They also need the site map (arena, dwell,
-  background, *known* obstacles), which ``saccl.evaluation`` passes through ``set_site`` before each
+  background, *known* obstacles), which ``saccl.evaluation.protocol`` passes through ``set_site`` before each
   episode: the map a responder has, never the source or the unknown obstacles.
 * ``gradient``: a sweep-and-climb heuristic. It drives a lawn-mower sweep of the arena (lanes along x,
   ``lane_spacing_m`` apart, from the start side) until the recent readings rise clearly above background,
@@ -32,9 +32,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from saccl.config import ConfigError
-from saccl.envs.rad_search import EnvConfig, ObservationConfig, SpeedConfig
-from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
-from saccl.planning import PATH_CLEARANCE_M, first_leg
+from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
+from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
+from saccl.task.env import EnvConfig, ObservationConfig, SpeedConfig
 
 __all__ = [
     "BASELINES",
@@ -496,7 +496,9 @@ class PFInfotaxisPolicy(PFGreedyPolicy):
             top = table.max(axis=1)
             log_marg = top + np.log(np.mean(np.exp(table - top[:, None]), axis=1))
             info = float(np.mean(log_cond - log_marg))
-            found = float(np.mean(np.hypot(sample_xy[:, 0] - p[0], sample_xy[:, 1] - p[1]) <= self.find_radius_m))
+            found = float(
+                np.mean(np.hypot(sample_xy[:, 0] - p[0], sample_xy[:, 1] - p[1]) <= self.find_radius_m)
+            )
             score = found * entropy + (1.0 - found) * info
             if score > best_score:
                 best, best_score = float(a), score

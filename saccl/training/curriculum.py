@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from saccl.config import ConfigError
-from saccl.scenario import Region
+from saccl.task.scenario import Region
 
 __all__ = ["WHOLE_AREA", "CurriculumConfig", "RegionCurriculum"]
 

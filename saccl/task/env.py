@@ -11,12 +11,12 @@ import numpy as np
 from gymnasium import spaces
 
 from saccl.config import ConfigError, from_dict
-from saccl.drive import DiffDriveController, DriveConfig
-from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
-from saccl.planning import PATH_CLEARANCE_M, first_leg
-from saccl.radiation import AnalyticField, ChordTracer, PointSource, measure
-from saccl.scenario import Case, Region, Scenario, load_scenario
-from saccl.world import GROUP_OBSTACLES, World
+from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
+from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
+from saccl.sim.drive import DiffDriveController, DriveConfig
+from saccl.sim.radiation import AnalyticField, ChordTracer, PointSource, measure
+from saccl.sim.world import GROUP_OBSTACLES, World
+from saccl.task.scenario import Case, Region, Scenario, load_scenario
 
 _NEAR_ZERO_ACTION = 1e-6  # |a| below this means "hold still for this period"
 BELIEF_SIZE = 10  # entries of the belief block (ObservationConfig.belief)
@@ -42,7 +42,9 @@ class SpeedConfig:
         if not 0 <= lo <= hi:
             raise ConfigError(f"need 0 <= low <= high, got {self.thresholds_cpm}", path="thresholds_cpm")
         if any(not 0 < s <= 2.0 for s in (*self.speeds_m_s, self.constant_speed_m_s)):
-            raise ConfigError("speeds must lie in (0, 2] m/s (the wheels top out near 1.6 m/s)", path="speeds_m_s")
+            raise ConfigError(
+                "speeds must lie in (0, 2] m/s (the wheels top out near 1.6 m/s)", path="speeds_m_s"
+            )
 
     def tier(self, reading_cpm: float) -> int:
         """0 = low, 1 = medium, 2 = high radiation tier."""
@@ -114,7 +116,7 @@ class ObservationConfig:
     of the searched area, so that a feed-forward policy can tell 'searched here already'; 0 = off."""
 
     belief: bool = False
-    """Append the source estimate of a particle filter over all readings so far (``saccl.estimation``,
+    """Append the source estimate of a particle filter over all readings so far (``saccl.estimation.filter``,
     not in the paper): 10 values, see the table in ``RadSearchEnv``. The filter knows the arena, the dwell,
     the background and the *known* obstacles, never the source or the unknown obstacles."""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
@@ -142,7 +144,9 @@ class ObservationConfig:
         if not self.reading_scale_cpm > 1:
             raise ConfigError(f"must be > 1, got {self.reading_scale_cpm}", path="reading_scale_cpm")
         if not 0 <= self.visit_grid <= 20:
-            raise ConfigError(f"must be in [0, 20] cells per side (0 = off), got {self.visit_grid}", path="visit_grid")
+            raise ConfigError(
+                f"must be in [0, 20] cells per side (0 = off), got {self.visit_grid}", path="visit_grid"
+            )
 
 
 @dataclass(frozen=True)
@@ -167,7 +171,8 @@ class EnvConfig:
             raise ConfigError(f"must be > 0, got {self.control_period_s}", path="control_period_s")
         if self.reward.explore > 0 and self.observation.visit_grid == 0:
             raise ConfigError(
-                "needs observation.visit_grid > 0 (the cells it pays for are the observation's)", path="reward.explore"
+                "needs observation.visit_grid > 0 (the cells it pays for are the observation's)",
+                path="reward.explore",
             )
 
 
@@ -244,7 +249,9 @@ class RadSearchEnv(gym.Env):
         obs_cfg = config.observation
         k, r = obs_cfg.history_steps, obs_cfg.n_ranges
         extra = int(obs_cfg.time_feature) + obs_cfg.visit_grid**2
-        b_low, b_high = ([-1.0] * 4 + [0.0] * 6, [1.0] * 4 + [1.5, 1, 1, 1, 1, 1]) if obs_cfg.belief else ([], [])
+        b_low, b_high = (
+            ([-1.0] * 4 + [0.0] * 6, [1.0] * 4 + [1.5, 1, 1, 1, 1, 1]) if obs_cfg.belief else ([], [])
+        )
         low = np.concatenate(
             [[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k), np.zeros(extra), b_low]
         )
@@ -306,7 +313,9 @@ class RadSearchEnv(gym.Env):
         self._load_case(case)
         if estimator_seed is not None:
             self.estimator = ParticleFilter(
-                SiteMap.from_case(case), self.config.observation.estimator, np.random.default_rng(estimator_seed)
+                SiteMap.from_case(case),
+                self.config.observation.estimator,
+                np.random.default_rng(estimator_seed),
             )
 
         reading = self._measure()
@@ -320,7 +329,9 @@ class RadSearchEnv(gym.Env):
         self._visited.fill(0.0)
         self._mark_visited()
         obs = self._observation()
-        info = self._info(reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0)
+        info = self._info(
+            reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0
+        )
         return obs, info
 
     def step(self, action):
@@ -344,7 +355,9 @@ class RadSearchEnv(gym.Env):
         obstacle_term = 0.0
         if heading is not None and cfg.reward.obstacle > 0:
             origin = w.data.site_xpos[w.lidar_site_id]
-            d = w.ray_distance(origin, np.array([direction[0], direction[1], 0.0]), cfg.reward.obstacle_range_m)
+            d = w.ray_distance(
+                origin, np.array([direction[0], direction[1], 0.0]), cfg.reward.obstacle_range_m
+            )
             if d < cfg.reward.obstacle_range_m:
                 obstacle_term = -cfg.reward.obstacle * (1.0 - d / cfg.reward.obstacle_range_m)
 
@@ -387,7 +400,9 @@ class RadSearchEnv(gym.Env):
         terminated = bool(success)
         truncated = bool(not success and self._steps >= self.case.max_steps)
         obs = self._observation()
-        info = self._info(reading, self._last_expected, collision=collision, terms=terms, speed=speed, tier=tier)
+        info = self._info(
+            reading, self._last_expected, collision=collision, terms=terms, speed=speed, tier=tier
+        )
         return obs, reward, terminated, truncated, info
 
     def render(self):
@@ -395,7 +410,7 @@ class RadSearchEnv(gym.Env):
             return None
         self._require_reset()
         if self._renderer is None:
-            from saccl.rendering import make_renderer
+            from saccl.sim.rendering import make_renderer
 
             h, w = self.config.render_size
             self._renderer = make_renderer(self.world.model, height=h, width=w)
@@ -413,7 +428,11 @@ class RadSearchEnv(gym.Env):
 
     def _load_case(self, case: Case) -> None:
         n = len(case.obstacles)
-        if self.world is None or self.world.arena_size_m != tuple(case.arena) or n > self.world.obstacle_slots:
+        if (
+            self.world is None
+            or self.world.arena_size_m != tuple(case.arena)
+            or n > self.world.obstacle_slots
+        ):
             slots = max(n, len(self.scenario.obstacles) + self.scenario.unknown_obstacles.count[1])
             self.world = World(arena_size_m=tuple(case.arena), obstacle_slots=slots)
             self._build_sensors()
@@ -481,7 +500,13 @@ class RadSearchEnv(gym.Env):
         width, height = w.arena_size_m
         cfg = self.config.observation
         parts = [
-            [self._scaled_reading(self._reading_cpm), math.cos(yaw), math.sin(yaw), 2 * x / width - 1, 2 * y / height - 1]
+            [
+                self._scaled_reading(self._reading_cpm),
+                math.cos(yaw),
+                math.sin(yaw),
+                2 * x / width - 1,
+                2 * y / height - 1,
+            ]
         ]
         if cfg.n_ranges:
             ang = self._range_angles_rad + yaw
@@ -510,7 +535,18 @@ class RadSearchEnv(gym.Env):
         lo, hi = self._log_intensity_prior
         log_i = (math.log(est.intensity_cpm) - lo) / (hi - lo) if hi > lo else 0.5
         sx, sy = (math.sqrt(max(float(v), 0.0)) for v in np.diag(est.cov_xy))
-        return [ux, uy, float(leg[0]), float(leg[1]), d / side_m, min(d, _NEAR_FIELD_M) / _NEAR_FIELD_M, sx / side_m, sy / side_m, log_i, est.mass_within_1m]
+        return [
+            ux,
+            uy,
+            float(leg[0]),
+            float(leg[1]),
+            d / side_m,
+            min(d, _NEAR_FIELD_M) / _NEAR_FIELD_M,
+            sx / side_m,
+            sy / side_m,
+            log_i,
+            est.mass_within_1m,
+        ]
 
     def _info(self, reading, expected: float, collision: bool, terms: dict, speed: float, tier: int) -> dict:
         x, y, yaw = self.world.robot_pose()
@@ -555,7 +591,15 @@ def _state_seed(rng: np.random.Generator) -> list[int]:
 
 
 def _zero_terms() -> dict[str, float]:
-    return {"success": 0.0, "rise": 0.0, "new_max": 0.0, "obstacle": 0.0, "time": 0.0, "approach": 0.0, "explore": 0.0}
+    return {
+        "success": 0.0,
+        "rise": 0.0,
+        "new_max": 0.0,
+        "obstacle": 0.0,
+        "time": 0.0,
+        "approach": 0.0,
+        "explore": 0.0,
+    }
 
 
 def _as_region(region) -> Region | None:
@@ -564,5 +608,7 @@ def _as_region(region) -> Region | None:
     try:
         (x0, x1), (y0, y1) = region
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"source_region must be a Region or ((x0, x1), (y0, y1)) in m, got {region!r}") from exc
+        raise ValueError(
+            f"source_region must be a Region or ((x0, x1), (y0, y1)) in m, got {region!r}"
+        ) from exc
     return Region(x=(float(x0), float(x1)), y=(float(y0), float(y1)))

@@ -36,7 +36,7 @@ _PARKED_Z_M = -50.0  # where unused obstacle slots wait, far below the floor
 
 
 class ObstacleLike(Protocol):
-    """What the world needs of an obstacle (``saccl.scenario.Obstacle`` satisfies it)."""
+    """What the world needs of an obstacle (``saccl.task.scenario.Obstacle`` satisfies it)."""
 
     center: tuple[float, float]  # m
     size: tuple[float, float]  # full extents along the box's own x and y, m
@@ -125,7 +125,10 @@ class World:
         for i in range(slots):
             body = wb.add_body(name=f"obstacle_{i}", mocap=True, pos=[0.0, 0.0, _PARKED_Z_M])
             body.add_geom(
-                name=f"obstacle_{i}", default=obstacle_cls, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.5, 0.5, 0.5]
+                name=f"obstacle_{i}",
+                default=obstacle_cls,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=[0.5, 0.5, 0.5],
             )
         # Top-down camera: high enough that the whole arena fits the vertical field of view.
         cam = spec.camera("topdown")

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from saccl.estimation import slab_chords
+from saccl.estimation.filter import slab_chords
 
 __all__ = ["PATH_CLEARANCE_M", "first_leg"]
 

@@ -8,9 +8,9 @@ config give identical numbers, whatever the order or subset of cases run.
 
 Metrics per test set and per subgroup (``TestCase.group``): success rate; mean and median localization
 error (the final robot-source distance, m, as in the paper); steps; path length (m); collisions (control
-periods with contact). Writers for CSV/Markdown/plots live in ``saccl.reports``.
+periods with contact). Writers for CSV/Markdown/plots live in ``saccl.evaluation.reports``.
 
-Every episode also carries an *observer*: a particle filter (``saccl.estimation``) that absorbs each
+Every episode also carries an *observer*: a particle filter (``saccl.estimation.filter``) that absorbs each
 reading the policy's robot takes, with the case's site map (known obstacles only) and a generator seeded
 by the episode seed, whatever the policy is. It gives the estimate columns: the posterior-mean error at
 the end, whether the 95% credible region covers the source, and the first step from which the estimate
@@ -30,9 +30,9 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from saccl.config import ConfigError
-from saccl.envs.rad_search import EnvConfig, RadSearchEnv
-from saccl.estimation import EstimatorConfig, ParticleFilter, SiteMap
-from saccl.testset import TestCase, TestSet, replica_seed
+from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
+from saccl.task.env import EnvConfig, RadSearchEnv
+from saccl.task.testset import TestCase, TestSet, replica_seed
 
 __all__ = [
     "EpisodeResult",
@@ -95,7 +95,7 @@ def load_policy(
     Raises:
         ConfigError: an unknown baseline name that is also not a path, or no loader available.
     """
-    from saccl import baselines
+    from saccl.evaluation import baselines
 
     text = str(name_or_path)
     if text in baselines.BASELINES and not Path(text).exists():
@@ -330,7 +330,9 @@ def summarize(episodes: Sequence[EpisodeResult], group: str = ALL) -> GroupMetri
         mean_estimate_error_m=float(np.mean([e.estimate_error_m for e in episodes])),
         median_estimate_error_m=float(statistics.median([e.estimate_error_m for e in episodes])),
         estimate_coverage=float(np.mean([e.estimate_covered for e in episodes])),
-        mean_settled_step=float(np.mean(settled)) if (settled := [e.estimate_settled_step for e in episodes if e.estimate_settled_step >= 0]) else math.nan,
+        mean_settled_step=float(np.mean(settled))
+        if (settled := [e.estimate_settled_step for e in episodes if e.estimate_settled_step >= 0])
+        else math.nan,
     )
 
 
@@ -501,8 +503,8 @@ class RecordingEnvs:
     """An ``env_for_case`` that writes one Rerun ``.rrd`` per case into ``record_dir`` (named by the case
     id; replicas beyond the first get ``_r<k>``) and videos of the chosen case indices into ``video_dir``.
 
-    The recorders are the gymnasium wrappers ``saccl.recording.RerunRecorder`` and
-    ``saccl.video.VideoRecorder``, imported only when asked for. Call ``close()`` at the end (it
+    The recorders are the gymnasium wrappers ``saccl.review.recording.RerunRecorder`` and
+    ``saccl.review.video.VideoRecorder``, imported only when asked for. Call ``close()`` at the end (it
     finishes the files).
 
     Raises:
@@ -537,9 +539,9 @@ class RecordingEnvs:
         self.video: Any = None
         if self.video_cases:
             try:
-                from saccl.video import VideoRecorder
+                from saccl.review.video import VideoRecorder
             except ImportError as err:
-                raise ConfigError(f"--video needs saccl.video ({err})") from err
+                raise ConfigError(f"--video needs saccl.review.video ({err})") from err
             self.video = VideoRecorder(
                 self._wrap_record(make_env(env_config, render_mode="rgb_array")),
                 str(video_dir),
@@ -556,9 +558,9 @@ class RecordingEnvs:
         if self._record_dir is None:
             return env
         try:
-            from saccl.recording import RecordingConfig, RerunRecorder
+            from saccl.review.recording import RecordingConfig, RerunRecorder
         except ImportError as err:
-            raise ConfigError(f"--record needs saccl.recording ({err})") from err
+            raise ConfigError(f"--record needs saccl.review.recording ({err})") from err
         return RerunRecorder(
             env,
             str(self._record_dir),

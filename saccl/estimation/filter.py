@@ -2,7 +2,7 @@
 
 The state of one hypothesis is ``(x_m, y_m, log B_cpm)`` with the intensity integrated out on a log grid. Each reading of ``c`` counts over a
 dwell of ``t`` s at detector position ``p`` weighs it by the Poisson likelihood of the physics model of
-``saccl.radiation``, restricted to what the agent knows::
+``saccl.sim.radiation``, restricted to what the agent knows::
 
     lambda(p) = (I * (r0 / max(|p - s|, r_min))**2 * exp(-sum_k mu_k * l_k(s -> p)) + B) * t / 60
 
@@ -126,7 +126,7 @@ class SiteMap:
 
     @classmethod
     def from_case(cls, case) -> SiteMap:
-        """The map of a ``saccl.scenario.Case``: its arena, dwell, background (the site's survey before the
+        """The map of a ``saccl.task.scenario.Case``: its arena, dwell, background (the site's survey before the
         search) and *known* obstacles only. For an unknown background build ``SiteMap`` with
         ``background_cpm=None``."""
         known = case.known_obstacles

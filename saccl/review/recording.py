@@ -43,9 +43,9 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from saccl.config import ConfigError
-from saccl.estimation import ParticleFilter, SiteMap
-from saccl.rendering import WorldRenderer, make_renderer
-from saccl.world import GROUP_WALLS, obstacle_rgba
+from saccl.estimation.filter import ParticleFilter, SiteMap
+from saccl.sim.rendering import WorldRenderer, make_renderer
+from saccl.sim.world import GROUP_WALLS, obstacle_rgba
 
 __all__ = [
     "EpisodeLogger",
@@ -247,7 +247,7 @@ class EpisodeLogger:
             raise TypeError(f"EpisodeLogger needs a RadSearchEnv underneath, got {type(self.env).__name__}")
         self.config = config or RecordingConfig()
         if self.config.frames_every and renderer is None:
-            raise ValueError("frames_every > 0 needs a renderer (saccl.rendering.make_renderer)")
+            raise ValueError("frames_every > 0 needs a renderer (saccl.sim.rendering.make_renderer)")
         self.renderer = renderer
         self.root = root.rstrip("/")
         obs_cfg = self.env.config.observation
@@ -276,7 +276,9 @@ class EpisodeLogger:
         self._observer = getattr(self.env, "estimator", None)
         self._own_observer = self._observer is None
         if self._own_observer:
-            self._observer = ParticleFilter(SiteMap.from_case(self.env.case), rng=np.random.default_rng(0x0B5E))
+            self._observer = ParticleFilter(
+                SiteMap.from_case(self.env.case), rng=np.random.default_rng(0x0B5E)
+            )
         self._log_static()
         self._set_time(0)
         self._log_state(info)
@@ -574,7 +576,6 @@ class EpisodeLogger:
                     rr.Image(r.render_chase(d, trail_m=trail)).compress(cfg.jpeg_quality),
                 )
 
-
     def _log_estimate(self, info: dict[str, Any]) -> None:
         pf = self._observer
         if pf is None:
@@ -603,7 +604,11 @@ class EpisodeLogger:
         ca, sa = math.cos(angle), math.sin(angle)
         ex, ey = major * np.cos(t), minor * np.sin(t)
         ring = np.column_stack(
-            [est.mean_xy[0] + ca * ex - sa * ey, est.mean_xy[1] + sa * ex + ca * ey, np.full(t.shape, _ESTIMATE_Z_M)]
+            [
+                est.mean_xy[0] + ca * ex - sa * ey,
+                est.mean_xy[1] + sa * ex + ca * ey,
+                np.full(t.shape, _ESTIMATE_Z_M),
+            ]
         )
         self._row("world/estimate/region95", rr.LineStrips3D, strips=[ring], colors=[_RGB_ESTIMATE])
         src = self.env.case.source_xy

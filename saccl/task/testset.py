@@ -21,7 +21,7 @@ A test set is a JSON file (format ``saccl-testset``, version 1; the full descrip
       ]
     }
 
-``case`` is exactly ``saccl.scenario.Case.to_dict()`` (metres, radians, CPM, m^-1; ``"inf"`` for a full
+``case`` is exactly ``saccl.task.scenario.Case.to_dict()`` (metres, radians, CPM, m^-1; ``"inf"`` for a full
 block), so ``env.reset(seed=entry.seed, options={"case": entry.case})`` replays it exactly. ``seed`` is the
 measurement-noise seed of the case's first (deterministic-policy) episode; ``group`` is the subgroup a
 report breaks results down by.
@@ -49,9 +49,10 @@ from typing import Any
 
 import numpy as np
 
+from saccl import paths
 from saccl.config import ConfigError, load_file, override
 from saccl.safeio import safe_name, short
-from saccl.scenario import Case, Scenario, load_scenario
+from saccl.task.scenario import Case, Scenario, load_scenario
 
 __all__ = [
     "FORMAT",
@@ -230,7 +231,9 @@ def testset_from_dict(data: Any, source: str = "") -> TestSet:
         raise _fail(f"expected {FORMAT!r}, got {short(data['format'])}", "format", source)
     if data["version"] != VERSION or isinstance(data["version"], bool):
         raise _fail(
-            f"unsupported version {short(data['version'])}; this saccl reads version {VERSION}", "version", source
+            f"unsupported version {short(data['version'])}; this saccl reads version {VERSION}",
+            "version",
+            source,
         )
     name = _safe(data["name"], "name", source)
     description = _str_field(data.get("description", ""), "description", nonempty=False)
@@ -284,7 +287,7 @@ def resolve_testset_path(name_or_path: str | Path) -> Path:
 
 def shipped_testsets_dir() -> Path:
     """``eval/testsets/`` of the source checkout this module lives in."""
-    return Path(__file__).resolve().parent.parent / "eval" / "testsets"
+    return paths.testsets_dir()
 
 
 def load_testset(name_or_path: str | Path) -> TestSet:
@@ -410,7 +413,11 @@ def generate_testset(
                 "scenario_dict": scenario.to_dict(),
             }
         )
-    generator = {"tool": "saccl.testset.generate_testset", "seed": int(seed), "groups": provenance_groups}
+    generator = {
+        "tool": "saccl.task.testset.generate_testset",
+        "seed": int(seed),
+        "groups": provenance_groups,
+    }
     return TestSet(name=name, cases=tuple(cases), description=description, generator=generator)
 
 

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from saccl.evaluation import ALL, EpisodeResult, EvalResult, GroupMetrics
-from saccl.testset import TestSet
+from saccl.evaluation.protocol import ALL, EpisodeResult, EvalResult, GroupMetrics
+from saccl.task.testset import TestSet
 
 __all__ = [
     "PAPER_RESULTS",
@@ -165,7 +165,7 @@ def summary_markdown(results: EvalResult | Sequence[EvalResult], title: str | No
         "",
         "Error: final robot-source distance. Steps and path: means over all episodes (a failure counts its "
         "full length); collisions: control periods with wall/obstacle contact, per episode. Estimate: the "
-        "observer particle filter's posterior mean at the end (saccl.estimation), its 95% credible region, and "
+        "observer particle filter's posterior mean at the end (saccl.estimation.filter), its 95% credible region, and "
         "the mean first step from which it stays within 0.5 m of the source (over the episodes where it does).",
     ]
     return "\n".join(lines) + "\n"
@@ -584,7 +584,7 @@ def run_ablation(
     """
     import datetime
 
-    from saccl.evaluation import (
+    from saccl.evaluation.protocol import (
         PAPER_EPISODES,
         EvalConfig,
         evaluate,
@@ -592,7 +592,7 @@ def run_ablation(
         set_single_thread,
         train_or_load,
     )
-    from saccl.testset import load_testset
+    from saccl.task.testset import load_testset
 
     out = Path(out_dir)
     eval_config = eval_config or EvalConfig()

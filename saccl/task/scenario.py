@@ -118,7 +118,9 @@ def _at_most(name: str, value: float, limit: float, unit: str) -> None:
 
 def _check_arena(arena: tuple[float, float]) -> tuple[float, float]:
     if not all(math.isfinite(v) and 0 < v <= MAX_ARENA_M for v in arena):
-        raise ConfigError(f"both sides must be > 0 and finite, at most {MAX_ARENA_M:g} m, got {arena!r}", "arena")
+        raise ConfigError(
+            f"both sides must be > 0 and finite, at most {MAX_ARENA_M:g} m, got {arena!r}", "arena"
+        )
     return arena
 
 

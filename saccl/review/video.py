@@ -17,7 +17,7 @@ import imageio.v2 as iio2
 import imageio.v3 as iio
 import numpy as np
 
-from saccl.rendering import WorldRenderer, make_renderer
+from saccl.sim.rendering import WorldRenderer, make_renderer
 
 __all__ = ["VIDEO_FORMATS", "VideoRecorder", "mp4_available", "write_video"]
 

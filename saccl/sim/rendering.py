@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from saccl.world import GROUP_OBSTACLES, ROBOT_PREFIX
+from saccl.sim.world import GROUP_OBSTACLES, ROBOT_PREFIX
 
 EGL_HELP = (
     "offscreen rendering needs an OpenGL context. On Debian/Ubuntu install the Mesa EGL packages "
@@ -49,7 +49,9 @@ class WorldRenderer:
             )
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
-        except Exception as exc:  # mujoco raises plain Exceptions (ImportError, RuntimeError) from the GL layer
+        except (
+            Exception
+        ) as exc:  # mujoco raises plain Exceptions (ImportError, RuntimeError) from the GL layer
             backend = os.environ.get("MUJOCO_GL", "<unset>")
             reason = str(exc).strip().rstrip(".") or type(exc).__name__
             msg = f"cannot create a MuJoCo renderer (MUJOCO_GL={backend}): {reason}. {EGL_HELP}"

@@ -1,0 +1,1 @@
+"""Source-term estimation: a particle filter over the source, and the path to its estimate."""

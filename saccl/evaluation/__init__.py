@@ -1,0 +1,1 @@
+"""Evaluation: the test-set protocol, the baselines (policies), and the reports (pure writers)."""

@@ -1,0 +1,1 @@
+"""Episode review: rerun recordings and videos."""

@@ -1,0 +1,1 @@
+"""The physical model: radiation physics, the MuJoCo world, the drive, rendering. Knows nothing of the task."""

@@ -86,7 +86,7 @@ def test_random_policy_is_seeded():
 
 @pytest.mark.parametrize(
     "history,ranges,extras",
-    [(3, 8, {}), (0, 8, {}), (2, 16, {}), (3, 8, {"time_feature": True, "visit_grid": 4})],
+    [(3, 8, {}), (0, 8, {}), (2, 16, {}), (3, 8, {"belief": True})],
 )
 def test_decoder_recovers_pose_reading_and_ranges(history, ranges, extras):
     cfg = EnvConfig(observation=ObservationConfig(history_steps=history, n_ranges=ranges, **extras))

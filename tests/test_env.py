@@ -39,66 +39,21 @@ def test_check_env_passes(name):
 
 
 @pytest.mark.parametrize(
-    "history,ranges,time_feature,grid",
-    [
-        (3, 8, False, 0),
-        (0, 8, False, 0),
-        (0, 0, False, 0),
-        (10, 4, False, 0),
-        (3, 8, True, 0),
-        (3, 8, True, 4),
-        (0, 0, False, 3),
-    ],
+    "history,ranges,belief",
+    [(3, 8, False), (0, 8, False), (0, 0, False), (10, 4, False), (3, 8, True), (0, 0, True)],
 )
-def test_observation_layout_matches_the_documented_table(history, ranges, time_feature, grid):
-    obs_cfg = ObservationConfig(
-        history_steps=history, n_ranges=ranges, time_feature=time_feature, visit_grid=grid
-    )
+def test_observation_layout_matches_the_documented_table(history, ranges, belief):
+    obs_cfg = ObservationConfig(history_steps=history, n_ranges=ranges, belief=belief)
     env = RadSearchEnv("free", config=EnvConfig(observation=obs_cfg))
-    # The docstring states n = 5 + n_ranges + 3 * history_steps (+ 1, + G^2); keep the spec and the space in step.
+    # The docstring states n = 5 + n_ranges + 3 * history_steps (+ 10); keep the spec and the space in step.
     assert re.search(r"n = 5 \+ n_ranges \+ 3 \* history_steps", RadSearchEnv.__doc__)
-    expected = 5 + ranges + 3 * history + int(time_feature) + grid * grid
+    expected = 5 + ranges + 3 * history + 10 * int(belief)
     assert env.observation_space.shape == (expected,) and obs_cfg.size() == expected
     obs, _ = env.reset(seed=1)
     assert env.observation_space.contains(obs)
     for _ in range(5):
         obs, *_ = env.step(env.action_space.sample())
         assert env.observation_space.contains(obs)
-
-
-def test_time_feature_is_the_elapsed_fraction_and_visit_grid_remembers_the_path():
-    case = free_case(start=(2.5, 2.5), yaw=math.pi / 2, max_steps=40)
-    env = RadSearchEnv("free", config={"observation": {"time_feature": True, "visit_grid": 4}})
-    obs, _ = env.reset(seed=0, options={"case": case})
-    grid = obs[-16:].reshape(4, 4)  # [y cell, x cell] of 5 m cells
-    assert obs[-17] == 0.0 and grid.sum() == 1 and grid[0, 0] == 1
-    for k in range(1, 9):  # north along x = 2.5 m: about 7-8 m in 8 s
-        obs, *_ = env.step(np.array([0.0, 1.0], dtype=np.float32))
-        assert obs[-17] == pytest.approx(k / 40)
-    grid = obs[-16:].reshape(4, 4)
-    y = env.unwrapped.world.robot_pose()[1]
-    assert y > 5.0
-    assert grid[:, 0].sum() == 1 + int(y // 5.0) and grid[:, 1:].sum() == 0  # only the cells driven through
-    obs, _ = env.reset(seed=0, options={"case": case})
-    assert obs[-16:].sum() == 1 and obs[-17] == 0.0  # a new episode forgets
-
-
-def test_explore_bonus_pays_once_per_new_cell_and_needs_the_grid():
-    case = free_case(start=(2.5, 2.5), yaw=math.pi / 2, max_steps=40)
-    env = RadSearchEnv("free", config={"observation": {"visit_grid": 4}, "reward": {"explore": 0.3}})
-    obs, _ = env.reset(seed=0, options={"case": case})
-    paid = []
-    for _ in range(8):
-        obs, r, *_, info = env.step(np.array([0.0, 1.0], dtype=np.float32))
-        paid.append(info["reward_terms"]["explore"])
-        assert r == pytest.approx(sum(info["reward_terms"].values()))
-    for _ in range(8):  # back over the same cells: nothing more
-        obs, r, *_, info = env.step(np.array([0.0, -1.0], dtype=np.float32))
-        paid.append(info["reward_terms"]["explore"])
-    assert sum(paid) == pytest.approx(0.3 * (obs[-16:].sum() - 1)) and sum(paid) > 0
-    assert all(p == 0.0 for p in paid[8:])
-    with pytest.raises(ConfigError, match=r"reward\.explore: needs observation\.visit_grid > 0"):
-        RadSearchEnv("free", config={"reward": {"explore": 0.3}})
 
 
 def test_same_seed_same_trajectory_and_different_seed_differs():
@@ -177,24 +132,6 @@ def test_reward_is_the_sum_of_its_terms_and_success_terminates():
     assert total_terms[-1]["success"] == env.config.reward.success
     assert all(t["time"] == -env.config.reward.time for t in total_terms)
     assert any(t["rise"] > 0 for t in total_terms) and any(t["new_max"] > 0 for t in total_terms)
-
-
-def test_approach_shaping_pays_progress_towards_the_source_and_is_off_by_default():
-    case = free_case(source=(10.0, 10.0), start=(10.0, 2.0))
-    env = RadSearchEnv("free", config={"reward": {"approach": 0.3}})
-    env.reset(seed=0, options={"case": case})
-    d0 = 8.0
-    for action, sign in (([0.0, 1.0], 1), ([0.0, -1.0], -1)):
-        _, r, _, _, info = env.step(np.array(action))
-        d1 = info["distance_m"]
-        assert info["reward_terms"]["approach"] == pytest.approx(0.3 * (d0 - d1))
-        assert np.sign(info["reward_terms"]["approach"]) == sign and r == pytest.approx(
-            sum(info["reward_terms"].values())
-        )
-        d0 = d1
-    plain = RadSearchEnv("free")
-    plain.reset(seed=0, options={"case": case})
-    assert plain.step(np.array([0.0, 1.0]))[4]["reward_terms"]["approach"] == 0.0
 
 
 def test_truncation_at_max_steps():
@@ -309,10 +246,7 @@ def test_rendered_frame_changes_when_the_robot_moves():
 
 
 def test_bad_env_config_names_the_field():
-    from saccl.config import ConfigError
 
-    with pytest.raises(ConfigError, match=r"observation\.visit_grid: must be in \[0, 20\]"):
-        RadSearchEnv("free", config={"observation": {"visit_grid": -1}})
     with pytest.raises(ConfigError, match=r"observation\.history_steps: must be >= 0"):
         RadSearchEnv("free", config={"observation": {"history_steps": -1}})
     with pytest.raises(ConfigError, match=r"reward.*unknown key.*succes"):

@@ -10,13 +10,12 @@ from torchrl.data import Bounded, Unbounded
 
 from saccl.agents import AgentConfig, SACConfig, make_actor, make_critic, make_loss, make_optimizers
 from saccl.agents.learner import Learner, SACLossLearner, make_learner
-from saccl.training.guide import bc_loss
 
 OBS, ACT = Unbounded((7,)), Bounded(-1.0, 1.0, (2,))
 SMALL = AgentConfig(hidden_sizes=(32, 32))
 
 
-def batch(n=48, weights=True, steps=False, guided=False, seed=3):
+def batch(n=48, weights=True, seed=3):
     g = torch.Generator().manual_seed(seed)
     td = TensorDict(
         {
@@ -33,10 +32,6 @@ def batch(n=48, weights=True, steps=False, guided=False, seed=3):
     )
     if weights:
         td["priority_weight"] = torch.rand(n, generator=g) + 0.1
-    if steps:
-        td["steps_to_next_obs"] = torch.randint(1, 4, (n,), generator=g)
-    if guided:
-        td["guided"] = torch.rand(n, generator=g) < 0.5
     return td
 
 
@@ -69,8 +64,7 @@ def grads(params):
 CASES = {
     "default": (SACConfig(), {}),
     "uniform": (SACConfig(), {"weights": False}),
-    "n_step": (SACConfig(gamma=0.95), {"steps": True}),
-    "min_alpha_smooth_l1": (SACConfig(min_alpha=0.5, alpha_init=0.3, loss_function="smooth_l1"), {}),
+    "gamma_smooth_l1": (SACConfig(gamma=0.95, alpha_init=0.3, loss_function="smooth_l1"), {}),
     "l1_target_entropy": (SACConfig(loss_function="l1", target_entropy=-1.0, alpha_init=0.2), {}),
 }
 
@@ -81,7 +75,7 @@ def test_losses_td_errors_and_gradients_match_sacloss(case):
     actor, loss, _, _, learner = pair(cfg)
     td = batch(**kw)
     out, td_ref = reference(loss, td.clone(), seed=11)
-    losses, _, entropy, alpha, td_error = lean(learner, td.clone(), seed=11)
+    losses, entropy, alpha, td_error = lean(learner, td.clone(), seed=11)
     names = ("loss_qvalue", "loss_actor", "loss_alpha")
     for name, mine in zip(names, losses, strict=True):
         torch.testing.assert_close(mine, out[name], rtol=1e-5, atol=1e-6, msg=name)
@@ -186,20 +180,6 @@ def test_non_finite_loss_skips_the_step():
     assert metrics["skipped"] == 1.0
     for k, v in learner.critic.state_dict().items():
         assert torch.equal(v, before[k])
-
-
-def test_bc_term_equals_the_guide_bc_loss():
-    torch.manual_seed(0)
-    actor = make_actor(SMALL, OBS, ACT)
-    learner = Learner(SMALL, SACConfig(), actor, OBS, ACT)
-    td = batch(40, guided=True)
-    with torch.no_grad():
-        want = float(bc_loss(actor, td.clone()))
-    metrics = learner.update(td, bc_weight=0.5)
-    assert metrics["loss_bc"] == pytest.approx(want, rel=1e-5)
-    td = batch(40)
-    td["guided"] = torch.zeros(40, dtype=torch.bool)
-    assert learner.update(td, bc_weight=0.5)["loss_bc"] == 0.0
 
 
 def test_state_dict_round_trip_and_refusal():

@@ -8,7 +8,6 @@ from tensordict import TensorDict
 
 from saccl.agents.replay import (
     EPISODE_KEY,
-    NStepWriter,
     ReplayConfig,
     ReplayError,
     make_beta_scheduler,
@@ -144,45 +143,6 @@ def test_slices_stay_inside_episodes_and_mask_padding():
         assert s["is_init"][:, 0].all()  # slice starts marked for the LSTM
 
 
-@pytest.mark.parametrize("prioritized", [False, True])
-def test_n_step_returns_sum_discounted_rewards_within_episodes(prioritized):
-    gamma, n = 0.9, 3
-    rb = make_replay_buffer(ReplayConfig(prioritized=prioritized, n_step=n), 4)
-    writer = NStepWriter(rb, n, gamma)
-    lengths = [5, 2, 4]  # the 2-step episode is shorter than n
-    t = 0
-    for length in lengths:
-        for k in range(length):
-            done = k == length - 1
-            writer.add(
-                TensorDict(
-                    {
-                        "observation": torch.tensor([float(t)]),
-                        "next": {
-                            "observation": torch.tensor([float(t + 1)]),
-                            "reward": torch.tensor([float(t + 1)]),  # reward = index of the next state
-                            "done": torch.tensor([done]),
-                            "terminated": torch.tensor([done]),
-                            "truncated": torch.tensor([False]),
-                        },
-                    },
-                    [],
-                ),
-            )
-            t += 1
-            assert writer.pending == (0 if done else min(k + 1, n - 1))  # an episode's end flushes
-    assert len(rb) == sum(lengths)
-    s = rb[: len(rb)]
-    ends = torch.tensor([4, 6, 10])  # index of each episode's last transition
-    for i in range(len(rb)):
-        end = int(ends[ends >= i][0])
-        k = min(n, end - i + 1)
-        assert int(s["steps_to_next_obs"][i]) == k
-        assert float(s["next", "observation"][i]) == i + k
-        assert float(s["next", "reward"][i]) == pytest.approx(sum(gamma**j * (i + 1 + j) for j in range(k)))
-        assert bool(s["next", "done"][i]) == bool(s["next", "terminated"][i]) == (i + k - 1 == end)
-
-
 def test_replay_config_rejects_bad_values():
     with pytest.raises(ConfigError, match="alpha"):
         from_dict(ReplayConfig, {"alpha": 1.5})
@@ -190,10 +150,6 @@ def test_replay_config_rejects_bad_values():
         from_dict(ReplayConfig, {"eps": 0})
     with pytest.raises(ConfigError, match="prioritized"):
         make_replay_buffer(ReplayConfig(), 32, slice_len=8)
-    with pytest.raises(ConfigError, match="n_step"):
-        from_dict(ReplayConfig, {"n_step": 0})
-    with pytest.raises(ConfigError, match="n_step"):
-        make_replay_buffer(ReplayConfig(prioritized=False, n_step=3), 32, slice_len=8)
 
 
 @pytest.mark.parametrize("prioritized", [True, False])

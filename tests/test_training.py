@@ -20,12 +20,9 @@ from saccl.task.env import BELIEF_SIZE, EnvConfig
 from saccl.training import (
     VARIANTS,
     CheckpointError,
-    evaluate,
     load_policy,
     load_run_config,
     make_config,
-    make_env,
-    make_validation_cases,
     train,
 )
 from saccl.training.checkpoint import latest_checkpoint, list_checkpoints, load_state
@@ -62,8 +59,6 @@ def read_csv(path: Path) -> list[dict]:
 
 # ---------------------------------------------------------------------------------------------- learning
 def test_saccl_clearly_beats_a_random_policy_and_stops_at_the_target(tiny, tmp_path):
-    from torchrl.envs.utils import RandomPolicy
-
     over = small(
         tiny,
         tmp_path,
@@ -95,20 +90,22 @@ def test_saccl_clearly_beats_a_random_policy_and_stops_at_the_target(tiny, tmp_p
     assert summary["stop_reason"] == "target_success" and summary["reached_target"]
     assert summary["env_steps"] < 3000
 
-    scenario_env = make_env(str(tiny), cfg.env, seed=0)
-    from saccl.task.scenario import load_scenario
+    # validation is the test-set protocol on the run's saccl-testset file: evaluating the run's policy on
+    # that file again gives the printed number, and a random policy does much worse on it
+    from saccl.evaluation.protocol import EvalConfig, evaluate
+    from saccl.evaluation.protocol import load_policy as load_for_eval
+    from saccl.task.testset import load_testset
 
-    cases = make_validation_cases(load_scenario(tiny), cfg.eval.n_cases, cfg.eval.seed)
-    torch.manual_seed(0)
-    random_result, _ = evaluate(RandomPolicy(scenario_env.action_spec), scenario_env, cases, cfg.eval.seed)
+    validation = load_testset(tmp_path / "learn" / "validation.json")
+    quiet = EvalConfig(observer=False, progress=False)
+    random_result = evaluate(load_for_eval("random"), validation, quiet, env_config=cfg.env).summary()[0]
     assert random_result.success_rate < 0.3
     assert trained["success_rate"] >= 0.8
     assert trained["success_rate"] >= random_result.success_rate + 0.4
-    assert trained["final_error_m"] < random_result.final_error_m
-    # the saved policy is the trained one
-    actor, saved_cfg = load_policy(tmp_path / "learn")
-    again, _ = evaluate(actor, make_env(str(tiny), saved_cfg.env, seed=0), cases, cfg.eval.seed)
-    assert again.success_rate == trained["success_rate"]
+    assert trained["mean_error_m"] < random_result.mean_error_m
+    again = evaluate(load_for_eval(tmp_path / "learn"), validation, quiet).summary()[0]
+    for key in ("success_rate", "mean_error_m", "median_error_m", "mean_steps", "mean_path_length_m"):
+        assert again.row()[key] == trained[key], key
 
 
 # ---------------------------------------------------------------------------------------------- variants
@@ -126,6 +123,8 @@ def test_every_variant_trains_through_the_same_loop(tiny, tmp_path, variant):
     assert (tmp_path / variant / "policy.pt").exists()
     saved = load_run_config(tmp_path / variant)
     assert saved == cfg
+    from saccl.training import make_env
+
     obs_dim = make_env(str(tiny), cfg.env).observation_spec["observation"].shape[-1]
     belief = BELIEF_SIZE if cfg.env.observation.belief else 0
     assert obs_dim == 13 + 3 * cfg.env.observation.history_steps + belief
@@ -143,7 +142,7 @@ def test_metrics_curriculum_region_and_run_layout(tiny, tmp_path):
     cfg = make_config(overrides=small(tiny, tmp_path, episodes=8, run_name="m", **{"log.update_every": 5}))
     summary = train(cfg)
     run = tmp_path / "m"
-    for name in ("config.yaml", "validation_cases.json", "policy.pt", "summary.json"):
+    for name in ("config.yaml", "validation.json", "policy.pt", "summary.json"):
         assert (run / name).exists(), name
     assert json.loads((run / "summary.json").read_text())["episodes"] == 8
     episodes = read_csv(run / "metrics" / "episodes.csv")
@@ -183,12 +182,12 @@ def test_metrics_curriculum_region_and_run_layout(tiny, tmp_path):
         assert tag in tags, tag
 
 
-def test_a_mid_episode_stop_keeps_every_n_step_transition(tiny, tmp_path):
-    over = small(tiny, tmp_path, episodes=50, max_env_steps=57, run_name="n", **{"replay.n_step": 5})
+def test_a_mid_episode_stop_keeps_every_transition(tiny, tmp_path):
+    over = small(tiny, tmp_path, episodes=50, max_env_steps=57, run_name="n")
     summary = train(make_config(overrides=over))
     assert summary["stop_reason"] == "max_env_steps" and summary["env_steps"] == 57
     state = load_state(latest_checkpoint(tmp_path / "n"))
-    assert state["replay"]["len"] == 57  # the held-back tail of the cut episode was flushed, not lost
+    assert state["replay"]["len"] == 57  # the cut episode's transitions are stored
 
 
 def test_wall_clock_limit_stops_and_is_recorded(tiny, tmp_path):
@@ -219,9 +218,8 @@ def _assert_same(a, b, path=""):
         assert a == b, path
 
 
-@pytest.mark.parametrize("n_step", [1, 3])
-def test_resume_continues_with_identical_state(tiny, tmp_path, n_step):
-    base = {**small(tiny, tmp_path), "replay": {"n_step": n_step}}
+def test_resume_continues_with_identical_state(tiny, tmp_path):
+    base = small(tiny, tmp_path)
     train(make_config(overrides={**base, "episodes": 8, "run_name": "straight"}))
     train(make_config(overrides={**base, "episodes": 4, "run_name": "split"}))
     first = load_state(latest_checkpoint(tmp_path / "split"))
@@ -497,15 +495,39 @@ def test_sigterm_stops_cleanly_with_a_checkpoint_and_the_run_resumes(tiny, tmp_p
     assert resumed["episodes"] == summary["episodes"] + 2
 
 
-def test_a_checkpoint_from_before_new_config_fields_still_resumes(tiny, tmp_path):
-    """Fields added later (the guide, the approach term) default to the old behaviour, so a checkpoint
-    written without them is the same run."""
+def test_a_checkpoint_from_before_the_removed_options_resumes_and_one_that_used_them_is_refused(
+    tiny, tmp_path
+):
+    """Options deleted for measuring no gain (REMOVED_OPTIONS) load at their off value from an old run's
+    config.yaml and checkpoint; a run that had one on is refused with a line naming it."""
+    import yaml
+
+    from saccl.training.config import REMOVED_OPTIONS
+
     base = small(tiny, tmp_path)
     train(make_config(overrides={**base, "episodes": 4, "run_name": "old"}))
     ckpt = latest_checkpoint(tmp_path / "old")
     state = load_state(ckpt)
-    del state["config"]["guide"], state["config"]["env"]["reward"]["approach"], state["guide"]
+    old = {"guide": {"policy": "none", "start_prob": 0.5, "bc_weight": 0.0}}
+    old["env"] = {"reward": {"approach": 0.0, "explore": 0.0}, "observation": {"time_feature": False}}
+    old["replay"], old["sac"] = {"n_step": 1}, {"min_alpha": None}
+
+    def merge(d, extra):
+        for k, v in extra.items():
+            merge(d[k], v) if isinstance(v, dict) and k in d else d.__setitem__(k, v)
+        return d
+
+    merge(state["config"], old)
+    state["guide"] = {"rng": None}  # older checkpoints also carried the guide's state
     torch.save(state, ckpt / "state.pt")
     reseal(ckpt)
+    config_file = tmp_path / "old" / "config.yaml"
+    config_file.write_text(yaml.safe_dump(merge(yaml.safe_load(config_file.read_text()), old)))
     resumed = train(load_run_config(tmp_path / "old", {"episodes": 6}), resume=tmp_path / "old")
     assert resumed["episodes"] == 6
+    assert set(REMOVED_OPTIONS) >= {"env.reward.approach", "replay.n_step", "guide.policy"}
+    used = yaml.safe_load(config_file.read_text())
+    used["env"]["reward"]["approach"] = 0.3
+    config_file.write_text(yaml.safe_dump(used))
+    with pytest.raises(ConfigError, match=r"env\.reward\.approach: option removed"):
+        load_run_config(tmp_path / "old")

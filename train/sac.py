@@ -134,7 +134,7 @@ def print_summary(summary: dict) -> None:
     else:
         lines.append(
             f"validation: success {ev['success_rate']:.3f} on {ev['n_cases']} cases, final error "
-            f"{ev['final_error_m']:.2f} m, {ev['steps']:.1f} steps, path {ev['path_length_m']:.1f} m "
+            f"{ev['mean_error_m']:.2f} m, {ev['mean_steps']:.1f} steps, path {ev['mean_path_length_m']:.1f} m "
             f"(episode {ev['episode']})"
         )
     if summary.get("best_eval"):

@@ -1,8 +1,9 @@
 """The SAC update: a ``Learner`` owns the losses, the three Adams, the target critics and the PER errors.
 
 ``make_learner(agent_cfg, sac_cfg, actor, observation_spec, action_spec)`` returns one of two learners with
-the same interface, ``update(batch, bc_weight) -> metrics``, ``alpha``, ``state_dict()`` and
-``load_state_dict()``:
+the same interface, ``update(batch) -> metrics``, ``alpha``, ``state_dict()`` and ``load_state_dict()``.
+``bind_replay(rb, beta_scheduler)`` makes ``update`` also write the batch's TD errors back as PER priorities
+and step the PER beta schedule, so one call is the whole gradient step:
 
 - ``Learner`` (feed-forward actors): one fused SAC step written on torch primitives. The twin critics are
   one ensemble MLP (``TwinQ``: weights stacked ``[2, out, in]``, evaluated with ``baddbmm``), the batch
@@ -10,14 +11,13 @@ the same interface, ``update(batch, bc_weight) -> metrics``, ``alpha``, ``state_
   ``_foreach_lerp_``. Its mathematics is that of TorchRL's ``SACLoss`` as ``make_loss`` configures it
   (``tests/test_learner.py`` checks losses and gradients against it):
 
-  * target ``y = r + gamma^k (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s'))`` with
-    ``a' ~ pi(.|s')``, ``k = steps_to_next_obs`` (n-step transitions; 1 if absent);
+  * target ``y = r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s'))`` with
+    ``a' ~ pi(.|s')``;
   * critic loss ``sum_i d(Q_i(s, a), y)`` (``d`` = ``sac.loss_function``), actor loss
     ``alpha log pi(a~|s) - min_i Q_i(s, a~)`` with the critics' weights detached, temperature loss
     ``-log alpha (log pi(a~|s) + target_entropy)``; each reduced as ``sum(w l) / sum(w)`` with the PER
     weights ``priority_weight`` (a plain mean without them);
-  * ``alpha = exp(log alpha)``, with ``log alpha`` clamped in place to ``[log min_alpha, log 1e9]`` before
-    each update when ``min_alpha`` is set (as ``SACLoss`` does);
+  * ``alpha = exp(log alpha)``;
   * ``td_error = max_i |Q_i(s, a) - y|`` (detached) is written into the batch for the priorities;
   * target critics: ``target <- target + tau (online - target)`` after each optimiser step.
 
@@ -43,10 +43,12 @@ import torch
 import torch.nn.functional as F
 from tensordict import TensorDictBase
 from torch import nn
-from torchrl.data import TensorSpec
+from torchrl.data import TensorDictReplayBuffer, TensorSpec
+from torchrl.data.replay_buffers.scheduler import LinearScheduler
 from torchrl.modules import ProbabilisticActor, set_recurrent_mode
 from torchrl.modules.distributions.utils import safetanh_noeps
 
+from saccl.agents.replay import update_priorities
 from saccl.agents.sac import (
     ACTIVATIONS,
     AgentConfig,
@@ -65,7 +67,6 @@ __all__ = ["LEARNER_FORMAT", "Learner", "SACLossLearner", "TwinQ", "make_learner
 LEARNER_FORMAT = "saccl-learner-v1"
 _LOG_2 = math.log(2.0)
 _HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
-_MAX_LOG_ALPHA = math.log(1e9)  # SACLoss's upper clamp when only min_alpha is given
 _DISTANCES = {"l2": F.mse_loss, "l1": F.l1_loss, "smooth_l1": F.smooth_l1_loss}
 
 
@@ -107,7 +108,42 @@ class TwinQ(nn.Module):
         return h.squeeze(-1)
 
 
-class Learner:
+class _UpdateStep:
+    """``update(batch)``: the learner's gradient step, then the replay's bookkeeping once ``bind_replay`` ran."""
+
+    _rb: TensorDictReplayBuffer | None = None
+    _beta: LinearScheduler | None = None
+
+    def bind_replay(self, rb: TensorDictReplayBuffer, beta_scheduler: LinearScheduler | None) -> None:
+        """Write each batch's TD errors back to ``rb`` as priorities and step ``beta_scheduler`` (PER)."""
+        self._rb, self._beta = rb, beta_scheduler
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """One gradient step on ``batch`` (writes ``batch["td_error"]``), then the PER priorities and beta.
+
+        Args:
+            batch: a sampled batch with ``observation``, ``action``, ``("next", "observation" | "reward" |
+                "terminated")`` and, from PER, ``priority_weight`` and ``index``.
+
+        Returns:
+            ``loss_qvalue``, ``loss_actor``, ``loss_alpha``, ``alpha``, ``entropy``, ``td_error`` (mean of the
+            finite errors), ``skipped`` (1.0 when the total loss was not finite and no step was taken), and
+            once bound to a buffer ``nonfinite_td`` (TD errors replaced before the priority update) and, with
+            PER, ``beta``.
+        """
+        out = self._step(batch)
+        if self._rb is not None:
+            out["nonfinite_td"] = float(update_priorities(self._rb, batch))
+        if self._beta is not None:
+            self._beta.step()
+            out["beta"] = float(self._rb.sampler.beta)
+        return out
+
+    def _step(self, batch: TensorDictBase) -> dict[str, float]:
+        raise NotImplementedError
+
+
+class Learner(_UpdateStep):
     """Lean SAC for feed-forward actors (see the module docstring for the mathematics).
 
     Args:
@@ -145,7 +181,6 @@ class Learner:
         self.target_critic.requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(sac_cfg.alpha_init), device=device))
         self.target_entropy = float(-act_dim if sac_cfg.target_entropy == "auto" else sac_cfg.target_entropy)
-        self._log_alpha_min = None if sac_cfg.min_alpha is None else math.log(sac_cfg.min_alpha)
         self.gamma = torch.tensor(sac_cfg.gamma, device=device)  # float32, as SACLoss's value estimator
         self._distance = _DISTANCES[sac_cfg.loss_function]
         self._actor_params = list(actor.parameters())
@@ -184,21 +219,18 @@ class Learner:
         next_obs: torch.Tensor,
         reward: torch.Tensor,
         terminated: torch.Tensor,
-        gamma: torch.Tensor,
         weight: torch.Tensor | None,
-        guided: torch.Tensor | None,
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``[loss_q, loss_actor, loss_alpha]`` (reduced), the BC term (NaN without guided rows), the entropy,
-        alpha and the TD errors ``[B]``."""
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``[loss_q, loss_actor, loss_alpha]`` (reduced), the entropy, alpha and the TD errors ``[B]``."""
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
             next_action, next_log_prob, _ = self._pi(next_obs)
             next_value = self.target_critic(next_obs, next_action).min(0).values - alpha * next_log_prob
-            target = reward + gamma * (~terminated) * next_value
+            target = reward + self.gamma * (~terminated) * next_value
         q = self.critic(obs, action)
         td_error = (q.detach() - target).abs().max(0).values
         loss_q = self._distance(q, target.expand_as(q), reduction="none").sum(0)
-        new_action, log_prob, loc = self._pi(obs)
+        new_action, log_prob, _ = self._pi(obs)
         min_q = self.critic(obs, new_action, detach=True).min(0).values
         loss_actor = alpha * log_prob - min_q
         loss_alpha = -self.log_alpha * (log_prob.detach() + self.target_entropy)
@@ -206,61 +238,26 @@ class Learner:
             losses = torch.stack([loss_q, loss_actor, loss_alpha]).mean(-1)
         else:
             losses = (torch.stack([loss_q, loss_actor, loss_alpha]) * weight).sum(-1) / weight.sum()
-        if guided is None:
-            bc = loc.new_full((), math.nan)
-        else:  # mean(1 - cos) between the deterministic direction and the guide's stored action
-            mine, theirs = safetanh_noeps(loc[guided]), action[guided]
-            cos = (mine * theirs).sum(-1) / (mine.norm(dim=-1) * theirs.norm(dim=-1)).clamp_min(1e-6)
-            bc = (1.0 - cos).mean()
-        return losses, bc, -log_prob.detach().mean(), alpha, td_error
+        return losses, -log_prob.detach().mean(), alpha, td_error
 
     # ------------------------------------------------------------------------------------------ one step
-    def _inputs(self, batch: TensorDictBase, bc_weight: float = 0.0) -> tuple[torch.Tensor | None, ...]:
-        """The arguments of ``_losses``, read from ``batch``; clamps log-alpha first (``min_alpha``)."""
-        if self._log_alpha_min is not None:
-            self.log_alpha.data.clamp_(self._log_alpha_min, _MAX_LOG_ALPHA)
+    def _inputs(self, batch: TensorDictBase) -> tuple[torch.Tensor | None, ...]:
+        """The arguments of ``_losses``, read from ``batch``."""
         nxt = batch.get("next")
-        reward = nxt.get("reward").squeeze(-1)
-        gamma = self.gamma
-        steps = batch.get("steps_to_next_obs", None)
-        if steps is not None:  # n-step transitions bootstrap with gamma^k
-            gamma = gamma ** steps.view_as(reward)
-        guided = None
-        if bc_weight > 0:
-            mask = batch.get("guided").reshape(-1)
-            guided = mask if bool(mask.any()) else None
         return (
             batch.get("observation"),
             batch.get("action"),
             nxt.get("observation"),
-            reward,
+            nxt.get("reward").squeeze(-1),
             nxt.get("terminated").squeeze(-1),
-            gamma,
             batch.get("priority_weight", None),
-            guided,
         )
 
-    def update(self, batch: TensorDictBase, bc_weight: float = 0.0) -> dict[str, float]:
-        """One gradient step on ``batch``; writes ``batch["td_error"]``.
-
-        Args:
-            batch: a sampled batch ``[B]`` with ``observation``, ``action``, ``("next", "observation" |
-                "reward" | "terminated")``, optionally ``priority_weight``, ``steps_to_next_obs`` and
-                ``guided`` (for the BC term).
-            bc_weight: weight of the behaviour-cloning term over the batch's guided transitions (0: off).
-
-        Returns:
-            ``loss_qvalue``, ``loss_actor``, ``loss_alpha``, ``alpha``, ``entropy``, ``td_error`` (mean of the
-            finite errors), ``loss_bc`` (only when ``bc_weight > 0``; 0 if the batch held no guided
-            transition) and ``skipped`` (1.0 when the total loss was not finite and no step was taken).
-        """
-        inputs = self._inputs(batch, bc_weight)
-        guided = inputs[-1]
-        losses, bc, entropy, alpha, td_error = self._loss_fn(*inputs)
+    def _step(self, batch: TensorDictBase) -> dict[str, float]:
+        """One gradient step on ``batch``; writes ``batch["td_error"]``."""
+        losses, entropy, alpha, td_error = self._loss_fn(*self._inputs(batch))
         batch.set("td_error", td_error)
         total = losses.sum()
-        if guided is not None:
-            total = total + bc_weight * bc
         skipped = not bool(torch.isfinite(total))
         if not skipped:
             for p in self._all_params:
@@ -277,11 +274,7 @@ class Learner:
         finite = torch.isfinite(td_error)
         stats = torch.cat([losses.detach(), alpha.view(1), entropy.view(1), td_error[finite].mean().view(1)])
         keys = ("loss_qvalue", "loss_actor", "loss_alpha", "alpha", "entropy", "td_error")
-        out = dict(zip(keys, stats.tolist(), strict=True))
-        if bc_weight > 0:
-            out["loss_bc"] = float(bc.detach()) if guided is not None else 0.0
-        out["skipped"] = float(skipped)
-        return out
+        return {**dict(zip(keys, stats.tolist(), strict=True)), "skipped": float(skipped)}
 
     # ------------------------------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict[str, Any]:
@@ -339,7 +332,7 @@ def _from_sacloss_state(state: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-class SACLossLearner:
+class SACLossLearner(_UpdateStep):
     """TorchRL's ``SACLoss`` behind the Learner interface (the recurrent variant; see the module docstring).
 
     Its state is the pre-Learner checkpoint layout, ``{"loss": ..., "optimizers": ...}``.
@@ -366,10 +359,8 @@ class SACLossLearner:
     def alpha(self) -> float:
         return float(self.loss.log_alpha.detach().exp())
 
-    def update(self, batch: TensorDictBase, bc_weight: float = 0.0) -> dict[str, float]:
-        """One gradient step (same contract as ``Learner.update``; no BC term)."""
-        if bc_weight > 0:
-            raise ValueError("the behaviour-cloning term is not supported by SACLossLearner")
+    def _step(self, batch: TensorDictBase) -> dict[str, float]:
+        """One gradient step with TorchRL's ``SACLoss`` (it writes ``batch["td_error"]``)."""
         with set_recurrent_mode(True) if self._recurrent else nullcontext():
             embed_batch(self.actor, batch)
             out = self._loss_fn(batch)

@@ -17,12 +17,6 @@
   ``SACLoss`` honours. The LSTM's recurrent state is stored with every transition, so a sequence starts
   from the state the actor had at collection time (the "stored state" strategy of R2D2).
 
-- n-step returns (``n_step > 1``): ``NStepWriter`` stores ``(s_t, a_t, sum_{j<k} gamma^j r_{t+j},
-  s_{t+k})`` with ``k = min(n, steps to the episode's end)``, the done flags of step ``t+k-1`` and
-  ``steps_to_next_obs = k``, which TorchRL's TD(0) target reads as ``gamma^k``. It is ours rather than
-  TorchRL's ``MultiStepTransform`` because that transform (0.15) keeps the done flags of step ``t``, so
-  a window that reaches a terminal step would bootstrap from the terminal state.
-
 PER never falls back to uniform sampling: ``make_replay_buffer`` checks the segment tree first and
 raises ``ReplayError`` if TorchRL's extension is missing (run ``scripts/build_torchrl_ext.py``).
 """
@@ -43,7 +37,6 @@ from saccl.config import ConfigError
 
 __all__ = [
     "EPISODE_KEY",
-    "NStepWriter",
     "ReplayConfig",
     "ReplayError",
     "make_beta_scheduler",
@@ -83,9 +76,6 @@ class ReplayConfig:
     """Gradient steps over which beta goes linearly from ``beta`` to ``beta_final``."""
     eps: float = 1e-4
     """epsilon of p_i = |delta_i| + epsilon (keeps zero-error transitions sampleable)."""
-    n_step: int = 1
-    """Steps of reward summed into each stored transition before bootstrapping (1 = the usual one-step
-    TD target). Longer carries a late success back faster, at the price of off-policy bias."""
     save_in_checkpoint: bool = True
     """Write the buffer's contents (and priorities) into every checkpoint, so a resumed run really
     continues; costs ~250 B per stored transition of disk and a second or two per checkpoint."""
@@ -102,8 +92,6 @@ class ReplayConfig:
             raise ConfigError(f"must be >= 1, got {self.beta_anneal_updates}", "beta_anneal_updates")
         if not (self.eps > 0 and math.isfinite(self.eps)):
             raise ConfigError(f"must be > 0 and finite, got {self.eps}", "eps")
-        if not 1 <= self.n_step <= 100:
-            raise ConfigError(f"must be in [1, 100], got {self.n_step}", "n_step")
 
 
 def require_segment_tree() -> None:
@@ -147,10 +135,6 @@ def make_replay_buffer(
         ConfigError: PER combined with sequence sampling.
     """
     storage = LazyTensorStorage(cfg.capacity, device=device)
-    if slice_len is not None and cfg.n_step > 1:
-        raise ConfigError(
-            "n-step returns with the LSTM's sequence sampling are not supported", "replay.n_step"
-        )
     if slice_len is not None:
         if cfg.prioritized:
             raise ConfigError(
@@ -188,48 +172,6 @@ def make_replay_buffer(
             storage=storage, sampler=RandomSampler(), batch_size=batch_size, generator=generator
         )
     return rb
-
-
-class NStepWriter:
-    """Writes transitions into a buffer, as n-step transitions when ``n_step > 1`` (see the module doc).
-
-    It holds back at most ``n_step - 1`` transitions: none after an episode's last step, and ``flush``
-    stores the rest (with shorter windows, which bootstrap from the last state seen) before a run's
-    final checkpoint; so it has no state to save.
-    """
-
-    def __init__(self, rb: TensorDictReplayBuffer, n_step: int, gamma: float) -> None:
-        self.rb, self.n_step, self.gamma = rb, int(n_step), float(gamma)
-        self._pending: list[TensorDictBase] = []
-
-    def add(self, td: TensorDictBase) -> None:
-        """Store one transition (batch size []) once its n-step return is known."""
-        if self.n_step == 1:
-            self.rb.add(td)
-            return
-        self._pending.append(td.clone())
-        if bool(td["next", "done"]):
-            self.flush()
-        elif len(self._pending) == self.n_step:
-            self.rb.add(self._pop())
-
-    def flush(self) -> None:
-        """Store every held-back transition now (e.g. when a run stops in the middle of an episode)."""
-        while self._pending:
-            self.rb.add(self._pop())
-
-    @property
-    def pending(self) -> int:
-        return len(self._pending)
-
-    def _pop(self) -> TensorDictBase:
-        window = self._pending[: self.n_step]
-        reward = sum(self.gamma**j * w["next", "reward"] for j, w in enumerate(window))
-        out = self._pending.pop(0)  # already a private copy (``add`` cloned it)
-        out["next"] = window[-1]["next"].clone()  # observation and done flags of step t+k-1
-        out["next", "reward"] = reward
-        out["steps_to_next_obs"] = torch.tensor(len(window), device=out.device)
-        return out
 
 
 def make_beta_scheduler(cfg: ReplayConfig, rb: TensorDictReplayBuffer) -> LinearScheduler | None:

@@ -118,8 +118,6 @@ class SACConfig:
     """Adam learning rate of log(alpha)."""
     alpha_init: float = 1.0
     """Initial temperature alpha."""
-    min_alpha: float | None = None
-    """Lower clamp of alpha (None: none)."""
     target_entropy: float | Literal["auto"] = "auto"
     """Target entropy of the temperature loss; "auto" = -dim(action) = -2."""
     loss_function: Literal["l2", "smooth_l1", "l1"] = "l2"
@@ -146,8 +144,6 @@ class SACConfig:
             value = getattr(self, name)
             if not (value > 0 and math.isfinite(value)):
                 raise ConfigError(f"must be > 0 and finite, got {value}", name)
-        if self.min_alpha is not None and not self.min_alpha > 0:
-            raise ConfigError(f"must be > 0 or null, got {self.min_alpha}", "min_alpha")
         if isinstance(self.target_entropy, float) and not math.isfinite(self.target_entropy):
             raise ConfigError(f"must be finite or 'auto', got {self.target_entropy}", "target_entropy")
         if self.grad_clip_norm is not None and not self.grad_clip_norm > 0:
@@ -296,7 +292,6 @@ def make_loss(
         num_qvalue_nets=2,
         loss_function=cfg.loss_function,
         alpha_init=cfg.alpha_init,
-        min_alpha=cfg.min_alpha,
         action_spec=action_spec,
         target_entropy=cfg.target_entropy,
         delay_actor=False,

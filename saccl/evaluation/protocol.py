@@ -211,6 +211,9 @@ class EvalConfig:
     """Keep each episode's (x, y) path in memory (for path plots)."""
     progress: bool = True
     """Show a tqdm progress bar (on stderr)."""
+    observer: bool = True
+    """Run the particle-filter observer behind the ``estimate_*`` columns (about 1 ms per step). Training's
+    validation turns it off: it reports success, error, steps and path only."""
 
     def __post_init__(self) -> None:
         if (
@@ -329,7 +332,9 @@ def summarize(episodes: Sequence[EpisodeResult], group: str = ALL) -> GroupMetri
         mean_return=float(np.mean([e.episode_return for e in episodes])),
         mean_estimate_error_m=float(np.mean([e.estimate_error_m for e in episodes])),
         median_estimate_error_m=float(statistics.median([e.estimate_error_m for e in episodes])),
-        estimate_coverage=float(np.mean([e.estimate_covered for e in episodes])),
+        estimate_coverage=float(np.mean([e.estimate_covered for e in episodes]))
+        if not all(math.isnan(e.estimate_error_m) for e in episodes)
+        else math.nan,  # no observer ran
         mean_settled_step=float(np.mean(settled))
         if (settled := [e.estimate_settled_step for e in episodes if e.estimate_settled_step >= 0])
         else math.nan,
@@ -379,19 +384,28 @@ def _check_action(action: Any, case_id: str) -> np.ndarray:
 
 
 def run_episode(
-    env: Any, policy: Policy, entry: TestCase, replica: int = 0, *, keep_path: bool = True
+    env: Any,
+    policy: Policy,
+    entry: TestCase,
+    replica: int = 0,
+    *,
+    keep_path: bool = True,
+    observer: bool = True,
 ) -> EpisodeResult:
-    """Run one case to its end with ``policy`` (``env`` may be wrapped, e.g. by a recorder)."""
+    """Run one case to its end with ``policy`` (``env`` may be wrapped, e.g. by a recorder); ``observer``
+    runs a particle filter beside it for the ``estimate_*`` fields (NaN / False / -1 without)."""
     seed = replica_seed(entry.seed, replica)
     site = SiteMap.from_case(entry.case)
     if hasattr(policy, "set_site"):  # map-aware policies (pf_*) get what a responder knows
         policy.set_site(site)
     policy.reset(seed)
     obs, info = env.reset(seed=seed, options={"case": entry.case})
-    observer = ParticleFilter(site, EstimatorConfig(), np.random.default_rng([seed, 0x0B5E]))
     source = entry.case.source_xy
-    observer.update(info["detector_xy"], info["counts"])
-    settled = 0 if observer.estimate().error_m(source) <= SETTLE_RADIUS_M else -1
+    pf = ParticleFilter(site, EstimatorConfig(), np.random.default_rng([seed, 0x0B5E])) if observer else None
+    settled = -1
+    if pf is not None:
+        pf.update(info["detector_xy"], info["counts"])
+        settled = 0 if pf.estimate().error_m(source) <= SETTLE_RADIUS_M else -1
     path = [info["pose"][:2]]
     min_err = info["distance_m"]
     ret = 0.0
@@ -401,15 +415,16 @@ def run_episode(
         obs, reward, terminated, truncated, info = env.step(action)
         ret += float(reward)
         min_err = min(min_err, info["distance_m"])
-        observer.update(info["detector_xy"], info["counts"])
-        if observer.estimate().error_m(source) <= SETTLE_RADIUS_M:
-            settled = info["steps"] if settled < 0 else settled
-        else:
-            settled = -1
+        if pf is not None:
+            pf.update(info["detector_xy"], info["counts"])
+            if pf.estimate().error_m(source) <= SETTLE_RADIUS_M:
+                settled = info["steps"] if settled < 0 else settled
+            else:
+                settled = -1
         if keep_path:
             path.append(info["pose"][:2])
     x, y = info["pose"][:2]
-    estimate = observer.estimate()
+    estimate = pf.estimate() if pf is not None else None
     return EpisodeResult(
         case_id=entry.id,
         group=entry.group,
@@ -425,8 +440,8 @@ def run_episode(
         source_xy=tuple(entry.case.source_xy),
         start_xy=tuple(entry.case.start_xy),
         end_xy=(float(x), float(y)),
-        estimate_error_m=estimate.error_m(source),
-        estimate_covered=estimate.region_contains(source),
+        estimate_error_m=estimate.error_m(source) if estimate is not None else math.nan,
+        estimate_covered=estimate.region_contains(source) if estimate is not None else False,
         estimate_settled_step=settled,
         path_xy=np.asarray(path, dtype=np.float64) if keep_path else None,
     )
@@ -478,7 +493,8 @@ def evaluate(
     try:
         for i, entry in enumerate(testset):
             for r in range(config.noise_seeds):
-                ep = run_episode(env_for_case(i, entry, r), policy, entry, r, keep_path=config.keep_paths)
+                env = env_for_case(i, entry, r)
+                ep = run_episode(env, policy, entry, r, keep_path=config.keep_paths, observer=config.observer)
                 episodes.append(ep)
                 if on_episode is not None:
                     on_episode(ep)

@@ -75,19 +75,9 @@ class RewardConfig:
     """R_o activation distance, m (the paper's 1.2 m)."""
     time: float = 0.05
     """R_t: cost of every step."""
-    approach: float = 0.0
-    """R_p (not in the paper; 0 = off): potential-based shaping ``approach * (d_before - d_after)`` per m
-    of progress towards the source, with d the true robot-source distance. Only the reward uses it (the
-    simulator knows the source; the policy never sees it); a potential-based term leaves the optimal policy
-    unchanged (Ng et al. 1999) while telling the critic on every step whether the robot got closer."""
-
-    explore: float = 0.0
-    """R_e (not in the paper; 0 = off): paid when the robot enters a cell of the observation's visit grid
-    for the first time in the episode (needs ``observation.visit_grid > 0``). A count-based coverage
-    bonus: far sources give no signal until the robot is near, so covering the area must pay on its own."""
 
     def __post_init__(self) -> None:
-        for name in ("success", "rise", "new_max", "obstacle", "time", "approach", "explore"):
+        for name in ("success", "rise", "new_max", "obstacle", "time"):
             if getattr(self, name) < 0 or not math.isfinite(getattr(self, name)):
                 raise ConfigError("must be a finite weight >= 0 (each term's sign is fixed)", path=name)
         if not self.obstacle_range_m > 0:
@@ -107,14 +97,6 @@ class ObservationConfig:
     """Range cap, m (the paper needs at least 1.2 m)."""
     reading_scale_cpm: float = 1.0e6
     """Readings enter as log10(1 + cpm) / log10(1 + reading_scale_cpm)."""
-    time_feature: bool = False
-    """Append the elapsed fraction of the episode, steps / max_steps in [0, 1] (not in the paper). With a
-    step limit the task is not Markov without it (Pardo et al. 2018, "Time limits in RL")."""
-    visit_grid: int = 0
-    """G > 0 appends a G x G grid over the arena (row-major from the corner at the origin, x fastest): a
-    cell is 1 once the robot has been in it this episode, else 0 (not in the paper). It is an episode memory
-    of the searched area, so that a feed-forward policy can tell 'searched here already'; 0 = off."""
-
     belief: bool = False
     """Append the source estimate of a particle filter over all readings so far (``saccl.estimation.filter``,
     not in the paper): 10 values, see the table in ``RadSearchEnv``. The filter knows the arena, the dwell,
@@ -123,16 +105,8 @@ class ObservationConfig:
     """The filter behind ``belief`` (unused when it is off)."""
 
     def size(self) -> int:
-        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + time_feature + visit_grid^2
-        + 10 * belief."""
-        return (
-            5
-            + self.n_ranges
-            + 3 * self.history_steps
-            + int(self.time_feature)
-            + self.visit_grid**2
-            + BELIEF_SIZE * int(self.belief)
-        )
+        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief."""
+        return 5 + self.n_ranges + 3 * self.history_steps + BELIEF_SIZE * int(self.belief)
 
     def __post_init__(self) -> None:
         if self.history_steps < 0:
@@ -143,10 +117,6 @@ class ObservationConfig:
             raise ConfigError(f"must be >= 1.2 m (R_o's range), got {self.range_max_m}", path="range_max_m")
         if not self.reading_scale_cpm > 1:
             raise ConfigError(f"must be > 1, got {self.reading_scale_cpm}", path="reading_scale_cpm")
-        if not 0 <= self.visit_grid <= 20:
-            raise ConfigError(
-                f"must be in [0, 20] cells per side (0 = off), got {self.visit_grid}", path="visit_grid"
-            )
 
 
 @dataclass(frozen=True)
@@ -169,11 +139,6 @@ class EnvConfig:
             raise ConfigError(f"must be > 0, got {self.r_min_m}", path="r_min_m")
         if not self.control_period_s > 0:
             raise ConfigError(f"must be > 0, got {self.control_period_s}", path="control_period_s")
-        if self.reward.explore > 0 and self.observation.visit_grid == 0:
-            raise ConfigError(
-                "needs observation.visit_grid > 0 (the cells it pays for are the observation's)",
-                path="reward.explore",
-            )
 
 
 # ---------------------------------------------------------------------------------------------- env
@@ -186,8 +151,8 @@ class RadSearchEnv(gym.Env):
     up to 5000 / above 5000 CPM). A heading controller turns direction + speed into wheel speeds and
     MuJoCo simulates the whole control period (1 s); the displacement is MuJoCo's.
 
-    **Observation** ``Box(float32)``, ``n = 5 + n_ranges + 3 * history_steps`` (+ 1 with ``time_feature``,
-    + G^2 with ``visit_grid = G``, + 10 with ``belief``; all off by default):
+    **Observation** ``Box(float32)``, ``n = 5 + n_ranges + 3 * history_steps`` (+ 10 with ``belief``,
+    off in the env's defaults, on in the default training variant):
 
     | index | meaning | range | unit / scaling |
     |---|---|---|---|
@@ -197,8 +162,6 @@ class RadSearchEnv(gym.Env):
     | 5 .. 5+R-1 | range readings, ahead first, counter-clockwise | [0, 1] | distance / range_max_m |
     | next K | readings of the previous K steps, newest first | [0, 1.5] | as index 0; 0 before the start |
     | next 2K | actions of the previous K steps, newest first, (x, y) each | [-1, 1] | unit direction; 0 before the start |
-    | next 1 | elapsed fraction (``time_feature`` only) | [0, 1] | steps / max_steps |
-    | next G^2 | visited cells (``visit_grid = G`` only), row-major, x fastest | {0, 1} | 1 = visited this episode |
     | next 2 | unit vector robot -> posterior mean (``belief`` only) | [-1, 1] | arena frame; 0 when on it |
     | next 2 | first leg of the shortest path there around the known obstacles (``belief``) | [-1, 1] | unit vector |
     | next 1 | distance to the posterior mean (``belief``) | [0, 1.5] | m / max(W, H) |
@@ -212,9 +175,7 @@ class RadSearchEnv(gym.Env):
     **Rewards** (weights in ``RewardConfig``; each term is in ``info["reward_terms"]``, and they sum to
     the reward): ``success`` R_s on reaching the source; ``rise`` R_d when the reading rises; ``new_max``
     R_i for a new episode maximum; ``obstacle`` R_o (<= 0) when a wall or obstacle lies within 1.2 m along
-    the commanded direction; ``time`` R_t (< 0) every step; ``approach`` R_p, optional potential-based
-    shaping on the true distance, and ``explore`` R_e, a bonus for each newly visited cell of the visit
-    grid (neither in the paper; weight 0 unless configured).
+    the commanded direction; ``time`` R_t (< 0) every step.
 
     **Starting state**: a case (source, start pose, obstacles, intensity, background) is sampled from the
     scenario with ``self.np_random``, or given by ``reset(options={"case": ...})``.
@@ -248,16 +209,11 @@ class RadSearchEnv(gym.Env):
 
         obs_cfg = config.observation
         k, r = obs_cfg.history_steps, obs_cfg.n_ranges
-        extra = int(obs_cfg.time_feature) + obs_cfg.visit_grid**2
         b_low, b_high = (
             ([-1.0] * 4 + [0.0] * 6, [1.0] * 4 + [1.5, 1, 1, 1, 1, 1]) if obs_cfg.belief else ([], [])
         )
-        low = np.concatenate(
-            [[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k), np.zeros(extra), b_low]
-        )
-        high = np.concatenate(
-            [[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k), np.ones(extra), b_high]
-        )
+        low = np.concatenate([[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k), b_low])
+        high = np.concatenate([[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k), b_high])
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._obs_low, self._obs_high = low, high
@@ -326,8 +282,6 @@ class RadSearchEnv(gym.Env):
         self._collisions = 0
         self._history_readings.fill(0.0)
         self._history_actions.fill(0.0)
-        self._visited.fill(0.0)
-        self._mark_visited()
         obs = self._observation()
         info = self._info(
             reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0
@@ -351,7 +305,6 @@ class RadSearchEnv(gym.Env):
         tier = cfg.speed.tier(self._reading_cpm)
         # R_o looks along the intended path from where the robot is now.
         x0, y0, _ = w.robot_pose()
-        distance_before = math.hypot(x0 - self.case.source_xy[0], y0 - self.case.source_xy[1])
         obstacle_term = 0.0
         if heading is not None and cfg.reward.obstacle > 0:
             origin = w.data.site_xpos[w.lidar_site_id]
@@ -373,7 +326,6 @@ class RadSearchEnv(gym.Env):
         self._path_length_m += math.hypot(x1 - x0, y1 - y0)
         self._collisions += int(collision)
         self._steps += 1
-        new_cell = self._mark_visited()
 
         reading = self._measure()
         previous, self._reading_cpm = self._reading_cpm, reading.cpm
@@ -386,8 +338,6 @@ class RadSearchEnv(gym.Env):
             "new_max": rw.new_max if reading.cpm > self._max_reading_cpm else 0.0,
             "obstacle": obstacle_term,
             "time": -rw.time,
-            "approach": rw.approach * (distance_before - distance),
-            "explore": rw.explore if new_cell else 0.0,
         }
         self._max_reading_cpm = max(self._max_reading_cpm, reading.cpm)
         reward = float(sum(terms.values()))
@@ -462,8 +412,6 @@ class RadSearchEnv(gym.Env):
         k = cfg.observation.history_steps
         self._history_readings = np.zeros(k)
         self._history_actions = np.zeros((k, 2))
-        g = cfg.observation.visit_grid
-        self._visited = np.zeros((g, g))  # [row = y cell, column = x cell]
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -477,19 +425,6 @@ class RadSearchEnv(gym.Env):
             self.estimator.update(detector[:2], reading.counts, self.case.dwell_s)
             self._estimate = self.estimator.estimate()
         return reading
-
-    def _mark_visited(self) -> bool:
-        """Mark the robot's visit-grid cell; True if it was not visited before in this episode."""
-        g = self.config.observation.visit_grid
-        if not g:
-            return False
-        x, y, _ = self.world.robot_pose()
-        width, height = self.world.arena_size_m
-        col = min(g - 1, max(0, int(x / width * g)))
-        row = min(g - 1, max(0, int(y / height * g)))
-        new = self._visited[row, col] == 0.0
-        self._visited[row, col] = 1.0
-        return bool(new)
 
     def _scaled_reading(self, cpm: float) -> float:
         return min(1.5, math.log10(1.0 + cpm) * self._log_scale)
@@ -515,10 +450,6 @@ class RadSearchEnv(gym.Env):
         if cfg.history_steps:
             parts.append(self._history_readings)
             parts.append(self._history_actions.reshape(-1))
-        if cfg.time_feature:
-            parts.append([min(1.0, self._steps / self.case.max_steps)])
-        if cfg.visit_grid:
-            parts.append(self._visited.reshape(-1))
         if cfg.belief:
             parts.append(self._belief(x, y, max(width, height)))
         obs = np.concatenate(parts)
@@ -597,8 +528,6 @@ def _zero_terms() -> dict[str, float]:
         "new_max": 0.0,
         "obstacle": 0.0,
         "time": 0.0,
-        "approach": 0.0,
-        "explore": 0.0,
     }
 
 

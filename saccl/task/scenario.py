@@ -42,6 +42,7 @@ __all__ = [
     "UnknownObstacles",
     "builtin_scenarios",
     "load_scenario",
+    "scenario_stem",
     "point_box_distance",
     "save_scenario",
     "scenario_from_dict",
@@ -928,6 +929,12 @@ def scenario_from_dict(data: Mapping[str, Any], where: str = "") -> Scenario:
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     return scenario.to_dict()
+
+
+def scenario_stem(name_or_path: str | Path) -> str:
+    """A short label: a built-in's name, or a scenario file's stem (``sites/plant.yaml`` -> ``plant``)."""
+    text = str(name_or_path)
+    return Path(text).stem if ("/" in text or "." in text) else text
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

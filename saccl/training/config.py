@@ -25,6 +25,7 @@ is what makes learning fast (docs/performance.md, "Fast learning").
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -38,7 +39,6 @@ from saccl.config import ConfigError, from_dict, override, to_dict
 from saccl.safeio import safe_name, short
 from saccl.task.env import EnvConfig, ObservationConfig
 from saccl.training.curriculum import CurriculumConfig
-from saccl.training.guide import GuideConfig
 
 __all__ = [
     "VARIANTS",
@@ -46,7 +46,10 @@ __all__ = [
     "EvalConfig",
     "LogConfig",
     "TrainConfig",
+    "REMOVED_OPTIONS",
+    "drop_removed",
     "make_config",
+    "saved_config",
     "variant_flags",
 ]
 
@@ -221,8 +224,6 @@ class TrainConfig:
     """Replay buffer."""
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     """Regional curriculum."""
-    guide: GuideConfig = field(default_factory=GuideConfig)
-    """Guided exploration: a classical searcher drives some training episodes (off by default)."""
     eval: EvalConfig = field(default_factory=EvalConfig)
     """Validation and early stopping."""
     log: LogConfig = field(default_factory=LogConfig)
@@ -257,10 +258,6 @@ class TrainConfig:
                     "use variant='custom' to combine the flags freely",
                     "variant",
                 )
-        if self.agent.lstm and self.guide.bc_weight > 0:
-            raise ConfigError(
-                "the behaviour-cloning term is not supported with agent.lstm", "guide.bc_weight"
-            )
         if self.agent.lstm and self.replay.prioritized:
             raise ConfigError("prioritized replay with agent.lstm is not supported", "replay.prioritized")
         if self.agent.lstm and self.sac.batch_size % self.agent.lstm_slice_len:
@@ -303,7 +300,7 @@ def make_config(
     Raises:
         ConfigError: an unknown key, a bad value, or a flag contradicting the variant.
     """
-    base = dict(base or {})
+    base = drop_removed(base or {})
     overrides = dict(overrides or {})
     chosen = variant or overrides.pop("variant", None) or base.pop("variant", None) or TrainConfig.variant
     flags = variant_flags(chosen)  # validates the name
@@ -317,3 +314,48 @@ def make_config(
 def replace(cfg: TrainConfig, **changes: Any) -> TrainConfig:
     """``dataclasses.replace`` for the top level."""
     return dataclasses.replace(cfg, **changes)
+
+
+#: Options deleted because they measured no gain (docs/performance.md, "What changed and what it did", rows
+#: A-M; removed in the "one house" change), with the value that meant "off". A saved config (an old run's
+#: config.yaml, checkpoint or policy) that holds them at that value still loads; one that used them does not.
+REMOVED_OPTIONS: dict[str, Any] = {
+    "guide.policy": "none",
+    "guide.bc_weight": 0.0,
+    "env.reward.approach": 0.0,
+    "env.reward.explore": 0.0,
+    "env.observation.time_feature": False,
+    "env.observation.visit_grid": 0,
+    "replay.n_step": 1,
+    "sac.min_alpha": None,
+}
+_REMOVED_SECTIONS = ("guide",)
+
+
+def drop_removed(data: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of the nested mapping ``data`` without the removed options, which must hold their off value.
+
+    Raises:
+        ConfigError: a removed option set to anything but off (the run used it; this version cannot).
+    """
+    out = copy.deepcopy(dict(data))
+    for dotted, off in REMOVED_OPTIONS.items():
+        *parents, last = dotted.split(".")
+        node = out
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict) and last in node:
+            if node.pop(last) != off:
+                raise ConfigError(
+                    f"option removed (it measured no gain, docs/performance.md rows A-M); a config that sets "
+                    f"it to anything but {off!r} is from an older saccl",
+                    dotted,
+                )
+    for section in _REMOVED_SECTIONS:
+        out.pop(section, None)  # the rest of the section (probabilities, noise) meant nothing when off
+    return out
+
+
+def saved_config(data: Mapping[str, Any]) -> TrainConfig:
+    """The ``TrainConfig`` of a saved run (config.yaml, a checkpoint's or a policy file's copy)."""
+    return from_dict(TrainConfig, drop_removed(data))

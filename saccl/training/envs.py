@@ -10,10 +10,10 @@ m), ``path_length_m``, ``collisions`` and the reward terms (``("reward_terms", n
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
@@ -30,9 +30,9 @@ from torchrl.envs import (
 from torchrl.envs.gym_like import BaseInfoDictReader
 
 from saccl.task.env import EnvConfig, RadSearchEnv
-from saccl.task.scenario import Case, Scenario, load_scenario
+from saccl.task.scenario import Scenario, load_scenario
 
-__all__ = ["INFO_KEYS", "make_env", "make_validation_cases", "raw_env"]
+__all__ = ["INFO_KEYS", "EpisodeRecording", "make_env", "raw_env"]
 
 INFO_KEYS: tuple[tuple[str, torch.dtype], ...] = (
     ("is_success", torch.bool),
@@ -100,7 +100,25 @@ def raw_env(env: EnvBase) -> RadSearchEnv:
     return base._env.unwrapped
 
 
-def make_validation_cases(scenario: Scenario, n: int, seed: int) -> list[Case]:
-    """``n`` cases sampled once from the whole source area with a dedicated RNG (``seed``)."""
-    rng = np.random.default_rng(seed)
-    return [scenario.sample_case(rng) for _ in range(n)]
+class EpisodeRecording:
+    """``log.record_every = N``: a rerun recorder around the training env (a ``make_env`` ``wrap``). It
+    records training episodes 1, N+1, 2N+1, ... counted over the whole run (a resumed run keeps the rhythm)
+    and names the files by them."""
+
+    def __init__(self, out_dir: Path, log_cfg: Any) -> None:
+        self.out_dir, self.cfg, self.recorder = out_dir, log_cfg, None
+
+    def __call__(self, env: gym.Env) -> gym.Env:
+        from saccl.review.recording import RecordingConfig, RerunRecorder  # rerun only when recording
+
+        self.recorder = RerunRecorder(
+            env,
+            self.out_dir,
+            config=RecordingConfig(frames_every=self.cfg.record_frames_every),
+            record_every=self.cfg.record_every,
+            name_fn=lambda i, _env: f"episode_{i + 1:06d}",  # the recorder's 0-based index = episode - 1
+        )
+        return self.recorder
+
+    def continue_after(self, episodes_done: int) -> None:
+        self.recorder.episode_index = episodes_done - 1  # its next reset is episode number episodes_done + 1

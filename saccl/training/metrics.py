@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import csv
 import math
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["MetricLogger"]
+__all__ = ["MetricLogger", "Progress"]
 
 _TABLES = {"episodes": "episode", "updates": "update", "eval": "episode"}
 """CSV table -> its counter column (used to truncate on resume)."""
@@ -75,6 +76,26 @@ class MetricLogger:
             w.writerows(keep)
         tmp.replace(path)
 
+    @staticmethod
+    def _extend_header(path: Path, fields: list[str]) -> list[str]:
+        """The table's header, extended by ``fields`` it lacks (a run resumed by a newer saccl whose rows
+        have new columns); the file is rewritten with the wider header, old rows leave them empty."""
+        with open(path, newline="") as f:
+            reader = csv.DictReader(f)
+            header = list(reader.fieldnames or [])
+            missing = [k for k in fields if k not in header]
+            rows = list(reader) if missing else []
+        if not missing:
+            return header or fields
+        header += missing
+        tmp = path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=header)
+            w.writeheader()
+            w.writerows(rows)
+        tmp.replace(path)
+        return header
+
     def log(self, table: str, row: Mapping[str, Any], step: int, prefix: str | None = None) -> None:
         """Append ``row`` to ``table``.csv and write its numeric fields to TensorBoard as ``prefix/name``.
 
@@ -91,9 +112,7 @@ class MetricLogger:
                 fresh = not path.exists() or path.stat().st_size == 0
                 fields = list(row.keys())
                 if not fresh:
-                    with open(path, newline="") as f:
-                        header = next(csv.reader(f), None)
-                    fields = header or fields
+                    fields = self._extend_header(path, fields)
                 f = open(path, "a", newline="")  # noqa: SIM115 - kept open for the run
                 writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
                 if fresh:
@@ -137,3 +156,99 @@ def _plain(value: Any) -> Any:
     if isinstance(value, float):
         return f"{value:.6g}" if math.isfinite(value) else str(value)
     return value
+
+
+class Progress:
+    """The run's clock, timers, update-metric means and progress bar (tqdm with ``log.progress``).
+
+    ``elapsed()`` is the training wall clock over all sessions of the run, s (it starts from the restored
+    ``counters.elapsed_s``).
+    """
+
+    TIMERS = ("env", "update", "eval", "checkpoint")
+
+    def __init__(self, cfg: Any, state: Any, learner: Any) -> None:
+        self.cfg, self.counters, self.learner = cfg, state.counters, learner
+        self.timers = dict.fromkeys(self.TIMERS, 0.0)
+        self.last_update: dict[str, float] = {}
+        self._sums: dict[str, float] = {}
+        self._n = 0
+        self._t0 = time.perf_counter()
+        self._elapsed0 = self.counters.elapsed_s
+        self._steps0, self._updates0 = self.counters.env_steps, self.counters.updates
+        self.bar = None
+        if cfg.log.progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(
+                total=cfg.episodes,
+                initial=self.counters.episodes,
+                unit="ep",
+                dynamic_ncols=True,
+                smoothing=0.05,
+            )
+
+    def elapsed(self) -> float:
+        return self._elapsed0 + time.perf_counter() - self._t0
+
+    def time(self, name: str, t0: float) -> None:
+        self.timers[name] += time.perf_counter() - t0
+
+    def say(self, msg: str) -> None:
+        if self.bar is not None:
+            self.bar.write(msg)
+        else:
+            print(msg, flush=True)
+
+    def add_update(self, values: Mapping[str, float], beta: float | None) -> dict[str, Any] | None:
+        """Accumulate one update's metrics; every ``log.update_every`` updates returns the row of means."""
+        for k, v in values.items():
+            self._sums[k] = self._sums.get(k, 0.0) + v
+        self._n += 1
+        c = self.counters
+        if c.updates % self.cfg.log.update_every:
+            return None
+        row = {
+            "update": c.updates,
+            "env_steps": c.env_steps,
+            **{k: v / self._n for k, v in self._sums.items()},
+        }
+        self._sums, self._n = {}, 0
+        if beta is not None:
+            row["beta"] = beta
+        self.last_update.update(row)
+        return row
+
+    def session_timing(self) -> dict[str, float]:
+        c = self.counters
+        return {
+            "env_step_ms": 1e3 * self.timers["env"] / max(c.env_steps - self._steps0, 1),
+            "update_ms": 1e3 * self.timers["update"] / max(c.updates - self._updates0, 1),
+            "eval_s": self.timers["eval"],
+            "checkpoint_s": self.timers["checkpoint"],
+        }
+
+    def end_episode(self, row: Mapping[str, Any]) -> dict[str, float]:
+        """Advance the bar; returns the ``time/*`` scalars."""
+        c, session = self.counters, max(time.perf_counter() - self._t0, 1e-9)
+        timing = self.session_timing()
+        speeds = {
+            "time/env_steps_per_s": (c.env_steps - self._steps0) / session,
+            "time/updates_per_s": (c.updates - self._updates0) / session,
+            "time/update_ms": timing["update_ms"],
+            "time/env_step_ms": timing["env_step_ms"],
+            "time/elapsed_s": row["wall_s"],
+        }
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(
+                f"succ {row['success_rate']:.2f} | {row['region']} | alpha {row['alpha']:.3f} | "
+                f"q {row['loss_qvalue']:.3g} | pi {row['loss_actor']:.3g} | "
+                f"{speeds['time/env_steps_per_s']:.0f} st/s {speeds['time/updates_per_s']:.0f} up/s",
+                refresh=False,
+            )
+        return speeds
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()

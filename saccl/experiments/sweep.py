@@ -6,8 +6,8 @@ with a budget, target or wall-clock stop) is skipped; one with a checkpoint resu
 anything else starts over. So a sweep stopped at any moment (a session's end, SIGTERM, a crash) continues
 where it was when the same command runs again.
 
-Jobs run in a fixed order: scenario by scenario, seed 0 of every variant before seed 1, so a stopped sweep
-leaves the most complete table it could.
+Jobs run in a fixed order: seed 0 of the default method in every scenario first, then scenario by scenario,
+seed 0 of every variant before seed 1, so a stopped sweep leaves the most complete table it could.
 """
 
 from __future__ import annotations
@@ -35,6 +35,9 @@ TRAIN_SCRIPT = ROOT / "train" / "sac.py"
 DEFAULT_SEEDS: Mapping[str, int] = MappingProxyType(
     {"saccl": 3, "sac_lstm": 2, "sac_cl": 2, "sac": 2, "saccl_belief": 3}
 )
+
+
+FIRST = "saccl_belief"
 
 
 @dataclass(frozen=True)
@@ -84,12 +87,13 @@ class Job:
 
 
 def plan(cfg: SweepConfig) -> list[Job]:
-    """Every job of the grid, in run order."""
+    """Every job of the grid, in run order: first seed 0 of ``FIRST`` in every scenario (the default
+    method, cheap: it stops early; its runs are the shipped policies), then scenario by scenario."""
     jobs = []
     for scenario in cfg.scenarios:
         for seed in range(max(cfg.seeds.values(), default=0)):
             jobs += [Job(scenario, v, seed) for v, n in cfg.seeds.items() if seed < n]
-    return jobs
+    return sorted(jobs, key=lambda j: not (j.variant == FIRST and j.seed == 0))  # stable: keeps the rest
 
 
 def job_state(run_dir: Path) -> str:

@@ -102,11 +102,17 @@ def load_policy(
         return LoadedPolicy(
             baselines.make_baseline(text, seed=seed, arena_m=arena_m), text, None, f"baseline:{text}"
         )
+    from saccl.evaluation.shipped import shipped_names, shipped_policy
+
     path = Path(name_or_path)
+    if not path.exists() and shipped_policy(text) is not None:
+        loaded = _load_trained(shipped_policy(text))
+        loaded.name = text
+        return loaded
     if not path.exists():
         raise ConfigError(
-            f"{text!r} is neither a baseline ({', '.join(baselines.BASELINES)}) nor an existing "
-            "checkpoint or run directory"
+            f"{text!r} is neither a baseline ({', '.join(baselines.BASELINES)}), a shipped policy "
+            f"({', '.join(shipped_names()) or 'none'}) nor an existing checkpoint or run directory"
         )
     return _load_trained(path)
 

@@ -24,6 +24,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
+from saccl import paths
 from saccl.agents.learner import make_learner
 from saccl.agents.replay import EPISODE_KEY, make_beta_scheduler, make_replay_buffer, require_segment_tree
 from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
@@ -347,6 +348,7 @@ class _Loop:
             "scenario": cfg.scenario,
             "variant": cfg.variant,
             "seed": cfg.seed,
+            "code_commit": paths.source_commit(),
             "stop_reason": stop_reason,
             "early_stopped": stop_reason in ("target_success", "wall_clock"),
             "target_success": cfg.eval.target_success,

@@ -1,0 +1,184 @@
+"""Trained policies that ship with saccl, each with a card.
+
+``assets/policies/<name>.pt`` is a run's ``policy.pt`` (the actor's weights and its config, read with
+``torch.load(weights_only=True)``, checked against ``<name>.pt.sha256``); ``<name>.json`` is its card: where
+it came from (run, variant, scenario, seed, budget, stop, commit), when and on what machine it was trained
+and shipped, and its scores on the shipped test sets. ``load_policy("saccl-fixed")`` (and so
+``python eval/evaluate.py saccl-fixed fixed``) finds it by name; ``tests/test_shipped.py`` fails when a
+shipped policy no longer loads or no longer scores what its card says.
+
+    python eval/ship_policy.py runs/ablation/fixed__saccl_belief__0 saccl-fixed --trained-commit 92b66f0
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import shutil
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from saccl import paths
+from saccl.config import ConfigError, load_file
+from saccl.safeio import safe_name
+
+__all__ = ["CARD_FORMAT", "card_path", "make_card", "read_card", "ship", "shipped_names", "shipped_policy"]
+
+CARD_FORMAT = "saccl-policy-card-v1"
+_CARD_KEYS = ("format", "name", "policy_file", "sha256", "trained", "scores", "shipped")
+_SCORE_KEYS = ("success_rate", "mean_error_m", "median_error_m", "mean_steps", "mean_path_length_m")
+
+
+def shipped_names(folder: Path | None = None) -> list[str]:
+    """Names of the shipped policies (those with a card)."""
+    folder = folder or paths.policies_dir()
+    return sorted(p.stem for p in folder.glob("*.json")) if folder.is_dir() else []
+
+
+def shipped_policy(name: str, folder: Path | None = None) -> Path | None:
+    """The policy file of the shipped policy ``name``, or None if there is none of that name."""
+    folder = folder or paths.policies_dir()
+    file = folder / f"{name}.pt"
+    return file if name in shipped_names(folder) and file.is_file() else None
+
+
+def card_path(name: str, folder: Path | None = None) -> Path:
+    return (folder or paths.policies_dir()) / f"{name}.json"
+
+
+def read_card(name: str, folder: Path | None = None) -> dict[str, Any]:
+    """The card of ``name``, checked for its keys.
+
+    Raises:
+        ConfigError: no card, not JSON, another format, or a key missing.
+    """
+    path = card_path(name, folder)
+    card = load_file(path, max_bytes=1 << 20)
+    if card.get("format") != CARD_FORMAT:
+        raise ConfigError(f"not a {CARD_FORMAT} file (format {card.get('format')!r})", source=str(path))
+    missing = [k for k in _CARD_KEYS if k not in card]
+    if missing:
+        raise ConfigError(f"card lacks {', '.join(missing)}", source=str(path))
+    return card
+
+
+def make_card(
+    name: str,
+    policy_file: Path,
+    run_dir: Path | None,
+    testsets: Sequence[str],
+    *,
+    trained_commit: str | None = None,
+) -> dict[str, Any]:
+    """Evaluate ``policy_file`` on each of ``testsets`` (the standard protocol, one episode per case) and
+    describe it: the run's config, budget, seed and stop (from ``run_dir/summary.json``), the commits,
+    the date and the machine."""
+    from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
+    from saccl.evaluation.reports import machine_description
+    from saccl.task.testset import load_testset
+
+    summary: dict[str, Any] = {}
+    if run_dir is not None and (run_dir / "summary.json").is_file():
+        summary = json.loads((run_dir / "summary.json").read_text())
+    set_single_thread()
+    loaded = load_policy(policy_file)
+    scores = {}
+    for ts_name in testsets:
+        result = evaluate(loaded, load_testset(ts_name), EvalConfig(progress=False, keep_paths=False))
+        scores[ts_name] = {k: v for k, v in result.summary()[0].row().items() if k != "group"}
+    sidecar = policy_file.with_name(policy_file.name + ".sha256")
+    commit = trained_commit or summary.get("code_commit") or "not recorded by the run"
+    return {
+        "format": CARD_FORMAT,
+        "name": name,
+        "policy_file": f"{name}.pt",
+        "sha256": sidecar.read_text().split()[0] if sidecar.is_file() else None,
+        "trained": {
+            "run": str(run_dir) if run_dir is not None else None,
+            "variant": summary.get("variant"),
+            "scenario": summary.get("scenario"),
+            "seed": summary.get("seed"),
+            "budget_episodes": _budget(run_dir),
+            "max_wall_clock_s": summary.get("max_wall_clock_s"),
+            "episodes": summary.get("episodes"),
+            "env_steps": summary.get("env_steps"),
+            "wall_clock_s": summary.get("wall_clock_s"),
+            "stop_reason": summary.get("stop_reason"),
+            "final_validation": summary.get("final_eval"),
+            "commit": commit,
+            "date": _mtime_date(run_dir / "summary.json") if run_dir is not None else None,
+            "config": loaded_config(policy_file),
+        },
+        "scores": scores,
+        "shipped": {
+            "date": datetime.date.today().isoformat(),
+            "commit": paths.source_commit(),
+            "machine": machine_description(),
+            "protocol": "every case once, deterministic policy, the case's own noise seed (docs/evaluation.md)",
+        },
+    }
+
+
+def loaded_config(policy_file: Path) -> dict[str, Any]:
+    """The training config saved inside a policy file (as a plain mapping)."""
+    from saccl.training.checkpoint import POLICY_FORMAT, load_state
+
+    return load_state(policy_file, expected_format=POLICY_FORMAT)["config"]
+
+
+def ship(
+    source: Path,
+    name: str,
+    *,
+    testsets: Sequence[str] = ("free", "fixed", "unknown"),
+    trained_commit: str | None = None,
+    folder: Path | None = None,
+) -> Path:
+    """Copy a run's ``policy.pt`` (or a policy file) to ``folder/<name>.pt`` with its checksum, and write its
+    card. Returns the card's path.
+
+    Raises:
+        ConfigError: a bad name, or no policy file at ``source``.
+    """
+    safe_name(name, "name")
+    folder = folder or paths.policies_dir()
+    run_dir = source if source.is_dir() else None
+    policy = source / "policy.pt" if source.is_dir() else source
+    if not policy.is_file():
+        raise ConfigError(f"{policy}: no policy file to ship")
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / f"{name}.pt"
+    shutil.copyfile(policy, target)
+    sidecar = policy.with_name(policy.name + ".sha256")
+    if sidecar.is_file():
+        shutil.copyfile(sidecar, target.with_name(target.name + ".sha256"))
+    card = make_card(name, target, run_dir, testsets, trained_commit=trained_commit)
+    path = card_path(name, folder)
+    path.write_text(json.dumps(_plain(card), indent=1) + "\n", encoding="utf-8")
+    return path
+
+
+def _budget(run_dir: Path | None) -> int | None:
+    if run_dir is None or not (run_dir / "config.yaml").is_file():
+        return None
+    return load_file(run_dir / "config.yaml").get("episodes")
+
+
+def _mtime_date(path: Path) -> str | None:
+    if not path.is_file():
+        return None
+    return datetime.date.fromtimestamp(path.stat().st_mtime).isoformat()
+
+
+def _plain(x: Any) -> Any:
+    """JSON values; NaN and infinities become null."""
+    import math
+
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x

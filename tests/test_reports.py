@@ -236,3 +236,33 @@ def test_compare_trains_a_short_budget_and_labels_it(tmp_path):
 
     runs = find_runs(tmp_path / "runs", "fixed", ["saccl", "sac"])
     assert list(runs) == ["saccl"] and math.isfinite(rec["methods"]["saccl"]["groups"][0]["mean_error_m"])
+
+
+def test_variant_curves_average_seeds_and_mark_stage_changes(tmp_path, monkeypatch):
+    from saccl.evaluation import reports
+
+    runs = {}
+    for variant in ("saccl", "sac"):
+        runs[variant] = []
+        for seed in range(2):
+            run = tmp_path / f"{variant}_{seed}" / "metrics"
+            run.mkdir(parents=True)
+            _training_csv(
+                run / "episodes.csv", ["episode", "episode_reward", "final_error_m", "success", "region"]
+            )
+            runs[variant].append(run.parent)
+    seen = {"fill": 0, "ticks": []}
+    real_subplots = reports._pyplot().subplots
+
+    def spy(*a, **k):
+        fig, axes = real_subplots(*a, **k)
+        fill, vline = axes[0].fill_between, axes[0].axvline
+        axes[0].fill_between = lambda *x, **y: (seen.__setitem__("fill", seen["fill"] + 1), fill(*x, **y))[1]
+        axes[0].axvline = lambda x, **y: (seen["ticks"].append(x), vline(x, **y))[1]
+        return fig, axes
+
+    monkeypatch.setattr(reports._pyplot(), "subplots", spy)
+    out = reports.plot_variant_curves(runs, tmp_path / "curves.png", window=3, title="fixed")
+    assert out.stat().st_size > 10_000
+    assert seen["fill"] == 2  # one seed band per variant on the reward panel
+    assert sorted(set(seen["ticks"])) == [6, 11]  # U1 -> U2 at episode 6, U2 -> all at 11

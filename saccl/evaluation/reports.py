@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -506,6 +507,61 @@ def plot_training_curves(
     axes[-1].set_ylim(-0.05, 1.05)
     if title:
         fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_variant_curves(
+    runs: Mapping[str, Sequence[str | Path]],
+    path: str | Path,
+    *,
+    window: int = 100,
+    title: str = "",
+) -> Path:
+    """The paper's Figs 4, 6 and 13 over seeds: episode reward, final error and success rate against the
+    episode for every variant, each a rolling mean over ``window`` episodes averaged over the variant's
+    runs (``runs``: variant -> run directories), the spread over seeds (min to max) shaded, and each run's
+    curriculum stage changes marked as short ticks at the top in the variant's colour."""
+    plt = _pyplot()
+    panels = (("reward", "episode reward"), ("final_error_m", "final error (m)"), ("success", "success rate"))
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8.0, 7.5), sharex=True)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (variant, dirs) in enumerate(runs.items()):
+        colour = colours[k % len(colours)]
+        cols = [read_training_csv(Path(d) / "metrics" / "episodes.csv") for d in dirs]
+        cols = [c for c in cols if c["episode"]]
+        if not cols:
+            continue
+        n = max(len(c["episode"]) for c in cols)
+        ep = np.arange(1, n + 1, dtype=float)
+        for ax, (key, label) in zip(axes, panels, strict=True):
+            curves = np.full((len(cols), n), np.nan)
+            for i, c in enumerate(cols):
+                y = _rolling(np.asarray(c[key], dtype=float), window)
+                curves[i, : len(y)] = y
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # episodes that only some seeds reached
+                mean, lo, hi = np.nanmean(curves, 0), np.nanmin(curves, 0), np.nanmax(curves, 0)
+            ax.plot(
+                ep, mean, color=colour, lw=1.3, label=f"{variant} ({len(cols)} seed{'s' * (len(cols) > 1)})"
+            )
+            if len(cols) > 1:
+                ax.fill_between(ep, lo, hi, color=colour, alpha=0.18, lw=0)
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        for c in cols:
+            region = c["region"]
+            for i in range(1, len(region)):
+                if region[i] != region[i - 1]:
+                    axes[0].axvline(i + 1, ymin=0.92, ymax=1.0, color=colour, lw=1.2)
+    axes[0].legend(fontsize=7, loc="lower right")
+    axes[-1].set_xlabel("episode")
+    axes[-1].set_ylim(-0.05, 1.05)
+    fig.suptitle(
+        (title + "\n" if title else "")
+        + f"rolling mean over {window} episodes, mean over seeds, shaded: min-max; ticks: curriculum stage changes",
+        fontsize=9,
+    )
     fig.tight_layout()
     return _save(fig, path)
 

@@ -19,9 +19,16 @@ Hooks a dataclass may define:
 
 A field may carry ``metadata={"config_coerce": fn}``: ``fn(raw_value)`` runs before the type check.
 
-``to_dict`` writes infinities as the strings ``"inf"``/``"-inf"``, which strict JSON, YAML and
-``from_dict`` all accept, so a round trip through either format is exact (floats are written with
-``repr`` precision by both ``json`` and PyYAML).
+Constraints are written once, next to the field, as ``typing.Annotated`` markers:
+``size: Annotated[tuple[float, float], Gt(0), Finite]`` (or a shared alias such as ``PositiveFloat``).
+``convert``/``from_dict`` check them after the type; a dataclass built in Python gets the same checks
+from ``__post_init__ = check_fields`` (or by calling ``check_fields(self)`` first in its own). A marker
+applies to a number, to every item of a tuple/list, and to both ends of a value with ``_config_items()``
+(a ``Range``). Cross-field checks stay in ``__post_init__``.
+
+``to_dict``/``to_json``/``write_json`` are the one plain-JSON writer: infinities become the strings
+``"inf"``/``"-inf"`` (which strict JSON, YAML and ``from_dict`` all accept, so a round trip is exact) and
+NaN becomes ``null`` (read back as "no value"). Floats keep ``repr`` precision.
 """
 
 from __future__ import annotations
@@ -38,13 +45,25 @@ import types
 import typing
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Literal, TypeVar, Union, get_args, get_origin
+from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
 import numpy as np
 import yaml
 
 __all__ = [
+    "Check",
     "ConfigError",
+    "Finite",
+    "FiniteFloat",
+    "Ge",
+    "Gt",
+    "In",
+    "Le",
+    "MuPerM",
+    "NonEmpty",
+    "NonNegativeFloat",
+    "PositiveFloat",
+    "check_fields",
     "convert",
     "from_dict",
     "load_file",
@@ -52,6 +71,8 @@ __all__ = [
     "parse_overrides",
     "save_file",
     "to_dict",
+    "to_json",
+    "write_json",
 ]
 
 T = TypeVar("T")
@@ -121,6 +142,8 @@ def _type_name(tp: Any) -> str:
         return "Any"
     origin = get_origin(tp)
     args = get_args(tp)
+    if origin is Annotated:
+        return _type_name(tp.__origin__)
     if origin in (Union, types.UnionType):
         return " | ".join(_type_name(a) for a in args)
     if origin is Literal:
@@ -137,11 +160,102 @@ def _wrong_type(tp: Any, value: Any, path: str) -> ConfigError:
     return ConfigError(f"expected {_type_name(tp)}, got {_short_repr(value)} ({type(value).__name__})", path)
 
 
+# ---------------------------------------------------------------------------------------------- constraints
+class Check:
+    """A constraint marker for ``Annotated[T, ...]``: ``ok(item)`` must hold for every item of the value;
+    ``text`` completes "must be ..." in the error message."""
+
+    __slots__ = ("ok", "text")
+
+    def __init__(self, ok: Any, text: str) -> None:
+        self.ok = ok
+        self.text = text
+
+    def __repr__(self) -> str:
+        return f"Check({self.text!r})"
+
+
+def Ge(limit: float) -> Check:  # noqa: N802 - reads as a type-level marker
+    return Check(lambda v: v >= limit, f">= {limit:g}")
+
+
+def Gt(limit: float) -> Check:  # noqa: N802
+    return Check(lambda v: v > limit, f"> {limit:g}")
+
+
+def Le(limit: float) -> Check:  # noqa: N802
+    return Check(lambda v: v <= limit, f"<= {limit:g}")
+
+
+def In(lo: float, hi: float) -> Check:  # noqa: N802
+    """lo <= value <= hi."""
+    return Check(lambda v: lo <= v <= hi, f"in [{lo:g}, {hi:g}]")
+
+
+Finite = Check(math.isfinite, "finite")
+NonEmpty = Check(lambda v: bool(v.strip()), "non-empty")
+
+FiniteFloat = Annotated[float, Finite]
+PositiveFloat = Annotated[float, Gt(0), Finite]
+NonNegativeFloat = Annotated[float, Ge(0), Finite]
+MuPerM = Annotated[float, Ge(0)]
+"""A linear attenuation coefficient, m^-1; ``inf`` blocks fully."""
+
+
+def _items(value: Any) -> Iterable[Any]:
+    if isinstance(value, (tuple, list)):
+        return value
+    items = getattr(value, "_config_items", None)
+    return items() if items is not None else (value,)
+
+
+def _apply_checks(checks: tuple[Check, ...], value: Any, where: str) -> None:
+    items = _items(value)
+    if not all(c.ok(v) for c in checks for v in items):
+        text = " and ".join(c.text for c in checks)
+        raise ConfigError(f"must be {text}, got {_short_repr(value)}", where)
+
+
+def check_fields(obj: Any) -> None:
+    """Convert and check every init field of the dataclass instance ``obj`` in place (its types and
+    ``Annotated`` constraints, as ``from_dict`` does); use as ``__post_init__ = check_fields``."""
+    for f, tp in _field_types(type(obj)):
+        object.__setattr__(obj, f.name, convert(tp, _coerced(f, getattr(obj, f.name), f.name), f.name))
+
+
+@functools.cache
+def _field_types(cls: type) -> tuple[tuple[dataclasses.Field, Any], ...]:
+    hints = _hints(cls)
+    return tuple((f, hints[f.name]) for f in _init_fields(cls))
+
+
+@functools.cache
+def _annotated(tp: Any) -> tuple[Any, tuple[Check, ...]]:
+    return tp.__origin__, tuple(m for m in tp.__metadata__ if isinstance(m, Check))
+
+
+@functools.cache
+def _all_float(tp: Any) -> bool:
+    return all(a is float for a in get_args(tp))
+
+
+def _coerced(f: dataclasses.Field, raw: Any, path: str) -> Any:
+    coerce = f.metadata.get("config_coerce")
+    if coerce is None:
+        return raw
+    try:
+        return coerce(raw)
+    except ConfigError as err:
+        raise err.at(path) from None
+    except ValueError as err:
+        raise ConfigError(str(err), path) from err
+
+
 # ---------------------------------------------------------------------------------------------- from_dict
 @functools.cache
 def _hints(cls: type) -> dict[str, Any]:
     try:
-        return typing.get_type_hints(cls)
+        return typing.get_type_hints(cls, include_extras=True)
     except NameError as err:
         raise TypeError(
             f"cannot resolve the type hints of {cls.__qualname__} ({err}); define it at module level"
@@ -154,6 +268,8 @@ def _init_fields(cls: type) -> list[dataclasses.Field]:
 
 def convert(tp: Any, value: Any, where: str = "") -> Any:
     """Check and convert one plain value to the type ``tp`` (the rules of ``from_dict``)."""
+    if tp is float and type(value) is float and value == value:
+        return value  # fast path: sampling builds many objects
     if tp is Any or tp is object:
         return value
     if tp is type(None) or tp is None:
@@ -161,6 +277,12 @@ def convert(tp: Any, value: Any, where: str = "") -> Any:
             return None
         raise _wrong_type(None, value, where)
     origin = get_origin(tp)
+    if origin is Annotated:
+        base, checks = _annotated(tp)
+        out = convert(base, value, where)
+        if out is not None:
+            _apply_checks(checks, out, where)
+        return out
     if origin in (Union, types.UnionType):
         return _convert_union(tp, value, where)
     if origin is Literal:
@@ -245,6 +367,9 @@ def _convert_float(value: Any, where: str) -> float:
 
 
 def _convert_tuple(tp: Any, value: Any, where: str) -> tuple:
+    if type(value) is tuple and _all_float(tp) and len(value) == len(get_args(tp)):
+        if all(type(v) is float and v == v for v in value):
+            return value  # fast path: a tuple of plain floats
     if isinstance(value, np.ndarray) and value.ndim == 1:
         value = value.tolist()
     if not isinstance(value, (list, tuple)):
@@ -331,16 +456,7 @@ def _build(cls: type, data: Mapping, where: str) -> Any:
         if f.name not in data:
             continue
         path = join_path(where, f.name)
-        raw = data[f.name]
-        coerce = f.metadata.get("config_coerce")
-        if coerce is not None:
-            try:
-                raw = coerce(raw)
-            except ConfigError as err:
-                raise err.at(path) from None
-            except ValueError as err:
-                raise ConfigError(str(err), path) from err
-        kwargs[f.name] = convert(hints[f.name], raw, path)
+        kwargs[f.name] = convert(hints[f.name], _coerced(f, data[f.name], path), path)
     try:
         return cls(**kwargs)
     except ConfigError as err:
@@ -382,14 +498,35 @@ def _plain(value: Any) -> Any:
         out = float(value)
         if math.isinf(out):
             return "inf" if out > 0 else "-inf"
-        return out
+        return None if math.isnan(out) else out
     if isinstance(value, Path):
         return str(value)
     if isinstance(value, Mapping):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, np.ndarray)):
         return [_plain(v) for v in value]
+    if hasattr(value, "item") and getattr(value, "ndim", None) == 0:  # a 0-d tensor
+        return _plain(value.item())
     raise TypeError(f"cannot convert {type(value).__name__} to a plain config value: {_short_repr(value)}")
+
+
+def to_json(obj: Any, indent: int | None = 2, **dumps_kwargs: Any) -> str:
+    """``obj`` (a dataclass, mapping, list, number...) as strict JSON text: the one writer of plain JSON.
+
+    Infinities become ``"inf"``/``"-inf"`` (read back by ``from_dict`` and ``convert(float, ...)``), NaN
+    becomes ``null``, tuples and arrays lists, numpy scalars and 0-d tensors numbers, paths strings.
+    """
+    return json.dumps(_plain(obj), indent=indent, allow_nan=False, **dumps_kwargs)
+
+
+def write_json(obj: Any, path: str | Path, indent: int | None = 2) -> Path:
+    """Write ``to_json(obj)`` (plus a newline) to ``path`` atomically; the parent folder is created."""
+    from saccl.safeio import atomic_write_text
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, to_json(obj, indent) + "\n")
+    return path
 
 
 def to_dict(obj: Any) -> dict[str, Any]:
@@ -496,7 +633,7 @@ def save_file(obj: Any, path: str | Path) -> Path:
     data = to_dict(obj) if dataclasses.is_dataclass(obj) else _plain(obj)
     suffix = path.suffix.lower()
     if suffix == ".json":
-        text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+        text = to_json(data) + "\n"
     elif suffix in (".yaml", ".yml"):
         text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, allow_unicode=True)
     else:

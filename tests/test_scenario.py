@@ -242,7 +242,7 @@ def test_missing_name_is_reported():
 def test_python_construction_validates_and_normalises():
     ob = Obstacle(center=[1, 2], size=np.array([1.0, 2.0]))
     assert ob.center == (1.0, 2.0) and ob.size == (1.0, 2.0) and type(ob.size[0]) is float
-    with pytest.raises(ConfigError, match="^size: both sides must be > 0"):
+    with pytest.raises(ConfigError, match="^size: must be > 0"):
         Obstacle(center=(1, 1), size=(0, 1))
     s = Scenario(name="p", source=SourceSpec(intensity_cpm=(1000, 2000), background_cpm=5))
     assert s.source.intensity_cpm == Range(1000.0, 2000.0) and s.source.background_cpm == Range(5.0, 5.0)

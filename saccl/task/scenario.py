@@ -25,11 +25,28 @@ from dataclasses import dataclass, field
 from decimal import Decimal
 from importlib import resources
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Annotated, Any, NamedTuple
 
 import numpy as np
 
-from saccl.config import ConfigError, convert, from_dict, load_file, save_file, to_dict
+from saccl.config import (
+    ConfigError,
+    Finite,
+    FiniteFloat,
+    Ge,
+    Gt,
+    Le,
+    MuPerM,
+    NonEmpty,
+    NonNegativeFloat,
+    PositiveFloat,
+    check_fields,
+    convert,
+    from_dict,
+    load_file,
+    save_file,
+    to_dict,
+)
 
 __all__ = [
     "Case",
@@ -70,69 +87,24 @@ class SamplingError(RuntimeError):
     """``Scenario.sample_case`` found no valid case: a region is blocked or the constraints conflict."""
 
 
+# ---------------------------------------------------------------------------------------------- field types
+Arena = Annotated[tuple[float, float], Gt(0), Le(MAX_ARENA_M)]
+"""(W, H), m."""
+IntensityCPM = Annotated[float, Gt(0), Le(MAX_INTENSITY_CPM)]
+BackgroundCPM = Annotated[float, Ge(0), Le(MAX_BACKGROUND_CPM)]
+DwellS = Annotated[float, Gt(0), Finite, Le(MAX_DWELL_S)]
+Steps = Annotated[int, Ge(1), Le(MAX_STEPS)]
+FinitePair = Annotated[tuple[float, float], Finite]
+
+
 # ---------------------------------------------------------------------------------------------- helpers
-def _set(obj: Any, name: str, value: Any) -> None:
-    object.__setattr__(obj, name, value)
-
-
-def _float(value: Any, name: str) -> float:
-    """``convert(float, ...)`` with a fast path for plain floats (sampling builds many objects)."""
-    if type(value) is float and value == value:
-        return value
-    return convert(float, value, name)
-
-
-def _pair(value: Any, name: str) -> tuple[float, float]:
-    """``convert(tuple[float, float], ...)`` with a fast path for tuples of two plain floats."""
-    if (
-        type(value) is tuple
-        and len(value) == 2
-        and type(value[0]) is float
-        and type(value[1]) is float
-        and value[0] == value[0]
-        and value[1] == value[1]
-    ):
-        return value
-    return convert(tuple[float, float], value, name)
-
-
-def _finite(name: str, value: float) -> None:
-    if not math.isfinite(value):
-        raise ConfigError(f"must be finite, got {value!r}", name)
-
-
-def _positive(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value > 0):
-        raise ConfigError(f"must be > 0 and finite, got {value!r}", name)
-
-
-def _nonneg(name: str, value: float) -> None:
-    if not (math.isfinite(value) and value >= 0):
-        raise ConfigError(f"must be >= 0 and finite, got {value!r}", name)
-
-
-def _at_most(name: str, value: float, limit: float, unit: str) -> None:
-    if value > limit:
-        raise ConfigError(f"must be <= {limit:g} {unit}, got {value!r}", name)
-
-
-def _check_arena(arena: tuple[float, float]) -> tuple[float, float]:
-    if not all(math.isfinite(v) and 0 < v <= MAX_ARENA_M for v in arena):
-        raise ConfigError(
-            f"both sides must be > 0 and finite, at most {MAX_ARENA_M:g} m, got {arena!r}", "arena"
-        )
-    return arena
-
-
 def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
 def _per_cm_to_per_m(value: Any, path: str) -> float:
     """cm^-1 -> m^-1 through the decimal text, so ``0.1`` gives exactly ``10.0`` (not 10.000000000000002)."""
-    mu = _float(value, path)
-    if mu < 0:
-        raise ConfigError(f"must be >= 0, got {mu!r}", path)
+    mu = convert(MuPerM, value, path)
     return mu if math.isinf(mu) else float(Decimal(repr(mu)) * 100)
 
 
@@ -243,8 +215,7 @@ class Range:
     """Upper bound, inclusive; >= lo. Infinite only if lo == hi (nothing to sample)."""
 
     def __post_init__(self) -> None:
-        _set(self, "lo", _float(self.lo, "lo"))
-        _set(self, "hi", _float(self.hi, "hi"))
+        check_fields(self)
         if self.lo > self.hi:
             raise ConfigError(f"needs lo <= hi, got [{self.lo!r}, {self.hi!r}]")
         if self.lo != self.hi and not (math.isfinite(self.lo) and math.isfinite(self.hi)):
@@ -259,6 +230,10 @@ class Range:
                 raise ConfigError(f"expected a number or [lo, hi], got {len(value)} items: {value!r}")
             return {"lo": value[0], "hi": value[1]}
         return {"lo": value, "hi": value}
+
+    def _config_items(self) -> tuple[float, float]:
+        """What a field's constraint (``Annotated[Range, Gt(0)]``) checks: both ends."""
+        return (self.lo, self.hi)
 
     @classmethod
     def of(cls, value: Range | float | Sequence[float] | Mapping[str, Any], where: str = "") -> Range:
@@ -285,19 +260,17 @@ class Region:
     """An axis-aligned rectangle ``x`` x ``y`` (closed), m, in the arena frame. A zero width or height is
     allowed (a line or a point). In a file: ``{x: [x0, x1], y: [y0, y1]}`` or ``[[x0, x1], [y0, y1]]``."""
 
-    x: tuple[float, float]
+    x: FinitePair
     """(x_min, x_max), m."""
-    y: tuple[float, float]
+    y: FinitePair
     """(y_min, y_max), m."""
 
     def __post_init__(self) -> None:
+        check_fields(self)
         for name in ("x", "y"):
-            lo, hi = _pair(getattr(self, name), name)
-            if not (math.isfinite(lo) and math.isfinite(hi)):
-                raise ConfigError(f"must be finite, got [{lo!r}, {hi!r}]", name)
+            lo, hi = getattr(self, name)
             if lo > hi:
                 raise ConfigError(f"needs min <= max, got [{lo!r}, {hi!r}]", name)
-            _set(self, name, (lo, hi))
 
     @classmethod
     def _config_input(cls, value: Any) -> Any:
@@ -384,39 +357,22 @@ class Obstacle:
     """A box that attenuates radiation and blocks the robot. In a file give ``mu_per_m`` or
     ``mu_per_cm`` (exactly one, or neither for the default 10 m^-1 = 0.1 cm^-1)."""
 
-    center: tuple[float, float]
+    center: FinitePair
     """Centre (x, y) in the arena frame, m."""
-    size: tuple[float, float]
+    size: Annotated[tuple[float, float], Gt(0), Finite]
     """Full extents along the box's own x and y axes, m; > 0."""
-    yaw: float = 0.0
+    yaw: FiniteFloat = 0.0
     """Rotation about z, rad, counter-clockwise from the arena's x axis."""
-    mu_per_m: float = 10.0
+    mu_per_m: MuPerM = 10.0
     """Linear attenuation coefficient, m^-1; >= 0, ``inf`` blocks fully (0.1 cm^-1 = 10 m^-1)."""
-    height: float = 1.0
+    height: PositiveFloat = 1.0
     """Height above the floor, m; > 0."""
     known: bool = True
     """Whether the agent may know this obstacle (its map); False for the unknown, sampled ones."""
     name: str | None = None
     """Optional label (sampled unknown obstacles are named ``unknown_<i>``)."""
 
-    def __post_init__(self) -> None:
-        center = _pair(self.center, "center")
-        size = _pair(self.size, "size")
-        for v in center:
-            _finite("center", v)
-        if not all(math.isfinite(v) and v > 0 for v in size):
-            raise ConfigError(f"both sides must be > 0 and finite, got {size!r}", "size")
-        _set(self, "center", center)
-        _set(self, "size", size)
-        _set(self, "yaw", _float(self.yaw, "yaw"))
-        _finite("yaw", self.yaw)
-        _set(self, "mu_per_m", _float(self.mu_per_m, "mu_per_m"))
-        if not self.mu_per_m >= 0:
-            raise ConfigError(f"must be >= 0 (inf allowed), got {self.mu_per_m!r}", "mu_per_m")
-        _set(self, "height", _float(self.height, "height"))
-        _positive("height", self.height)
-        _set(self, "known", convert(bool, self.known, "known"))
-        _set(self, "name", convert(str | None, self.name, "name"))
+    __post_init__ = check_fields
 
     @classmethod
     def _config_input(cls, value: Any) -> Any:
@@ -462,46 +418,28 @@ class UnknownObstacles:
     ``height`` are drawn last. In a file ``mu_per_cm`` may replace ``mu_per_m`` (exactly one).
     """
 
-    count: tuple[int, int] = field(default=(0, 0), metadata={"config_coerce": _int_pair})
+    count: Annotated[tuple[int, int], Ge(0)] = field(default=(0, 0), metadata={"config_coerce": _int_pair})
     """(min, max) number per case, inclusive, drawn uniformly; a single integer n means (n, n)."""
-    size: Range = Range(1.0, 3.0)
+    size: Annotated[Range, Gt(0)] = Range(1.0, 3.0)
     """Range of each side length, m; lo > 0."""
-    mu_per_m: Range = Range(10.0, 20.0)
+    mu_per_m: Annotated[Range, Ge(0)] = Range(10.0, 20.0)
     """Range of the attenuation coefficient, m^-1 (the paper's 0.1-0.2 cm^-1)."""
-    height: Range = Range(1.0, 1.0)
+    height: Annotated[Range, Gt(0), Finite] = Range(1.0, 1.0)
     """Range of the height, m; lo > 0."""
-    yaw: Range = Range(0.0, math.pi / 2)
+    yaw: Annotated[Range, Finite] = Range(0.0, math.pi / 2)
     """Range of the yaw, rad. [0, pi/2] covers every orientation, since both sides come from ``size``."""
     region: Region | None = None
     """Where the footprints must lie, m; None (the default) = the whole arena."""
-    min_gap_m: float = 0.6
+    min_gap_m: NonNegativeFloat = 0.6
     """Least distance from a footprint to the walls and to any other obstacle, m (so the robot, about
     0.5 m wide, is never walled into a pocket)."""
     avoid_start_region: bool = True
     """Keep footprints off the start region (the entrance zone is taken as surveyed)."""
 
     def __post_init__(self) -> None:
-        lo, hi = convert(tuple[int, int], _int_pair(self.count), "count")
-        if not 0 <= lo <= hi:
-            raise ConfigError(f"needs 0 <= min <= max, got ({lo}, {hi})", "count")
-        _set(self, "count", (lo, hi))
-        for name in ("size", "mu_per_m", "height", "yaw"):
-            _set(self, name, Range.of(getattr(self, name), name))
-        if not self.size.lo > 0:
-            raise ConfigError(f"side lengths must be > 0, got [{self.size.lo!r}, {self.size.hi!r}]", "size")
-        if not self.mu_per_m.lo >= 0:
-            raise ConfigError(f"must be >= 0, got [{self.mu_per_m.lo!r}, {self.mu_per_m.hi!r}]", "mu_per_m")
-        if not (self.height.lo > 0 and math.isfinite(self.height.hi)):
-            raise ConfigError(
-                f"must be > 0 and finite, got [{self.height.lo!r}, {self.height.hi!r}]", "height"
-            )
-        if not (math.isfinite(self.yaw.lo) and math.isfinite(self.yaw.hi)):
-            raise ConfigError("must be finite", "yaw")
-        if self.region is not None:
-            _set(self, "region", Region.of(self.region, "region"))
-        _set(self, "min_gap_m", _float(self.min_gap_m, "min_gap_m"))
-        _nonneg("min_gap_m", self.min_gap_m)
-        _set(self, "avoid_start_region", convert(bool, self.avoid_start_region, "avoid_start_region"))
+        check_fields(self)
+        if self.count[0] > self.count[1]:
+            raise ConfigError(f"needs 0 <= min <= max, got {self.count}", "count")
 
     @classmethod
     def _config_input(cls, value: Any) -> Any:
@@ -518,24 +456,12 @@ class UnknownObstacles:
 class SourceSpec:
     """The point source. The paper's values are the defaults."""
 
-    intensity_cpm: Range = Range(5520.0, 5520.0)
+    intensity_cpm: Annotated[Range, Gt(0), Le(MAX_INTENSITY_CPM)] = Range(5520.0, 5520.0)
     """Count rate at 1 m from the source (no attenuation), CPM; lo > 0."""
-    background_cpm: Range = Range(20.0, 20.0)
+    background_cpm: Annotated[Range, Ge(0), Le(MAX_BACKGROUND_CPM)] = Range(20.0, 20.0)
     """Environmental background rate, CPM; >= 0."""
 
-    def __post_init__(self) -> None:
-        _set(self, "intensity_cpm", Range.of(self.intensity_cpm, "intensity_cpm"))
-        _set(self, "background_cpm", Range.of(self.background_cpm, "background_cpm"))
-        r = self.intensity_cpm
-        if not (r.lo > 0 and r.hi <= MAX_INTENSITY_CPM):
-            raise ConfigError(
-                f"must be > 0 and <= {MAX_INTENSITY_CPM:g} CPM, got [{r.lo!r}, {r.hi!r}]", "intensity_cpm"
-            )
-        r = self.background_cpm
-        if not (r.lo >= 0 and r.hi <= MAX_BACKGROUND_CPM):
-            raise ConfigError(
-                f"must be >= 0 and <= {MAX_BACKGROUND_CPM:g} CPM, got [{r.lo!r}, {r.hi!r}]", "background_cpm"
-            )
+    __post_init__ = check_fields
 
 
 # ---------------------------------------------------------------------------------------------- Case
@@ -548,23 +474,23 @@ class Case:
     inside a box) is allowed.
     """
 
-    arena: tuple[float, float]
+    arena: Arena
     """(W, H), m."""
     source_xy: tuple[float, float]
     """Source position, m."""
-    intensity_cpm: float
+    intensity_cpm: IntensityCPM
     """Count rate at 1 m from the source, CPM; > 0."""
-    background_cpm: float
+    background_cpm: BackgroundCPM
     """Background rate, CPM; >= 0."""
     start_xy: tuple[float, float]
     """Robot start position, m."""
-    start_yaw: float
+    start_yaw: FiniteFloat
     """Robot start heading, rad (sampled in [-pi, pi))."""
-    success_radius_m: float
+    success_radius_m: PositiveFloat
     """The episode succeeds when the robot is within this distance of the source, m."""
-    max_steps: int
+    max_steps: Steps
     """Episode length limit, steps (decisions)."""
-    dwell_s: float
+    dwell_s: DwellS
     """Detector dwell per measurement (one step), s."""
     obstacles: tuple[Obstacle, ...] = ()
     """All obstacles, known and unknown (``known`` tells which)."""
@@ -572,39 +498,19 @@ class Case:
     """Name of the scenario it was sampled from (provenance only)."""
 
     def __post_init__(self) -> None:
-        arena = _check_arena(_pair(self.arena, "arena"))
-        _set(self, "arena", arena)
+        check_fields(self)
+        arena = self.arena
         whole = Region.whole(arena)
         for name in ("source_xy", "start_xy"):
-            p = _pair(getattr(self, name), name)
+            p = getattr(self, name)
             if not whole.contains(p):
                 raise ConfigError(
                     f"must lie in the arena [0, {_fmt(arena[0])}] x [0, {_fmt(arena[1])}] m, got {p!r}", name
                 )
-            _set(self, name, p)
-        _set(self, "intensity_cpm", _float(self.intensity_cpm, "intensity_cpm"))
-        _positive("intensity_cpm", self.intensity_cpm)
-        _at_most("intensity_cpm", self.intensity_cpm, MAX_INTENSITY_CPM, "CPM")
-        _set(self, "background_cpm", _float(self.background_cpm, "background_cpm"))
-        _nonneg("background_cpm", self.background_cpm)
-        _at_most("background_cpm", self.background_cpm, MAX_BACKGROUND_CPM, "CPM")
-        _set(self, "start_yaw", _float(self.start_yaw, "start_yaw"))
-        _finite("start_yaw", self.start_yaw)
-        _set(self, "success_radius_m", _float(self.success_radius_m, "success_radius_m"))
-        _positive("success_radius_m", self.success_radius_m)
-        _set(self, "max_steps", convert(int, self.max_steps, "max_steps"))
-        if not 1 <= self.max_steps <= MAX_STEPS:
-            raise ConfigError(f"must be >= 1 and <= {MAX_STEPS}, got {self.max_steps}", "max_steps")
-        _set(self, "dwell_s", _float(self.dwell_s, "dwell_s"))
-        _positive("dwell_s", self.dwell_s)
-        _at_most("dwell_s", self.dwell_s, MAX_DWELL_S, "s")
-        obstacles = convert(tuple[Obstacle, ...], tuple(self.obstacles), "obstacles")
-        _check_inside_arena(obstacles, arena, "obstacles")
-        for i, ob in enumerate(obstacles):
+        _check_inside_arena(self.obstacles, arena, "obstacles")
+        for i, ob in enumerate(self.obstacles):
             if ob.distance_to_point(self.start_xy, signed=True) < 0:
                 raise ConfigError(f"lies inside obstacles[{i}] ({ob.name or 'unnamed'})", "start_xy")
-        _set(self, "obstacles", obstacles)
-        _set(self, "scenario", convert(str, self.scenario, "scenario"))
 
     @property
     def known_obstacles(self) -> tuple[Obstacle, ...]:
@@ -634,11 +540,11 @@ class Scenario:
     after construction they are always ``Region``s.
     """
 
-    name: str
+    name: Annotated[str, NonEmpty]
     """Identifier (a built-in's name is its file name)."""
     description: str = ""
     """Free text."""
-    arena: tuple[float, float] = (20.0, 20.0)
+    arena: Arena = (20.0, 20.0)
     """(W, H), m: the walled area x in [0, W], y in [0, H]; the entrance is the wall y = 0."""
     source: SourceSpec = SourceSpec()
     """Source intensity and background ranges."""
@@ -650,65 +556,42 @@ class Scenario:
     """Where the robot may start, m; None = x [0, W], y [0, min(5, H)]."""
     source_region: Region | None = None
     """Where the source may be, m; None = the whole arena. ``sample_case`` may override it."""
-    min_start_source_distance_m: float = 0.0
+    min_start_source_distance_m: NonNegativeFloat = 0.0
     """Least start-to-source distance, m."""
-    success_radius_m: float = 0.5
+    success_radius_m: PositiveFloat = 0.5
     """Success when the robot is within this distance of the source, m."""
-    max_steps: int = 150
+    max_steps: Steps = 150
     """Episode length limit, steps."""
-    dwell_s: float = 1.0
+    dwell_s: DwellS = 1.0
     """Detector dwell per step, s (the paper's fixed time step)."""
-    clearance_m: float = 0.35
+    clearance_m: NonNegativeFloat = 0.35
     """Least distance from a sampled start or source to any obstacle or wall, m (robot radius ~0.25 m)."""
 
     def __post_init__(self) -> None:
-        _set(self, "name", convert(str, self.name, "name"))
-        if not self.name.strip():
-            raise ConfigError("must not be empty", "name")
-        _set(self, "description", convert(str, self.description, "description"))
-        arena = _check_arena(_pair(self.arena, "arena"))
-        _set(self, "arena", arena)
-        w, h = arena
+        check_fields(self)
+        arena = w, h = self.arena
         whole = Region.whole(arena)
         arena_txt = f"the arena [0, {_fmt(w)}] x [0, {_fmt(h)}] m"
-
-        _set(self, "source", convert(SourceSpec, self.source, "source"))
-        for name in ("min_start_source_distance_m", "success_radius_m", "dwell_s", "clearance_m"):
-            _set(self, name, _float(getattr(self, name), name))
-        _set(self, "max_steps", convert(int, self.max_steps, "max_steps"))
-        _nonneg("clearance_m", self.clearance_m)
         if 2 * self.clearance_m >= min(arena):
             raise ConfigError(
                 f"must be < half the arena's smaller side, got {self.clearance_m!r}", "clearance_m"
             )
-        _nonneg("min_start_source_distance_m", self.min_start_source_distance_m)
         if self.min_start_source_distance_m > math.hypot(w, h):
             raise ConfigError(
                 f"exceeds the arena's diagonal, got {self.min_start_source_distance_m!r}",
                 "min_start_source_distance_m",
             )
-        _positive("success_radius_m", self.success_radius_m)
-        _positive("dwell_s", self.dwell_s)
-        _at_most("dwell_s", self.dwell_s, MAX_DWELL_S, "s")
-        if not 1 <= self.max_steps <= MAX_STEPS:
-            raise ConfigError(f"must be >= 1 and <= {MAX_STEPS}, got {self.max_steps}", "max_steps")
-
-        obstacles = convert(tuple[Obstacle, ...], tuple(self.obstacles), "obstacles")
+        obstacles = self.obstacles
         _check_inside_arena(obstacles, arena, "obstacles")
         seen: set[str] = set()
         for i, ob in enumerate(obstacles):
             if ob.name is not None and ob.name in seen:
                 raise ConfigError(f"duplicate obstacle name {ob.name!r}", f"obstacles[{i}].name")
             seen.add(ob.name)
-        _set(self, "obstacles", obstacles)
 
         walls_ok = whole.shrink(self.clearance_m)
-        start = (
-            Region((0.0, w), (0.0, min(5.0, h)))
-            if self.start_region is None
-            else Region.of(self.start_region, "start_region")
-        )
-        source = whole if self.source_region is None else Region.of(self.source_region, "source_region")
+        start = Region((0.0, w), (0.0, min(5.0, h))) if self.start_region is None else self.start_region
+        source = whole if self.source_region is None else self.source_region
         for name, region in (("start_region", start), ("source_region", source)):
             if not whole.contains_region(region):
                 raise ConfigError(f"{region} must lie inside {arena_txt}", name)
@@ -717,10 +600,10 @@ class Scenario:
                     f"{region} has no point at least clearance_m={_fmt(self.clearance_m)} m from the walls",
                     name,
                 )
-        _set(self, "start_region", start)
-        _set(self, "source_region", source)
+        object.__setattr__(self, "start_region", start)
+        object.__setattr__(self, "source_region", source)
 
-        unknown = convert(UnknownObstacles, self.unknown_obstacles, "unknown_obstacles")
+        unknown = self.unknown_obstacles
         if unknown.region is None:
             unknown = dataclasses.replace(unknown, region=whole)
         if not whole.contains_region(unknown.region):
@@ -734,7 +617,7 @@ class Scenario:
                     f"a {_fmt(unknown.size.lo)} m square",
                     "unknown_obstacles.region",
                 )
-        _set(self, "unknown_obstacles", unknown)
+        object.__setattr__(self, "unknown_obstacles", unknown)
 
     # ------------------------------------------------------------------ properties
     @property

@@ -68,10 +68,12 @@ __all__ = [
     "from_dict",
     "load_file",
     "override",
+    "required_in_files",
     "parse_overrides",
     "save_file",
     "to_dict",
     "to_json",
+    "to_plain",
     "write_json",
 ]
 
@@ -465,6 +467,12 @@ def _build(cls: type, data: Mapping, where: str) -> Any:
         raise ConfigError(str(err), where) from err
 
 
+def required_in_files(cls: type) -> tuple[str, ...]:
+    """The init fields of ``cls`` a file that replays it exactly must state: all but those marked
+    ``field(..., metadata={"optional_in_files": True})`` (provenance, labels)."""
+    return tuple(f.name for f in _init_fields(cls) if not f.metadata.get("optional_in_files"))
+
+
 def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
     """Build the dataclass ``cls`` (nested, usually frozen) from a plain mapping, checking every field.
 
@@ -537,6 +545,11 @@ def to_dict(obj: Any) -> dict[str, Any]:
     if not (dataclasses.is_dataclass(obj) and not isinstance(obj, type)):
         raise TypeError(f"to_dict needs a dataclass instance, got {type(obj).__name__}")
     return _plain(obj)
+
+
+def to_plain(value: Any) -> Any:
+    """Any config-like value as plain JSON/YAML data, by the rules of ``to_json``."""
+    return _plain(value)
 
 
 # ---------------------------------------------------------------------------------------------- files

@@ -365,11 +365,11 @@ class Obstacle:
     """Rotation about z, rad, counter-clockwise from the arena's x axis."""
     mu_per_m: MuPerM = 10.0
     """Linear attenuation coefficient, m^-1; >= 0, ``inf`` blocks fully (0.1 cm^-1 = 10 m^-1)."""
-    height: PositiveFloat = 1.0
+    height: PositiveFloat = field(default=1.0, metadata={"optional_in_files": True})
     """Height above the floor, m; > 0."""
     known: bool = True
     """Whether the agent may know this obstacle (its map); False for the unknown, sampled ones."""
-    name: str | None = None
+    name: str | None = field(default=None, metadata={"optional_in_files": True})
     """Optional label (sampled unknown obstacles are named ``unknown_<i>``)."""
 
     __post_init__ = check_fields
@@ -494,7 +494,7 @@ class Case:
     """Detector dwell per measurement (one step), s."""
     obstacles: tuple[Obstacle, ...] = ()
     """All obstacles, known and unknown (``known`` tells which)."""
-    scenario: str = ""
+    scenario: str = field(default="", metadata={"optional_in_files": True})
     """Name of the scenario it was sampled from (provenance only)."""
 
     def __post_init__(self) -> None:

@@ -40,8 +40,6 @@ protocols (``eval/testsets/{free,fixed,unknown}.json``). No MuJoCo here.
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,9 +48,9 @@ from typing import Any
 import numpy as np
 
 from saccl import paths
-from saccl.config import ConfigError, load_file, override
+from saccl.config import ConfigError, load_file, override, required_in_files, to_json, to_plain
 from saccl.safeio import safe_name, short
-from saccl.task.scenario import Case, Scenario, load_scenario
+from saccl.task.scenario import Case, Obstacle, Scenario, load_scenario
 
 __all__ = [
     "FORMAT",
@@ -78,19 +76,8 @@ VERSION = 1
 _TOP_KEYS = {"format", "version", "name", "description", "generator", "cases"}
 _TOP_REQUIRED = {"format", "version", "name", "cases"}
 _ENTRY_KEYS = {"id", "group", "seed", "case"}
-_CASE_REQUIRED = (
-    "arena",
-    "source_xy",
-    "intensity_cpm",
-    "background_cpm",
-    "start_xy",
-    "start_yaw",
-    "success_radius_m",
-    "max_steps",
-    "dwell_s",
-    "obstacles",
-)
-_OBSTACLE_REQUIRED = ("center", "size", "yaw", "known")  # plus exactly one of mu_per_m / mu_per_cm
+_CASE_REQUIRED = required_in_files(Case)
+_OBSTACLE_REQUIRED = required_in_files(Obstacle)  # mu_per_m may be given as mu_per_cm
 _SEED_MAX = 2**63 - 1
 
 
@@ -148,7 +135,7 @@ class TestSet:
             "version": VERSION,
             "name": self.name,
             "description": self.description,
-            "generator": _jsonable(dict(self.generator)),
+            "generator": to_plain(dict(self.generator)),
             "cases": [
                 {"id": c.id, "group": c.group, "seed": c.seed, "case": c.case.to_dict()} for c in self.cases
             ],
@@ -182,9 +169,11 @@ def _check_case_dict(raw: Any, where: str) -> None:
         here = f"{where}.obstacles[{j}]"
         if not isinstance(ob, Mapping):
             raise _fail(f"expected a mapping, got {type(ob).__name__}", here)
-        missing = [k for k in _OBSTACLE_REQUIRED if k not in ob]
-        if "mu_per_m" not in ob and "mu_per_cm" not in ob:
-            missing.append("mu_per_m (or mu_per_cm)")
+        missing = [
+            "mu_per_m (or mu_per_cm)" if k == "mu_per_m" else k
+            for k in _OBSTACLE_REQUIRED
+            if k not in ob and not (k == "mu_per_m" and "mu_per_cm" in ob)
+        ]
         if missing:
             raise _fail(f"missing required field(s): {', '.join(missing)}", here)
 
@@ -312,7 +301,7 @@ def save_testset(testset: TestSet, path: str | Path) -> Path:
     data = testset.to_dict()
 
     def dump(value: Any) -> str:
-        return json.dumps(value, allow_nan=False, separators=(", ", ": "))
+        return to_json(value, indent=None, separators=(", ", ": "))
 
     gen = dict(data["generator"])
     groups = gen.pop("groups", None)
@@ -333,26 +322,6 @@ def save_testset(testset: TestSet, path: str | Path) -> Path:
     ]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
-
-
-def _jsonable(value: Any) -> Any:
-    """Plain JSON values; infinities become ``"inf"``/``"-inf"``."""
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        if math.isnan(v):
-            raise ValueError("NaN cannot be written to a test set")
-        return v
-    return value
 
 
 # ---------------------------------------------------------------------------------------------- generation

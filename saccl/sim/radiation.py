@@ -18,10 +18,12 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Annotated, Protocol, runtime_checkable
 
 import mujoco
 import numpy as np
+
+from saccl.config import Finite, NonNegativeFloat, PositiveFloat, check_fields, convert
 
 PER_CM_TO_PER_M = 100.0  # an attenuation of 1 cm^-1 is 100 m^-1
 PAPER_MU_PER_CM = 0.1  # the paper's obstacle attenuation coefficient, cm^-1
@@ -57,21 +59,11 @@ class PointSource:
         r0_m: reference distance for ``intensity_cpm``, m.
     """
 
-    position_m: tuple[float, float, float]
-    intensity_cpm: float = PAPER_INTENSITY_CPM
-    r0_m: float = 1.0
+    position_m: Annotated[tuple[float, float, float], Finite]
+    intensity_cpm: NonNegativeFloat = PAPER_INTENSITY_CPM
+    r0_m: PositiveFloat = 1.0
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "position_m", _vec3(self.position_m, "PointSource.position_m"))
-        i, r0 = float(self.intensity_cpm), float(self.r0_m)
-        if not (math.isfinite(i) and i >= 0.0):
-            raise ValueError(
-                f"PointSource.intensity_cpm must be finite and >= 0 CPM, got {self.intensity_cpm}"
-            )
-        if not (math.isfinite(r0) and r0 > 0.0):
-            raise ValueError(f"PointSource.r0_m must be finite and > 0 m, got {self.r0_m}")
-        object.__setattr__(self, "intensity_cpm", i)
-        object.__setattr__(self, "r0_m", r0)
+    __post_init__ = check_fields
 
 
 # ---------------------------------------------------------------------------------------------- oracle
@@ -336,12 +328,8 @@ class AnalyticField:
         self.sources = tuple(sources)
         if not all(isinstance(s, PointSource) for s in self.sources):
             raise TypeError("sources must be PointSource instances")
-        bg = float(background_cpm)
-        if not (math.isfinite(bg) and bg >= 0.0):
-            raise ValueError(f"background_cpm must be finite and >= 0 CPM, got {background_cpm}")
-        r_min = float(r_min_m)
-        if not (math.isfinite(r_min) and r_min > 0.0):
-            raise ValueError(f"r_min_m must be finite and > 0 m, got {r_min_m}")
+        bg = convert(NonNegativeFloat, float(background_cpm), "background_cpm")
+        r_min = convert(PositiveFloat, float(r_min_m), "r_min_m")
         if tracer is not None:
             if data is None or mu_per_m_by_geom is None:
                 raise ValueError("a tracer needs data and mu_per_m_by_geom")

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Annotated, Literal
 
 import torch
 from tensordict import TensorDictBase
@@ -40,7 +40,7 @@ from torchrl.envs.utils import ExplorationType
 from torchrl.modules import MLP, LSTMModule, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
-from saccl.config import ConfigError
+from saccl.config import ConfigError, Ge, Gt, In, Le, PositiveFloat, check_fields
 
 __all__ = [
     "ACTIVATIONS",
@@ -64,94 +64,68 @@ RECURRENT_KEYS = ("recurrent_state_h", "recurrent_state_c")
 class AgentConfig:
     """Network architecture (identical across variants, except the LSTM switch)."""
 
-    hidden_sizes: tuple[int, ...] = (128, 128)
+    hidden_sizes: Annotated[tuple[int, ...], Ge(1)] = (128, 128)
     """Hidden layer widths of the actor and of each critic MLP. 128x128 (the paper: 256x256, see
     ``train/configs/paper.yaml``): about 2x the updates per second here, and it reached the same
     validation success sooner (docs/performance.md)."""
     activation: Literal["relu", "tanh", "elu", "silu"] = "relu"
     """Hidden activation of all MLPs."""
-    scale_lb: float = 1e-4
+    scale_lb: Annotated[float, Gt(0)] = 1e-4
     """Lower bound of the TanhNormal's pre-tanh standard deviation."""
     lstm: bool = False
     """Put an LSTM over the observation stream in front of the actor (the ``sac_lstm`` variant); the
     replay buffer then samples contiguous slices (``lstm_slice_len``) so the LSTM sees history."""
-    lstm_hidden_size: int = 128
+    lstm_hidden_size: Annotated[int, Ge(1)] = 128
     """LSTM hidden units (the embedding width)."""
-    lstm_slice_len: int = 16
+    lstm_slice_len: Annotated[int, Ge(1)] = 16
     """Steps per sampled sequence when ``lstm`` is on; ``sac.batch_size`` transitions = batch_size //
     lstm_slice_len slices."""
 
     def __post_init__(self) -> None:
-        if not self.hidden_sizes or any(h < 1 for h in self.hidden_sizes):
-            raise ConfigError(
-                f"must be a non-empty tuple of widths >= 1, got {self.hidden_sizes}", "hidden_sizes"
-            )
-        if not self.scale_lb > 0:
-            raise ConfigError(f"must be > 0, got {self.scale_lb}", "scale_lb")
-        if self.lstm_hidden_size < 1:
-            raise ConfigError(f"must be >= 1, got {self.lstm_hidden_size}", "lstm_hidden_size")
-        if self.lstm_slice_len < 1:
-            raise ConfigError(f"must be >= 1, got {self.lstm_slice_len}", "lstm_slice_len")
+        check_fields(self)
+        if not self.hidden_sizes:
+            raise ConfigError("must be a non-empty tuple of widths >= 1", "hidden_sizes")
 
 
 @dataclass(frozen=True)
 class SACConfig:
     """SAC hyperparameters (identical across variants)."""
 
-    batch_size: int = 128
+    batch_size: Annotated[int, Ge(1)] = 128
     """Transitions per gradient step (the paper: 256; 128 is ~1.3x faster per update here)."""
-    utd_ratio: float = 1.0
+    utd_ratio: PositiveFloat = 1.0
     """Gradient steps per environment step (update-to-data ratio); fractions allowed (0.5 = every 2nd step)."""
-    random_steps: int = 2000
+    random_steps: Annotated[int, Ge(0)] = 2000
     """Environment steps with uniformly random actions at the start of training."""
-    learning_starts: int = 2000
+    learning_starts: Annotated[int, Ge(0)] = 2000
     """Environment steps before the first gradient step (the buffer must hold >= batch_size)."""
-    gamma: float = 0.99
+    gamma: Annotated[float, In(0, 1)] = 0.99
     """Discount factor per step."""
-    tau: float = 0.005
+    tau: Annotated[float, Gt(0), Le(1)] = 0.005
     """Polyak factor of the target critics: target <- (1 - tau) target + tau online, every step."""
-    actor_lr: float = 3e-4
+    actor_lr: PositiveFloat = 3e-4
     """Adam learning rate of the actor (and its LSTM)."""
-    critic_lr: float = 3e-4
+    critic_lr: PositiveFloat = 3e-4
     """Adam learning rate of the critics."""
-    alpha_lr: float = 3e-4
+    alpha_lr: PositiveFloat = 3e-4
     """Adam learning rate of log(alpha)."""
-    alpha_init: float = 1.0
+    alpha_init: PositiveFloat = 1.0
     """Initial temperature alpha."""
-    min_alpha: float | None = None
+    min_alpha: Annotated[float, Gt(0)] | None = None
     """Lower clamp of alpha (None: none)."""
     target_entropy: float | Literal["auto"] = "auto"
     """Target entropy of the temperature loss; "auto" = -dim(action) = -2."""
     loss_function: Literal["l2", "smooth_l1", "l1"] = "l2"
     """Critic regression loss."""
-    grad_clip_norm: float | None = None
+    grad_clip_norm: Annotated[float, Gt(0)] | None = None
     """Clip each network's gradient to this global norm (None: no clipping)."""
     compile: bool = False
     """``torch.compile`` the learner's loss computation (default inductor mode; CPU). First call costs ~20 s."""
 
     def __post_init__(self) -> None:
-        if self.batch_size < 1:
-            raise ConfigError(f"must be >= 1, got {self.batch_size}", "batch_size")
-        if not (self.utd_ratio > 0 and math.isfinite(self.utd_ratio)):
-            raise ConfigError(f"must be > 0 and finite, got {self.utd_ratio}", "utd_ratio")
-        if self.random_steps < 0:
-            raise ConfigError(f"must be >= 0, got {self.random_steps}", "random_steps")
-        if self.learning_starts < 0:
-            raise ConfigError(f"must be >= 0, got {self.learning_starts}", "learning_starts")
-        if not 0 <= self.gamma <= 1:
-            raise ConfigError(f"must lie in [0, 1], got {self.gamma}", "gamma")
-        if not 0 < self.tau <= 1:
-            raise ConfigError(f"must lie in (0, 1], got {self.tau}", "tau")
-        for name in ("actor_lr", "critic_lr", "alpha_lr", "alpha_init"):
-            value = getattr(self, name)
-            if not (value > 0 and math.isfinite(value)):
-                raise ConfigError(f"must be > 0 and finite, got {value}", name)
-        if self.min_alpha is not None and not self.min_alpha > 0:
-            raise ConfigError(f"must be > 0 or null, got {self.min_alpha}", "min_alpha")
+        check_fields(self)
         if isinstance(self.target_entropy, float) and not math.isfinite(self.target_entropy):
             raise ConfigError(f"must be finite or 'auto', got {self.target_entropy}", "target_entropy")
-        if self.grad_clip_norm is not None and not self.grad_clip_norm > 0:
-            raise ConfigError(f"must be > 0 or null, got {self.grad_clip_norm}", "grad_clip_norm")
 
 
 # ---------------------------------------------------------------------------------------------- networks

@@ -30,10 +30,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
 
-from saccl.config import ConfigError
+from saccl.config import ConfigError, Finite, Ge, Gt, Le, PositiveFloat, check_fields
 
 __all__ = ["EstimatorConfig", "ParticleFilter", "SiteMap", "SourceEstimate", "slab_chords"]
 
@@ -145,41 +146,32 @@ class SiteMap:
 class EstimatorConfig:
     """Particle-filter settings. The defaults are the measured ones (docs/estimation.md)."""
 
-    n_particles: int = 2000
+    n_particles: Annotated[int, Ge(10)] = 2000
     """Position hypotheses (x, y, and log B when the background is unknown)."""
-    intensity_bins: int = 32
+    intensity_bins: Annotated[int, Ge(1)] = 32
     """Points of the log-intensity grid that every particle integrates over."""
-    intensity_prior_cpm: tuple[float, float] = (1.0e3, 1.0e5)
+    intensity_prior_cpm: Annotated[tuple[float, float], Gt(0), Finite] = (1.0e3, 1.0e5)
     """Log-uniform prior of the source's count rate at 1 m, CPM (the paper's 5520 and RAD-A2C's
     6,000-60,000 inside)."""
-    background_prior_cpm: tuple[float, float] = (1.0, 5.0e3)
+    background_prior_cpm: Annotated[tuple[float, float], Gt(0), Finite] = (1.0, 5.0e3)
     """Log-uniform prior of the background when the site map does not give it, CPM."""
-    resample_ess: float = 0.5
+    resample_ess: Annotated[float, Gt(0), Le(1)] = 0.5
     """Resample when the effective sample size falls below this fraction of ``n_particles``."""
-    jitter_floor_m: float = 0.02
+    jitter_floor_m: PositiveFloat = 0.02
     """Least standard deviation of the position move after resampling, m."""
-    jitter_floor_log: float = 0.02
+    jitter_floor_log: PositiveFloat = 0.02
     """Least standard deviation of the log-background move (natural log)."""
-    r_min_m: float = 0.1
+    r_min_m: PositiveFloat = 0.1
     """Distances below this are clamped in the inverse-square law, m (the env's ``r_min_m``)."""
-    r0_m: float = 1.0
+    r0_m: PositiveFloat = 1.0
     """Reference distance of the intensity, m."""
 
     def __post_init__(self) -> None:
-        if self.n_particles < 10:
-            raise ConfigError(f"must be >= 10, got {self.n_particles}", "n_particles")
-        if self.intensity_bins < 1:
-            raise ConfigError(f"must be >= 1, got {self.intensity_bins}", "intensity_bins")
+        check_fields(self)
         for name in ("intensity_prior_cpm", "background_prior_cpm"):
             lo, hi = getattr(self, name)
-            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
-                raise ConfigError(f"need finite 0 < lo <= hi, got {getattr(self, name)!r}", name)
-        if not 0 < self.resample_ess <= 1:
-            raise ConfigError(f"must lie in (0, 1], got {self.resample_ess}", "resample_ess")
-        for name in ("jitter_floor_m", "jitter_floor_log", "r_min_m", "r0_m"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ConfigError(f"must be finite and > 0, got {v!r}", name)
+            if lo > hi:
+                raise ConfigError(f"needs lo <= hi, got {getattr(self, name)!r}", name)
 
 
 # ---------------------------------------------------------------------------------------------- estimate

@@ -189,9 +189,9 @@ def Le(limit: float) -> Check:  # noqa: N802
     return Check(lambda v: v <= limit, f"<= {limit:g}")
 
 
-def In(lo: float, hi: float) -> Check:  # noqa: N802
-    """lo <= value <= hi."""
-    return Check(lambda v: lo <= v <= hi, f"in [{lo:g}, {hi:g}]")
+def In(*values: Any) -> Check:  # noqa: N802
+    """One of ``values``."""
+    return Check(lambda v: v in values, "one of " + ", ".join(repr(v) for v in values))
 
 
 Finite = Check(math.isfinite, "finite")

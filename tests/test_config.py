@@ -6,7 +6,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import pytest
 import yaml
@@ -15,6 +15,12 @@ from hypothesis import strategies as st
 
 from saccl.config import (
     ConfigError,
+    Finite,
+    Gt,
+    In,
+    Le,
+    MuPerM,
+    check_fields,
     convert,
     from_dict,
     load_file,
@@ -22,6 +28,8 @@ from saccl.config import (
     parse_overrides,
     save_file,
     to_dict,
+    to_json,
+    write_json,
 )
 
 
@@ -355,3 +363,46 @@ def test_parse_overrides():
     new = override(Outer(name="n"), parsed)
     assert new.rate == 1e-3 and new.name == "run1" and new.pair == (1.0, 2.0) and new.flag is True
     assert "expected KEY=VALUE" in err(parse_overrides, ["rate"])
+
+
+# ---------------------------------------------------------------------------------------------- constraints
+@dataclass(frozen=True)
+class Bounded:
+    rate: Annotated[float, Gt(0), Le(100)] = 1.0
+    mu: MuPerM = 0.0
+    sides: Annotated[tuple[float, float], Gt(0), Finite] = (1.0, 1.0)
+    mode: Annotated[str, In("a", "b")] = "a"
+
+    __post_init__ = check_fields
+
+
+@dataclass(frozen=True)
+class HoldsBounded:
+    items: tuple[Bounded, ...] = ()
+
+
+def test_constraint_is_enforced_from_a_file_and_from_python(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("items:\n  - {rate: 5}\n  - {rate: 500}\n")
+    with pytest.raises(ConfigError) as info:
+        from_dict(HoldsBounded, load_file(path))
+    assert info.value.path == "items[1].rate"
+    assert str(info.value) == "items[1].rate: must be > 0 and <= 100, got 500.0"
+    with pytest.raises(ConfigError, match=r"^rate: must be > 0 and <= 100, got 500"):
+        Bounded(rate=500)
+    with pytest.raises(ConfigError, match=r"^mu: must be >= 0, got -1.0"):
+        Bounded(mu=-1)
+    assert Bounded(mu="inf").mu == math.inf  # MuPerM allows a full block
+    with pytest.raises(ConfigError, match=r"^sides: must be > 0 and finite"):
+        Bounded(sides=(1.0, math.inf))
+    with pytest.raises(ConfigError, match=r"^mode: must be one of 'a', 'b', got 'c'"):
+        from_dict(Bounded, {"mode": "c"})
+    assert Bounded(rate=3, sides=[2, 3]) == Bounded(rate=3.0, sides=(2.0, 3.0))  # normalised
+
+
+def test_json_writer_round_trips_inf_and_writes_nan_as_null(tmp_path):
+    text = to_json({"a": math.inf, "b": -math.inf, "c": math.nan, "d": (1, 2.5)})
+    assert json.loads(text) == {"a": "inf", "b": "-inf", "c": None, "d": [1, 2.5]}
+    path = write_json(Bounded(mu=math.inf), tmp_path / "b.json")
+    assert from_dict(Bounded, load_file(path)) == Bounded(mu=math.inf)
+    assert path.read_text().endswith("}\n") and "Infinity" not in path.read_text()

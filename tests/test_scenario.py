@@ -637,3 +637,14 @@ def test_unknown_obstacles_keep_off_the_start_region_unless_allowed():
 
     assert hits(True) == 0
     assert hits(False) > 0
+
+
+def test_declared_bounds_hold_for_python_construction_too():
+    with pytest.raises(ConfigError, match=r"^max_steps: must be >= 1 and <= 100000, got 0"):
+        Scenario(name="p", max_steps=0)
+    with pytest.raises(ConfigError, match=r"^mu_per_m: must be >= 0, got -1.0"):
+        Obstacle(center=(1, 1), size=(1, 1), mu_per_m=-1)
+    with pytest.raises(ConfigError, match=r"^size: must be > 0"):
+        UnknownObstacles(size=(0.0, 1.0))
+    with pytest.raises(ConfigError, match=r"^intensity_cpm: must be > 0 and <= 1e\+09"):
+        SourceSpec(intensity_cpm=0)

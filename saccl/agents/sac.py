@@ -40,7 +40,7 @@ from torchrl.envs.utils import ExplorationType
 from torchrl.modules import MLP, LSTMModule, ProbabilisticActor, TanhNormal, ValueOperator
 from torchrl.objectives import SACLoss, SoftUpdate
 
-from saccl.config import ConfigError, Ge, Gt, In, Le, PositiveFloat, check_fields
+from saccl.config import ConfigError, Ge, Gt, Le, PositiveFloat, check_fields
 
 __all__ = [
     "ACTIVATIONS",
@@ -99,7 +99,7 @@ class SACConfig:
     """Environment steps with uniformly random actions at the start of training."""
     learning_starts: Annotated[int, Ge(0)] = 2000
     """Environment steps before the first gradient step (the buffer must hold >= batch_size)."""
-    gamma: Annotated[float, In(0, 1)] = 0.99
+    gamma: Annotated[float, Ge(0), Le(1)] = 0.99
     """Discount factor per step."""
     tau: Annotated[float, Gt(0), Le(1)] = 0.005
     """Polyak factor of the target critics: target <- (1 - tau) target + tau online, every step."""

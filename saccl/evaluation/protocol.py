@@ -25,11 +25,11 @@ import statistics
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Annotated, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from saccl.config import ConfigError
+from saccl.config import ConfigError, Ge, In, check_fields
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
 from saccl.task.env import EnvConfig, RadSearchEnv
 from saccl.task.testset import TestCase, TestSet, replica_seed
@@ -205,20 +205,14 @@ def _as_policy(obj: Any) -> Policy:
 class EvalConfig:
     """How to evaluate (the test set and the policy are arguments of ``evaluate``)."""
 
-    noise_seeds: int = 1
+    noise_seeds: Annotated[int, Ge(1)] = 1
     """Episodes per case: replica 0 uses the case's own seed, replicas 1.. derived seeds."""
     keep_paths: bool = True
     """Keep each episode's (x, y) path in memory (for path plots)."""
     progress: bool = True
     """Show a tqdm progress bar (on stderr)."""
 
-    def __post_init__(self) -> None:
-        if (
-            isinstance(self.noise_seeds, bool)
-            or not isinstance(self.noise_seeds, int)
-            or self.noise_seeds < 1
-        ):
-            raise ConfigError(f"must be an integer >= 1, got {self.noise_seeds!r}", "noise_seeds")
+    __post_init__ = check_fields
 
 
 # ---------------------------------------------------------------------------------------------- results
@@ -606,9 +600,9 @@ class AblationConfig:
     """Training scenario (built-in name or file); also names the paper table to compare with."""
     testset: str = ""
     """Test set (name or file); empty = the shipped set named like the scenario."""
-    variants: tuple[str, ...] = ABLATION_VARIANTS
+    variants: Annotated[tuple[str, ...], In(*ABLATION_VARIANTS)] = ABLATION_VARIANTS
     """Variants to compare."""
-    episodes: int = PAPER_EPISODES
+    episodes: Annotated[int, Ge(1)] = PAPER_EPISODES
     """Training budget per variant, episodes (identical for all)."""
     seed: int = 0
     """Training seed (identical for all)."""
@@ -626,12 +620,7 @@ class AblationConfig:
     runs: dict[str, Path] = field(default_factory=dict)
     """Existing run directories to use instead of training: variant -> run dir."""
 
-    def __post_init__(self) -> None:
-        bad = [v for v in self.variants if v not in ABLATION_VARIANTS]
-        if bad:
-            raise ConfigError(f"unknown variant(s) {bad}; valid: {', '.join(ABLATION_VARIANTS)}", "variants")
-        if self.episodes < 1:
-            raise ConfigError(f"must be >= 1, got {self.episodes}", "episodes")
+    __post_init__ = check_fields
 
     @property
     def shortened(self) -> bool:

@@ -13,7 +13,6 @@ Units as in the rest of saccl: m, CPM, m^-1 (labels show cm^-1 for mu, as the pa
 from __future__ import annotations
 
 import csv
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -22,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from saccl.config import to_plain, write_json
 from saccl.evaluation.protocol import ALL, EpisodeResult, EvalResult, GroupMetrics
 from saccl.task.testset import TestSet
 
@@ -184,24 +184,14 @@ def summary_dict(result: EvalResult) -> dict[str, Any]:
 
 
 def write_summary(result: EvalResult, out_dir: str | Path) -> tuple[Path, Path]:
-    """``summary.md`` and ``summary.json`` in ``out_dir`` (NaN written as null)."""
+    """``summary.md`` and ``summary.json`` in ``out_dir`` (NaN written as null, inf as "inf")."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md = out / "summary.md"
     md.write_text(summary_markdown(result, f"{result.policy} on {result.testset.name}"), encoding="utf-8")
     js = out / "summary.json"
-    js.write_text(json.dumps(_nan_to_none(summary_dict(result)), indent=2) + "\n", encoding="utf-8")
+    write_json(summary_dict(result), js)
     return md, js
-
-
-def _nan_to_none(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _nan_to_none(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_nan_to_none(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 # ---------------------------------------------------------------------------------------------- ablation
@@ -651,8 +641,8 @@ def run_ablation(
     record["eval_episodes_per_s"] = {r.policy: r.episodes_per_s for r in results}
     out.mkdir(parents=True, exist_ok=True)
     (out / "ablation.md").write_text(md, encoding="utf-8")
-    record = _nan_to_none(record)  # as in the file: NaN (e.g. no successes) becomes None
-    (out / "ablation.json").write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    record = to_plain(record)  # as in the file: NaN (e.g. no successes) becomes None, inf "inf"
+    write_json(record, out / "ablation.json")
     return record
 
 

@@ -28,13 +28,12 @@ from __future__ import annotations
 
 import json
 import math
-import numbers
 import time
 import uuid
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import gymnasium as gym
 import mujoco
@@ -42,7 +41,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from saccl.config import ConfigError
+from saccl.config import Ge, Le, NonEmpty, check_fields
 from saccl.estimation.filter import ParticleFilter, SiteMap
 from saccl.sim.rendering import WorldRenderer, make_renderer
 from saccl.sim.world import GROUP_WALLS, obstacle_rgba
@@ -84,37 +83,23 @@ _PARTICLES_SHOWN = 300  # per step, drawn by weight: enough to see the cloud, sm
 class RecordingConfig:
     """What a recording holds besides the always-logged state, and how frames are encoded."""
 
-    frames_every: int = 1
+    frames_every: Annotated[int, Ge(0)] = 1
     """Log camera frames at reset and every this many steps; 0 logs none (about 30-40 ms per frame on a CPU)."""
     chase_camera: bool = False
     """Also log the chase camera (``robot/chase``) beside the top-down view (doubles the frame cost)."""
-    jpeg_quality: int = 75
+    jpeg_quality: Annotated[int, Ge(1), Le(100)] = 75
     """JPEG quality of logged frames, 1..100."""
-    frame_size: tuple[int, int] = (480, 480)
+    frame_size: Annotated[tuple[int, int], Ge(16), Le(4096)] = (480, 480)
     """(height, width) of logged frames, px; at most the model's offscreen buffer (640 x 640)."""
     trail: bool = True
     """Draw the path so far into the camera frames."""
     log_wall_time: bool = False
     """Add rerun's wall-clock ``log_time`` timeline and recording start time. Off (the default) makes the
     content deterministic, so tests can compare recordings."""
-    application_id: str = "saccl"
+    application_id: Annotated[str, NonEmpty] = "saccl"
     """rerun application id; the viewer groups recordings by it."""
 
-    def __post_init__(self) -> None:
-        if not (_is_int(self.frames_every) and self.frames_every >= 0):
-            raise ConfigError(
-                f"must be an int >= 0 (0: no frames), got {self.frames_every!r}", "frames_every"
-            )
-        if not (_is_int(self.jpeg_quality) and 1 <= self.jpeg_quality <= 100):
-            raise ConfigError(f"must be an int in 1..100, got {self.jpeg_quality!r}", "jpeg_quality")
-        size = tuple(self.frame_size)
-        if not (len(size) == 2 and all(_is_int(v) and 16 <= v <= 4096 for v in size)):
-            raise ConfigError(
-                f"must be (height, width) ints in 16..4096 px, got {self.frame_size!r}", "frame_size"
-            )
-        object.__setattr__(self, "frame_size", tuple(int(v) for v in size))
-        if not isinstance(self.application_id, str) or not self.application_id.strip():
-            raise ConfigError(f"must be a non-empty string, got {self.application_id!r}", "application_id")
+    __post_init__ = check_fields
 
 
 # ---------------------------------------------------------------------------------------------- streams
@@ -803,10 +788,6 @@ def _stack_if_uniform(items: list) -> Any:
     ):
         return np.stack(items)
     return items
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
 
 
 def _check_name(name: Any) -> str:

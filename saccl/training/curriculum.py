@@ -21,9 +21,9 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from saccl.config import ConfigError
+from saccl.config import ConfigError, Ge, Gt, Le, check_fields
 from saccl.task.scenario import Region
 
 __all__ = ["WHOLE_AREA", "CurriculumConfig", "RegionCurriculum"]
@@ -51,12 +51,12 @@ class CurriculumConfig:
     order: tuple[int, ...] | None = None
     """Order in which the regions are visited, as indices into ``regions``; None = by the distance of
     the region centre from the entrance (y), ties by x."""
-    episodes_per_region: int = 200
+    episodes_per_region: Annotated[int, Ge(1)] = 200
     """N: episodes per region at most (the paper: 500, ``train/configs/paper.yaml``)."""
-    success_threshold: float | None = 0.8
+    success_threshold: Annotated[float, Gt(0), Le(1)] | None = 0.8
     """Advance early once the success rate over the last ``window`` episodes of the stage reaches this;
     None = advance only after ``episodes_per_region``."""
-    window: int = 50
+    window: Annotated[int, Ge(1)] = 50
     """Moving window of the success-rate rule, episodes (the stage needs this many before it can
     advance early)."""
     mode: Literal["partition", "expanding"] = "expanding"
@@ -65,6 +65,7 @@ class CurriculumConfig:
     the default y-bands this is exactly their union)."""
 
     def __post_init__(self) -> None:
+        check_fields(self)
         if not self.regions:
             raise ConfigError("needs at least one region", "regions")
         for i, ((x0, x1), (y0, y1)) in enumerate(self.regions):
@@ -78,16 +79,6 @@ class CurriculumConfig:
             raise ConfigError(
                 f"must be a permutation of 0..{len(self.regions) - 1}, got {list(self.order)}", "order"
             )
-        if self.episodes_per_region < 1:
-            raise ConfigError(f"must be >= 1, got {self.episodes_per_region}", "episodes_per_region")
-        if self.success_threshold is not None and not 0.0 < self.success_threshold <= 1.0:
-            raise ConfigError(
-                f"must lie in (0, 1] or be null, got {self.success_threshold}", "success_threshold"
-            )
-        if self.window < 1:
-            raise ConfigError(f"must be >= 1, got {self.window}", "window")
-        if self.mode not in ("partition", "expanding"):
-            raise ConfigError(f"must be 'partition' or 'expanding', got {self.mode!r}", "mode")
 
     def visit_order(self) -> tuple[int, ...]:
         """Indices into ``regions`` in visiting order."""

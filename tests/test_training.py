@@ -323,7 +323,7 @@ def _cli():
     [
         (["--set", "sac.lrr=1e-3"], "sac.lrr: unknown key"),
         (["--set", "sac.batch_siz=3"], "valid keys: batch_size"),
-        (["--set", "sac.gamma=1.5"], "sac.gamma: must lie in [0, 1]"),
+        (["--set", "sac.gamma=1.5"], "sac.gamma: must be >= 0 and <= 1"),
         (["--episodes", "0"], "episodes: must be >= 1"),
         (["--variant", "sacc"], "unknown variant 'sacc'"),
         (["--variant", "sac", "--set", "replay.prioritized=true"], "contradicts variant 'sac'"),

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from saccl import paths
-from saccl.config import ConfigError, load_file
+from saccl.config import ConfigError, load_file, write_json
 from saccl.safeio import safe_name
 
 __all__ = ["CARD_FORMAT", "card_path", "make_card", "read_card", "ship", "shipped_names", "shipped_policy"]
@@ -154,9 +154,7 @@ def ship(
     if sidecar.is_file():
         shutil.copyfile(sidecar, target.with_name(target.name + ".sha256"))
     card = make_card(name, target, run_dir, testsets, trained_commit=trained_commit)
-    path = card_path(name, folder)
-    path.write_text(json.dumps(_plain(card), indent=1) + "\n", encoding="utf-8")
-    return path
+    return write_json(card, card_path(name, folder), indent=1)
 
 
 def _budget(run_dir: Path | None) -> int | None:
@@ -169,16 +167,3 @@ def _mtime_date(path: Path) -> str | None:
     if not path.is_file():
         return None
     return datetime.date.fromtimestamp(path.stat().st_mtime).isoformat()
-
-
-def _plain(x: Any) -> Any:
-    """JSON values; NaN and infinities become null."""
-    import math
-
-    if isinstance(x, dict):
-        return {k: _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x

@@ -10,7 +10,6 @@ the curriculum has to switch the source region between episodes.
 
 from __future__ import annotations
 
-import json
 import math
 import signal
 import threading
@@ -28,7 +27,7 @@ from saccl import paths
 from saccl.agents.learner import make_learner
 from saccl.agents.replay import EPISODE_KEY, make_beta_scheduler, make_replay_buffer, require_segment_tree
 from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
-from saccl.config import ConfigError, to_dict
+from saccl.config import ConfigError, to_dict, write_json
 from saccl.task.scenario import Scenario, load_scenario
 from saccl.task.testset import TestSet
 from saccl.training.checkpoint import (
@@ -367,7 +366,7 @@ class _Loop:
             "nonfinite_td_errors": c.nonfinite_td,
             "timing_this_session": {"session_s": session_s, **self.progress.session_timing()},
         }
-        (self.run_dir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+        write_json(summary, self.run_dir / "summary.json")
         self.logger.close()
         self.p.env.close()
         return summary
@@ -413,16 +412,6 @@ class _StopOnSignal:
 
     def __exit__(self, *_exc: Any) -> None:
         self._restore()
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def load_policy(path: Path | str, device: str = "cpu") -> tuple[torch.nn.Module, TrainConfig]:

@@ -200,6 +200,7 @@ NonEmpty = Check(lambda v: bool(v.strip()), "non-empty")
 FiniteFloat = Annotated[float, Finite]
 PositiveFloat = Annotated[float, Gt(0), Finite]
 NonNegativeFloat = Annotated[float, Ge(0), Finite]
+UnitInterval = Annotated[float, Ge(0), Le(1)]
 MuPerM = Annotated[float, Ge(0)]
 """A linear attenuation coefficient, m^-1; ``inf`` blocks fully."""
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
+from typing import Annotated
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -33,7 +34,7 @@ from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer, T
 from torchrl.data.replay_buffers import PrioritizedSampler, RandomSampler, SliceSampler
 from torchrl.data.replay_buffers.scheduler import LinearScheduler
 
-from saccl.config import ConfigError
+from saccl.config import ConfigError, Ge, PositiveFloat, UnitInterval, check_fields
 
 __all__ = [
     "EPISODE_KEY",
@@ -62,36 +63,25 @@ class ReplayError(RuntimeError):
 class ReplayConfig:
     """Experience replay. ``prioritized`` is set by the variant (only ``saccl`` uses PER)."""
 
-    capacity: int = 1_000_000
+    capacity: Annotated[int, Ge(1)] = 1_000_000
     """Transitions kept (oldest overwritten first)."""
     prioritized: bool = True
     """Prioritized experience replay (TD-error priorities); False = uniform."""
-    alpha: float = 0.6
+    alpha: UnitInterval = 0.6
     """PER exponent alpha_per: 0 = uniform, 1 = fully proportional to priority."""
-    beta: float = 0.4
+    beta: UnitInterval = 0.4
     """Initial importance-sampling exponent beta."""
-    beta_final: float = 1.0
+    beta_final: UnitInterval = 1.0
     """beta at the end of the annealing."""
-    beta_anneal_updates: int = 200_000
+    beta_anneal_updates: Annotated[int, Ge(1)] = 200_000
     """Gradient steps over which beta goes linearly from ``beta`` to ``beta_final``."""
-    eps: float = 1e-4
+    eps: PositiveFloat = 1e-4
     """epsilon of p_i = |delta_i| + epsilon (keeps zero-error transitions sampleable)."""
     save_in_checkpoint: bool = True
     """Write the buffer's contents (and priorities) into every checkpoint, so a resumed run really
     continues; costs ~250 B per stored transition of disk and a second or two per checkpoint."""
 
-    def __post_init__(self) -> None:
-        if self.capacity < 1:
-            raise ConfigError(f"must be >= 1, got {self.capacity}", "capacity")
-        if not 0 <= self.alpha <= 1:
-            raise ConfigError(f"must lie in [0, 1], got {self.alpha}", "alpha")
-        for name in ("beta", "beta_final"):
-            if not 0 <= getattr(self, name) <= 1:
-                raise ConfigError(f"must lie in [0, 1], got {getattr(self, name)}", name)
-        if self.beta_anneal_updates < 1:
-            raise ConfigError(f"must be >= 1, got {self.beta_anneal_updates}", "beta_anneal_updates")
-        if not (self.eps > 0 and math.isfinite(self.eps)):
-            raise ConfigError(f"must be > 0 and finite, got {self.eps}", "eps")
+    __post_init__ = check_fields
 
 
 def require_segment_tree() -> None:

@@ -13,16 +13,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from saccl.config import ConfigError
+from saccl.config import ConfigError, PositiveFloat, check_fields
 
 
 @dataclass(frozen=True)
 class DriveConfig:
     """Heading controller settings."""
 
-    heading_gain_per_s: float = 8.0
+    heading_gain_per_s: PositiveFloat = 8.0
     """Proportional turn-rate gain on the heading error, 1/s."""
-    max_turn_rate_rad_s: float = 6.0
+    max_turn_rate_rad_s: PositiveFloat = 6.0
     """Clip on the commanded body turn rate, rad/s."""
     allow_reverse: bool = True
     """Drive backwards when the target direction is behind the robot."""
@@ -30,15 +30,13 @@ class DriveConfig:
     """Switch to reverse when |heading error| exceeds this, rad (hysteresis against chatter)."""
     reverse_exit_rad: float = math.radians(70.0)
     """Switch back to forward when |heading error| falls below this, rad."""
-    max_wheel_speed_rad_s: float = 20.0
+    max_wheel_speed_rad_s: PositiveFloat = 20.0
     """Wheel speed limit (the actuators' ctrlrange), rad/s."""
-    control_hz: float = 20.0
+    control_hz: PositiveFloat = 20.0
     """Controller update rate, Hz; the physics steps in between with held wheel commands."""
 
     def __post_init__(self) -> None:
-        for name in ("heading_gain_per_s", "max_turn_rate_rad_s", "max_wheel_speed_rad_s", "control_hz"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"must be > 0, got {getattr(self, name)}", path=name)
+        check_fields(self)
         if not 0 < self.reverse_exit_rad <= self.reverse_enter_rad <= math.pi:
             raise ConfigError(
                 "need 0 < reverse_exit_rad <= reverse_enter_rad <= pi, got "

@@ -4,13 +4,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Annotated, Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from saccl.config import ConfigError, from_dict
+from saccl.config import (
+    ConfigError,
+    Finite,
+    Ge,
+    Gt,
+    Le,
+    NonNegativeFloat,
+    PositiveFloat,
+    check_fields,
+    from_dict,
+)
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
 from saccl.sim.drive import DiffDriveController, DriveConfig
@@ -32,19 +42,16 @@ class SpeedConfig:
     """Use the tiered rule; if False the robot always drives at ``constant_speed_m_s``."""
     thresholds_cpm: tuple[float, float] = (1000.0, 5000.0)
     """Tier boundaries, CPM: below the first is 'low', up to and including the second is 'medium'."""
-    speeds_m_s: tuple[float, float, float] = (1.0, 0.8, 0.6)
+    speeds_m_s: Annotated[tuple[float, float, float], Gt(0), Le(2.0)] = (1.0, 0.8, 0.6)
     """Speed in the low, medium and high tiers, m/s."""
-    constant_speed_m_s: float = 1.0
+    constant_speed_m_s: Annotated[float, Gt(0), Le(2.0)] = 1.0
     """Speed when ``adaptive`` is False, m/s."""
 
     def __post_init__(self) -> None:
+        check_fields(self)  # speeds in (0, 2] m/s: the wheels top out near 1.6 m/s
         lo, hi = self.thresholds_cpm
         if not 0 <= lo <= hi:
             raise ConfigError(f"need 0 <= low <= high, got {self.thresholds_cpm}", path="thresholds_cpm")
-        if any(not 0 < s <= 2.0 for s in (*self.speeds_m_s, self.constant_speed_m_s)):
-            raise ConfigError(
-                "speeds must lie in (0, 2] m/s (the wheels top out near 1.6 m/s)", path="speeds_m_s"
-            )
 
     def tier(self, reading_cpm: float) -> int:
         """0 = low, 1 = medium, 2 = high radiation tier."""
@@ -62,40 +69,35 @@ class SpeedConfig:
 class RewardConfig:
     """Weights of the paper's reward terms. Each term is reported in ``info["reward_terms"]``."""
 
-    success: float = 10.0
+    success: NonNegativeFloat = 10.0
     """R_s: paid once when the robot comes within the success radius of the source."""
-    rise: float = 0.1
+    rise: NonNegativeFloat = 0.1
     """R_d: paid when the reading is higher than the previous step's."""
-    new_max: float = 0.2
+    new_max: NonNegativeFloat = 0.2
     """R_i: paid when the reading exceeds every earlier reading of the episode."""
-    obstacle: float = 0.5
+    obstacle: NonNegativeFloat = 0.5
     """R_o magnitude: an obstacle or wall at distance d < ``obstacle_range_m`` along the intended
     direction costs ``obstacle * (1 - d / obstacle_range_m)`` (0 at the threshold, the full weight at contact)."""
-    obstacle_range_m: float = 1.2
+    obstacle_range_m: PositiveFloat = 1.2
     """R_o activation distance, m (the paper's 1.2 m)."""
-    time: float = 0.05
+    time: NonNegativeFloat = 0.05
     """R_t: cost of every step."""
 
-    def __post_init__(self) -> None:
-        for name in ("success", "rise", "new_max", "obstacle", "time"):
-            if getattr(self, name) < 0 or not math.isfinite(getattr(self, name)):
-                raise ConfigError("must be a finite weight >= 0 (each term's sign is fixed)", path=name)
-        if not self.obstacle_range_m > 0:
-            raise ConfigError(f"must be > 0, got {self.obstacle_range_m}", path="obstacle_range_m")
+    __post_init__ = check_fields  # weights >= 0: each term's sign is fixed
 
 
 @dataclass(frozen=True)
 class ObservationConfig:
     """What the agent sees. See the table in ``RadSearchEnv``'s docstring."""
 
-    history_steps: int = 3
+    history_steps: Annotated[int, Ge(0)] = 3
     """Past readings and actions to include: 3 is the paper's selective history, 0 switches it off, and
     up to ``max_steps`` exposes the full history (zero-padded)."""
-    n_ranges: int = 8
+    n_ranges: Annotated[int, Ge(0)] = 8
     """Range rays, evenly spaced around the robot starting straight ahead, counter-clockwise."""
-    range_max_m: float = 3.0
-    """Range cap, m (the paper needs at least 1.2 m)."""
-    reading_scale_cpm: float = 1.0e6
+    range_max_m: Annotated[float, Ge(1.2), Finite] = 3.0
+    """Range cap, m (at least R_o's 1.2 m)."""
+    reading_scale_cpm: Annotated[float, Gt(1), Finite] = 1.0e6
     """Readings enter as log10(1 + cpm) / log10(1 + reading_scale_cpm)."""
     belief: bool = False
     """Append the source estimate of a particle filter over all readings so far (``saccl.estimation.filter``,
@@ -108,15 +110,7 @@ class ObservationConfig:
         """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief."""
         return 5 + self.n_ranges + 3 * self.history_steps + BELIEF_SIZE * int(self.belief)
 
-    def __post_init__(self) -> None:
-        if self.history_steps < 0:
-            raise ConfigError(f"must be >= 0, got {self.history_steps}", path="history_steps")
-        if self.n_ranges < 0:
-            raise ConfigError(f"must be >= 0, got {self.n_ranges}", path="n_ranges")
-        if self.range_max_m < 1.2:
-            raise ConfigError(f"must be >= 1.2 m (R_o's range), got {self.range_max_m}", path="range_max_m")
-        if not self.reading_scale_cpm > 1:
-            raise ConfigError(f"must be > 1, got {self.reading_scale_cpm}", path="reading_scale_cpm")
+    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)
@@ -127,18 +121,14 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     speed: SpeedConfig = field(default_factory=SpeedConfig)
     drive: DriveConfig = field(default_factory=DriveConfig)
-    r_min_m: float = 0.1
+    r_min_m: PositiveFloat = 0.1
     """Distances below this are clamped in the inverse-square law, m (keeps the rate finite)."""
-    control_period_s: float = 1.0
+    control_period_s: PositiveFloat = 1.0
     """Time per env step, s (the paper's Δt = 1 s; the dwell time is the scenario's)."""
-    render_size: tuple[int, int] = (480, 480)
+    render_size: Annotated[tuple[int, int], Ge(1)] = (480, 480)
     """(height, width) of ``render()`` frames, px."""
 
-    def __post_init__(self) -> None:
-        if not self.r_min_m > 0:
-            raise ConfigError(f"must be > 0, got {self.r_min_m}", path="r_min_m")
-        if not self.control_period_s > 0:
-            raise ConfigError(f"must be > 0, got {self.control_period_s}", path="control_period_s")
+    __post_init__ = check_fields
 
 
 # ---------------------------------------------------------------------------------------------- env

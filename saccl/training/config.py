@@ -31,11 +31,11 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from saccl.agents.replay import ReplayConfig
 from saccl.agents.sac import AgentConfig, SACConfig
-from saccl.config import ConfigError, from_dict, override, to_dict
+from saccl.config import ConfigError, Ge, Gt, Le, check_fields, from_dict, override, to_dict
 from saccl.safeio import safe_name, short
 from saccl.task.env import EnvConfig, ObservationConfig
 from saccl.training.curriculum import CurriculumConfig
@@ -52,6 +52,8 @@ __all__ = [
     "saved_config",
     "variant_flags",
 ]
+
+Count = Annotated[int, Ge(1)]
 
 Variant = Literal["sac", "sac_cl", "sac_lstm", "saccl", "saccl_belief", "custom"]
 
@@ -115,25 +117,19 @@ def variant_flags(variant: str) -> dict[str, Any]:
 class EvalConfig:
     """Periodic evaluation on a fixed validation set, with the deterministic policy (tanh of the mean)."""
 
-    every_episodes: int = 100
+    every_episodes: Count = 100
     """Evaluate after every this many training episodes (and at the end)."""
-    n_cases: int = 100
+    n_cases: Count = 100
     """Validation cases, sampled once from the scenario (sources anywhere) with ``seed``."""
     seed: int = 20_251_213
     """Seed of the validation set and of each validation episode's measurement noise (case i uses
     ``seed + i``), independent of the training seed: every run of a scenario sees the same set."""
-    target_success: float | None = 1.0
+    target_success: Annotated[float, Gt(0), Le(1)] | None = 1.0
     """Early stopping: stop once a validation success rate reaches this (None = never). 1.0: a validation
     with no failure; at 0.95 the first belief runs stopped on policies that scored 96% on the test set,
     against 100% a few hundred episodes later (docs/performance.md)."""
 
-    def __post_init__(self) -> None:
-        if self.every_episodes < 1:
-            raise ConfigError(f"must be >= 1, got {self.every_episodes}", "every_episodes")
-        if self.n_cases < 1:
-            raise ConfigError(f"must be >= 1, got {self.n_cases}", "n_cases")
-        if self.target_success is not None and not 0.0 < self.target_success <= 1.0:
-            raise ConfigError(f"must lie in (0, 1] or be null, got {self.target_success}", "target_success")
+    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)
@@ -146,45 +142,31 @@ class LogConfig:
     """Write TensorBoard events under ``tb/``."""
     progress: bool = True
     """Show a tqdm progress bar (episodes)."""
-    update_every: int = 100
+    update_every: Count = 100
     """Log update metrics (losses, alpha, Q, TD error; means over the interval) every this many gradient
     steps; 1 = every step."""
-    window: int = 100
+    window: Count = 100
     """Episodes in the moving success rate / return of the progress bar and ``train/success_rate``."""
-    record_every: int = 0
+    record_every: Annotated[int, Ge(0)] = 0
     """Record every N-th training episode (the 1st, the N+1-th, ...) as a rerun file
     ``recordings/episode_NNNNNN.rrd`` in the run directory; 0 = off (no recorder is even built)."""
-    record_frames_every: int = 0
+    record_frames_every: Annotated[int, Ge(0)] = 0
     """In recorded episodes, a top-down camera frame every this many steps; 0 = no frames (each costs
     ~40 ms on a CPU renderer)."""
 
-    def __post_init__(self) -> None:
-        if self.update_every < 1:
-            raise ConfigError(f"must be >= 1, got {self.update_every}", "update_every")
-        if self.window < 1:
-            raise ConfigError(f"must be >= 1, got {self.window}", "window")
-        if self.record_every < 0:
-            raise ConfigError(f"must be >= 0 (0 = off), got {self.record_every}", "record_every")
-        if self.record_frames_every < 0:
-            raise ConfigError(
-                f"must be >= 0 (0 = off), got {self.record_frames_every}", "record_frames_every"
-            )
+    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)
 class CheckpointConfig:
     """Checkpoints under ``checkpoints/ckpt_<episode>/``, written atomically (tmp dir + rename)."""
 
-    every_episodes: int = 200
+    every_episodes: Annotated[int, Ge(0)] = 200
     """Save after every this many episodes (and at the end); 0 = only at the end."""
-    keep: int = 2
+    keep: Count = 2
     """Newest checkpoints kept; older ones are deleted."""
 
-    def __post_init__(self) -> None:
-        if self.every_episodes < 0:
-            raise ConfigError(f"must be >= 0, got {self.every_episodes}", "every_episodes")
-        if self.keep < 1:
-            raise ConfigError(f"must be >= 1, got {self.keep}", "keep")
+    __post_init__ = check_fields
 
 
 # ---------------------------------------------------------------------------------------------- top level
@@ -197,18 +179,18 @@ class TrainConfig:
     variant: Variant = "saccl_belief"
     """Which method: sac, sac_cl, sac_lstm, saccl (the paper's), saccl_belief (the default: saccl with the
     belief observation; see ``VARIANTS``), or custom (flags set freely)."""
-    seed: int = 0
+    seed: Annotated[int, Ge(0), Le(2**63 - 1)] = 0
     """Seed of the whole run (torch, numpy, the env, the replay sampler)."""
-    episodes: int = 3000
+    episodes: Count = 3000
     """Episode budget (the paper's stabilisation point; the default reaches its validation target long before,
     docs/performance.md)."""
-    max_env_steps: int | None = None
+    max_env_steps: Count | None = None
     """Optional budget in environment steps (None: none)."""
-    max_wall_clock_s: float = math.inf
+    max_wall_clock_s: Annotated[float, Gt(0)] = math.inf
     """Stop after this much wall-clock training time, s (inf: no limit); counted over resumes."""
     device: str = "cpu"
     """Torch device of the networks and the replay storage ("cpu", "cuda", "cuda:0")."""
-    threads: int = 1
+    threads: Count = 1
     """``torch.set_num_threads``. 1 by default: on the 2-core reference machine 2 threads make an update
     ~1.4x faster when the machine is otherwise idle, but 10-30x slower when anything else keeps a core
     busy (OpenMP threads wait for each other). Use 2 on an idle machine."""
@@ -234,22 +216,11 @@ class TrainConfig:
     """The task's interface (observation, reward, speed rule, drive); the default variant's belief is on."""
 
     def __post_init__(self) -> None:
-        if self.episodes < 1:
-            raise ConfigError(f"must be >= 1, got {self.episodes}", "episodes")
-        if self.max_env_steps is not None and self.max_env_steps < 1:
-            raise ConfigError(f"must be >= 1 or null, got {self.max_env_steps}", "max_env_steps")
-        if not self.max_wall_clock_s > 0:
-            raise ConfigError(
-                f"must be > 0 (inf for no limit), got {self.max_wall_clock_s}", "max_wall_clock_s"
-            )
-        if self.threads < 1:
-            raise ConfigError(f"must be >= 1, got {self.threads}", "threads")
+        check_fields(self)
         if not (self.device == "cpu" or self.device.startswith("cuda")):
             raise ConfigError(f"expected 'cpu' or 'cuda[:N]', got {self.device!r}", "device")
         if self.run_name is not None:
             safe_name(self.run_name, "run_name")  # a directory name: no '..', no separators
-        if not 0 <= self.seed < 2**63:
-            raise ConfigError(f"must be in [0, 2^63), got {self.seed}", "seed")
         for key, want in variant_flags(self.variant).items():
             have = _get(self, key)
             if have != want:

@@ -39,7 +39,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--testset", default="", help="test set (default: the shipped one named like the scenario)"
     )
     p.add_argument(
-        "--variants", default="sac,sac_cl,sac_lstm,saccl", help="comma-separated (default all four)"
+        "--variants",
+        default=None,
+        help="comma-separated (default the paper's four: sac,sac_cl,sac_lstm,saccl)",
     )
     p.add_argument(
         "--episodes",
@@ -94,8 +96,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is not None:  # before any training starts
         check_writable_dir(args.out, "--out")
     from saccl.config import ConfigError, parse_overrides
-    from saccl.evaluation.protocol import AblationConfig, EvalConfig
-    from saccl.evaluation.reports import run_ablation
+    from saccl.evaluation.protocol import EvalConfig
+    from saccl.evaluation.reports import PAPER_VARIANTS
+    from saccl.experiments.ablation import AblationConfig, run_ablation
+    from saccl.task.scenario import scenario_stem
 
     try:
         runs = {}
@@ -107,7 +111,9 @@ def main(argv: list[str] | None = None) -> int:
         cfg = AblationConfig(
             scenario=args.scenario,
             testset=args.testset,
-            variants=tuple(v.strip() for v in args.variants.split(",") if v.strip()),
+            variants=PAPER_VARIANTS
+            if args.variants is None
+            else tuple(v.strip() for v in args.variants.split(",") if v.strip()),
             episodes=args.episodes,
             seed=args.seed,
             runs_dir=args.runs_dir,
@@ -117,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             train_overrides=parse_overrides(args.set),
             runs=runs,
         )
-        out = args.out or args.runs_dir / f"{Path(args.scenario).stem}_report"
+        out = args.out or args.runs_dir / f"{scenario_stem(args.scenario)}_report"
         record = run_ablation(
             cfg,
             out,

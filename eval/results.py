@@ -46,8 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     check_writable_dir(args.out.parent, "--out")  # before the evaluations run
     check_writable_dir(args.work, "--work")
     from saccl.config import ConfigError
-    from saccl.evaluation.protocol import ABLATION_VARIANTS, AblationConfig, EvalConfig
-    from saccl.evaluation.reports import find_runs, results_markdown, run_ablation
+    from saccl.evaluation.protocol import EvalConfig
+    from saccl.evaluation.reports import results_markdown
+    from saccl.experiments.ablation import ABLATION_VARIANTS, AblationConfig, find_runs, run_ablation
 
     records = []
     try:

@@ -45,6 +45,7 @@ import yaml
 
 __all__ = [
     "ConfigError",
+    "UserError",
     "convert",
     "from_dict",
     "load_file",
@@ -79,7 +80,12 @@ def join_path(prefix: str, path: str) -> str:
     return prefix + path if path.startswith("[") else f"{prefix}.{path}"
 
 
-class ConfigError(ValueError):
+class UserError(Exception):
+    """Bad input, not a bug: a CLI reports it as one ``error:`` line with exit status 2. The errors of
+    the packages above the base (scenario sampling, replay, checkpoints) subclass it."""
+
+
+class ConfigError(ValueError, UserError):
     """A config value is missing, unknown, of the wrong type or out of range.
 
     ``path`` names the field (``"obstacles[1].size"``, empty for the top level), ``source`` the file it

@@ -31,7 +31,7 @@ from typing import Any
 
 import yaml
 
-from saccl.config import ConfigError
+from saccl.config import ConfigError, UserError
 
 __all__ = [
     "MAX_DEPTH",
@@ -342,18 +342,9 @@ def float_in(lo: float, hi: float):
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
-    """The exceptions a CLI reports as ``error: ...`` with exit status 2 (bad input, not a bug)."""
-    from saccl.task.scenario import SamplingError
-
-    out: list[type[BaseException]] = [ConfigError, SamplingError]
-    try:
-        from saccl.agents.replay import ReplayError
-        from saccl.training.checkpoint import CheckpointError
-
-        out += [CheckpointError, ReplayError]
-    except ImportError:  # pragma: no cover - training extras missing
-        pass
-    return tuple(out)
+    """The exceptions a CLI reports as ``error: ...`` with exit status 2 (bad input, not a bug): every
+    ``saccl.config.UserError`` (``ConfigError``, ``SamplingError``, ``ReplayError``, ``CheckpointError``)."""
+    return (UserError,)
 
 
 def run_cli(main: Any, *args: Any) -> int:

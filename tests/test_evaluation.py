@@ -252,10 +252,10 @@ def _save_policy(tmp_path, lstm):
     import torch
     from torchrl.data import Bounded, Unbounded
 
+    from saccl.agents.policy_file import POLICY_FORMAT
     from saccl.agents.sac import make_actor
     from saccl.config import to_dict
     from saccl.training import make_config
-    from saccl.training.checkpoint import POLICY_FORMAT
 
     cfg = make_config(None, {"scenario": "free"}, variant="sac_lstm" if lstm else "saccl")
     obs_dim = 5 + cfg.env.observation.n_ranges + 3 * cfg.env.observation.history_steps

@@ -221,8 +221,7 @@ def test_compare_trains_a_short_budget_and_labels_it(tmp_path):
     for name in ("episodes.csv", "summary.md", "paths.png", "training_curves.png"):
         assert (out / "saccl" / name).is_file()
     # Again (in-process): the finished run is reused, not retrained, and evaluates to the same numbers.
-    from saccl.evaluation.protocol import AblationConfig
-    from saccl.evaluation.reports import find_runs, run_ablation
+    from saccl.experiments.ablation import AblationConfig, find_runs, run_ablation
 
     said = []
     cfg = AblationConfig(

@@ -39,7 +39,7 @@ from torchrl.data import LazyTensorStorage, TensorDictPrioritizedReplayBuffer, T
 from torchrl.data.replay_buffers import PrioritizedSampler, RandomSampler, SliceSampler
 from torchrl.data.replay_buffers.scheduler import LinearScheduler
 
-from saccl.config import ConfigError
+from saccl.config import ConfigError, UserError
 
 __all__ = [
     "EPISODE_KEY",
@@ -61,7 +61,7 @@ EPISODE_KEY = "episode"
 """Integer episode id stored with each transition (the slice sampler's trajectory key)."""
 
 
-class ReplayError(RuntimeError):
+class ReplayError(RuntimeError, UserError):
     """The replay buffer cannot be built as configured (e.g. PER without TorchRL's segment tree)."""
 
 

@@ -88,12 +88,12 @@ def load_policy(
 ) -> LoadedPolicy:
     """A baseline by name (``random``, ``gradient``) or a trained agent from a run dir / checkpoint.
 
-    Trained agents are loaded through the training package (``saccl.training.load_policy``: a run
-    directory's ``policy.pt``, written at the end of training), which brings the config saved with it;
-    its ``env`` section becomes the evaluation's env config (observation layout, speed rule).
+    Trained agents are read from a run directory's ``policy.pt`` (``saccl.agents.policy_file``), which
+    brings the config saved with it; its ``env`` section becomes the evaluation's env config (observation
+    layout, speed rule).
 
     Raises:
-        ConfigError: an unknown baseline name that is also not a path, or no loader available.
+        ConfigError: an unknown baseline name that is also not a path, or an unreadable policy file.
     """
     from saccl.evaluation import baselines
 
@@ -112,26 +112,19 @@ def load_policy(
 
 
 def _load_trained(path: Path) -> LoadedPolicy:
-    """A run directory (its ``policy.pt``) or a ``policy.pt`` file, via ``saccl.training.load_policy``,
-    which returns the actor and the ``TrainConfig`` saved with it (whose ``env`` is the env config)."""
-    try:
-        from saccl.training import load_policy as load_trained
-    except ImportError as err:  # pragma: no cover - depends on the training package being present
-        raise ConfigError(
-            f"cannot load a trained policy from {path}: saccl.training is unavailable ({err})"
-        ) from err
-    from saccl.training import CheckpointError
+    """A run directory (its ``policy.pt``) or a ``policy.pt`` file (``saccl.agents.policy_file``): the actor
+    and the env section of the config saved with it."""
+    from saccl.agents.policy_file import CheckpointError, read_policy
 
     try:
-        actor, train_cfg = load_trained(path)
+        policy = read_policy(path)
     except CheckpointError as err:
         raise ConfigError(str(err)) from None
-    variant = getattr(train_cfg, "variant", "trained")
     run = path if path.is_dir() else path.parent
     return LoadedPolicy(
-        TorchActorPolicy(actor),
-        name=f"{variant} ({run.name})",
-        env_config=getattr(train_cfg, "env", None),
+        TorchActorPolicy(policy.actor),
+        name=f"{policy.variant} ({run.name})",
+        env_config=policy.env,
         source=str(path),
     )
 
@@ -587,127 +580,3 @@ def set_single_thread() -> None:
     torch = sys.modules.get("torch")
     if torch is not None:
         torch.set_num_threads(1)
-
-
-# ---------------------------------------------------------------------------------------------- ablation
-#: The paper's variants, in its table order.
-ABLATION_VARIANTS = ("sac", "sac_cl", "sac_lstm", "saccl", "saccl_belief")
-#: The paper's training budget for the obstacle protocols (section IV: 8000 episodes), episodes.
-PAPER_EPISODES = 8000
-#: The paper's curriculum: 500 episodes per region U1..U4 of the 8000 (Appendix 1, section IV.1).
-PAPER_EPISODES_PER_REGION = 500
-
-
-@dataclass(frozen=True)
-class AblationConfig:
-    """``eval/compare.py``: train (or load) every variant with one budget, then evaluate them alike."""
-
-    scenario: str = "fixed"
-    """Training scenario (built-in name or file); also names the paper table to compare with."""
-    testset: str = ""
-    """Test set (name or file); empty = the shipped set named like the scenario."""
-    variants: tuple[str, ...] = ABLATION_VARIANTS
-    """Variants to compare."""
-    episodes: int = PAPER_EPISODES
-    """Training budget per variant, episodes (identical for all)."""
-    seed: int = 0
-    """Training seed (identical for all)."""
-    runs_dir: Path = Path("runs/compare")
-    """Where the training runs live: ``<runs_dir>/<scenario>__<variant>__s<seed>__<episodes>ep``."""
-    scale_curriculum: bool = True
-    """With a shortened budget, shrink ``curriculum.episodes_per_region`` in proportion (500 of 8000),
-    so the curriculum still ends at a quarter of the budget."""
-    early_stop: bool = False
-    """Keep the trainer's early stop at its target success (off: every variant trains the full budget)."""
-    retrain: bool = False
-    """Train even when a finished run (``policy.pt``) with this name exists."""
-    train_overrides: dict[str, Any] = field(default_factory=dict)
-    """Extra dotted ``TrainConfig`` overrides for every variant (e.g. ``{"threads": 1}``)."""
-    runs: dict[str, Path] = field(default_factory=dict)
-    """Existing run directories to use instead of training: variant -> run dir."""
-
-    def __post_init__(self) -> None:
-        bad = [v for v in self.variants if v not in ABLATION_VARIANTS]
-        if bad:
-            raise ConfigError(f"unknown variant(s) {bad}; valid: {', '.join(ABLATION_VARIANTS)}", "variants")
-        if self.episodes < 1:
-            raise ConfigError(f"must be >= 1, got {self.episodes}", "episodes")
-
-    @property
-    def shortened(self) -> bool:
-        return self.episodes < PAPER_EPISODES
-
-    def run_name(self, variant: str) -> str:
-        stem = Path(self.scenario).stem if ("/" in self.scenario or "." in self.scenario) else self.scenario
-        return f"{stem}__{variant}__s{self.seed}__{self.episodes}ep"
-
-    def train_config_overrides(self, variant: str) -> dict[str, Any]:
-        over: dict[str, Any] = {
-            "scenario": self.scenario,
-            "episodes": self.episodes,
-            "seed": self.seed,
-            "out_dir": str(self.runs_dir),
-            "run_name": self.run_name(variant),
-        }
-        if not self.early_stop:
-            over["eval.target_success"] = None
-        if self.scale_curriculum and self.shortened:
-            over["curriculum.episodes_per_region"] = max(
-                1, round(self.episodes * PAPER_EPISODES_PER_REGION / PAPER_EPISODES)
-            )
-        over.update(self.train_overrides)
-        return over
-
-
-@dataclass
-class VariantRun:
-    """One variant's run directory and what it was trained with."""
-
-    variant: str
-    run_dir: Path
-    trained_now: bool
-    episodes_budget: int | None
-    episodes_done: int | None
-    stop_reason: str | None
-
-
-def train_or_load(cfg: AblationConfig, variant: str, *, log: Callable[[str], None] = print) -> VariantRun:
-    """The variant's finished run: the one given in ``cfg.runs``, an existing one of the same name, or a
-    fresh training (``saccl.training.train``)."""
-    import json
-
-    from saccl.training import load_run_config, make_config, train
-
-    if variant in cfg.runs:
-        run_dir, trained = Path(cfg.runs[variant]), False
-    else:
-        run_dir = cfg.runs_dir / cfg.run_name(variant)
-        trained = cfg.retrain or not (run_dir / "policy.pt").is_file()
-        if trained:
-            if run_dir.exists():
-                import shutil
-
-                shutil.rmtree(run_dir)  # an unfinished or stale run of this exact name and budget
-            train_cfg = make_config(None, cfg.train_config_overrides(variant), variant=variant)
-            log(
-                f"[compare] training {variant}: {train_cfg.episodes} episodes, seed {train_cfg.seed} -> {run_dir}"
-            )
-            summary = train(train_cfg)
-            run_dir = Path(summary["run_dir"])
-        else:
-            log(f"[compare] reusing {run_dir}")
-    if not (run_dir / "policy.pt").is_file():
-        raise ConfigError(f"{run_dir}: no policy.pt (training unfinished?)")
-    train_cfg = load_run_config(run_dir)
-    if train_cfg.variant != variant:
-        raise ConfigError(f"{run_dir} is a {train_cfg.variant!r} run, not {variant!r}")
-    summary_path = run_dir / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-    return VariantRun(
-        variant=variant,
-        run_dir=run_dir,
-        trained_now=trained,
-        episodes_budget=train_cfg.episodes,
-        episodes_done=summary.get("episodes"),
-        stop_reason=summary.get("stop_reason"),
-    )

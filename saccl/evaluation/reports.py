@@ -27,6 +27,7 @@ from saccl.task.testset import TestSet
 
 __all__ = [
     "PAPER_RESULTS",
+    "PAPER_VARIANTS",
     "TRAINING_COLUMNS",
     "PaperNumber",
     "ablation_markdown",
@@ -39,8 +40,6 @@ __all__ = [
     "write_episodes_csv",
     "write_summary",
 ]
-
-VARIANT_LABELS = {"sac": "SAC", "sac_cl": "SAC_CL", "sac_lstm": "SAC_LSTM", "saccl": "SACCL"}
 
 
 # ---------------------------------------------------------------------------------------------- paper numbers
@@ -84,6 +83,10 @@ PAPER_RESULTS: dict[str, tuple[str, dict[str, dict[str, PaperNumber]]]] = {
         },
     ),
 }
+
+
+#: The paper's methods (the variants its tables report), in table order; labelled in capitals.
+PAPER_VARIANTS = tuple(dict.fromkeys(v for _table, methods in PAPER_RESULTS.values() for v in methods))
 
 
 # ---------------------------------------------------------------------------------------------- CSV
@@ -190,15 +193,15 @@ def write_summary(result: EvalResult, out_dir: str | Path) -> tuple[Path, Path]:
     md = out / "summary.md"
     md.write_text(summary_markdown(result, f"{result.policy} on {result.testset.name}"), encoding="utf-8")
     js = out / "summary.json"
-    js.write_text(json.dumps(_nan_to_none(summary_dict(result)), indent=2) + "\n", encoding="utf-8")
+    js.write_text(json.dumps(nan_to_none(summary_dict(result)), indent=2) + "\n", encoding="utf-8")
     return md, js
 
 
-def _nan_to_none(value: Any) -> Any:
+def nan_to_none(value: Any) -> Any:
     if isinstance(value, dict):
-        return {k: _nan_to_none(v) for k, v in value.items()}
+        return {k: nan_to_none(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_nan_to_none(v) for v in value]
+        return [nan_to_none(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
@@ -236,7 +239,7 @@ def ablation_markdown(
         "|" + "---|" * 13,
     ]
     for v in variants:
-        label = VARIANT_LABELS.get(v, v)
+        label = v.upper() if v in PAPER_VARIANTS else v
         ours = {m.group: m for m in (measured.get(v) or [])}
         theirs = paper.get(v, {})
         groups = list(dict.fromkeys([*ours, *theirs])) or [ALL]
@@ -537,123 +540,6 @@ def write_report(
             files["paths"] = plot_paths(result, plot_cases, out / "paths.png")
         files["sources"] = plot_sources(result.testset, out / "sources.png", result)
     return files
-
-
-# ---------------------------------------------------------------------------------------------- ablation runs
-def find_runs(root: str | Path, scenario: str, variants: Sequence[str]) -> dict[str, Path]:
-    """Finished training runs (``policy.pt`` + ``config.yaml``) under ``root`` (up to three levels deep)
-    for ``scenario``: variant -> the run with the largest budget (newest ``policy.pt`` on ties)."""
-    from saccl.config import ConfigError
-    from saccl.training import load_run_config
-
-    root = Path(root)
-    found: dict[str, tuple[int, float, Path]] = {}
-    if not root.is_dir():
-        return {}
-    for pattern in ("policy.pt", "*/policy.pt", "*/*/policy.pt"):
-        for policy in root.glob(pattern):
-            run = policy.parent
-            try:
-                cfg = load_run_config(run)
-            except ConfigError:
-                continue
-            if cfg.scenario != scenario or cfg.variant not in variants:
-                continue
-            key = (cfg.episodes, policy.stat().st_mtime, run)
-            if cfg.variant not in found or key[:2] > found[cfg.variant][:2]:
-                found[cfg.variant] = key
-    return {v: found[v][2] for v in variants if v in found}
-
-
-def run_ablation(
-    cfg: Any,
-    out_dir: str | Path,
-    *,
-    eval_config: Any = None,
-    baselines: Sequence[str] = ("gradient", "random"),
-    train_missing: bool = True,
-    plot_cases: Sequence[int] | None = None,
-    log: Any = print,
-) -> dict[str, Any]:
-    """Train or load every variant of ``cfg`` (an ``AblationConfig``), evaluate each (and the baselines)
-    on the test set, and write ``OUT/ablation.md``, ``OUT/ablation.json`` and per method ``OUT/<method>/``
-    (``episodes.csv``, ``summary.md``, ``paths.png``; ``training_curves.png`` for trained variants).
-
-    With ``train_missing=False`` a variant without a finished run is reported as "not run".
-    Returns the ``ablation.json`` content.
-    """
-    import datetime
-
-    from saccl.evaluation.protocol import (
-        PAPER_EPISODES,
-        EvalConfig,
-        evaluate,
-        load_policy,
-        set_single_thread,
-        train_or_load,
-    )
-    from saccl.task.testset import load_testset
-
-    out = Path(out_dir)
-    eval_config = eval_config or EvalConfig()
-    testset = load_testset(cfg.testset or Path(cfg.scenario).stem)
-    protocol = testset.name
-    measured: dict[str, list[GroupMetrics] | None] = {}
-    episodes_text: dict[str, str] = {}
-    budgets: dict[str, int | None] = {}
-    record: dict[str, Any] = {
-        "scenario": cfg.scenario,
-        "testset": protocol,
-        "date": datetime.date.today().isoformat(),
-        "methods": {},
-    }
-    results: list[EvalResult] = []
-    for variant in cfg.variants:
-        if not train_missing and variant not in cfg.runs:
-            measured[variant] = None
-            log(f"[compare] {variant}: no finished run found; not run")
-            continue
-        run = train_or_load(cfg, variant, log=log)
-        loaded = load_policy(run.run_dir)
-        set_single_thread()
-        res = evaluate(loaded, testset, eval_config)
-        results.append(res)
-        write_report(res, out / variant, plot_cases=plot_cases)
-        curves = run.run_dir / "metrics" / "episodes.csv"
-        if curves.is_file():
-            plot_training_curves(
-                curves, out / variant / "training_curves.png", title=f"{variant} on {cfg.scenario}"
-            )
-        measured[variant] = res.summary()
-        budgets[variant] = run.episodes_budget
-        episodes_text[variant] = (
-            f"{run.episodes_done if run.episodes_done is not None else '?'} of {run.episodes_budget}"
-        )
-        record["methods"][variant] = {
-            "run_dir": str(run.run_dir),
-            "trained_now": run.trained_now,
-            "episodes_budget": run.episodes_budget,
-            "episodes_done": run.episodes_done,
-            "stop_reason": run.stop_reason,
-            "groups": [m.row() for m in measured[variant]],
-        }
-    for name in baselines:
-        res = evaluate(load_policy(name, arena_m=testset[0].case.arena), testset, eval_config)
-        results.append(res)
-        write_report(res, out / name, plot_cases=plot_cases)
-        measured[name] = res.summary()
-        episodes_text[name] = "no training"
-        record["methods"][name] = {"baseline": True, "groups": [m.row() for m in measured[name]]}
-    note = budget_note(budgets, PAPER_EPISODES)
-    md = ablation_markdown(protocol, measured, budget_note=note, episodes=episodes_text)
-    record["budget_note"] = note
-    record["markdown"] = md
-    record["eval_episodes_per_s"] = {r.policy: r.episodes_per_s for r in results}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "ablation.md").write_text(md, encoding="utf-8")
-    record = _nan_to_none(record)  # as in the file: NaN (e.g. no successes) becomes None
-    (out / "ablation.json").write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
-    return record
 
 
 def machine_description() -> str:

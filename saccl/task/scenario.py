@@ -29,7 +29,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from saccl.config import ConfigError, convert, from_dict, load_file, save_file, to_dict
+from saccl.config import ConfigError, UserError, convert, from_dict, load_file, save_file, to_dict
 
 __all__ = [
     "Case",
@@ -41,9 +41,11 @@ __all__ = [
     "SourceSpec",
     "UnknownObstacles",
     "builtin_scenarios",
+    "is_scenario_path",
     "load_scenario",
     "point_box_distance",
     "save_scenario",
+    "scenario_stem",
     "scenario_from_dict",
     "scenario_to_dict",
 ]
@@ -66,7 +68,7 @@ MAX_STEPS = 100_000
 PROBE_CASES = 3
 
 
-class SamplingError(RuntimeError):
+class SamplingError(RuntimeError, UserError):
     """``Scenario.sample_case`` found no valid case: a region is blocked or the constraints conflict."""
 
 
@@ -930,6 +932,22 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     return scenario.to_dict()
 
 
+def is_scenario_path(name_or_path: str | Path) -> bool:
+    """A ``Path``, or a string with a path separator or a scenario file suffix: a file, not a built-in name."""
+    text = str(name_or_path)
+    return (
+        isinstance(name_or_path, Path)
+        or Path(text).suffix.lower() in _SUFFIXES
+        or "/" in text
+        or os.sep in text
+    )
+
+
+def scenario_stem(name_or_path: str | Path) -> str:
+    """The name a scenario goes by in run and report names: a built-in name itself, a file its stem."""
+    return Path(name_or_path).stem if is_scenario_path(name_or_path) else str(name_or_path)
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """A built-in scenario by name (``"free"``, ``"fixed"``, ``"unknown"``) or one from a .yaml/.yml/.json file.
 
@@ -940,13 +958,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             or invalid (naming the file and the field).
     """
     text = str(name_or_path)
-    is_path = (
-        isinstance(name_or_path, Path)
-        or Path(text).suffix.lower() in _SUFFIXES
-        or "/" in text
-        or os.sep in text
-    )
-    if is_path:
+    if is_scenario_path(name_or_path):
         return _load_scenario_file(Path(name_or_path))
     names = builtin_scenarios()
     if text not in names:

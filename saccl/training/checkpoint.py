@@ -31,9 +31,7 @@ import hashlib
 import json
 import math
 import os
-import pickle
 import shutil
-import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,10 +39,13 @@ from typing import Any
 
 import torch
 
+from saccl.agents.policy_file import POLICY_FORMAT, CheckpointError, read_pt, sha256, torch_load
+
 __all__ = [
     "CHECKPOINT_FORMAT",
     "CheckpointError",
     "LoadedCheckpoint",
+    "POLICY_FORMAT",
     "latest_checkpoint",
     "list_checkpoints",
     "load_checkpoint",
@@ -57,34 +58,12 @@ CHECKPOINT_FORMAT = "saccl-checkpoint-v1"
 """The format tag inside ``state.pt`` (its content; unchanged since v1)."""
 LAYOUT_FORMAT = "saccl-checkpoint-v2"
 """The folder layout: checksummed manifest, pickle-free ``replay.pt``."""
-POLICY_FORMAT = "saccl-policy-v1"
 REPLAY_FILE = "replay.pt"
 MANIFEST = "manifest.json"
 ALLOWED_FILES = ("state.pt", "policy.pt", REPLAY_FILE)
 _PREFIX = "ckpt_"
 _MAX_MANIFEST_BYTES = 64 * 1024
 _MAX_PT_BYTES = 64 * 1024**3
-_LOAD_ERRORS = (
-    RuntimeError,
-    pickle.UnpicklingError,
-    EOFError,
-    zipfile.BadZipFile,
-    ValueError,
-    OSError,
-    AttributeError,
-    IndexError,
-    KeyError,
-    TypeError,
-    UnicodeDecodeError,
-    MemoryError,
-    OverflowError,
-    ImportError,
-)
-"""What ``torch.load(weights_only=True)`` raises on files it cannot read (random bytes give IndexError)."""
-
-
-class CheckpointError(RuntimeError):
-    """A checkpoint is missing, unreadable, corrupt, or from another kind of run."""
 
 
 def checkpoint_root(run_dir: Path) -> Path:
@@ -115,14 +94,6 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
 
 
 # ---------------------------------------------------------------------------------------------- writing
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 class _HashingWriter:
     """The file object ``torch.save`` writes to: every byte goes to the fd (whole, or an ``OSError`` with its
     errno, which torch would otherwise wrap into an opaque RuntimeError) and into a SHA-256."""
@@ -347,26 +318,9 @@ def verify_checkpoint(ckpt: Path) -> dict[str, Any]:
             raise CheckpointError(
                 f"{p}: truncated or padded ({size} bytes, the manifest says {entry['bytes']})"
             )
-        if _sha256(p) != entry["sha256"]:
+        if sha256(p) != entry["sha256"]:
             raise CheckpointError(f"{p}: checksum mismatch (corrupt: bit flips or a modified file)")
     return manifest
-
-
-def _torch_load(file: Path) -> Any:
-    try:
-        return torch.load(file, map_location="cpu", weights_only=True)
-    except _LOAD_ERRORS as err:
-        text = str(err).strip()
-        if "Weights only load failed" in text:  # torch's advice to unpickle anyway is not for us
-            detail = next((ln for ln in text.splitlines() if "WeightsUnpickler error" in ln), "")
-            detail = detail.split("error:", 1)[-1].strip()[:120]
-            reason = "refused by the weights-only loader (not only tensors and plain data; unpickling it could run code)"
-            reason += f": {detail}" if detail else ""
-        else:
-            reason = text.splitlines()[0] if text else type(err).__name__
-        raise CheckpointError(
-            f"{file}: not a readable checkpoint (corrupt, truncated, or not written by saccl): {reason[:200]}"
-        ) from None
 
 
 def load_state(path: Path, expected_format: str = CHECKPOINT_FORMAT) -> dict[str, Any]:
@@ -380,59 +334,10 @@ def load_state(path: Path, expected_format: str = CHECKPOINT_FORMAT) -> dict[str
             or holds non-finite weights.
     """
     path = Path(path)
-    if path.is_dir():
-        verify_checkpoint(path)
-        file = path / "state.pt"
-    else:
-        file = path
-        if not file.exists():
-            raise CheckpointError(f"{file}: no such checkpoint file")
-        _verify_sidecar(file)
-    state = _torch_load(file)
-    if not isinstance(state, dict) or state.get("format") != expected_format:
-        found = state.get("format") if isinstance(state, dict) else type(state).__name__
-        raise CheckpointError(f"{file}: not a {expected_format} file (found format {str(found)[:40]!r})")
-    bad = _nonfinite(state)
-    if bad:
-        raise CheckpointError(f"{file}: non-finite values in {bad} (a diverged or corrupt checkpoint)")
-    return state
-
-
-def _verify_sidecar(file: Path) -> None:
-    side = file.with_name(file.name + ".sha256")
-    if not side.is_file():
-        return
-    try:
-        digest, size = side.read_text()[:200].split()
-        size = int(size)
-    except (OSError, ValueError):
-        raise CheckpointError(f"{side}: malformed checksum file") from None
-    if file.stat().st_size != size:
-        raise CheckpointError(
-            f"{file}: truncated or padded ({file.stat().st_size} bytes, {side.name} says {size})"
-        )
-    if _sha256(file) != digest:
-        raise CheckpointError(f"{file}: checksum mismatch against {side.name} (corrupt)")
-
-
-def _nonfinite(obj: Any, where: str = "") -> str | None:
-    if isinstance(obj, torch.Tensor):
-        if obj.is_floating_point() and not bool(torch.isfinite(obj).all()):
-            return where or "<root>"
-        return None
-    if isinstance(obj, dict):
-        items = obj.items()
-    elif isinstance(obj, (list, tuple)):
-        items = enumerate(obj)
-    else:
-        return None
-    for k, v in items:
-        if k in ("stats", "rng"):  # statistics may hold NaN (no eval yet); RNG states are bytes
-            continue
-        found = _nonfinite(v, f"{where}.{k}" if where else str(k))
-        if found:
-            return found
-    return None
+    if not path.is_dir():
+        return read_pt(path, expected_format)
+    verify_checkpoint(path)
+    return read_pt(path / "state.pt", expected_format)
 
 
 def _check_counters(state: dict[str, Any], file: Path) -> None:
@@ -466,7 +371,7 @@ def load_one(ckpt: Path) -> LoadedCheckpoint:
     _check_counters(state, ckpt / "state.pt")
     replay = None
     if (ckpt / REPLAY_FILE).exists():
-        replay = _torch_load(ckpt / REPLAY_FILE)
+        replay = torch_load(ckpt / REPLAY_FILE)
         try:
             check_replay_state(replay)
         except ReplayError as err:

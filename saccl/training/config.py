@@ -50,8 +50,6 @@ __all__ = [
     "variant_flags",
 ]
 
-Variant = Literal["sac", "sac_cl", "sac_lstm", "saccl", "saccl_belief", "custom"]
-
 VARIANTS: dict[str, dict[str, Any]] = {
     "sac": {
         "curriculum.enabled": False,
@@ -88,6 +86,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 VARIANTS["saccl_belief"] = {**VARIANTS["saccl"], "env.observation.belief": True}
 """The flags each variant sets (dotted paths into ``TrainConfig``)."""
+Variant = Literal[(*VARIANTS, "custom")]  # type: ignore[valid-type]
+"""The ``variant`` field's values: the variants above, or ``custom``."""
 
 
 def _get(obj: Any, dotted: str) -> Any:

@@ -29,6 +29,7 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from saccl.agents.learner import make_learner
+from saccl.agents.policy_file import read_policy
 from saccl.agents.replay import (
     EPISODE_KEY,
     NStepWriter,
@@ -42,13 +43,12 @@ from saccl.agents.replay import (
 from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
 from saccl.config import ConfigError, from_dict, load_file, save_file, to_dict
 from saccl.safeio import RunLock
-from saccl.task.scenario import Case, load_scenario
+from saccl.task.scenario import Case, load_scenario, scenario_stem
 from saccl.training.checkpoint import (
     CHECKPOINT_FORMAT,
     POLICY_FORMAT,
     CheckpointError,
     load_checkpoint,
-    load_state,
     save_checkpoint,
     write_policy_file,
 )
@@ -95,9 +95,8 @@ class Counters:
 # ---------------------------------------------------------------------------------------------- helpers
 def run_dir_name(cfg: TrainConfig, now: datetime | None = None) -> str:
     """``{scenario}__{variant}__{seed}__{YYYYmmdd-HHMMSS}`` (a scenario file contributes its stem)."""
-    scenario = Path(cfg.scenario).stem if ("/" in cfg.scenario or "." in cfg.scenario) else cfg.scenario
     stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
-    return f"{scenario}__{cfg.variant}__{cfg.seed}__{stamp}"
+    return f"{scenario_stem(cfg.scenario)}__{cfg.variant}__{cfg.seed}__{stamp}"
 
 
 def load_run_config(run_dir: Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
@@ -773,20 +772,5 @@ def load_policy(path: Path | str, device: str = "cpu") -> tuple[torch.nn.Module,
     Raises:
         CheckpointError: missing, corrupt or foreign file.
     """
-    from torchrl.data import Bounded, Unbounded
-
-    path = Path(path)
-    file = path / "policy.pt" if path.is_dir() else path
-    state = load_state(file, expected_format=POLICY_FORMAT)
-    cfg = from_dict(TrainConfig, state["config"])
-    if int(state["observation_dim"]) != cfg.env.observation.size():
-        raise CheckpointError(
-            f"{file}: the policy takes {state['observation_dim']} observation entries but its config gives "
-            f"{cfg.env.observation.size()} with this version of saccl (the observation layout changed since "
-            "it was trained); retrain it"
-        )
-    actor = make_actor(
-        cfg.agent, Unbounded((state["observation_dim"],)), Bounded(-1.0, 1.0, (state["action_dim"],))
-    )
-    actor.load_state_dict(state["actor"])
-    return actor.to(device).eval(), cfg
+    policy = read_policy(path, device)
+    return policy.actor, from_dict(TrainConfig, dict(policy.config))

@@ -1,0 +1,178 @@
+"""The trained policy file, ``policy.pt``: its format, checked reading, and the actor it holds.
+
+A run's final ``RUN_DIR/policy.pt`` (with a ``policy.pt.sha256`` sidecar) and each checkpoint's
+``policy.pt`` are a plain dict read with ``torch.load(weights_only=True)`` (no pickled code): the format tag
+``POLICY_FORMAT``, the run's config (a plain mapping, as ``config.yaml``), ``observation_dim``,
+``action_dim`` and the actor's ``state_dict``. Training writes it (``saccl.training.checkpoint``); evaluation
+reads it here, without the training package.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import pickle
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from saccl.agents.sac import AgentConfig, make_actor
+from saccl.config import UserError, from_dict
+from saccl.task.env import EnvConfig
+
+__all__ = ["POLICY_FORMAT", "CheckpointError", "PolicyFile", "read_policy", "read_pt"]
+
+POLICY_FORMAT = "saccl-policy-v1"
+_LOAD_ERRORS = (
+    RuntimeError,
+    pickle.UnpicklingError,
+    EOFError,
+    zipfile.BadZipFile,
+    ValueError,
+    OSError,
+    AttributeError,
+    IndexError,
+    KeyError,
+    TypeError,
+    UnicodeDecodeError,
+    MemoryError,
+    OverflowError,
+    ImportError,
+)
+"""What ``torch.load(weights_only=True)`` raises on files it cannot read (random bytes give IndexError)."""
+
+
+class CheckpointError(RuntimeError, UserError):
+    """A checkpoint or policy file is missing, unreadable, corrupt, or from another kind of run."""
+
+
+def sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def torch_load(file: Path) -> Any:
+    """``torch.load(weights_only=True)`` on the CPU; any failure as a one-line ``CheckpointError``."""
+    try:
+        return torch.load(file, map_location="cpu", weights_only=True)
+    except _LOAD_ERRORS as err:
+        text = str(err).strip()
+        if "Weights only load failed" in text:  # torch's advice to unpickle anyway is not for us
+            detail = next((ln for ln in text.splitlines() if "WeightsUnpickler error" in ln), "")
+            detail = detail.split("error:", 1)[-1].strip()[:120]
+            reason = "refused by the weights-only loader (not only tensors and plain data; unpickling it could run code)"
+            reason += f": {detail}" if detail else ""
+        else:
+            reason = text.splitlines()[0] if text else type(err).__name__
+        raise CheckpointError(
+            f"{file}: not a readable checkpoint (corrupt, truncated, or not written by saccl): {reason[:200]}"
+        ) from None
+
+
+def verify_sidecar(file: Path) -> None:
+    """Check ``file`` against ``<file>.sha256`` (size and digest), if there is one."""
+    side = file.with_name(file.name + ".sha256")
+    if not side.is_file():
+        return
+    try:
+        digest, size = side.read_text()[:200].split()
+        size = int(size)
+    except (OSError, ValueError):
+        raise CheckpointError(f"{side}: malformed checksum file") from None
+    if file.stat().st_size != size:
+        raise CheckpointError(
+            f"{file}: truncated or padded ({file.stat().st_size} bytes, {side.name} says {size})"
+        )
+    if sha256(file) != digest:
+        raise CheckpointError(f"{file}: checksum mismatch against {side.name} (corrupt)")
+
+
+def nonfinite(obj: Any, where: str = "") -> str | None:
+    """The path of the first non-finite floating-point tensor in ``obj`` (statistics and RNG skipped)."""
+    if isinstance(obj, torch.Tensor):
+        if obj.is_floating_point() and not bool(torch.isfinite(obj).all()):
+            return where or "<root>"
+        return None
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, (list, tuple)):
+        items = enumerate(obj)
+    else:
+        return None
+    for k, v in items:
+        if k in ("stats", "rng"):  # statistics may hold NaN (no eval yet); RNG states are bytes
+            continue
+        found = nonfinite(v, f"{where}.{k}" if where else str(k))
+        if found:
+            return found
+    return None
+
+
+def read_pt(file: Path, expected_format: str) -> dict[str, Any]:
+    """A saccl ``.pt`` file: sidecar checked, read ``weights_only``, of ``expected_format``, finite.
+
+    Raises:
+        CheckpointError: missing, truncated/corrupt, not a saccl file, of another format, non-finite.
+    """
+    if not file.exists():
+        raise CheckpointError(f"{file}: no such checkpoint file")
+    verify_sidecar(file)
+    state = torch_load(file)
+    if not isinstance(state, dict) or state.get("format") != expected_format:
+        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise CheckpointError(f"{file}: not a {expected_format} file (found format {str(found)[:40]!r})")
+    bad = nonfinite(state)
+    if bad:
+        raise CheckpointError(f"{file}: non-finite values in {bad} (a diverged or corrupt checkpoint)")
+    return state
+
+
+@dataclass
+class PolicyFile:
+    """A loaded ``policy.pt``: the actor (eval mode) and the run's config as saved."""
+
+    file: Path
+    actor: torch.nn.Module
+    config: Mapping[str, Any]
+    """The run's whole config, a plain mapping (``saccl.training`` parses it into a ``TrainConfig``)."""
+    env: EnvConfig
+    """Its ``env`` section: the observation layout the actor takes."""
+
+    @property
+    def variant(self) -> str:
+        return str(self.config.get("variant", "trained"))
+
+
+def read_policy(path: Path | str, device: str = "cpu") -> PolicyFile:
+    """The actor of a run directory (its ``policy.pt``), a checkpoint folder or a ``policy.pt`` file.
+
+    Raises:
+        CheckpointError: missing, corrupt or foreign file, or an observation size that this version's
+            layout no longer gives.
+        ConfigError: its config's ``env`` or ``agent`` section is invalid.
+    """
+    from torchrl.data import Bounded, Unbounded
+
+    path = Path(path)
+    file = path / "policy.pt" if path.is_dir() else path
+    state = read_pt(file, POLICY_FORMAT)
+    config = state["config"]
+    env = from_dict(EnvConfig, config.get("env", {}), "env")
+    if int(state["observation_dim"]) != env.observation.size():
+        raise CheckpointError(
+            f"{file}: the policy takes {state['observation_dim']} observation entries but its config gives "
+            f"{env.observation.size()} with this version of saccl (the observation layout changed since "
+            "it was trained); retrain it"
+        )
+    agent = from_dict(AgentConfig, config.get("agent", {}), "agent")
+    actor = make_actor(
+        agent, Unbounded((state["observation_dim"],)), Bounded(-1.0, 1.0, (state["action_dim"],))
+    )
+    actor.load_state_dict(state["actor"])
+    return PolicyFile(file, actor.to(device).eval(), config, env)

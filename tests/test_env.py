@@ -352,3 +352,16 @@ def test_history_blocks_hold_the_last_three_readings_and_actions_newest_first():
         np.testing.assert_allclose(hist_r, want_r, atol=1e-6)
         np.testing.assert_allclose(hist_a, np.asarray(want_a), atol=1e-6)
         assert obs[0] == pytest.approx(min(1.5, math.log10(1.0 + readings[-1]) / scale), abs=1e-6)
+
+
+def test_observation_layout_names_the_parts_of_the_vector():
+    cfg = EnvConfig(observation=ObservationConfig(history_steps=2, n_ranges=4, belief=True))
+    at = cfg.observation.layout()
+    assert [at[k].stop - at[k].start for k in ("reading", "heading", "position", "ranges")] == [1, 2, 2, 4]
+    assert at["history_actions"].stop == 5 + 4 + 3 * 2 and at["belief"].stop == cfg.observation.size()
+    env = RadSearchEnv("free", config=cfg)
+    before, _ = env.reset(seed=1)
+    after, _, _, _, _ = env.step(np.array([0.0, 1.0], dtype=np.float32))
+    assert after[at["history_readings"]][0] == pytest.approx(before[at["reading"]][0])
+    assert after[at["history_actions"]][:2] == pytest.approx([0.0, 1.0], abs=1e-6)
+    assert np.all(np.abs(after[at["belief"]]) <= 1.5)

@@ -34,6 +34,7 @@ import numpy as np
 from saccl.config import ConfigError
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
+from saccl.sim.drive import wrap_angle
 from saccl.task.env import EnvConfig, ObservationConfig, SpeedConfig
 
 __all__ = [
@@ -71,6 +72,7 @@ class ObservationDecoder:
         n = self.cfg.n_ranges
         self.ray_offsets_rad = 2.0 * np.pi * np.arange(n) / max(n, 1)
         self.obs_dim = self.cfg.size()
+        self._layout = self.cfg.layout()
 
     def __call__(self, obs: np.ndarray) -> Decoded:
         o = np.asarray(obs, dtype=np.float64).reshape(-1)
@@ -80,22 +82,20 @@ class ObservationDecoder:
                 f"(n_ranges={self.cfg.n_ranges}, history_steps={self.cfg.history_steps}); pass the env config"
             )
         w, h = self.arena_m
-        n = self.cfg.n_ranges
+        at = self._layout
+        cos_yaw, sin_yaw = o[at["heading"]]
+        x, y = o[at["position"]]
         return Decoded(
-            reading_cpm=max(0.0, 10.0 ** (o[0] * self._log_scale) - 1.0),
-            x_m=(o[3] + 1.0) * w / 2.0,
-            y_m=(o[4] + 1.0) * h / 2.0,
-            yaw_rad=math.atan2(o[2], o[1]),
-            ranges_m=o[5 : 5 + n] * self.cfg.range_max_m,
+            reading_cpm=max(0.0, 10.0 ** (o[at["reading"]][0] * self._log_scale) - 1.0),
+            x_m=(x + 1.0) * w / 2.0,
+            y_m=(y + 1.0) * h / 2.0,
+            yaw_rad=math.atan2(sin_yaw, cos_yaw),
+            ranges_m=o[at["ranges"]] * self.cfg.range_max_m,
         )
 
 
 def _unit(angle: float) -> np.ndarray:
     return np.array([math.cos(angle), math.sin(angle)])
-
-
-def _wrap(a: float) -> float:
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 # ---------------------------------------------------------------------------------------------- random
@@ -367,8 +367,8 @@ class GradientPolicy:
                 wanted = s.heading
         if wanted is None:
             wanted = self._sweep_direction(d.x_m, d.y_m)
-        heading = self._avoid(_wrap(wanted), d)
-        s.heading = _wrap(heading)
+        heading = self._avoid(wrap_angle(wanted), d)
+        s.heading = wrap_angle(heading)
         return _unit(s.heading)
 
 
@@ -431,8 +431,8 @@ class PFGreedyPolicy(GradientPolicy):
     def act(self, obs: np.ndarray) -> np.ndarray:
         d = self.decode(obs)
         self._absorb(d)
-        heading = self._avoid(_wrap(self._wanted(d)), d)
-        self.state.heading = _wrap(heading)
+        heading = self._avoid(wrap_angle(self._wanted(d)), d)
+        self.state.heading = wrap_angle(heading)
         return _unit(self.state.heading)
 
 

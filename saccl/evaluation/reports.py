@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from saccl.evaluation.protocol import ALL, EpisodeResult, EvalResult, GroupMetrics
+from saccl.sim.world import obstacle_rgba
 from saccl.task.testset import TestSet
 
 __all__ = [
@@ -292,15 +293,6 @@ def _pyplot():
     return plt
 
 
-def _mu_face(mu_per_m: float, mu_max_per_m: float = 20.0) -> tuple[float, float, float, float]:
-    """Grey shade by attenuation: light = weak, black = a full block (inf)."""
-    if math.isinf(mu_per_m):
-        return (0.0, 0.0, 0.0, 0.9)
-    t = min(1.0, mu_per_m / mu_max_per_m)
-    g = 0.85 - 0.6 * t
-    return (g, g, g, 0.9)
-
-
 def _draw_arena(ax: Any, case: Any, *, title: str = "") -> None:
     from matplotlib.patches import Polygon, Rectangle
 
@@ -310,7 +302,7 @@ def _draw_arena(ax: Any, case: Any, *, title: str = "") -> None:
         poly = Polygon(
             ob.corners(),
             closed=True,
-            fc=_mu_face(ob.mu_per_m),
+            fc=obstacle_rgba(ob.mu_per_m, ob.known),
             ec="k" if ob.known else "tab:purple",
             lw=1.0,
             ls="-" if ob.known else "--",
@@ -335,9 +327,9 @@ def plot_paths(
     *,
     columns: int = 3,
 ) -> Path:
-    """The robot's path over the arena for the chosen cases (replica 0): obstacles shaded by mu (unknown
-    ones hatched, purple edge, label = mu in cm^-1), source (red star) with its success radius, start
-    (green circle), end (blue square). ``indices``: test-set indices; None = the first six."""
+    """The robot's path over the arena for the chosen cases (replica 0): obstacles shaded by mu as in the
+    3D views (``saccl.sim.world.obstacle_rgba``; unknown ones hatched, purple edge, label = mu in cm^-1),
+    source (red star) with its success radius, start (green circle), end (blue square). ``indices``: test-set indices; None = the first six."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Circle
 

@@ -47,7 +47,8 @@ class DriveConfig:
             )
 
 
-def _wrap(a: float) -> float:
+def wrap_angle(a: float) -> float:
+    """Wrap an angle to [-pi, pi) rad."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
@@ -73,7 +74,7 @@ class DiffDriveController:
         if direction_rad is None:
             return 0.0, 0.0
         cfg = self.config
-        error = _wrap(direction_rad - yaw_rad)
+        error = wrap_angle(direction_rad - yaw_rad)
         if cfg.allow_reverse:
             if not self.reversing and abs(error) > cfg.reverse_enter_rad:
                 self.reversing = True
@@ -83,7 +84,7 @@ class DiffDriveController:
             self.reversing = False
         sign = 1.0
         if self.reversing:
-            error = _wrap(error - math.pi)  # steer the robot's back towards the target direction
+            error = wrap_angle(error - math.pi)  # steer the robot's back towards the target direction
             sign = -1.0
         turn = max(-cfg.max_turn_rate_rad_s, min(cfg.max_turn_rate_rad_s, cfg.heading_gain_per_s * error))
         forward = sign * speed_m_s * max(0.0, math.cos(error))

@@ -53,11 +53,6 @@ def _group_mask(*groups: int) -> np.ndarray:
     return mask
 
 
-def wrap_angle(a: float) -> float:
-    """Wrap an angle to [-pi, pi) rad."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
 def obstacle_rgba(mu_per_m: float, known: bool) -> tuple[float, float, float, float]:
     """Colour by attenuation: light at 10 m^-1, dark at 20 m^-1 and above; unknown ones are reddish."""
     t = 1.0 if not math.isfinite(mu_per_m) else float(np.clip((mu_per_m - 5.0) / 20.0, 0.0, 1.0))

@@ -134,6 +134,26 @@ class ObservationConfig:
             + BELIEF_SIZE * int(self.belief)
         )
 
+    def layout(self) -> dict[str, slice]:
+        """Where the parts of the observation vector lie: ``reading``, ``heading`` (cos, sin), ``position``
+        (x, y), ``ranges``, ``history_readings``, ``history_actions`` (newest first, (x, y) each) from the
+        front, ``belief`` at the end (empty slices for parts that are off)."""
+        lengths = {
+            "reading": 1,
+            "heading": 2,
+            "position": 2,
+            "ranges": self.n_ranges,
+            "history_readings": self.history_steps,
+            "history_actions": 2 * self.history_steps,
+        }
+        out, start = {}, 0
+        for name, n in lengths.items():
+            out[name] = slice(start, start + n)
+            start += n
+        end = self.size()
+        out["belief"] = slice(end - BELIEF_SIZE * int(self.belief), end)
+        return out
+
     def __post_init__(self) -> None:
         if self.history_steps < 0:
             raise ConfigError(f"must be >= 0, got {self.history_steps}", path="history_steps")

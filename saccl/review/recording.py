@@ -44,7 +44,8 @@ import rerun.blueprint as rrb
 
 from saccl.config import ConfigError
 from saccl.estimation.filter import ParticleFilter, SiteMap
-from saccl.sim.rendering import WorldRenderer, make_renderer
+from saccl.review.recorder import EpisodeRecorder, check_name
+from saccl.sim.rendering import WorldRenderer
 from saccl.sim.world import GROUP_WALLS, obstacle_rgba
 
 __all__ = [
@@ -619,7 +620,7 @@ class EpisodeLogger:
 
 
 # ---------------------------------------------------------------------------------------------- wrapper
-class RerunRecorder(gym.Wrapper):
+class RerunRecorder(EpisodeRecorder):
     """Records every ``record_every``-th episode (the 0th, the Nth, ...) of a ``RadSearchEnv`` to rerun.
 
     Each recorded episode goes to ``out_dir / f"{name}.rrd"``, with ``name = name_fn(episode_index, env)``
@@ -629,7 +630,7 @@ class RerunRecorder(gym.Wrapper):
     last finished episode. Episodes that are not recorded cost one integer test per step.
 
     A recording is finished when its episode terminates or truncates, at the next ``reset()`` (an episode
-    cut short gets an event saying so) or at ``close()``.
+    cut short gets an event saying so) or at ``close()`` (``saccl.review.recorder.EpisodeRecorder``).
     """
 
     def __init__(
@@ -641,69 +642,27 @@ class RerunRecorder(gym.Wrapper):
         name_fn: Callable[[int, gym.Env], str] | None = None,
         single_file: str | None = None,
     ) -> None:
-        super().__init__(env)
-        if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
-            raise ValueError(f"record_every must be an int >= 1, got {record_every!r}")
-        self.out_dir = Path(out_dir)
+        super().__init__(env, out_dir, record_every, name_fn)
         self.config = config or RecordingConfig()
-        self.record_every = record_every
-        self.name_fn = name_fn
-        self.single_file = _check_name(single_file) if single_file is not None else None
-        self.last_recording_path: Path | None = None
-        self.recording_paths: list[Path] = []
-        self.episode_index = -1  # of the current episode; the first reset makes it 0
+        self.single_file = check_name(single_file) if single_file is not None else None
         self._logger: EpisodeLogger | None = None
         self._stream: rr.RecordingStream | None = None  # per-episode, or the shared one in single-file mode
         self._roots: list[str] = []
-        self._renderer: WorldRenderer | None = None
         self._current_path: Path | None = None
 
     @property
-    def recording(self) -> bool:
-        """Whether the current episode is being recorded."""
-        return self._logger is not None
+    def last_recording_path(self) -> Path | None:
+        return self.last_path
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if self._logger is not None:
-            self._logger.event("episode cut short: reset() before it ended", rr.TextLogLevel.WARN)
-            self._finish_episode()
-        obs, info = self.env.reset(seed=seed, options=options)
-        self.episode_index += 1
-        if self.episode_index % self.record_every == 0:
-            self._start_episode(info)
-        return obs, info
-
-    def step(self, action):
-        out = self.env.step(action)
-        if self._logger is not None:
-            _, reward, terminated, truncated, info = out
-            self._logger.log_step(action, reward, terminated, truncated, info)
-            if terminated or truncated:
-                self._finish_episode()
-        return out
-
-    def close(self) -> None:
-        if self._logger is not None:
-            self._logger.event("recording closed before the episode ended", rr.TextLogLevel.WARN)
-            self._finish_episode()
-        if self._stream is not None:  # the shared single-file stream
-            close_recording(self._stream)
-            self._stream = None
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        super().close()
+    @property
+    def recording_paths(self) -> list[Path]:
+        return self.paths
 
     # -------------------------------------------------------------------------------- internals
-    def _start_episode(self, info: dict[str, Any]) -> None:
+    def _begin(self, name: str, info: dict[str, Any]) -> None:
         base = self.env.unwrapped
-        name = _check_name(
-            self.name_fn(self.episode_index, self.env)
-            if self.name_fn
-            else f"episode_{self.episode_index:05d}"
-        )
         cfg = self.config
-        renderer = self._frame_renderer(base.world.model) if cfg.frames_every else None
+        renderer = self._renderer_for(cfg.frame_size) if cfg.frames_every else None
         if self.single_file is None:
             path = self.out_dir / f"{name}.rrd"
             rid = _recording_id(path, base.case)
@@ -730,7 +689,14 @@ class RerunRecorder(gym.Wrapper):
         self._logger = EpisodeLogger(self._stream, self.env, root=root, config=cfg, renderer=renderer)
         self._logger.log_reset(info)
 
-    def _finish_episode(self) -> None:
+    def _record(self, action: Any, step_result: tuple) -> None:
+        _, reward, terminated, truncated, info = step_result
+        self._logger.log_step(action, reward, terminated, truncated, info)
+
+    def _cut_short(self, why: str) -> None:
+        self._logger.event(why, rr.TextLogLevel.WARN)
+
+    def _end(self) -> Path:
         self._logger.flush()
         self._logger = None
         if self.single_file is None:
@@ -738,19 +704,12 @@ class RerunRecorder(gym.Wrapper):
             self._stream = None
         else:
             self._stream.flush()
-        self.last_recording_path = self._current_path
-        if self._current_path not in self.recording_paths:
-            self.recording_paths.append(self._current_path)
+        return self._current_path
 
-    def _frame_renderer(self, model) -> WorldRenderer:
-        # The env builds a new model when the arena or the obstacle count outgrows the old one.
-        if self._renderer is not None and self._renderer.model is not model:
-            self._renderer.close()
-            self._renderer = None
-        if self._renderer is None:
-            h, w = self.config.frame_size
-            self._renderer = make_renderer(model, height=h, width=w)
-        return self._renderer
+    def _close_files(self) -> None:
+        if self._stream is not None:  # the shared single-file stream
+            close_recording(self._stream)
+            self._stream = None
 
 
 # ---------------------------------------------------------------------------------------------- reading
@@ -807,14 +766,6 @@ def _stack_if_uniform(items: list) -> Any:
 
 def _is_int(v: Any) -> bool:
     return isinstance(v, numbers.Integral) and not isinstance(v, bool)
-
-
-def _check_name(name: Any) -> str:
-    if not isinstance(name, str) or not name or name in (".", "..") or "/" in name or "\\" in name:
-        raise ValueError(
-            f"a recording name must be a non-empty file name without path separators, got {name!r}"
-        )
-    return name
 
 
 def _recording_id(path: Path, case) -> str:

@@ -17,7 +17,7 @@ import imageio.v2 as iio2
 import imageio.v3 as iio
 import numpy as np
 
-from saccl.sim.rendering import WorldRenderer, make_renderer
+from saccl.review.recorder import EpisodeRecorder
 
 __all__ = ["VIDEO_FORMATS", "VideoRecorder", "mp4_available", "write_video"]
 
@@ -86,7 +86,7 @@ class _Mp4Writer:
         self.close()
 
 
-class VideoRecorder(gym.Wrapper):
+class VideoRecorder(EpisodeRecorder):
     """Writes ``out_dir / f"{name}.{fmt}"`` for every ``record_every``-th episode (the 0th, the Nth, ...).
 
     Args:
@@ -102,9 +102,11 @@ class VideoRecorder(gym.Wrapper):
         keep_frames: keep the last episode's frames in ``last_frames`` (for montages and tests).
 
     ``last_video_path`` is the file of the last finished episode. An episode cut short by ``reset()`` or
-    ``close()`` is written too. GIF frames are held in memory until the episode ends (about 0.7 MB per
-    480 x 480 frame); MP4 frames are streamed to ffmpeg.
+    ``close()`` is written too (``saccl.review.recorder.EpisodeRecorder``). GIF frames are held in memory
+    until the episode ends (about 0.7 MB per 480 x 480 frame); MP4 frames are streamed to ffmpeg.
     """
+
+    kind = "video"
 
     def __init__(
         self,
@@ -119,88 +121,44 @@ class VideoRecorder(gym.Wrapper):
         camera: str = "topdown",
         keep_frames: bool = False,
     ) -> None:
-        super().__init__(env)
         self.fmt = _check_format(fmt)
         if not fps > 0:
             raise ValueError(f"fps must be > 0, got {fps}")
-        if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
-            raise ValueError(f"record_every must be an int >= 1, got {record_every!r}")
+        super().__init__(env, out_dir, record_every, name_fn)
         if camera not in ("topdown", "chase"):
             raise ValueError(f"camera must be 'topdown' or 'chase', got {camera!r}")
         h, w = (int(v) for v in size)
-        self.out_dir = Path(out_dir)
         self.fps = float(fps)
-        self.record_every = record_every
-        self.name_fn = name_fn
         self.size = (h, w)
         self.trail = trail
         self.camera = camera
         self.keep_frames = keep_frames
-        self.episode_index = -1
-        self.last_video_path: Path | None = None
         self.last_frames: list[np.ndarray] = []
-        self.video_paths: list[Path] = []
-        self._renderer: WorldRenderer | None = None
-        self._recording = False
         self._frames: list[np.ndarray] = []
         self._mp4: _Mp4Writer | None = None
         self._path_xy: list[tuple[float, float]] = []
         self._out: Path | None = None
 
     @property
-    def recording(self) -> bool:
-        return self._recording
+    def last_video_path(self) -> Path | None:
+        return self.last_path
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if self._recording:
-            self._finish()
-        obs, info = self.env.reset(seed=seed, options=options)
-        self.episode_index += 1
-        if self.episode_index % self.record_every == 0:
-            self._start(info)
-        return obs, info
-
-    def step(self, action):
-        out = self.env.step(action)
-        if self._recording:
-            info = out[4]
-            self._add_frame(info)
-            if out[2] or out[3]:
-                self._finish()
-        return out
-
-    def close(self) -> None:
-        if self._recording:
-            self._finish()
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-        super().close()
+    @property
+    def video_paths(self) -> list[Path]:
+        return self.paths
 
     # -------------------------------------------------------------------------------- internals
-    def _start(self, info: dict[str, Any]) -> None:
-        name = (
-            self.name_fn(self.episode_index, self.env)
-            if self.name_fn
-            else f"episode_{self.episode_index:05d}"
-        )
-        if not isinstance(name, str) or not name or "/" in name or "\\" in name or name in (".", ".."):
-            raise ValueError(
-                f"a video name must be a non-empty file name without path separators, got {name!r}"
-            )
+    def _begin(self, name: str, info: dict[str, Any]) -> None:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._out = self.out_dir / f"{name}.{self.fmt}"
-        model = self.env.unwrapped.world.model
-        if self._renderer is not None and self._renderer.model is not model:  # the env rebuilt its world
-            self._renderer.close()
-            self._renderer = None
-        if self._renderer is None:
-            self._renderer = make_renderer(model, height=self.size[0], width=self.size[1])
+        self._renderer_for(self.size)
         self._frames = []
         self._path_xy = []
         self._mp4 = _Mp4Writer(self._out, self.fps) if self.fmt == "mp4" else None
-        self._recording = True
         self._add_frame(info)
+
+    def _record(self, action: Any, step_result: tuple) -> None:
+        self._add_frame(step_result[4])
 
     def _add_frame(self, info: dict[str, Any]) -> None:
         x, y, _ = info["pose"]
@@ -218,14 +176,12 @@ class VideoRecorder(gym.Wrapper):
         if self._mp4 is None or self.keep_frames:
             self._frames.append(frame)
 
-    def _finish(self) -> None:
-        self._recording = False
+    def _end(self) -> Path:
         if self._mp4 is not None:
             self._mp4.close()
             self._mp4 = None
         else:
             write_video(self._out, self._frames, self.fps)
-        self.last_video_path = self._out
-        self.video_paths.append(self._out)
         self.last_frames = self._frames if self.keep_frames else []
         self._frames = []
+        return self._out

@@ -172,27 +172,6 @@ class TorchActorPolicy:
         return out.get("action").detach().cpu().numpy().astype(np.float64)
 
 
-class _CallablePolicy:
-    """Wrap ``f(obs) -> action`` (stateless) as a ``Policy``."""
-
-    def __init__(self, fn: Callable[[np.ndarray], Any]) -> None:
-        self._fn = fn
-
-    def reset(self, seed: int | None) -> None:
-        pass
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        return np.asarray(self._fn(obs), dtype=np.float64)
-
-
-def _as_policy(obj: Any) -> Policy:
-    if isinstance(obj, Policy):
-        return obj
-    if callable(obj):
-        return _CallablePolicy(obj)
-    raise TypeError(f"{type(obj).__name__} is not a Policy (needs reset(seed) and act(obs))")
-
-
 # ---------------------------------------------------------------------------------------------- config
 @dataclass(frozen=True)
 class EvalConfig:
@@ -349,9 +328,6 @@ class EvalResult:
                 if eps:
                     rows.append(summarize(eps, g))
         return rows
-
-    def by_case(self, case_id: str) -> list[EpisodeResult]:
-        return [e for e in self.episodes if e.case_id == case_id]
 
     @property
     def episodes_per_s(self) -> float:

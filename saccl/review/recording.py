@@ -654,10 +654,6 @@ class RerunRecorder(EpisodeRecorder):
     def last_recording_path(self) -> Path | None:
         return self.last_path
 
-    @property
-    def recording_paths(self) -> list[Path]:
-        return self.paths
-
     # -------------------------------------------------------------------------------- internals
     def _begin(self, name: str, info: dict[str, Any]) -> None:
         base = self.env.unwrapped

@@ -143,10 +143,6 @@ class VideoRecorder(EpisodeRecorder):
     def last_video_path(self) -> Path | None:
         return self.last_path
 
-    @property
-    def video_paths(self) -> list[Path]:
-        return self.paths
-
     # -------------------------------------------------------------------------------- internals
     def _begin(self, name: str, info: dict[str, Any]) -> None:
         self.out_dir.mkdir(parents=True, exist_ok=True)

@@ -133,11 +133,6 @@ class RegionCurriculum:
 
     # ------------------------------------------------------------------ queries
     @property
-    def n_stages(self) -> int:
-        """Regions plus the final whole-area stage."""
-        return len(self.regions) + 1
-
-    @property
     def finished(self) -> bool:
         """True in the whole-area stage."""
         return self.stage >= len(self.regions)

@@ -89,8 +89,9 @@ def main(argv: list[str] | None = None) -> int:
     gl_problem = pop_invalid_gl_backend()  # before anything imports mujoco
 
     from saccl.config import ConfigError
-    from saccl.evaluation.protocol import EvalConfig, RecordingEnvs, evaluate, load_policy, set_single_thread
+    from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
     from saccl.evaluation.reports import summary_markdown, write_report
+    from saccl.review.recorder import RecordingEnvs
     from saccl.task.testset import load_testset
 
     try:

@@ -30,8 +30,6 @@ from saccl.task.scenario import (
     load_scenario,
     point_box_distance,
     save_scenario,
-    scenario_from_dict,
-    scenario_to_dict,
 )
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
@@ -108,7 +106,7 @@ def test_load_scenario_from_file_and_save_round_trip(tmp_path):
     for name in builtin_scenarios():
         s = load_scenario(name)
         assert Scenario.from_dict(s.to_dict()) == s
-        assert scenario_from_dict(scenario_to_dict(s)) == s
+        assert Scenario.from_dict(s.to_dict()) == s
         for suffix in (".yaml", ".json"):
             path = save_scenario(s, tmp_path / f"{name}{suffix}")
             assert load_scenario(path) == s and load_scenario(str(path)) == s

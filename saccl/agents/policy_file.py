@@ -137,16 +137,11 @@ def read_pt(file: Path, expected_format: str) -> dict[str, Any]:
 class PolicyFile:
     """A loaded ``policy.pt``: the actor (eval mode) and the run's config as saved."""
 
-    file: Path
     actor: torch.nn.Module
     config: Mapping[str, Any]
     """The run's whole config, a plain mapping (``saccl.training`` parses it into a ``TrainConfig``)."""
     env: EnvConfig
     """Its ``env`` section: the observation layout the actor takes."""
-
-    @property
-    def variant(self) -> str:
-        return str(self.config.get("variant", "trained"))
 
 
 def read_policy(path: Path | str, device: str = "cpu") -> PolicyFile:
@@ -175,4 +170,4 @@ def read_policy(path: Path | str, device: str = "cpu") -> PolicyFile:
         agent, Unbounded((state["observation_dim"],)), Bounded(-1.0, 1.0, (state["action_dim"],))
     )
     actor.load_state_dict(state["actor"])
-    return PolicyFile(file, actor.to(device).eval(), config, env)
+    return PolicyFile(actor.to(device).eval(), config, env)

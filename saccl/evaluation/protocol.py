@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import statistics
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -44,7 +44,6 @@ __all__ = [
     "evaluate",
     "load_policy",
     "make_env",
-    "RecordingEnvs",
     "TorchActorPolicy",
     "set_single_thread",
     "run_episode",
@@ -108,25 +107,15 @@ def load_policy(
             f"{text!r} is neither a baseline ({', '.join(baselines.BASELINES)}) nor an existing "
             "checkpoint or run directory"
         )
-    return _load_trained(path)
-
-
-def _load_trained(path: Path) -> LoadedPolicy:
-    """A run directory (its ``policy.pt``) or a ``policy.pt`` file (``saccl.agents.policy_file``): the actor
-    and the env section of the config saved with it."""
     from saccl.agents.policy_file import CheckpointError, read_policy
 
     try:
-        policy = read_policy(path)
+        trained = read_policy(path)
     except CheckpointError as err:
         raise ConfigError(str(err)) from None
     run = path if path.is_dir() else path.parent
-    return LoadedPolicy(
-        TorchActorPolicy(policy.actor),
-        name=f"{policy.variant} ({run.name})",
-        env_config=policy.env,
-        source=str(path),
-    )
+    name = f"{trained.config.get('variant', 'trained')} ({run.name})"
+    return LoadedPolicy(TorchActorPolicy(trained.actor), name, env_config=trained.env, source=str(path))
 
 
 class TorchActorPolicy:
@@ -465,87 +454,6 @@ def _progress(total: int, desc: str, enabled: bool) -> Any:
     from tqdm.auto import tqdm
 
     return tqdm(total=total, desc=desc, unit="ep", disable=not enabled, dynamic_ncols=True, leave=False)
-
-
-# ---------------------------------------------------------------------------------------------- recording
-class RecordingEnvs:
-    """An ``env_for_case`` that writes one Rerun ``.rrd`` per case into ``record_dir`` (named by the case
-    id; replicas beyond the first get ``_r<k>``) and videos of the chosen case indices into ``video_dir``.
-
-    The recorders are the gymnasium wrappers ``saccl.review.recording.RerunRecorder`` and
-    ``saccl.review.video.VideoRecorder``, imported only when asked for. Call ``close()`` at the end (it
-    finishes the files).
-
-    Raises:
-        ConfigError: a video case index outside the test set, video cases without a video directory, or
-            a recorder module that is missing.
-    """
-
-    def __init__(
-        self,
-        env_config: EnvConfig | None,
-        testset: TestSet,
-        *,
-        record_dir: str | Path | None = None,
-        record_frames_every: int = 1,
-        video_dir: str | Path | None = None,
-        video_cases: Iterable[int] = (),
-        video_fps: int = 4,
-        video_format: str = "gif",
-    ) -> None:
-        self.video_cases = {int(i) for i in video_cases}
-        bad = sorted(i for i in self.video_cases if not 0 <= i < len(testset))
-        if bad:
-            raise ConfigError(f"video case indices {bad} outside [0, {len(testset)})", "video_cases")
-        if self.video_cases and video_dir is None:
-            raise ConfigError("video cases given but no video directory", "video_cases")
-        if video_dir is not None and not self.video_cases:
-            raise ConfigError("a video directory needs --video-cases (e.g. 0,3,7)", "video_cases")
-        self._record_dir = record_dir
-        self._frames_every = record_frames_every
-        self._current = ""
-        self.plain = self._wrap_record(make_env(env_config))
-        self.video: Any = None
-        if self.video_cases:
-            try:
-                from saccl.review.video import VideoRecorder
-            except ImportError as err:
-                raise ConfigError(f"--video needs saccl.review.video ({err})") from err
-            self.video = VideoRecorder(
-                self._wrap_record(make_env(env_config, render_mode="rgb_array")),
-                str(video_dir),
-                fps=video_fps,
-                fmt=video_format,
-                record_every=1,
-                name_fn=self._name,
-            )
-
-    def _name(self, _i: int, _env: Any) -> str:
-        return self._current
-
-    def _wrap_record(self, env: Any) -> Any:
-        if self._record_dir is None:
-            return env
-        try:
-            from saccl.review.recording import RecordingConfig, RerunRecorder
-        except ImportError as err:
-            raise ConfigError(f"--record needs saccl.review.recording ({err})") from err
-        return RerunRecorder(
-            env,
-            str(self._record_dir),
-            config=RecordingConfig(frames_every=self._frames_every),
-            record_every=1,
-            name_fn=self._name,
-        )
-
-    def __call__(self, i: int, entry: TestCase, replica: int) -> Any:
-        self._current = entry.id if replica == 0 else f"{entry.id}_r{replica}"
-        return self.video if i in self.video_cases else self.plain
-
-    def close(self) -> None:
-        for env in (self.plain, self.video):
-            if env is not None:
-                env.close()
 
 
 def set_single_thread() -> None:

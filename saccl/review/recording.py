@@ -621,16 +621,12 @@ class EpisodeLogger:
 
 # ---------------------------------------------------------------------------------------------- wrapper
 class RerunRecorder(EpisodeRecorder):
-    """Records every ``record_every``-th episode (the 0th, the Nth, ...) of a ``RadSearchEnv`` to rerun.
+    """Records every ``record_every``-th episode of a ``RadSearchEnv`` to ``out_dir / f"{name}.rrd"``
+    (which episodes, names and when they finish: ``EpisodeRecorder``; one cut short gets an event saying so).
 
-    Each recorded episode goes to ``out_dir / f"{name}.rrd"``, with ``name = name_fn(episode_index, env)``
-    (called after the env's reset, so ``env.unwrapped.case`` is the new case) or ``f"episode_{i:05d}"``.
     With ``single_file="eval"`` all recorded episodes go into ``out_dir / "eval.rrd"``, each under the entity
     subtree ``/<name>`` (that file is complete after ``close()``). ``last_recording_path`` is the file of the
-    last finished episode. Episodes that are not recorded cost one integer test per step.
-
-    A recording is finished when its episode terminates or truncates, at the next ``reset()`` (an episode
-    cut short gets an event saying so) or at ``close()`` (``saccl.review.recorder.EpisodeRecorder``).
+    last finished episode.
     """
 
     def __init__(

@@ -87,15 +87,14 @@ class _Mp4Writer:
 
 
 class VideoRecorder(EpisodeRecorder):
-    """Writes ``out_dir / f"{name}.{fmt}"`` for every ``record_every``-th episode (the 0th, the Nth, ...).
+    """Writes ``out_dir / f"{name}.{fmt}"`` for every ``record_every``-th episode (``EpisodeRecorder``).
 
     Args:
         env: a ``RadSearchEnv`` or a wrapper around one.
         out_dir: where videos go (created).
         fps: frames per second of the video; one frame is one env step (1 s of sim time by default).
         fmt: ``"gif"`` or ``"mp4"`` (MP4 needs ``imageio-ffmpeg``; checked here, not at the episode's end).
-        record_every: record episodes 0, N, 2N, ... (counted in resets).
-        name_fn: ``name_fn(episode_index, env) -> str``, called after the reset; default ``episode_{i:05d}``.
+        record_every, name_fn: as in ``EpisodeRecorder``.
         size: (height, width) of the frames, px (at most the model's 640 x 640 offscreen buffer).
         trail: draw the path so far.
         camera: ``"topdown"`` or ``"chase"``.

@@ -46,8 +46,6 @@ __all__ = [
     "point_box_distance",
     "save_scenario",
     "scenario_stem",
-    "scenario_from_dict",
-    "scenario_to_dict",
 ]
 
 Point = tuple[float, float]
@@ -922,14 +920,6 @@ def builtin_scenarios() -> tuple[str, ...]:
     return tuple(
         sorted(p.name[: -len(".yaml")] for p in _builtin_dir().iterdir() if p.name.endswith(".yaml"))
     )
-
-
-def scenario_from_dict(data: Mapping[str, Any], where: str = "") -> Scenario:
-    return Scenario.from_dict(data, where)
-
-
-def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
-    return scenario.to_dict()
 
 
 def is_scenario_path(name_or_path: str | Path) -> bool:

@@ -324,15 +324,8 @@ def verify_checkpoint(ckpt: Path) -> dict[str, Any]:
 
 
 def load_state(path: Path, expected_format: str = CHECKPOINT_FORMAT) -> dict[str, Any]:
-    """Read ``state.pt`` of a checkpoint folder (or a ``.pt`` file) with ``weights_only=True``.
-
-    A folder is verified against its manifest first; a ``.pt`` file with a ``<file>.sha256`` sidecar
-    (the run's final ``policy.pt``) against that. Floating-point tensors must be finite.
-
-    Raises:
-        CheckpointError: the file is missing, truncated/corrupt, not a saccl file, of another format,
-            or holds non-finite weights.
-    """
+    """``state.pt`` of a checkpoint folder, verified against its manifest first, or a ``.pt`` file
+    (``saccl.agents.policy_file.read_pt``: sidecar checked, ``weights_only``, finite); ``CheckpointError`` if not."""
     path = Path(path)
     if not path.is_dir():
         return read_pt(path, expected_format)

@@ -759,18 +759,8 @@ def _say(pbar, msg: str) -> None:
 
 
 def load_policy(path: Path | str, device: str = "cpu") -> tuple[torch.nn.Module, TrainConfig]:
-    """The trained actor (deterministic use: ``set_exploration_type(DETERMINISTIC)``) and its config.
-
-    Build the env with ``make_env(cfg.scenario, cfg.env)``; for an LSTM actor also append
-    ``find_lstm(actor).make_tensordict_primer()`` to it, so the recurrent state is carried and reset.
-
-    Args:
-        path: a run directory (its final ``policy.pt``), a checkpoint directory
-            (``RUN_DIR/checkpoints/ckpt_*``, whose ``policy.pt`` is the policy at that episode), or a
-            ``policy.pt`` file.
-
-    Raises:
-        CheckpointError: missing, corrupt or foreign file.
-    """
+    """The trained actor (``saccl.agents.policy_file.read_policy``: a run, a checkpoint folder or a
+    ``policy.pt``) and its ``TrainConfig``. Build the env with ``make_env(cfg.scenario, cfg.env)``; for an
+    LSTM actor also append ``find_lstm(actor).make_tensordict_primer()``, so the recurrent state is carried."""
     policy = read_policy(path, device)
     return policy.actor, from_dict(TrainConfig, dict(policy.config))

@@ -22,14 +22,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import statistics
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from saccl.config import ConfigError, Ge, In, check_fields
+from saccl.config import ConfigError, Ge, check_fields
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
 from saccl.task.env import EnvConfig, RadSearchEnv
 from saccl.task.testset import TestCase, TestSet, replica_seed
@@ -44,7 +44,6 @@ __all__ = [
     "evaluate",
     "load_policy",
     "make_env",
-    "RecordingEnvs",
     "TorchActorPolicy",
     "set_single_thread",
     "run_episode",
@@ -88,12 +87,12 @@ def load_policy(
 ) -> LoadedPolicy:
     """A baseline by name (``random``, ``gradient``) or a trained agent from a run dir / checkpoint.
 
-    Trained agents are loaded through the training package (``saccl.training.load_policy``: a run
-    directory's ``policy.pt``, written at the end of training), which brings the config saved with it;
-    its ``env`` section becomes the evaluation's env config (observation layout, speed rule).
+    Trained agents are read from a run directory's ``policy.pt`` (``saccl.evaluation.policy_file``), which
+    brings the config saved with it; its ``env`` section becomes the evaluation's env config (observation
+    layout, speed rule).
 
     Raises:
-        ConfigError: an unknown baseline name that is also not a path, or no loader available.
+        ConfigError: an unknown baseline name that is also not a path, or an unreadable policy file.
     """
     from saccl.evaluation import baselines
 
@@ -104,42 +103,23 @@ def load_policy(
         )
     from saccl.evaluation.shipped import shipped_names, shipped_policy
 
-    path = Path(name_or_path)
+    path, label = Path(name_or_path), None
     if not path.exists() and shipped_policy(text) is not None:
-        loaded = _load_trained(shipped_policy(text))
-        loaded.name = text
-        return loaded
+        path, label = shipped_policy(text), text
     if not path.exists():
         raise ConfigError(
             f"{text!r} is neither a baseline ({', '.join(baselines.BASELINES)}), a shipped policy "
             f"({', '.join(shipped_names()) or 'none'}) nor an existing checkpoint or run directory"
         )
-    return _load_trained(path)
-
-
-def _load_trained(path: Path) -> LoadedPolicy:
-    """A run directory (its ``policy.pt``) or a ``policy.pt`` file, via ``saccl.training.load_policy``,
-    which returns the actor and the ``TrainConfig`` saved with it (whose ``env`` is the env config)."""
-    try:
-        from saccl.training import load_policy as load_trained
-    except ImportError as err:  # pragma: no cover - depends on the training package being present
-        raise ConfigError(
-            f"cannot load a trained policy from {path}: saccl.training is unavailable ({err})"
-        ) from err
-    from saccl.training import CheckpointError
+    from saccl.evaluation.policy_file import CheckpointError, read_policy
 
     try:
-        actor, train_cfg = load_trained(path)
+        trained = read_policy(path)
     except CheckpointError as err:
         raise ConfigError(str(err)) from None
-    variant = getattr(train_cfg, "variant", "trained")
     run = path if path.is_dir() else path.parent
-    return LoadedPolicy(
-        TorchActorPolicy(actor),
-        name=f"{variant} ({run.name})",
-        env_config=getattr(train_cfg, "env", None),
-        source=str(path),
-    )
+    name = label or f"{trained.config.get('variant', 'trained')} ({run.name})"
+    return LoadedPolicy(TorchActorPolicy(trained.actor), name, env_config=trained.env, source=str(path))
 
 
 class TorchActorPolicy:
@@ -183,27 +163,6 @@ class TorchActorPolicy:
             self._state[in_key] = out.get(out_key)
         self._first = False
         return out.get("action").detach().cpu().numpy().astype(np.float64)
-
-
-class _CallablePolicy:
-    """Wrap ``f(obs) -> action`` (stateless) as a ``Policy``."""
-
-    def __init__(self, fn: Callable[[np.ndarray], Any]) -> None:
-        self._fn = fn
-
-    def reset(self, seed: int | None) -> None:
-        pass
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        return np.asarray(self._fn(obs), dtype=np.float64)
-
-
-def _as_policy(obj: Any) -> Policy:
-    if isinstance(obj, Policy):
-        return obj
-    if callable(obj):
-        return _CallablePolicy(obj)
-    raise TypeError(f"{type(obj).__name__} is not a Policy (needs reset(seed) and act(obs))")
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -362,9 +321,6 @@ class EvalResult:
                     rows.append(summarize(eps, g))
         return rows
 
-    def by_case(self, case_id: str) -> list[EpisodeResult]:
-        return [e for e in self.episodes if e.case_id == case_id]
-
     @property
     def episodes_per_s(self) -> float:
         return len(self.episodes) / self.wall_time_s if self.wall_time_s > 0 else math.nan
@@ -514,87 +470,6 @@ def _progress(total: int, desc: str, enabled: bool) -> Any:
     return tqdm(total=total, desc=desc, unit="ep", disable=not enabled, dynamic_ncols=True, leave=False)
 
 
-# ---------------------------------------------------------------------------------------------- recording
-class RecordingEnvs:
-    """An ``env_for_case`` that writes one Rerun ``.rrd`` per case into ``record_dir`` (named by the case
-    id; replicas beyond the first get ``_r<k>``) and videos of the chosen case indices into ``video_dir``.
-
-    The recorders are the gymnasium wrappers ``saccl.review.recording.RerunRecorder`` and
-    ``saccl.review.video.VideoRecorder``, imported only when asked for. Call ``close()`` at the end (it
-    finishes the files).
-
-    Raises:
-        ConfigError: a video case index outside the test set, video cases without a video directory, or
-            a recorder module that is missing.
-    """
-
-    def __init__(
-        self,
-        env_config: EnvConfig | None,
-        testset: TestSet,
-        *,
-        record_dir: str | Path | None = None,
-        record_frames_every: int = 1,
-        video_dir: str | Path | None = None,
-        video_cases: Iterable[int] = (),
-        video_fps: int = 4,
-        video_format: str = "gif",
-    ) -> None:
-        self.video_cases = {int(i) for i in video_cases}
-        bad = sorted(i for i in self.video_cases if not 0 <= i < len(testset))
-        if bad:
-            raise ConfigError(f"video case indices {bad} outside [0, {len(testset)})", "video_cases")
-        if self.video_cases and video_dir is None:
-            raise ConfigError("video cases given but no video directory", "video_cases")
-        if video_dir is not None and not self.video_cases:
-            raise ConfigError("a video directory needs --video-cases (e.g. 0,3,7)", "video_cases")
-        self._record_dir = record_dir
-        self._frames_every = record_frames_every
-        self._current = ""
-        self.plain = self._wrap_record(make_env(env_config))
-        self.video: Any = None
-        if self.video_cases:
-            try:
-                from saccl.review.video import VideoRecorder
-            except ImportError as err:
-                raise ConfigError(f"--video needs saccl.review.video ({err})") from err
-            self.video = VideoRecorder(
-                self._wrap_record(make_env(env_config, render_mode="rgb_array")),
-                str(video_dir),
-                fps=video_fps,
-                fmt=video_format,
-                record_every=1,
-                name_fn=self._name,
-            )
-
-    def _name(self, _i: int, _env: Any) -> str:
-        return self._current
-
-    def _wrap_record(self, env: Any) -> Any:
-        if self._record_dir is None:
-            return env
-        try:
-            from saccl.review.recording import RecordingConfig, RerunRecorder
-        except ImportError as err:
-            raise ConfigError(f"--record needs saccl.review.recording ({err})") from err
-        return RerunRecorder(
-            env,
-            str(self._record_dir),
-            config=RecordingConfig(frames_every=self._frames_every),
-            record_every=1,
-            name_fn=self._name,
-        )
-
-    def __call__(self, i: int, entry: TestCase, replica: int) -> Any:
-        self._current = entry.id if replica == 0 else f"{entry.id}_r{replica}"
-        return self.video if i in self.video_cases else self.plain
-
-    def close(self) -> None:
-        for env in (self.plain, self.video):
-            if env is not None:
-                env.close()
-
-
 def set_single_thread() -> None:
     """One core for evaluation: torch (if loaded) to one thread, so float sums do not depend on the
     machine's thread count."""
@@ -603,122 +478,3 @@ def set_single_thread() -> None:
     torch = sys.modules.get("torch")
     if torch is not None:
         torch.set_num_threads(1)
-
-
-# ---------------------------------------------------------------------------------------------- ablation
-#: The paper's variants, in its table order.
-ABLATION_VARIANTS = ("sac", "sac_cl", "sac_lstm", "saccl", "saccl_belief")
-#: The paper's training budget for the obstacle protocols (section IV: 8000 episodes), episodes.
-PAPER_EPISODES = 8000
-#: The paper's curriculum: 500 episodes per region U1..U4 of the 8000 (Appendix 1, section IV.1).
-PAPER_EPISODES_PER_REGION = 500
-
-
-@dataclass(frozen=True)
-class AblationConfig:
-    """``eval/compare.py``: train (or load) every variant with one budget, then evaluate them alike."""
-
-    scenario: str = "fixed"
-    """Training scenario (built-in name or file); also names the paper table to compare with."""
-    testset: str = ""
-    """Test set (name or file); empty = the shipped set named like the scenario."""
-    variants: Annotated[tuple[str, ...], In(*ABLATION_VARIANTS)] = ABLATION_VARIANTS
-    """Variants to compare."""
-    episodes: Annotated[int, Ge(1)] = PAPER_EPISODES
-    """Training budget per variant, episodes (identical for all)."""
-    seed: int = 0
-    """Training seed (identical for all)."""
-    runs_dir: Path = Path("runs/compare")
-    """Where the training runs live: ``<runs_dir>/<scenario>__<variant>__s<seed>__<episodes>ep``."""
-    scale_curriculum: bool = True
-    """With a shortened budget, shrink ``curriculum.episodes_per_region`` in proportion (500 of 8000),
-    so the curriculum still ends at a quarter of the budget."""
-    early_stop: bool = False
-    """Keep the trainer's early stop at its target success (off: every variant trains the full budget)."""
-    retrain: bool = False
-    """Train even when a finished run (``policy.pt``) with this name exists."""
-    train_overrides: dict[str, Any] = field(default_factory=dict)
-    """Extra dotted ``TrainConfig`` overrides for every variant (e.g. ``{"threads": 1}``)."""
-    runs: dict[str, Path] = field(default_factory=dict)
-    """Existing run directories to use instead of training: variant -> run dir."""
-
-    __post_init__ = check_fields
-
-    @property
-    def shortened(self) -> bool:
-        return self.episodes < PAPER_EPISODES
-
-    def run_name(self, variant: str) -> str:
-        stem = Path(self.scenario).stem if ("/" in self.scenario or "." in self.scenario) else self.scenario
-        return f"{stem}__{variant}__s{self.seed}__{self.episodes}ep"
-
-    def train_config_overrides(self, variant: str) -> dict[str, Any]:
-        over: dict[str, Any] = {
-            "scenario": self.scenario,
-            "episodes": self.episodes,
-            "seed": self.seed,
-            "out_dir": str(self.runs_dir),
-            "run_name": self.run_name(variant),
-        }
-        if not self.early_stop:
-            over["eval.target_success"] = None
-        if self.scale_curriculum and self.shortened:
-            over["curriculum.episodes_per_region"] = max(
-                1, round(self.episodes * PAPER_EPISODES_PER_REGION / PAPER_EPISODES)
-            )
-        over.update(self.train_overrides)
-        return over
-
-
-@dataclass
-class VariantRun:
-    """One variant's run directory and what it was trained with."""
-
-    variant: str
-    run_dir: Path
-    trained_now: bool
-    episodes_budget: int | None
-    episodes_done: int | None
-    stop_reason: str | None
-
-
-def train_or_load(cfg: AblationConfig, variant: str, *, log: Callable[[str], None] = print) -> VariantRun:
-    """The variant's finished run: the one given in ``cfg.runs``, an existing one of the same name, or a
-    fresh training (``saccl.training.train``)."""
-    import json
-
-    from saccl.training import load_run_config, make_config, train
-
-    if variant in cfg.runs:
-        run_dir, trained = Path(cfg.runs[variant]), False
-    else:
-        run_dir = cfg.runs_dir / cfg.run_name(variant)
-        trained = cfg.retrain or not (run_dir / "policy.pt").is_file()
-        if trained:
-            if run_dir.exists():
-                import shutil
-
-                shutil.rmtree(run_dir)  # an unfinished or stale run of this exact name and budget
-            train_cfg = make_config(None, cfg.train_config_overrides(variant), variant=variant)
-            log(
-                f"[compare] training {variant}: {train_cfg.episodes} episodes, seed {train_cfg.seed} -> {run_dir}"
-            )
-            summary = train(train_cfg)
-            run_dir = Path(summary["run_dir"])
-        else:
-            log(f"[compare] reusing {run_dir}")
-    if not (run_dir / "policy.pt").is_file():
-        raise ConfigError(f"{run_dir}: no policy.pt (training unfinished?)")
-    train_cfg = load_run_config(run_dir)
-    if train_cfg.variant != variant:
-        raise ConfigError(f"{run_dir} is a {train_cfg.variant!r} run, not {variant!r}")
-    summary_path = run_dir / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-    return VariantRun(
-        variant=variant,
-        run_dir=run_dir,
-        trained_now=trained,
-        episodes_budget=train_cfg.episodes,
-        episodes_done=summary.get("episodes"),
-        stop_reason=summary.get("stop_reason"),
-    )

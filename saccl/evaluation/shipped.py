@@ -122,9 +122,9 @@ def make_card(
 
 def loaded_config(policy_file: Path) -> dict[str, Any]:
     """The training config saved inside a policy file (as a plain mapping)."""
-    from saccl.training.checkpoint import POLICY_FORMAT, load_state
+    from saccl.evaluation.policy_file import POLICY_FORMAT, read_pt
 
-    return load_state(policy_file, expected_format=POLICY_FORMAT)["config"]
+    return read_pt(policy_file, POLICY_FORMAT)["config"]
 
 
 def ship(

@@ -110,6 +110,26 @@ class ObservationConfig:
         """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief."""
         return 5 + self.n_ranges + 3 * self.history_steps + BELIEF_SIZE * int(self.belief)
 
+    def layout(self) -> dict[str, slice]:
+        """Where the parts of the observation vector lie: ``reading``, ``heading`` (cos, sin), ``position``
+        (x, y), ``ranges``, ``history_readings``, ``history_actions`` (newest first, (x, y) each) from the
+        front, ``belief`` at the end (empty slices for parts that are off)."""
+        lengths = {
+            "reading": 1,
+            "heading": 2,
+            "position": 2,
+            "ranges": self.n_ranges,
+            "history_readings": self.history_steps,
+            "history_actions": 2 * self.history_steps,
+        }
+        out, start = {}, 0
+        for name, n in lengths.items():
+            out[name] = slice(start, start + n)
+            start += n
+        end = self.size()
+        out["belief"] = slice(end - BELIEF_SIZE * int(self.belief), end)
+        return out
+
     __post_init__ = check_fields
 
 

@@ -40,6 +40,7 @@ from saccl.config import (
     NonEmpty,
     NonNegativeFloat,
     PositiveFloat,
+    UserError,
     check_fields,
     convert,
     from_dict,
@@ -58,12 +59,12 @@ __all__ = [
     "SourceSpec",
     "UnknownObstacles",
     "builtin_scenarios",
+    "is_scenario_path",
     "load_scenario",
     "scenario_stem",
     "point_box_distance",
     "save_scenario",
-    "scenario_from_dict",
-    "scenario_to_dict",
+    "scenario_stem",
 ]
 
 Point = tuple[float, float]
@@ -84,7 +85,7 @@ MAX_STEPS = 100_000
 PROBE_CASES = 3
 
 
-class SamplingError(RuntimeError):
+class SamplingError(RuntimeError, UserError):
     """``Scenario.sample_case`` found no valid case: a region is blocked or the constraints conflict."""
 
 
@@ -806,18 +807,20 @@ def builtin_scenarios() -> tuple[str, ...]:
     )
 
 
-def scenario_from_dict(data: Mapping[str, Any], where: str = "") -> Scenario:
-    return Scenario.from_dict(data, where)
-
-
-def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
-    return scenario.to_dict()
+def is_scenario_path(name_or_path: str | Path) -> bool:
+    """A ``Path``, or a string with a path separator or a scenario file suffix: a file, not a built-in name."""
+    text = str(name_or_path)
+    return (
+        isinstance(name_or_path, Path)
+        or Path(text).suffix.lower() in _SUFFIXES
+        or "/" in text
+        or os.sep in text
+    )
 
 
 def scenario_stem(name_or_path: str | Path) -> str:
-    """A short label: a built-in's name, or a scenario file's stem (``sites/plant.yaml`` -> ``plant``)."""
-    text = str(name_or_path)
-    return Path(text).stem if ("/" in text or "." in text) else text
+    """The name a scenario goes by in run and report names: a built-in name itself, a file its stem."""
+    return Path(name_or_path).stem if is_scenario_path(name_or_path) else str(name_or_path)
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -830,13 +833,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             or invalid (naming the file and the field).
     """
     text = str(name_or_path)
-    is_path = (
-        isinstance(name_or_path, Path)
-        or Path(text).suffix.lower() in _SUFFIXES
-        or "/" in text
-        or os.sep in text
-    )
-    if is_path:
+    if is_scenario_path(name_or_path):
         return _load_scenario_file(Path(name_or_path))
     names = builtin_scenarios()
     if text not in names:

@@ -25,7 +25,6 @@ is what makes learning fast (docs/performance.md, "Fast learning").
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -36,6 +35,7 @@ from typing import Annotated, Any, Literal
 from saccl.agents.replay import ReplayConfig
 from saccl.agents.sac import AgentConfig, SACConfig
 from saccl.config import ConfigError, Ge, Gt, Le, check_fields, from_dict, override, to_dict
+from saccl.evaluation.policy_file import REMOVED_OPTIONS, drop_removed
 from saccl.safeio import safe_name, short
 from saccl.task.env import EnvConfig, ObservationConfig
 from saccl.training.curriculum import CurriculumConfig
@@ -54,8 +54,6 @@ __all__ = [
 ]
 
 Count = Annotated[int, Ge(1)]
-
-Variant = Literal["sac", "sac_cl", "sac_lstm", "saccl", "saccl_belief", "custom"]
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "sac": {
@@ -93,6 +91,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
 }
 VARIANTS["saccl_belief"] = {**VARIANTS["saccl"], "env.observation.belief": True}
 """The flags each variant sets (dotted paths into ``TrainConfig``)."""
+Variant = Literal[(*VARIANTS, "custom")]  # type: ignore[valid-type]
+"""The ``variant`` field's values: the variants above, or ``custom``."""
 
 
 def _get(obj: Any, dotted: str) -> Any:
@@ -285,46 +285,6 @@ def make_config(
 def replace(cfg: TrainConfig, **changes: Any) -> TrainConfig:
     """``dataclasses.replace`` for the top level."""
     return dataclasses.replace(cfg, **changes)
-
-
-#: Options deleted because they measured no gain (docs/performance.md, "What changed and what it did", rows
-#: A-M; removed in the "one house" change), with the value that meant "off". A saved config (an old run's
-#: config.yaml, checkpoint or policy) that holds them at that value still loads; one that used them does not.
-REMOVED_OPTIONS: dict[str, Any] = {
-    "guide.policy": "none",
-    "guide.bc_weight": 0.0,
-    "env.reward.approach": 0.0,
-    "env.reward.explore": 0.0,
-    "env.observation.time_feature": False,
-    "env.observation.visit_grid": 0,
-    "replay.n_step": 1,
-    "sac.min_alpha": None,
-}
-_REMOVED_SECTIONS = ("guide",)
-
-
-def drop_removed(data: Mapping[str, Any]) -> dict[str, Any]:
-    """A copy of the nested mapping ``data`` without the removed options, which must hold their off value.
-
-    Raises:
-        ConfigError: a removed option set to anything but off (the run used it; this version cannot).
-    """
-    out = copy.deepcopy(dict(data))
-    for dotted, off in REMOVED_OPTIONS.items():
-        *parents, last = dotted.split(".")
-        node = out
-        for part in parents:
-            node = node.get(part) if isinstance(node, dict) else None
-        if isinstance(node, dict) and last in node:
-            if node.pop(last) != off:
-                raise ConfigError(
-                    f"option removed (it measured no gain, docs/performance.md rows A-M); a config that sets "
-                    f"it to anything but {off!r} is from an older saccl",
-                    dotted,
-                )
-    for section in _REMOVED_SECTIONS:
-        out.pop(section, None)  # the rest of the section (probabilities, noise) meant nothing when off
-    return out
 
 
 def saved_config(data: Mapping[str, Any]) -> TrainConfig:

@@ -28,12 +28,12 @@ from saccl.agents.learner import make_learner
 from saccl.agents.replay import EPISODE_KEY, make_beta_scheduler, make_replay_buffer, require_segment_tree
 from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
 from saccl.config import ConfigError, to_dict, write_json
+from saccl.evaluation.policy_file import read_policy
 from saccl.task.scenario import Scenario, load_scenario
 from saccl.task.testset import TestSet
 from saccl.training.checkpoint import (
     POLICY_FORMAT,
     CheckpointError,
-    load_state,
     save_checkpoint,
     write_policy_file,
 )
@@ -415,36 +415,15 @@ class _StopOnSignal:
 
 
 def load_policy(path: Path | str, device: str = "cpu") -> tuple[torch.nn.Module, TrainConfig]:
-    """The trained actor (deterministic use: ``set_exploration_type(DETERMINISTIC)``) and its config.
-
-    Build the env with ``make_env(cfg.scenario, cfg.env)``; for an LSTM actor also append
-    ``find_lstm(actor).make_tensordict_primer()`` to it, so the recurrent state is carried and reset.
-
-    Args:
-        path: a run directory (its final ``policy.pt``), a checkpoint directory
-            (``RUN_DIR/checkpoints/ckpt_*``, whose ``policy.pt`` is the policy at that episode), or a
-            ``policy.pt`` file.
+    """The trained actor (``saccl.evaluation.policy_file.read_policy``: a run, a checkpoint folder or a
+    ``policy.pt``) and its ``TrainConfig``. Build the env with ``make_env(cfg.scenario, cfg.env)``; for an
+    LSTM actor also append ``find_lstm(actor).make_tensordict_primer()``, so the recurrent state is carried.
 
     Raises:
         CheckpointError: missing, corrupt or foreign file.
     """
-    from torchrl.data import Bounded, Unbounded
-
-    path = Path(path)
-    file = path / "policy.pt" if path.is_dir() else path
-    state = load_state(file, expected_format=POLICY_FORMAT)
+    policy = read_policy(path, device)
     try:
-        cfg = saved_config(state["config"])
+        return policy.actor, saved_config(policy.config)
     except ConfigError as err:
-        raise CheckpointError(f"{file}: {err}") from None
-    if int(state["observation_dim"]) != cfg.env.observation.size():
-        raise CheckpointError(
-            f"{file}: the policy takes {state['observation_dim']} observation entries but its config gives "
-            f"{cfg.env.observation.size()} with this version of saccl (the observation layout changed since "
-            "it was trained); retrain it"
-        )
-    actor = make_actor(
-        cfg.agent, Unbounded((state["observation_dim"],)), Bounded(-1.0, 1.0, (state["action_dim"],))
-    )
-    actor.load_state_dict(state["actor"])
-    return actor.to(device).eval(), cfg
+        raise CheckpointError(f"{path}: {err}") from None

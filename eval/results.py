@@ -1,10 +1,12 @@
-"""Regenerate docs/results.md: every shipped protocol, the baselines, and every finished training run found.
+"""The paper's tables and figures at equal budgets over seeds: regenerate docs/results.md from the sweep's runs.
 
-    python eval/results.py                          # scans runs/ for finished runs; writes docs/results.md
-    python eval/results.py --runs-dir runs/compare --out /tmp/results.md
+    python eval/results.py                  # score the finished runs of runs/ablation, write docs/results.md
+    python eval/results.py --train          # first train what is missing (resuming stopped runs), then the same
+    python eval/results.py --train --scenarios fixed --episodes 200 --runs-dir runs/smoke --out /tmp/r.md
 
-Nothing is trained here (train with eval/compare.py or train/sac.py first). The per-method outputs
-(CSV, summaries, plots) go to --work (default runs/results/<protocol>/).
+The grid (scenarios x variants x seeds, one budget for all) is saccl/experiments/sweep.py's; each run's
+test-set score is cached in the run and redone only when its policy changes. Figures go to img/ beside
+--out. Details: docs/evaluation.md ("The paper's tables").
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
-from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
+from saccl.safeio import CliParser, int_in, run_cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -29,13 +31,18 @@ ROOT = Path(__file__).resolve().parents[1]
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = CliParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
-        "--runs-dir", type=Path, default=Path("runs"), help="where to look for finished runs (default runs/)"
+        "--runs-dir",
+        type=Path,
+        default=Path("runs/ablation"),
+        help="the sweep's runs (default runs/ablation)",
     )
-    p.add_argument("--protocols", default="free,fixed,unknown")
-    p.add_argument("--baselines", default="gradient,random")
-    p.add_argument("--work", type=Path, default=Path("runs/results"))
+    p.add_argument("--scenarios", default="fixed,unknown,free")
+    p.add_argument(
+        "--train", action="store_true", help="train the grid's missing runs first (resumes stopped ones)"
+    )
+    p.add_argument("--episodes", type=int_in(1), default=3000, help="the budget of every run (default 3000)")
+    p.add_argument("--parallel", type=int_in(1), default=2, help="trainings at once with --train (default 2)")
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "results.md")
-    p.add_argument("--no-progress", action="store_true")
     return p.parse_args(argv)
 
 
@@ -43,34 +50,31 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     from saccl.safeio import check_writable_dir
 
-    check_writable_dir(args.out.parent, "--out")  # before the evaluations run
-    check_writable_dir(args.work, "--work")
-    from saccl.config import ConfigError
-    from saccl.evaluation.protocol import EvalConfig
-    from saccl.evaluation.reports import results_markdown
-    from saccl.experiments.ablation import ABLATION_VARIANTS, AblationConfig, find_runs, run_ablation
+    check_writable_dir(args.out.parent, "--out")  # before any training or evaluation
+    from saccl.experiments.ablation import collect, figures, results_page
+    from saccl.experiments.sweep import SweepConfig, run_sweep
 
-    records = []
-    try:
-        for protocol in [p.strip() for p in args.protocols.split(",") if p.strip()]:
-            runs = find_runs(args.runs_dir, protocol, ABLATION_VARIANTS)
-            cfg = AblationConfig(scenario=protocol, runs=runs)
-            records.append(
-                run_ablation(
-                    cfg,
-                    args.work / protocol,
-                    eval_config=EvalConfig(progress=not args.no_progress),
-                    baselines=tuple(b.strip() for b in args.baselines.split(",") if b.strip()),
-                    train_missing=False,
-                )
-            )
-    except ConfigError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    command = "python eval/results.py" + (
-        "" if args.runs_dir == Path("runs") else f" --runs-dir {args.runs_dir}"
+    cfg = SweepConfig(
+        scenarios=tuple(s.strip() for s in args.scenarios.split(",") if s.strip()),
+        episodes=args.episodes,
+        runs_dir=args.runs_dir,
+        parallel=args.parallel,
     )
-    text = results_markdown(records, command=command, runs_dir=str(args.runs_dir))
+    if args.train:
+        run_sweep(cfg)
+    grids = collect(cfg)
+    img = args.out.parent / "img"
+    figs = {g.scenario: figures(g, img) for g in grids}
+    command = "python eval/results.py" + "".join(
+        f" {flag} {value}"
+        for flag, value, default in (
+            ("--runs-dir", args.runs_dir, Path("runs/ablation")),
+            ("--scenarios", args.scenarios, "fixed,unknown,free"),
+            ("--episodes", args.episodes, 3000),
+        )
+        if value != default
+    )
+    text = results_page(grids, figs, command=command, cfg=cfg, page_dir=args.out.parent)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text, encoding="utf-8")
     print(text)

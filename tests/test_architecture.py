@@ -71,4 +71,6 @@ def test_the_checker_sees_lazy_imports(tmp_path):
     f = tmp_path / "m.py"
     f.write_text("def g():\n    from saccl.training import train\n    import saccl.sim.world\n")
     assert saccl_imports(f) == {"saccl.training", "saccl.sim.world"}
-    assert layer_of("saccl.training.loop") > layer_of("saccl.evaluation.protocol") > layer_of("saccl.task.env")
+    assert (
+        layer_of("saccl.training.loop") > layer_of("saccl.evaluation.protocol") > layer_of("saccl.task.env")
+    )

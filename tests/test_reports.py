@@ -1,8 +1,7 @@
-"""Reports: summary and ablation tables (with the paper's numbers), plots, training CSVs, compare.py."""
+"""Reports: summary and grid tables (with the paper's numbers and orderings), plots, training CSVs, and
+eval/results.py end to end (train a tiny grid, score it, write the page)."""
 
 import csv
-import json
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -12,8 +11,8 @@ import pytest
 from saccl.evaluation.protocol import ALL, EvalConfig, GroupMetrics, evaluate, load_policy
 from saccl.evaluation.reports import (
     PAPER_RESULTS,
-    ablation_markdown,
-    budget_note,
+    grid_markdown,
+    paper_orderings,
     plot_paths,
     plot_sources,
     plot_training_curves,
@@ -67,39 +66,63 @@ def test_paper_numbers_are_the_published_ones():
     ) == (0.93, 0.69, 0.9667, 0.90)
 
 
-def test_ablation_table_puts_ours_beside_the_paper():
-    note = budget_note({"sac_cl": 200, "saccl": 200}, 8000)
-    md = ablation_markdown(
+def row(success, err=1.0):
+    return {
+        "success_rate": success,
+        "mean_error_m": err,
+        "median_error_m": err / 2,
+        "mean_steps": 40.0,
+        "mean_path_length_m": 30.0,
+        "mean_estimate_error_m": 0.2,
+        "estimate_coverage": 0.95,
+    }
+
+
+def test_grid_table_puts_the_mean_and_spread_over_seeds_beside_the_paper():
+    md = grid_markdown(
         "fixed",
-        {"saccl": [metrics(success=0.9, err=0.5)], "gradient": [metrics()]},
-        budget_note=note,
-        episodes={"saccl": "200 of 200"},
+        {"saccl": [{ALL: row(0.9, 0.5)}, {ALL: row(1.0, 0.3)}], "gradient": [{ALL: row(1.0)}]},
+        trained={"saccl": "800 of 3000 ep, 12 min"},
     )
-    assert "Table 5" in md and "**SHORTENED budget: 200 training episodes" in md
+    assert "Table 5" in md
     saccl = next(line for line in md.splitlines() if line.startswith("| SACCL"))
     cells = [c.strip() for c in saccl.split("|")[1:-1]]
-    assert cells[:7] == ["SACCL", "all", "200 of 200", "98.0%", "90.0%", "0.38", "0.50"]
+    assert cells[:8] == [
+        "SACCL",
+        "all",
+        "2",
+        "800 of 3000 ep, 12 min",
+        "98.0%",
+        "95.0% (90.0%–100.0%)",
+        "0.38",
+        "0.40 (0.30–0.50)",
+    ]
     sac_cl = next(line for line in md.splitlines() if line.startswith("| SAC_CL"))
     assert "72.0%" in sac_cl and "not run" in sac_cl and "2.73" in sac_cl
     assert any(line.startswith("| gradient") for line in md.splitlines())
 
 
-def test_ablation_table_for_unknown_lists_the_mu_subgroups():
-    md = ablation_markdown(
-        "unknown",
-        {"saccl": [metrics(), metrics("mu_0.1cm", 1.0), metrics("mu_0.2cm", 0.8), metrics("mu_0.1-0.2cm")]},
-    )
+def test_grid_table_for_unknown_lists_the_mu_subgroups():
+    groups = {ALL: row(0.9), "mu_0.1cm": row(1.0), "mu_0.2cm": row(0.8)}
+    md = grid_markdown("unknown", {"saccl": [groups]})
     rows = {line.split("|")[2].strip(): line for line in md.splitlines() if line.startswith("| SACCL")}
-    assert set(rows) == {"all", "mu_0.1cm", "mu_0.2cm", "mu_0.1-0.2cm"}
+    assert set(rows) == {"all", "mu_0.1cm", "mu_0.2cm"}
     assert "96.7%" in rows["mu_0.1cm"] and "90.0%" in rows["mu_0.2cm"] and "0.69" in rows["all"]
 
 
-def test_budget_note():
-    assert budget_note({"a": 8000, "b": 8000}, 8000) == ""
-    assert budget_note({"a": None}, 8000) == ""
-    assert "100, 200" in budget_note({"a": 100, "b": 200, "c": 8000}, 8000)
-    assert "UNEQUAL" in budget_note({"a": 300, "b": 8000}, 8000)
-    assert "UNEQUAL" not in budget_note({"a": 300, "b": 300}, 8000)
+def test_paper_orderings_are_tested_against_the_seeds():
+    got = dict(
+        paper_orderings(
+            "fixed", {"sac_cl": {ALL: [0.5, 0.6]}, "sac_lstm": {ALL: [0.7]}, "saccl": {ALL: [0.65, 0.9]}}
+        )
+    )
+    assert got["SAC_CL < SAC_LSTM (Table 5)"].startswith("holds, clearly")
+    assert got["SAC_LSTM < SACCL (Table 5)"].startswith("holds, within the seed spread")
+    free = dict(paper_orderings("free", {"sac": {ALL: [0.9]}, "sac_cl": {ALL: [0.4]}}))
+    assert free["SAC < SAC_CL (Table 8)"].startswith("does not hold, clearly")
+    assert free["SAC_CL < SAC_LSTM (Table 8)"].startswith("not tested")
+    unknown = dict(paper_orderings("unknown", {"saccl": {"mu_0.2cm": [0.95], "mu_0.1cm": [0.9]}}))
+    assert unknown["SACCL [mu_0.2cm] < SACCL [mu_0.1cm] (Table 6)"].startswith("does not hold")
 
 
 def test_plots_are_written(tmp_path, result):
@@ -175,66 +198,50 @@ def test_plot_training_cli(tmp_path):
 
 
 @pytest.mark.slow
-def test_compare_trains_a_short_budget_and_labels_it(tmp_path):
-    pytest.importorskip("saccl.training")
-    ts = generate_testset("fixed", [GroupSpec("all", 2, "fixed", {"max_steps": 20})], 1)
-    ts_path = save_testset(ts, tmp_path / "fixed_tiny.json")
-    out = tmp_path / "report"
-    cmd = [
-        sys.executable,
-        str(ROOT / "eval" / "compare.py"),
-        "--scenario",
-        "fixed",
-        "--variants",
-        "saccl",
-        "--episodes",
-        "1",
-        "--runs-dir",
-        str(tmp_path / "runs"),
-        "--testset",
-        str(ts_path),
-        "--out",
-        str(out),
-        "--baselines",
-        "gradient",
-        "--no-progress",
-        "--plot-cases",
-        "0",
-        "--set",
-        "threads=1",
-        "--set",
-        "eval.n_cases=1",
-        "--set",
-        "log.tensorboard=false",
-        "--set",
-        "log.progress=false",
-        "--set",
-        "checkpoint.every_episodes=0",
-    ]
-    subprocess.run(cmd, check=True, capture_output=True, text=True, cwd=tmp_path)
-    md = (out / "ablation.md").read_text()
-    assert "SHORTENED budget: 1 training episodes" in md and "Table 5" in md
-    assert "| SACCL | all | 1 of 1 | 98.0% |" in md
-    assert "| SAC_CL | all | — | 72.0% | not run |" in md
-    rec = json.loads((out / "ablation.json").read_text())
-    assert rec["methods"]["saccl"]["episodes_budget"] == 1
-    for name in ("episodes.csv", "summary.md", "paths.png", "training_curves.png"):
-        assert (out / "saccl" / name).is_file()
-    # Again (in-process): the finished run is reused, not retrained, and evaluates to the same numbers.
-    from saccl.experiments.ablation import AblationConfig, find_runs, run_ablation
+def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monkeypatch):
+    """The one command: train the grid (here 2 variants x 1 seed, 2 episodes), score each run on the test
+    set (cached in the run), and write the page with the table, the orderings and the figures."""
+    from saccl.experiments import ablation, sweep
 
-    said = []
-    cfg = AblationConfig(
-        scenario="fixed", testset=str(ts_path), variants=("saccl",), episodes=1, runs_dir=tmp_path / "runs"
+    ts_path = save_testset(
+        generate_testset("fixed", [GroupSpec("all", 2, "fixed", {"max_steps": 15})], 1),
+        tmp_path / "fixed.json",
     )
-    again = run_ablation(
-        cfg, tmp_path / "again", eval_config=EvalConfig(progress=False), baselines=(), log=said.append
+    tiny = {
+        "agent.hidden_sizes": [8],
+        "sac.batch_size": 8,
+        "sac.random_steps": 8,
+        "sac.learning_starts": 8,
+        "eval.n_cases": 1,
+        "log.tensorboard": False,
+        "log.progress": False,
+        "replay.capacity": 2000,
+    }
+    cfg = sweep.SweepConfig(
+        scenarios=("fixed",),
+        seeds={"saccl": 1, "sac": 1},
+        episodes=2,
+        runs_dir=tmp_path / "runs",
+        overrides=tiny,
     )
-    assert any("reusing" in s for s in said)
-    assert again["methods"]["saccl"]["groups"] == rec["methods"]["saccl"]["groups"]
-
-    runs = find_runs(tmp_path / "runs", "fixed", ["saccl", "sac"])
-    assert list(runs) == ["saccl"] and math.isfinite(rec["methods"]["saccl"]["groups"][0]["mean_error_m"])
+    states = sweep.run_sweep(cfg, log=lambda _m: None)
+    assert states == {"fixed__saccl__0": "done", "fixed__sac__0": "done"}
+    assert sweep.run_sweep(cfg, log=lambda _m: None) == states  # nothing left to train
+    grids = ablation.collect(
+        cfg, baselines=("gradient",), testsets={"fixed": str(ts_path)}, log=lambda _m: None
+    )
+    cache = tmp_path / "runs" / "fixed__saccl__0" / "test" / "fixed.json"
+    assert cache.is_file()
+    calls = []
+    monkeypatch.setattr(ablation, "evaluate", lambda *a, **k: calls.append(a))
+    ablation.score_run(tmp_path / "runs" / "fixed__saccl__0", str(ts_path))
+    assert not calls  # the cached score is reused while the policy and the test set are unchanged
+    monkeypatch.undo()
+    figs = {g.scenario: ablation.figures(g, tmp_path / "img") for g in grids}
+    assert [f.name for f in figs["fixed"]] == ["results_fixed_curves.png", "results_fixed_paths.png"]
+    page = ablation.results_page(grids, figs, command="python eval/results.py", cfg=cfg, page_dir=tmp_path)
+    assert "| SACCL | all | 1 | 2 of 2 ep" in page and "| SAC | all | 1 |" in page
+    assert "not tested" in page and "![results_fixed_curves](img/results_fixed_curves.png)" in page
 
 
 def test_variant_curves_average_seeds_and_mark_stage_changes(tmp_path, monkeypatch):

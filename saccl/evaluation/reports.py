@@ -3,7 +3,7 @@
 * ``write_episodes_csv`` / ``read_episodes_csv``: one row per episode (``EpisodeResult.row``).
 * ``summary_markdown`` / ``write_summary``: success rate, mean/median localization error, steps, path
   length and collisions, per test set and per subgroup (``summary.md`` + ``summary.json``).
-* ``ablation_markdown``: our numbers beside the paper's published ones (Tables 5, 6, 8).
+* ``grid_markdown``, ``paper_orderings``: our numbers over seeds beside the paper's (Tables 5, 6, 8).
 * Plots (matplotlib, Agg): ``plot_training_curves`` (Figs 4, 6, 13), ``plot_paths`` (Figs 5, 7, 14),
   ``plot_sources`` (Fig 8).
 
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from saccl.config import write_json
-from saccl.evaluation.protocol import ALL, EpisodeResult, EvalResult, GroupMetrics
+from saccl.evaluation.protocol import ALL, EpisodeResult, EvalResult
 from saccl.sim.world import obstacle_rgba
 from saccl.task.testset import TestSet
 
@@ -32,7 +32,8 @@ __all__ = [
     "PAPER_VARIANTS",
     "TRAINING_COLUMNS",
     "PaperNumber",
-    "ablation_markdown",
+    "grid_markdown",
+    "paper_orderings",
     "plot_paths",
     "plot_sources",
     "plot_training_curves",
@@ -200,78 +201,108 @@ def write_summary(result: EvalResult, out_dir: str | Path) -> tuple[Path, Path]:
 
 
 # ---------------------------------------------------------------------------------------------- ablation
-def ablation_markdown(
+def _spread(values: Sequence[float], fmt: Any) -> str:
+    """``mean (min-max)`` over seeds; just the value for one seed."""
+    vals = [v for v in values if v is not None and math.isfinite(v)]
+    if not vals:
+        return "—"
+    mean = fmt(sum(vals) / len(vals))
+    return mean if len(vals) == 1 else f"{mean} ({fmt(min(vals))}–{fmt(max(vals))})"
+
+
+def grid_markdown(
     protocol: str,
-    measured: Mapping[str, Sequence[GroupMetrics] | None],
+    scores: Mapping[str, Sequence[Mapping[str, Mapping[str, Any]]]],
     *,
-    budget_note: str = "",
-    episodes: Mapping[str, str] | None = None,
+    trained: Mapping[str, str] | None = None,
 ) -> str:
-    """The paper-style table for ``protocol``: one row per (variant, group), the paper's numbers beside ours.
+    """The paper-style table for ``protocol`` over seeds: one row per (method, group) with the mean and the
+    min-max spread over the method's runs, the paper's numbers beside them.
 
     Args:
-        protocol: ``free``, ``fixed`` or ``unknown`` (selects the paper's table; another name gives a
-            table without paper numbers).
-        measured: variant (or baseline) -> its summary rows (``EvalResult.summary()``), or None when not
-            run. Variants of the paper's table that are missing here are listed as "not run".
-        budget_note: e.g. ``"SHORTENED budget: 200 episodes per variant (paper: 8000)"``; printed in bold
-            above the table.
-        episodes: variant -> training episodes as text (e.g. ``"200 / 200"``), for the table's column.
+        protocol: ``free``, ``fixed`` or ``unknown`` (selects the paper's table; another name: none).
+        scores: method -> one mapping per seed (or one for a baseline): group -> ``GroupMetrics.row()``.
+            Paper variants missing here are listed as "not run".
+        trained: method -> what it was trained with, as text (episodes, wall clock).
     """
     table, paper = PAPER_RESULTS.get(protocol, ("", {}))
-    variants = list(dict.fromkeys([*paper, *measured]))
-    episodes = episodes or {}
+    trained = trained or {}
     lines = [f"### {protocol}" + (f" (paper: {table})" if table else ""), ""]
-    if budget_note:
-        lines += [f"**{budget_note}**", ""]
     lines += [
-        "| method | group | trained episodes | success (paper) | success (ours) | mean error m (paper) "
-        "| mean error m (ours) | median error m (ours) | steps (ours) | path m (ours) | collisions (ours) "
-        "| estimate error mean / median m (ours) | 95% region covers (ours) |",
+        "| method | group | runs | trained | success (paper) | success (ours) | mean error m (paper) "
+        "| mean error m (ours) | median error m | steps | path m | estimate error m | 95% region covers |",
         "|" + "---|" * 13,
     ]
-    for v in variants:
-        label = v.upper() if v in PAPER_VARIANTS else v
-        ours = {m.group: m for m in (measured.get(v) or [])}
-        theirs = paper.get(v, {})
-        groups = list(dict.fromkeys([*ours, *theirs])) or [ALL]
+    for method in dict.fromkeys([*paper, *scores]):
+        label = method.upper() if method in PAPER_VARIANTS else method
+        runs = list(scores.get(method, []))
+        theirs = paper.get(method, {})
+        groups = list(dict.fromkeys([g for r in runs for g in r] + list(theirs))) or [ALL]
         for g in groups:
             p = theirs.get(g, PaperNumber())
-            m = ours.get(g)
+            rows = [r[g] for r in runs if g in r]
+
+            def col(key: str, fmt: Any, rows: list = rows) -> str:
+                return _spread([r.get(key) for r in rows], fmt)
+
+            ours = col("success_rate", _pct) if rows else "not run"
             lines.append(
-                f"| {label} | {g} | {episodes.get(v, '—')} | {_pct(p.success_rate)} "
-                f"| {_pct(m.success_rate) if m else 'not run'} "
-                f"| {_num(p.mean_error_m)} | {_num(m.mean_error_m) if m else '—'} "
-                f"| {_num(m.median_error_m) if m else '—'} | {_num(m.mean_steps, 1) if m else '—'} "
-                f"| {_num(m.mean_path_length_m, 1) if m else '—'} | {_num(m.mean_collisions) if m else '—'} "
-                f"| {f'{_num(m.mean_estimate_error_m)} / {_num(m.median_estimate_error_m)}' if m else '—'} "
-                f"| {_pct(m.estimate_coverage) if m else '—'} |"
+                f"| {label} | {g} | {len(rows) or '—'} | {trained.get(method, '—')} | {_pct(p.success_rate)} "
+                f"| {ours} | {_num(p.mean_error_m)} | {col('mean_error_m', _num)} "
+                f"| {col('median_error_m', _num)} | {col('mean_steps', lambda x: _num(x, 1))} "
+                f"| {col('mean_path_length_m', lambda x: _num(x, 1))} | {col('mean_estimate_error_m', _num)} "
+                f"| {col('estimate_coverage', _pct)} |"
             )
     lines += [
         "",
-        "Paper columns: the numbers its text gives (— where it gives none). Ours: error = final robot-source "
-        "distance, all episodes; steps and path: means over all episodes; collisions: steps in contact, per episode; "
-        "estimate: the observer particle filter's posterior mean at the end and its 95% region (docs/estimation.md).",
+        "Ours: mean over the runs (seeds), min–max in brackets. Paper columns: the numbers its text gives "
+        "(— where it gives none). Error = final robot-source distance over all episodes; steps and path: means "
+        "over all episodes; estimate: the observer particle filter's posterior mean at the end and its 95% "
+        "region (docs/estimation.md).",
     ]
     return "\n".join(lines) + "\n"
 
 
-def budget_note(episodes_by_variant: Mapping[str, int | None], paper_episodes: int) -> str:
-    """``"SHORTENED budget: ..."`` when any variant trained fewer episodes than the paper, and
-    ``"UNEQUAL budgets ..."`` when the variants' budgets differ; ``""`` when neither."""
-    known = {v: e for v, e in episodes_by_variant.items() if e is not None}
-    notes = []
-    short = {v: e for v, e in known.items() if e < paper_episodes}
-    if short:
-        text = ", ".join(str(b) for b in sorted(set(short.values())))
-        notes.append(
-            f"SHORTENED budget: {text} training episodes per variant (paper: {paper_episodes}); "
-            "these numbers are not comparable with the paper's"
+def _label(method: str, group: str) -> str:
+    return method.upper() + ("" if group == ALL else f" [{group}]")
+
+
+def paper_orderings(
+    protocol: str, success: Mapping[str, Mapping[str, Sequence[float]]]
+) -> list[tuple[str, str]]:
+    """Which of the paper's success orderings hold in ``success`` (method -> group -> the runs' rates):
+    ``(claim, verdict)`` pairs. A claim "A < B" holds when A's mean is below B's, and is called clear when
+    the seed ranges do not overlap either."""
+    table, paper = PAPER_RESULTS.get(protocol, ("", {}))
+    claims: list[tuple[str, str, str, str]] = []  # (method a, group a, method b, group b): a < b
+    ranked = sorted(
+        (p.success_rate, m)
+        for m, groups in paper.items()
+        if (p := groups.get(ALL)) and p.success_rate is not None
+    )
+    claims += [(a, ALL, b, ALL) for (_, a), (_, b) in zip(ranked, ranked[1:], strict=False)]
+    for m, groups in paper.items():  # within a method: e.g. mu 0.2 cm^-1 below mu 0.1 cm^-1
+        sub = sorted(
+            (p.success_rate, g) for g, p in groups.items() if g != ALL and p.success_rate is not None
         )
-    if len(set(known.values())) > 1:  # a table of unequal budgets is not an ablation
-        text = ", ".join(f"{v} {e}" for v, e in known.items())
-        notes.append(f"UNEQUAL budgets ({text} episodes): the variants are not compared on equal terms")
-    return ". ".join(notes)
+        claims += [(m, ga, m, gb) for (_, ga), (_, gb) in zip(sub, sub[1:], strict=False)]
+    out = []
+    for a, ga, b, gb in claims:
+        claim = f"{_label(a, ga)} < {_label(b, gb)} ({table})"
+        xa, xb = success.get(a, {}).get(ga, []), success.get(b, {}).get(gb, [])
+        if not xa or not xb:
+            out.append((claim, "not tested (a method has no finished run)"))
+            continue
+        ma, mb = sum(xa) / len(xa), sum(xb) / len(xb)
+        nums = f"ours {100 * ma:.0f}% vs {100 * mb:.0f}% over {len(xa)} and {len(xb)} runs"
+        if ma < mb:
+            verdict = "holds" + (", clearly" if max(xa) < min(xb) else ", within the seed spread")
+        elif ma == mb:
+            verdict = "does not hold: equal"
+        else:
+            verdict = "does not hold" + (", clearly" if min(xa) > max(xb) else ", within the seed spread")
+        out.append((claim, f"{verdict} ({nums})"))
+    return out
 
 
 # ---------------------------------------------------------------------------------------------- plots
@@ -600,41 +631,3 @@ def machine_description() -> str:
         except ImportError:
             pass
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; " + ", ".join(versions)
-
-
-def results_markdown(records: Sequence[Mapping[str, Any]], *, command: str, runs_dir: str) -> str:
-    """``docs/results.md``: one ablation table per protocol (``run_ablation`` records), with the date,
-    the machine and the command that regenerates it."""
-    import datetime
-
-    lines = [
-        "# Results",
-        "",
-        f"Generated by `{command}` on {datetime.date.today().isoformat()}.",
-        "",
-        f"Machine: {machine_description()}.",
-        "",
-        "Protocol (docs/evaluation.md): every case of the shipped test set `eval/testsets/<protocol>.json`, once, "
-        "with the deterministic policy and the case's own noise seed. Error = final robot-source distance. "
-        f"Trained variants are the finished runs found under `{runs_dir}` (largest budget per variant); "
-        "a variant without one is 'not run'. A run with fewer than the paper's 8000 episodes is labelled "
-        "SHORTENED. The baselines need no training.",
-        "",
-    ]
-    for rec in records:
-        lines.append(rec["markdown"])
-        runs = {m: r["run_dir"] for m, r in rec["methods"].items() if "run_dir" in r}
-        if runs:
-            lines.append("Runs: " + "; ".join(f"{m}: `{d}`" for m, d in runs.items()) + ".")
-            lines.append("")
-    speeds: dict[str, list[float]] = {}
-    for rec in records:
-        for name, eps in rec.get("eval_episodes_per_s", {}).items():
-            if eps is not None:
-                speeds.setdefault(name, []).append(eps)
-    if speeds:
-        lines += ["### Evaluation speed", "", "| method | episodes/s (one core, per protocol) |", "|---|---|"]
-        for name, vals in speeds.items():
-            lines.append(f"| {name} | {', '.join(f'{v:.1f}' for v in vals)} |")
-        lines.append("")
-    return "\n".join(lines)

@@ -1,254 +1,171 @@
-"""The ablation (``eval/compare.py``, ``eval/results.py``): train or load every variant with one budget,
-evaluate each and the baselines alike on a test set, and write the paper-style table beside the paper's
-numbers. The only module that both trains (``saccl.training``) and evaluates (``saccl.evaluation``).
+"""The paper's tables at equal budgets over seeds, from the runs of the sweep (``saccl.experiments.sweep``).
+
+Every finished run of the grid is scored on its scenario's shipped test set (each case once, the standard
+protocol; the score is cached in ``RUN_DIR/test/<testset>.json`` and redone only when the policy or the
+test set changes), the baselines beside them; the runs of a variant are aggregated (mean, min-max over
+seeds); the paper's numbers and its orderings stand beside ours; and the figures are drawn: training curves
+over seeds per scenario (the paper's Figs 4, 6, 13) and paths of a few test cases (Figs 5, 7).
+``eval/results.py`` writes ``docs/results.md`` from it, after training what is missing with ``--train``.
 """
 
 from __future__ import annotations
 
 import datetime
+import hashlib
 import json
-import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
-from saccl.config import ConfigError, Ge, In, check_fields, to_plain, write_json
-from saccl.evaluation.protocol import (
-    EvalConfig,
-    EvalResult,
-    GroupMetrics,
-    evaluate,
-    load_policy,
-    set_single_thread,
-)
+from saccl.config import write_json
+from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
 from saccl.evaluation.reports import (
-    ablation_markdown,
-    budget_note,
-    plot_training_curves,
-    write_report,
+    grid_markdown,
+    machine_description,
+    paper_orderings,
+    plot_paths,
+    plot_variant_curves,
 )
-from saccl.task.scenario import scenario_stem
-from saccl.task.testset import load_testset
-from saccl.training import VARIANTS, load_run_config, make_config, train
+from saccl.experiments.sweep import SweepConfig, job_state, plan
+from saccl.task.testset import load_testset, resolve_testset_path
 
-__all__ = [
-    "ABLATION_VARIANTS",
-    "PAPER_EPISODES",
-    "AblationConfig",
-    "VariantRun",
-    "find_runs",
-    "run_ablation",
-    "train_or_load",
-]
+__all__ = ["GridScores", "PATH_CASES", "collect", "results_page", "score_run"]
 
-#: The variants, in the paper's table order (ours last).
-ABLATION_VARIANTS = tuple(VARIANTS)
-#: The paper's training budget for the obstacle protocols (section IV: 8000 episodes), episodes.
-PAPER_EPISODES = 8000
-#: The paper's curriculum: 500 episodes per region U1..U4 of the 8000 (Appendix 1, section IV.1).
-PAPER_EPISODES_PER_REGION = 500
+#: Test-set cases drawn in the paths figure (the first case of each of six source areas of the set).
+PATH_CASES = (0, 1, 2, 3, 4, 5)
 
 
-@dataclass(frozen=True)
-class AblationConfig:
-    """``eval/compare.py``: train (or load) every variant with one budget, then evaluate them alike."""
+def _sha(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
-    scenario: str = "fixed"
-    """Training scenario (built-in name or file); also names the paper table to compare with."""
-    testset: str = ""
-    """Test set (name or file); empty = the shipped set named like the scenario."""
-    variants: Annotated[tuple[str, ...], In(*ABLATION_VARIANTS)] = ABLATION_VARIANTS
-    """Variants to compare."""
-    episodes: Annotated[int, Ge(1)] = PAPER_EPISODES
-    """Training budget per variant, episodes (identical for all)."""
-    seed: int = 0
-    """Training seed (identical for all)."""
-    runs_dir: Path = Path("runs/compare")
-    """Where the training runs live: ``<runs_dir>/<scenario>__<variant>__s<seed>__<episodes>ep``."""
-    scale_curriculum: bool = True
-    """With a shortened budget, shrink ``curriculum.episodes_per_region`` in proportion (500 of 8000),
-    so the curriculum still ends at a quarter of the budget."""
-    early_stop: bool = False
-    """Keep the trainer's early stop at its target success (off: every variant trains the full budget)."""
-    retrain: bool = False
-    """Train even when a finished run (``policy.pt``) with this name exists."""
-    train_overrides: dict[str, Any] = field(default_factory=dict)
-    """Extra dotted ``TrainConfig`` overrides for every variant (e.g. ``{"threads": 1}``)."""
-    runs: dict[str, Path] = field(default_factory=dict)
-    """Existing run directories to use instead of training: variant -> run dir."""
 
-    __post_init__ = check_fields
-
-    @property
-    def shortened(self) -> bool:
-        return self.episodes < PAPER_EPISODES
-
-    def run_name(self, variant: str) -> str:
-        return f"{scenario_stem(self.scenario)}__{variant}__s{self.seed}__{self.episodes}ep"
-
-    def train_config_overrides(self, variant: str) -> dict[str, Any]:
-        over: dict[str, Any] = {
-            "scenario": self.scenario,
-            "episodes": self.episodes,
-            "seed": self.seed,
-            "out_dir": str(self.runs_dir),
-            "run_name": self.run_name(variant),
-        }
-        if not self.early_stop:
-            over["eval.target_success"] = None
-        if self.scale_curriculum and self.shortened:
-            over["curriculum.episodes_per_region"] = max(
-                1, round(self.episodes * PAPER_EPISODES_PER_REGION / PAPER_EPISODES)
-            )
-        over.update(self.train_overrides)
-        return over
+def score_run(run_dir: Path, testset: str) -> dict[str, dict[str, Any]]:
+    """The run's final policy on ``testset``: group -> ``GroupMetrics.row()``, cached in the run."""
+    cache = run_dir / "test" / f"{Path(testset).stem}.json"
+    key = {"policy": _sha(run_dir / "policy.pt"), "testset": _sha(resolve_testset_path(testset))}
+    if cache.is_file():
+        saved = json.loads(cache.read_text())
+        if saved.get("key") == key:
+            return saved["groups"]
+    set_single_thread()
+    result = evaluate(
+        load_policy(run_dir), load_testset(testset), EvalConfig(progress=False, keep_paths=False)
+    )
+    groups = {m.group: {k: v for k, v in m.row().items() if k != "group"} for m in result.summary()}
+    write_json({"key": key, "groups": groups}, cache)
+    return groups
 
 
 @dataclass
-class VariantRun:
-    """One variant's run directory and what it was trained with."""
+class GridScores:
+    """One scenario's scores: method -> one entry per run (seed): group -> metrics row."""
 
-    variant: str
-    run_dir: Path
-    trained_now: bool
-    episodes_budget: int | None
-    episodes_done: int | None
-    stop_reason: str | None
-
-
-def train_or_load(cfg: AblationConfig, variant: str, *, log: Callable[[str], None] = print) -> VariantRun:
-    """The variant's finished run: the one given in ``cfg.runs``, an existing one of the same name, or a
-    fresh training (``saccl.training.train``)."""
-    if variant in cfg.runs:
-        run_dir, trained = Path(cfg.runs[variant]), False
-    else:
-        run_dir = cfg.runs_dir / cfg.run_name(variant)
-        trained = cfg.retrain or not (run_dir / "policy.pt").is_file()
-        if trained:
-            if run_dir.exists():
-                shutil.rmtree(run_dir)  # an unfinished or stale run of this exact name and budget
-            train_cfg = make_config(None, cfg.train_config_overrides(variant), variant=variant)
-            log(
-                f"[compare] training {variant}: {train_cfg.episodes} episodes, seed {train_cfg.seed} -> {run_dir}"
-            )
-            summary = train(train_cfg)
-            run_dir = Path(summary["run_dir"])
-        else:
-            log(f"[compare] reusing {run_dir}")
-    if not (run_dir / "policy.pt").is_file():
-        raise ConfigError(f"{run_dir}: no policy.pt (training unfinished?)")
-    train_cfg = load_run_config(run_dir)
-    if train_cfg.variant != variant:
-        raise ConfigError(f"{run_dir} is a {train_cfg.variant!r} run, not {variant!r}")
-    summary_path = run_dir / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-    return VariantRun(
-        variant=variant,
-        run_dir=run_dir,
-        trained_now=trained,
-        episodes_budget=train_cfg.episodes,
-        episodes_done=summary.get("episodes"),
-        stop_reason=summary.get("stop_reason"),
-    )
+    scenario: str
+    testset: str
+    scores: dict[str, list[dict[str, dict[str, Any]]]] = field(default_factory=dict)
+    runs: dict[str, list[Path]] = field(default_factory=dict)
+    trained: dict[str, str] = field(default_factory=dict)
+    """method -> 'episodes done (mean) of the budget, wall clock' as text."""
 
 
-def find_runs(root: str | Path, scenario: str, variants: Sequence[str]) -> dict[str, Path]:
-    """Finished training runs (``policy.pt`` + ``config.yaml``) under ``root`` (up to three levels deep)
-    for ``scenario``: variant -> the run with the largest budget (newest ``policy.pt`` on ties)."""
-    root = Path(root)
-    found: dict[str, tuple[int, float, Path]] = {}
-    if not root.is_dir():
-        return {}
-    for pattern in ("policy.pt", "*/policy.pt", "*/*/policy.pt"):
-        for policy in root.glob(pattern):
-            run = policy.parent
-            try:
-                cfg = load_run_config(run)
-            except ConfigError:
-                continue
-            if cfg.scenario != scenario or cfg.variant not in variants:
-                continue
-            key = (cfg.episodes, policy.stat().st_mtime, run)
-            if cfg.variant not in found or key[:2] > found[cfg.variant][:2]:
-                found[cfg.variant] = key
-    return {v: found[v][2] for v in variants if v in found}
-
-
-def run_ablation(
-    cfg: AblationConfig,
-    out_dir: str | Path,
+def collect(
+    cfg: SweepConfig,
     *,
-    eval_config: EvalConfig | None = None,
-    baselines: Sequence[str] = ("gradient", "random"),
-    train_missing: bool = True,
-    plot_cases: Sequence[int] | None = None,
+    baselines: Sequence[str] = ("gradient", "pf_infotaxis", "random"),
+    testsets: dict[str, str] | None = None,
     log: Callable[[str], None] = print,
-) -> dict[str, Any]:
-    """Train or load every variant of ``cfg``, evaluate each (and the baselines) on the test set, and write
-    ``OUT/ablation.md``, ``OUT/ablation.json`` and per method ``OUT/<method>/`` (``episodes.csv``,
-    ``summary.md``, ``paths.png``; ``training_curves.png`` for trained variants).
-
-    With ``train_missing=False`` a variant without a finished run is reported as "not run".
-    Returns the ``ablation.json`` content.
-    """
-    out = Path(out_dir)
-    eval_config = eval_config or EvalConfig()
-    testset = load_testset(cfg.testset or scenario_stem(cfg.scenario))
-    protocol = testset.name
-    measured: dict[str, list[GroupMetrics] | None] = {}
-    episodes_text: dict[str, str] = {}
-    budgets: dict[str, int | None] = {}
-    record: dict[str, Any] = {
-        "scenario": cfg.scenario,
-        "testset": protocol,
-        "date": datetime.date.today().isoformat(),
-        "methods": {},
-    }
-    results: list[EvalResult] = []
-    for variant in cfg.variants:
-        if not train_missing and variant not in cfg.runs:
-            measured[variant] = None
-            log(f"[compare] {variant}: no finished run found; not run")
-            continue
-        run = train_or_load(cfg, variant, log=log)
-        loaded = load_policy(run.run_dir)
-        set_single_thread()
-        res = evaluate(loaded, testset, eval_config)
-        results.append(res)
-        write_report(res, out / variant, plot_cases=plot_cases)
-        curves = run.run_dir / "metrics" / "episodes.csv"
-        if curves.is_file():
-            plot_training_curves(
-                curves, out / variant / "training_curves.png", title=f"{variant} on {cfg.scenario}"
+) -> list[GridScores]:
+    """Score every finished run of ``cfg``'s grid and the baselines, per scenario."""
+    out = []
+    for scenario in cfg.scenarios:
+        testset = (testsets or {}).get(scenario, scenario)
+        grid = GridScores(scenario, testset)
+        for job in [j for j in plan(cfg) if j.scenario == scenario]:
+            run_dir = cfg.runs_dir / job.name
+            if job_state(run_dir) != "done":
+                continue
+            log(f"[results] scoring {job.name} on {testset}")
+            grid.scores.setdefault(job.variant, []).append(score_run(run_dir, testset))
+            grid.runs.setdefault(job.variant, []).append(run_dir)
+        for variant, dirs in grid.runs.items():
+            summaries = [json.loads((d / "summary.json").read_text()) for d in dirs]
+            eps = sum(s["episodes"] for s in summaries) / len(summaries)
+            minutes = sum(s["wall_clock_s"] for s in summaries) / len(summaries) / 60
+            grid.trained[variant] = f"{eps:.0f} of {cfg.episodes} ep, {minutes:.0f} min"
+        for name in baselines:
+            set_single_thread()
+            ts = load_testset(testset)
+            res = evaluate(
+                load_policy(name, arena_m=ts[0].case.arena), ts, EvalConfig(progress=False, keep_paths=False)
             )
-        measured[variant] = res.summary()
-        budgets[variant] = run.episodes_budget
-        episodes_text[variant] = (
-            f"{run.episodes_done if run.episodes_done is not None else '?'} of {run.episodes_budget}"
+            grid.scores[name] = [{m.group: m.row() for m in res.summary()}]
+            grid.trained[name] = "no training"
+        out.append(grid)
+    return out
+
+
+def _best_run(grid: GridScores, variant: str) -> Path | None:
+    """The run of ``variant`` with the best test-set success (ties: the lower mean error)."""
+    pairs = list(zip(grid.runs.get(variant, []), grid.scores.get(variant, []), strict=False))
+    if not pairs:
+        return None
+    return min(pairs, key=lambda p: (-p[1]["all"]["success_rate"], p[1]["all"]["mean_error_m"]))[0]
+
+
+def figures(grid: GridScores, img_dir: Path, *, path_variant: str = "saccl") -> list[Path]:
+    """Training curves over seeds (all variants) and, for scenarios with obstacles, the paths of
+    ``PATH_CASES`` by the best run of ``path_variant``."""
+    made = []
+    if grid.runs:
+        made.append(
+            plot_variant_curves(
+                grid.runs, img_dir / f"results_{grid.scenario}_curves.png", title=grid.scenario
+            )
         )
-        record["methods"][variant] = {
-            "run_dir": str(run.run_dir),
-            "trained_now": run.trained_now,
-            "episodes_budget": run.episodes_budget,
-            "episodes_done": run.episodes_done,
-            "stop_reason": run.stop_reason,
-            "groups": [m.row() for m in measured[variant]],
+    best = _best_run(grid, path_variant)
+    if best is not None and grid.scenario != "free":
+        ts = load_testset(grid.testset)
+        cases = [i for i in PATH_CASES if i < len(ts)]
+        res = evaluate(load_policy(best), ts.subset(cases), EvalConfig(progress=False, observer=False))
+        made.append(plot_paths(res, list(range(len(cases))), img_dir / f"results_{grid.scenario}_paths.png"))
+    return made
+
+
+def results_page(
+    grids: Sequence[GridScores],
+    figures_by_scenario: dict[str, list[Path]],
+    *,
+    command: str,
+    cfg: SweepConfig,
+    page_dir: Path,
+) -> str:
+    """``docs/results.md``: per scenario the table over seeds, the paper's orderings, the figures."""
+    lines = [
+        "# Results",
+        "",
+        f"Generated by `{command}` on {datetime.date.today().isoformat()}.",
+        "",
+        f"Machine: {machine_description()}.",
+        "",
+        f"Runs: the sweep grid under `{cfg.runs_dir}` (`saccl/experiments/sweep.py`): every variant trained with "
+        f"the same budget, {cfg.episodes} episodes and {cfg.max_wall_clock_s / 3600:g} h of wall clock at most, "
+        "early stop on a perfect validation (the default), the same reward, curriculum regions and networks; "
+        "seeds " + ", ".join(f"{v} {n}" for v, n in cfg.seeds.items()) + ". Only finished runs are counted; "
+        "the 'runs' column says how many. Protocol (docs/evaluation.md): every case of the shipped test set "
+        "once, deterministic policy, the case's own noise seed.",
+        "",
+    ]
+    for grid in grids:
+        lines.append(grid_markdown(grid.scenario, grid.scores, trained=grid.trained))
+        success = {
+            m: {g: [r[g]["success_rate"] for r in runs if g in r] for g in {g for r in runs for g in r}}
+            for m, runs in grid.scores.items()
         }
-    for name in baselines:
-        res = evaluate(load_policy(name, arena_m=testset[0].case.arena), testset, eval_config)
-        results.append(res)
-        write_report(res, out / name, plot_cases=plot_cases)
-        measured[name] = res.summary()
-        episodes_text[name] = "no training"
-        record["methods"][name] = {"baseline": True, "groups": [m.row() for m in measured[name]]}
-    note = budget_note(budgets, PAPER_EPISODES)
-    md = ablation_markdown(protocol, measured, budget_note=note, episodes=episodes_text)
-    record["budget_note"] = note
-    record["markdown"] = md
-    record["eval_episodes_per_s"] = {r.policy: r.episodes_per_s for r in results}
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "ablation.md").write_text(md, encoding="utf-8")
-    record = to_plain(record)  # as in the file: NaN (e.g. no successes) becomes None
-    write_json(record, out / "ablation.json")
-    return record
+        orders = paper_orderings(grid.scenario, success)
+        if orders:
+            lines += ["The paper's orderings:", ""] + [f"- {c}: {v}." for c, v in orders] + [""]
+        for fig in figures_by_scenario.get(grid.scenario, []):
+            rel = fig.relative_to(page_dir) if fig.is_relative_to(page_dir) else fig
+            lines += [f"![{fig.stem}]({rel})", ""]
+    return "\n".join(lines)

@@ -23,6 +23,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
+from typing import Any
 
 from saccl.config import ConfigError
 
@@ -58,6 +59,9 @@ class SweepConfig:
     """Jobs at once (one core each)."""
     checkpoint_every: int = 100
     """Episodes between checkpoints: at most this much is retrained after a stop."""
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+    """Extra dotted ``TrainConfig`` overrides for every job (``--set``), e.g. small networks for a smoke run;
+    the same for all, so the budgets stay equal."""
 
     def __post_init__(self) -> None:
         from saccl.training import VARIANTS
@@ -128,6 +132,7 @@ def _command(cfg: SweepConfig, job: Job, state: str) -> list[str]:
         "--out", str(cfg.runs_dir),
         "--run-name", job.name,
         "--set", f"checkpoint.every_episodes={cfg.checkpoint_every}",
+        *[arg for k, v in cfg.overrides.items() for arg in ("--set", f"{k}={json.dumps(v)}")],
     ]  # fmt: skip
 
 

@@ -166,7 +166,9 @@ class RecordingEnvs:
             from saccl.review.video import VideoRecorder
 
             self.video = VideoRecorder(
-                self._wrap_record(RadSearchEnv("free", config=env_config or EnvConfig(), render_mode="rgb_array")),
+                self._wrap_record(
+                    RadSearchEnv("free", config=env_config or EnvConfig(), render_mode="rgb_array")
+                ),
                 str(video_dir),
                 fps=video_fps,
                 fmt=video_format,

@@ -1,0 +1,72 @@
+"""The trained policies that ship with saccl (assets/policies): they load without executing code, score
+what their cards say on the shipped test sets, and run through eval/evaluate.py with --record and --video."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from saccl import paths
+from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy
+from saccl.evaluation.shipped import read_card, shipped_names
+from saccl.task.testset import load_testset
+
+ROOT = Path(__file__).resolve().parents[1]
+NAMES = ("saccl-free", "saccl-fixed", "saccl-unknown")
+
+
+def test_every_scenario_has_a_shipped_policy_with_a_full_card():
+    assert set(NAMES) <= set(shipped_names())
+    for name in NAMES:
+        card = read_card(name)
+        trained = card["trained"]
+        assert trained["scenario"] == name.split("-", 1)[1] and trained["variant"]
+        for key in ("seed", "budget_episodes", "episodes", "commit", "date", "config", "wall_clock_s"):
+            assert trained[key] is not None, (name, key)
+        assert card["shipped"]["machine"] and card["shipped"]["date"]
+        assert set(card["scores"]) == {"free", "fixed", "unknown"}
+        assert (paths.policies_dir() / f"{name}.pt").stat().st_size < 2_000_000  # small files
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_shipped_policy_scores_what_its_card_says(name):
+    card = read_card(name)
+    scenario = card["trained"]["scenario"]
+    loaded = load_policy(name)  # torch.load(weights_only=True), checked against its .sha256
+    quiet = EvalConfig(progress=False, observer=False, keep_paths=False)  # the observer does not steer
+    got = evaluate(loaded, load_testset(scenario), quiet).summary()[0]
+    want = card["scores"][scenario]
+    assert got.success_rate == want["success_rate"]
+    assert got.mean_steps == pytest.approx(want["mean_steps"], abs=1e-9)
+    assert got.mean_error_m == pytest.approx(want["mean_error_m"], rel=1e-6)
+    assert got.mean_path_length_m == pytest.approx(want["mean_path_length_m"], rel=1e-6)
+
+
+def test_a_tampered_shipped_policy_is_refused(tmp_path, monkeypatch):
+    for suffix in (".pt", ".pt.sha256", ".json"):
+        (tmp_path / f"saccl-fixed{suffix}").write_bytes(
+            (paths.policies_dir() / f"saccl-fixed{suffix}").read_bytes()
+        )
+    data = bytearray((tmp_path / "saccl-fixed.pt").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (tmp_path / "saccl-fixed.pt").write_bytes(bytes(data))
+    monkeypatch.setattr(paths, "policies_dir", lambda: tmp_path)
+    with pytest.raises(Exception, match="sha256|checksum|corrupt"):
+        load_policy("saccl-fixed")
+
+
+def test_evaluate_cli_runs_a_shipped_policy_with_record_and_video(tmp_path):
+    pytest.importorskip("rerun")
+    out = tmp_path / "eval"
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    cmd = [sys.executable, str(ROOT / "eval" / "evaluate.py"), "saccl-fixed", "fixed", "--limit", "1"]
+    cmd += ["--out", str(out), "--record", str(tmp_path / "rrd"), "--video", str(tmp_path / "vid")]
+    cmd += ["--video-cases", "0", "--no-progress", "--no-plots"]
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert list((tmp_path / "rrd").glob("*.rrd")) and list((tmp_path / "vid").glob("*.gif"))
+    summary = json.loads(next(out.glob("**/summary.json")).read_text())
+    assert summary

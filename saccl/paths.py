@@ -41,6 +41,11 @@ def policies_dir() -> Path:
     return assets_dir() / "policies"
 
 
+def scenes_dir() -> Path:
+    """Shipped scene files: scenarios with their surveys (``assets/scenes/``, e.g. the paper's real scene)."""
+    return assets_dir() / "scenes"
+
+
 def source_commit() -> str | None:
     """The git commit of the source checkout saccl runs from (``+dirty`` with uncommitted changes), or
     None outside a git checkout (an installed wheel)."""

@@ -24,8 +24,9 @@ from saccl.config import (
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
 from saccl.sim.drive import DiffDriveController, DriveConfig
-from saccl.sim.radiation import AnalyticField, ChordTracer, PointSource, measure
+from saccl.sim.radiation import ChordTracer, PointSource, measure
 from saccl.sim.world import GROUP_OBSTACLES, World
+from saccl.task.fields import FieldBuilder
 from saccl.task.scenario import Case, Region, Scenario, load_scenario
 
 _NEAR_ZERO_ACTION = 1e-6  # |a| below this means "hold still for this period"
@@ -232,6 +233,8 @@ class RadSearchEnv(gym.Env):
         self._log_scale = 1.0 / math.log10(1.0 + obs_cfg.reading_scale_cpm)
         self._log_intensity_prior = tuple(math.log(v) for v in obs_cfg.estimator.intensity_prior_cpm)
 
+        self._field_builder = FieldBuilder(self.scenario.field)
+        """Makes ``self.field`` per case from the scenario's ``field:`` section (analytic by default)."""
         self._source_region: Region | None = None
         self.estimator: ParticleFilter | None = None
         """The belief's particle filter in this episode (``observation.belief`` only)."""
@@ -407,8 +410,8 @@ class RadSearchEnv(gym.Env):
             position_m=(case.source_xy[0], case.source_xy[1], self._detector_z_m),
             intensity_cpm=case.intensity_cpm,
         )
-        self.field = AnalyticField(
-            [source], case.background_cpm, self.tracer, w.data, w.geom_mu_per_m, r_min_m=self.config.r_min_m
+        self.field = self._field_builder.build(
+            case, source.position_m, self.tracer, w.data, w.geom_mu_per_m, self.config.r_min_m
         )
 
     def _build_sensors(self) -> None:

@@ -48,6 +48,7 @@ from saccl.config import (
     save_file,
     to_dict,
 )
+from saccl.task.fieldspec import FieldSpec
 
 __all__ = [
     "Case",
@@ -568,6 +569,8 @@ class Scenario:
     """Detector dwell per step, s (the paper's fixed time step)."""
     clearance_m: NonNegativeFloat = 0.35
     """Least distance from a sampled start or source to any obstacle or wall, m (robot radius ~0.25 m)."""
+    field: FieldSpec | None = None
+    """The detector's field model (``saccl.task.fieldspec``, docs/survey.md); None = analytic."""
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -783,8 +786,12 @@ class Scenario:
 
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:
-        """Plain, JSON/YAML-safe dict; ``Scenario.from_dict(s.to_dict()) == s``."""
-        return to_dict(self)
+        """Plain, JSON/YAML-safe dict; ``Scenario.from_dict(s.to_dict()) == s``. Without a field model the
+        ``field`` key is left out, so the dicts of the scenarios that predate it are unchanged."""
+        out = to_dict(self)
+        if self.field is None:
+            out.pop("field")
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "") -> Scenario:
@@ -849,6 +856,8 @@ def _load_scenario_file(path: Path) -> Scenario:
     data = load_file(path)
     try:
         scenario = Scenario.from_dict(data)
+        if scenario.field is not None:  # a relative survey path is read beside the scenario file
+            _set(scenario, "field", scenario.field.with_base_dir(Path(path).resolve().parent))
         scenario.check_sampling()
         return scenario
     except ConfigError as err:

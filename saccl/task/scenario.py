@@ -857,7 +857,7 @@ def _load_scenario_file(path: Path) -> Scenario:
     try:
         scenario = Scenario.from_dict(data)
         if scenario.field is not None:  # a relative survey path is read beside the scenario file
-            _set(scenario, "field", scenario.field.with_base_dir(Path(path).resolve().parent))
+            object.__setattr__(scenario, "field", scenario.field.with_base_dir(Path(path).resolve().parent))
         scenario.check_sampling()
         return scenario
     except ConfigError as err:

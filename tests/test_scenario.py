@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 
 from saccl.config import ConfigError, _Loader, convert, override, to_dict
 from saccl.task.scenario import (
+    ROBOT_RADIUS_M,
     Case,
     Obstacle,
     Range,
@@ -646,3 +647,36 @@ def test_declared_bounds_hold_for_python_construction_too():
         UnknownObstacles(size=(0.0, 1.0))
     with pytest.raises(ConfigError, match=r"^intensity_cpm: must be > 0 and <= 1e\+09"):
         SourceSpec(intensity_cpm=0)
+
+
+# ---------------------------------------------------------------------------------------------- robot footprint
+@pytest.mark.parametrize(
+    "start, problem",
+    [
+        ((0.05, 3.0), "overlaps the wall x = 0"),
+        ((10.0, 19.9), "overlaps the wall y = 20"),
+        ((6.0, 8.8), "overlaps obstacles[0] (fixed_west)"),  # 0.2 m below the 2 m square at (6, 10)
+    ],
+)
+def test_a_start_whose_footprint_overlaps_a_wall_or_an_obstacle_is_refused(start, problem):
+    d = load_scenario("fixed").sample_case(np.random.default_rng(0)).to_dict()
+    d["start_xy"] = list(start)
+    msg = err(Case.from_dict, d)
+    assert msg.startswith("start_xy: ") and problem in msg and "radius 0.28 m" in msg, msg
+    assert "scenario 'fixed'" in msg  # names the case it came from
+
+
+def test_a_start_just_outside_the_footprint_loads():
+    d = load_scenario("fixed").sample_case(np.random.default_rng(0)).to_dict()
+    for start in ((ROBOT_RADIUS_M + 0.01, 3.0), (6.0, 9.0 - ROBOT_RADIUS_M - 0.01)):
+        d["start_xy"] = list(start)
+        assert Case.from_dict(d).start_xy == start
+
+
+def test_sampled_starts_keep_the_footprint_clear_even_with_a_small_clearance():
+    s = Scenario.from_dict({"name": "tight", "clearance_m": 0.0, "unknown_obstacles": {"count": 3}})
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        case = s.sample_case(rng)  # Case validation would raise on an overlapping start
+        x, y = case.start_xy
+        assert min(x, y, 20.0 - x, 20.0 - y) >= ROBOT_RADIUS_M

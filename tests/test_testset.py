@@ -232,6 +232,10 @@ def test_good_dict_loads(good):
             lambda d: d["cases"][0]["case"].update(start_xy=[6.0, 10.0]),
             ["cases[0]", "case.start_xy", "inside obstacles[0]"],
         ),
+        (
+            lambda d: d["cases"][0]["case"].update(start_xy=[0.05, 3.0]),
+            ["cases[0] (id 'small-000')", "case.start_xy", "footprint", "wall x = 0", "0.050 m"],
+        ),
         (lambda d: d["cases"][0]["case"].update(intensity_cpm="lots"), ["cases[0]", "case.intensity_cpm"]),
         (lambda d: d["cases"][0]["case"].update(speed=1.0), ["cases[0]", "case.speed", "unknown key"]),
         (lambda d: d["cases"][1].update(id="small-000"), ["cases[1]", "id", "duplicate"]),

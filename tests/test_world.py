@@ -142,3 +142,25 @@ def test_barrier_contact_shortcut_agrees_with_the_explicit_geom_check(world):
             assert world.robot_touches_barrier() == explicit
             seen[explicit] += 1
     assert seen[True] > 20 and seen[False] > 20  # both cases really exercised
+
+
+def test_robot_radius_constant_holds_the_whole_footprint(world):
+    """``saccl.task.scenario.ROBOT_RADIUS_M`` (what start checks use) covers every robot geom at any yaw."""
+    from saccl.task.scenario import ROBOT_RADIUS_M
+
+    m, d = world.model, world.data
+    world.set_robot_pose(10.0, 10.0, 0.3)
+    mujoco.mj_kinematics(m, d)
+    root = d.xpos[world.robot_body_id]
+    radius = 0.0
+    for g in np.flatnonzero(m.geom_group == 2):
+        c, rot, size = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+        if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            corners = [
+                c + rot @ (np.array([a, b, e]) * size) for a in (-1, 1) for b in (-1, 1) for e in (-1, 1)
+            ]
+            r = max(math.hypot(*(p - root)[:2]) for p in corners)
+        else:  # spheres and the cylinder: centre distance plus radius
+            r = math.hypot(*(c - root)[:2]) + size[0]
+        radius = max(radius, r)
+    assert 0.25 < radius <= ROBOT_RADIUS_M < radius + 0.02

@@ -51,6 +51,7 @@ from saccl.config import (
 from saccl.task.fieldspec import FieldSpec
 
 __all__ = [
+    "ROBOT_RADIUS_M",
     "Case",
     "Obstacle",
     "Range",
@@ -82,6 +83,11 @@ MAX_BACKGROUND_CPM = 1e7
 MAX_DWELL_S = 3600.0
 MAX_ARENA_M = 1000.0
 MAX_STEPS = 100_000
+#: Radius of the circle (about the robot's root, the pose ``start_xy`` places) that holds the robot's whole
+#: footprint in ``assets/mjcf/robot.xml``, at any yaw, m: the chassis corner (-0.24, +-0.13) m is 0.273 m
+#: out, the wheels 0.25 m; rounded up. ``tests/test_world.py`` checks it against the compiled model. A start
+#: closer than this to a wall or an obstacle overlaps it, and MuJoCo then pushes (or throws) the robot out.
+ROBOT_RADIUS_M = 0.28
 #: Cases ``check_sampling`` draws (per source region) when a scenario is loaded, each with the usual budget.
 PROBE_CASES = 3
 
@@ -103,6 +109,10 @@ FinitePair = Annotated[tuple[float, float], Finite]
 # ---------------------------------------------------------------------------------------------- helpers
 def _fmt(x: float) -> str:
     return f"{x:g}"
+
+
+def _fmt_xy(p: Sequence[float]) -> str:
+    return f"({p[0]:.3f}, {p[1]:.3f}) m"
 
 
 def _per_cm_to_per_m(value: Any, path: str) -> float:
@@ -511,9 +521,31 @@ class Case:
                     f"must lie in the arena [0, {_fmt(arena[0])}] x [0, {_fmt(arena[1])}] m, got {p!r}", name
                 )
         _check_inside_arena(self.obstacles, arena, "obstacles")
+        where = f" (case of scenario {self.scenario!r})" if self.scenario else ""
+        r = ROBOT_RADIUS_M
+        x, y = self.start_xy
         for i, ob in enumerate(self.obstacles):
-            if ob.distance_to_point(self.start_xy, signed=True) < 0:
-                raise ConfigError(f"lies inside obstacles[{i}] ({ob.name or 'unnamed'})", "start_xy")
+            d = ob.distance_to_point(self.start_xy, signed=True)
+            if d < 0:
+                raise ConfigError(f"lies inside obstacles[{i}] ({ob.name or 'unnamed'}){where}", "start_xy")
+            if d < r:
+                raise ConfigError(
+                    f"the robot's footprint (radius {_fmt(r)} m) overlaps obstacles[{i}] ({ob.name or 'unnamed'}): "
+                    f"the start {_fmt_xy(self.start_xy)} is {d:.3f} m from it{where}",
+                    "start_xy",
+                )
+        for wall, d in (
+            ("x = 0", x),
+            (f"x = {_fmt(arena[0])}", arena[0] - x),
+            ("y = 0", y),
+            (f"y = {_fmt(arena[1])}", arena[1] - y),
+        ):
+            if d < r:
+                raise ConfigError(
+                    f"the robot's footprint (radius {_fmt(r)} m) overlaps the wall {wall}: the start "
+                    f"{_fmt_xy(self.start_xy)} is {d:.3f} m from it{where}",
+                    "start_xy",
+                )
 
     @property
     def known_obstacles(self) -> tuple[Obstacle, ...]:
@@ -675,8 +707,15 @@ class Scenario:
             raise SamplingError(
                 f"source_region {clipped} has no point at least clearance_m={_fmt(c)} m from the walls"
             )
-        start_box = self.start_region.intersect(walls_ok)
-        assert start_box is not None  # checked in __post_init__
+        # The start keeps the robot's whole footprint clear, even with a clearance_m below its radius.
+        c_start = max(c, ROBOT_RADIUS_M)
+        start_walls = self.arena_region.shrink(c_start)
+        start_box = self.start_region.intersect(start_walls) if start_walls is not None else None
+        if start_box is None:
+            raise SamplingError(
+                f"start_region {self.start_region} has no point {_fmt(c_start)} m from the walls "
+                "(the robot's footprint)"
+            )
 
         intensity = self.source.intensity_cpm.sample(rng)
         background = self.source.background_cpm.sample(rng)
@@ -693,7 +732,7 @@ class Scenario:
                     rejected_source += 1
                     continue
                 px, py = start_box.sample(rng)
-                if any(b.point_distance(px, py) < c for b in boxes):
+                if any(b.point_distance(px, py) < c_start for b in boxes):
                     rejected_start += 1
                     continue
                 if math.hypot(px - sx, py - sy) < dmin:

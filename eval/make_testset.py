@@ -1,6 +1,7 @@
 """Write test sets: the paper's three shipped protocols, or one from any scenario and a seed.
 
     python eval/make_testset.py --paper                    # (re)writes eval/testsets/{free,fixed,unknown}.json
+    python eval/make_testset.py --sites                    # (re)writes eval/testsets/{sites_obstacles,sites_snr}.json
     python eval/make_testset.py --scenario fixed --n 50 --seed 7 --out my_fixed.json \\
         --set source.intensity_cpm=[3000,8000] --set min_start_source_distance_m=5
     python eval/make_testset.py --scenario unknown --seed 1 --out mu.json \\
@@ -24,6 +25,11 @@ from saccl.safeio import CliParser, check_writable_dir, int_in, user_errors  # n
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = CliParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--paper", action="store_true", help="write the three shipped protocols into --out-dir")
+    p.add_argument(
+        "--sites",
+        action="store_true",
+        help="write the sites' shipped sets (sites_obstacles, sites_snr) into --out-dir",
+    )
     p.add_argument("--out-dir", type=Path, default=None, help="with --paper: folder (default eval/testsets)")
     p.add_argument("--scenario", help="built-in scenario name or scenario file")
     p.add_argument("--name", help="test-set name (default: the scenario's name)")
@@ -50,23 +56,25 @@ def main(argv: list[str] | None = None) -> int:
     from saccl.config import ConfigError, parse_overrides
     from saccl.task.testset import (
         PAPER_TESTSETS,
+        SITES_TESTSETS,
         GroupSpec,
         generate_testset,
-        paper_testset,
         save_testset,
+        shipped_testset,
         shipped_testsets_dir,
     )
 
     try:
-        if args.paper:
+        if args.paper or args.sites:
             out_dir = args.out_dir or shipped_testsets_dir()
             check_writable_dir(out_dir, "--out-dir")
-            for name in PAPER_TESTSETS:
-                path = save_testset(paper_testset(name), out_dir / f"{name}.json")
+            names = [*(PAPER_TESTSETS if args.paper else ()), *(SITES_TESTSETS if args.sites else ())]
+            for name in names:
+                path = save_testset(shipped_testset(name), out_dir / f"{name}.json")
                 print(f"wrote {path}")
             return 0
         if not args.scenario or not args.out:
-            print("error: give --paper, or --scenario and --out", file=sys.stderr)
+            print("error: give --paper, --sites, or --scenario and --out", file=sys.stderr)
             return 2
         check_writable_dir(args.out.parent, "--out")
         common = parse_overrides(args.set)

@@ -3,7 +3,7 @@
 Importing the package registers the Gymnasium environments:
 
 - ``saccl/RadSearch-v0`` (pass ``scenario=`` a built-in name, a file path or a Scenario),
-- ``saccl/RadSearch-free-v0``, ``saccl/RadSearch-fixed-v0``, ``saccl/RadSearch-unknown-v0``.
+- ``saccl/RadSearch-free-v0``, ``saccl/RadSearch-fixed-v0``, ``saccl/RadSearch-unknown-v0``, ``saccl/RadSearch-sites-v0``.
 
 The episode length comes from the scenario (or the replayed case), so no TimeLimit wrapper is added.
 """
@@ -14,7 +14,7 @@ import gymnasium as gym
 
 __version__ = "0.1.0"
 
-BUILTIN_SCENARIOS = ("free", "fixed", "unknown")
+BUILTIN_SCENARIOS = ("free", "fixed", "unknown", "sites")
 _ENTRY = "saccl.task.env:RadSearchEnv"
 
 

@@ -79,9 +79,9 @@ def check_case(scenario: Scenario, case: Case, source_region: Region | None = No
 
 # ---------------------------------------------------------------------------------------------- built-ins
 def test_builtin_names_and_unknown_name_error():
-    assert builtin_scenarios() == ("fixed", "free", "unknown")
+    assert builtin_scenarios() == ("fixed", "free", "sites", "sites_mix", "unknown")
     msg = err(load_scenario, "fixd")
-    assert "unknown scenario 'fixd'" in msg and "fixed, free, unknown" in msg
+    assert "unknown scenario 'fixd'" in msg and "fixed, free, sites, sites_mix, unknown" in msg
 
 
 def test_builtins_match_the_documented_choices():
@@ -680,3 +680,58 @@ def test_sampled_starts_keep_the_footprint_clear_even_with_a_small_clearance():
         case = s.sample_case(rng)  # Case validation would raise on an overlapping start
         x, y = case.start_xy
         assert min(x, y, 20.0 - x, 20.0 - y) >= ROBOT_RADIUS_M
+
+
+# ---------------------------------------------------------------------------------------------- the sites family
+def test_sites_family_draws_within_its_documented_ranges():
+    s = load_scenario("sites")
+    rng = np.random.default_rng(11)
+    cases = [s.sample_case(rng) for _ in range(300)]
+    counts = [len(c.obstacles) for c in cases]
+    assert min(counts) == 0 and max(counts) == 7
+    for c in cases:
+        assert 6000.0 <= c.intensity_cpm <= 60000.0 and 600.0 <= c.background_cpm <= 3000.0
+        assert c.start_distance_m >= 10.0 and 0.0 <= c.start_xy[1] <= 5.0
+        for ob in c.obstacles:
+            assert not ob.known and all(1.5 <= v <= 3.5 for v in ob.size)
+            assert ob.mu_per_m == math.inf or 10.0 <= ob.mu_per_m <= 50.0
+            assert all(5.5 <= y <= 20.0 for _, y in ob.corners())
+        for i, a in enumerate(c.obstacles):  # corridors of at least min_gap_m = 1 m
+            assert all(a.distance_to(b) >= 1.0 - 1e-9 for b in c.obstacles[i + 1 :])
+    mus = [ob.mu_per_m for c in cases for ob in c.obstacles]
+    assert 0.4 < np.mean([m == math.inf for m in mus]) < 0.6  # full_block_fraction 0.5
+    assert 0.0 < min(c.snr for c in cases) < 0.05 < 0.15 < max(c.snr for c in cases)
+
+
+def test_full_block_fraction_zero_leaves_other_draws_unchanged():
+    base = {"name": "a", "unknown_obstacles": {"count": 2}}
+    s0 = Scenario.from_dict(base)
+    s1 = Scenario.from_dict({**base, "unknown_obstacles": {"count": 2, "full_block_fraction": 0.0}})
+    assert s0.sample_case(np.random.default_rng(4)) == s1.sample_case(np.random.default_rng(4))
+    s2 = Scenario.from_dict({**base, "unknown_obstacles": {"count": 2, "full_block_fraction": 1.0}})
+    assert all(ob.mu_per_m == math.inf for ob in s2.sample_case(np.random.default_rng(4)).obstacles)
+    msg = err(Scenario.from_dict, {**base, "unknown_obstacles": {"full_block_fraction": 1.5}})
+    assert "unknown_obstacles.full_block_fraction" in msg and "<= 1" in msg
+
+
+def test_source_mix_picks_components_by_weight_and_refuses_both_forms():
+    s = load_scenario("sites_mix")
+    rng = np.random.default_rng(2)
+    cases = [s.sample_case(rng) for _ in range(400)]
+    paper = [c for c in cases if c.background_cpm == 20.0]
+    assert all(c.intensity_cpm == 5520.0 for c in paper)
+    assert 0.17 < len(paper) / len(cases) < 0.33  # weight 1 of 4
+    assert all(600.0 <= c.background_cpm <= 3000.0 for c in cases if c.background_cpm != 20.0)
+    mix = [{"weight": 1.0, "intensity_cpm": 5520.0, "background_cpm": 20.0}]
+    msg = err(Scenario.from_dict, {"name": "a", "source": {"mix": mix, "background_cpm": 50.0}})
+    assert "source.mix" in msg and "not both" in msg
+    msg = err(Scenario.from_dict, {"name": "a", "source": {"mix": [{**mix[0], "weight": 0.0}]}})
+    assert "source.mix[0].weight" in msg
+
+
+def test_snr_is_the_free_space_rate_at_the_start_over_the_background():
+    d = load_scenario("fixed").sample_case(np.random.default_rng(0)).to_dict()
+    d.update(source_xy=[10.0, 15.0], start_xy=[10.0, 5.0], intensity_cpm=20000.0, background_cpm=1000.0)
+    assert Case.from_dict(d).snr == pytest.approx(20000.0 / 100.0 / 1000.0)
+    d.update(background_cpm=0.0)
+    assert Case.from_dict(d).snr == math.inf

@@ -16,6 +16,8 @@ from saccl.task.scenario import Case, Obstacle, load_scenario
 from saccl.task.testset import (
     FORMAT,
     PAPER_TESTSETS,
+    SITES_TESTSETS,
+    SNR_BANDS,
     VERSION,
     GroupSpec,
     TestCase,
@@ -25,6 +27,7 @@ from saccl.task.testset import (
     paper_testset,
     replica_seed,
     save_testset,
+    shipped_testset,
     shipped_testsets_dir,
 )
 from saccl.task.testset import testset_from_dict as parse_testset
@@ -321,3 +324,32 @@ def test_make_testset_cli(tmp_path):
 
 def test_scenario_fixture_is_the_builtin():
     assert load_scenario("unknown").unknown_obstacles.count == (1, 1)
+
+
+# ---------------------------------------------------------------------------------------------- the sites' sets
+def test_sites_sets_are_the_generated_ones_grouped_by_count_and_snr():
+    for name in SITES_TESTSETS:
+        ts = load_testset(name)
+        assert ts.cases == shipped_testset(name).cases and len(ts) == 100, name  # (the generator holds "inf")
+        for e in ts:
+            c = e.case
+            assert c.start_distance_m >= 10.0 and 600.0 <= c.background_cpm <= 3000.0
+            assert 6000.0 <= c.intensity_cpm <= 60000.0
+    obst = load_testset("sites_obstacles")
+    assert obst.groups == ("obst_0-1", "obst_2-3", "obst_4-5", "obst_6-7")
+    for e in obst:
+        lo, hi = (int(v) for v in e.group.removeprefix("obst_").split("-"))
+        assert lo <= len(e.case.obstacles) <= hi
+    snr = load_testset("sites_snr")
+    assert snr.groups == tuple(SNR_BANDS)
+    for e in snr:
+        lo, hi = SNR_BANDS[e.group]
+        assert lo <= e.case.snr < hi
+
+
+def test_snr_band_of_a_group_is_respected_and_checked():
+    ts = generate_testset("b", [GroupSpec("hi", 5, "sites", snr=(0.2, math.inf))], 3)
+    assert all(e.case.snr >= 0.2 for e in ts)
+    assert ts.generator["groups"][0]["snr"] == [0.2, math.inf]
+    with pytest.raises(ValueError, match="snr needs 0 <= lo < hi"):
+        GroupSpec("bad", 5, "sites", snr=(0.3, 0.1))

@@ -58,6 +58,7 @@ __all__ = [
     "Region",
     "SamplingError",
     "Scenario",
+    "SourceComponent",
     "SourceSpec",
     "UnknownObstacles",
     "builtin_scenarios",
@@ -448,6 +449,10 @@ class UnknownObstacles:
     0.5 m wide, is never walled into a pocket)."""
     avoid_start_region: bool = True
     """Keep footprints off the start region (the entrance zone is taken as surveyed)."""
+    full_block_fraction: Annotated[float, Ge(0), Le(1)] = 0.0
+    """Chance that a drawn obstacle is a full block (``mu_per_m`` = inf, RAD-A2C's opaque obstructions)
+    instead of drawing ``mu_per_m``; 0 (the default) draws no coin at all, so other scenarios' draws are
+    unchanged."""
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -466,15 +471,50 @@ class UnknownObstacles:
 
 
 @dataclass(frozen=True)
+class SourceComponent:
+    """One component of a ``SourceSpec.mix``: a weight and its own intensity and background ranges."""
+
+    weight: Annotated[float, Gt(0), Finite]
+    """Relative weight (the components' weights need not sum to 1)."""
+    intensity_cpm: Annotated[Range, Gt(0), Le(MAX_INTENSITY_CPM)]
+    """Count rate at 1 m from the source, CPM; lo > 0."""
+    background_cpm: Annotated[Range, Ge(0), Le(MAX_BACKGROUND_CPM)]
+    """Background rate, CPM; >= 0."""
+
+    __post_init__ = check_fields
+
+
+_PAPER_INTENSITY = Range(5520.0, 5520.0)
+_PAPER_BACKGROUND = Range(20.0, 20.0)
+
+
+@dataclass(frozen=True)
 class SourceSpec:
     """The point source. The paper's values are the defaults."""
 
-    intensity_cpm: Annotated[Range, Gt(0), Le(MAX_INTENSITY_CPM)] = Range(5520.0, 5520.0)
+    intensity_cpm: Annotated[Range, Gt(0), Le(MAX_INTENSITY_CPM)] = _PAPER_INTENSITY
     """Count rate at 1 m from the source (no attenuation), CPM; lo > 0."""
-    background_cpm: Annotated[Range, Ge(0), Le(MAX_BACKGROUND_CPM)] = Range(20.0, 20.0)
+    background_cpm: Annotated[Range, Ge(0), Le(MAX_BACKGROUND_CPM)] = _PAPER_BACKGROUND
     """Environmental background rate, CPM; >= 0."""
+    mix: tuple[SourceComponent, ...] = ()
+    """A mixture instead of the two ranges (domain randomisation over physics, e.g. the paper's 5520 / 20
+    CPM beside a bright site): each case picks one component by weight, then draws its intensity and
+    background. Empty (the default) = the two ranges above, which must then be left at their defaults."""
 
-    __post_init__ = check_fields
+    def __post_init__(self) -> None:
+        check_fields(self)
+        if self.mix and (self.intensity_cpm != _PAPER_INTENSITY or self.background_cpm != _PAPER_BACKGROUND):
+            raise ConfigError("give either intensity_cpm / background_cpm or mix, not both", "mix")
+
+    def sample(self, rng: np.random.Generator) -> tuple[float, float]:
+        """(intensity, background) CPM. Without ``mix``: one draw each (always, even for a fixed value).
+        With ``mix``: one draw picks the component, then one each."""
+        if not self.mix:
+            return self.intensity_cpm.sample(rng), self.background_cpm.sample(rng)
+        weights = np.array([c.weight for c in self.mix])
+        k = int(np.searchsorted(np.cumsum(weights) / weights.sum(), float(rng.random()), side="right"))
+        comp = self.mix[min(k, len(self.mix) - 1)]
+        return comp.intensity_cpm.sample(rng), comp.background_cpm.sample(rng)
 
 
 # ---------------------------------------------------------------------------------------------- Case
@@ -546,6 +586,19 @@ class Case:
                     f"{_fmt_xy(self.start_xy)} is {d:.3f} m from it{where}",
                     "start_xy",
                 )
+
+    @property
+    def start_distance_m(self) -> float:
+        """Start-to-source distance, m."""
+        return math.dist(self.start_xy, self.source_xy)
+
+    @property
+    def snr(self) -> float:
+        """Signal-to-noise ratio at the start: the source's free-space rate there over the background,
+        ``intensity_cpm / max(d, 1 m)^2 / background_cpm`` (dimensionless; obstacles are left out, so it
+        describes the site, not the line of sight; inf without background). See docs/scenarios.md."""
+        signal = self.intensity_cpm / max(self.start_distance_m, 1.0) ** 2
+        return signal / self.background_cpm if self.background_cpm > 0 else math.inf
 
     @property
     def known_obstacles(self) -> tuple[Obstacle, ...]:
@@ -717,13 +770,17 @@ class Scenario:
                 "(the robot's footprint)"
             )
 
-        intensity = self.source.intensity_cpm.sample(rng)
-        background = self.source.background_cpm.sample(rng)
+        intensity, background = self.source.sample(rng)
         dmin = self.min_start_source_distance_m
         n_layouts = LAYOUT_TRIES if self.unknown_obstacles.count[1] > 0 else 1
         rejected_source = rejected_start = rejected_distance = 0
+        placement_error: SamplingError | None = None
         for _ in range(n_layouts):
-            unknown = self._sample_unknown(rng, max_tries)
+            try:
+                unknown = self._sample_unknown(rng, max_tries)
+            except SamplingError as err:  # a crowded layout (e.g. 7 big boxes): draw a new one
+                placement_error = err
+                continue
             obstacles = self.obstacles + unknown
             boxes = [ob._box() for ob in obstacles]
             for _ in range(max_tries):
@@ -752,6 +809,8 @@ class Scenario:
                     obstacles=obstacles,
                     scenario=self.name,
                 )
+        if placement_error is not None and rejected_source + rejected_start + rejected_distance == 0:
+            raise placement_error
         raise SamplingError(
             f"scenario {self.name!r}: no valid case in {n_layouts * max_tries} tries "
             f"({n_layouts} obstacle layout(s)): source within clearance_m={_fmt(c)} m of an obstacle "
@@ -788,11 +847,14 @@ class Scenario:
                     continue
                 if start_box is not None and box.overlaps(start_box):
                     continue
+                mu = u.mu_per_m.sample(rng)
+                if u.full_block_fraction > 0 and float(rng.random()) < u.full_block_fraction:
+                    mu = math.inf
                 ob = Obstacle(
                     center=(cx, cy),
                     size=(sx, sy),
                     yaw=yaw,
-                    mu_per_m=u.mu_per_m.sample(rng),
+                    mu_per_m=mu,
                     height=u.height.sample(rng),
                     known=False,
                     name=f"unknown_{i}",

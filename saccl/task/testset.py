@@ -40,6 +40,7 @@ protocols (``eval/testsets/{free,fixed,unknown}.json``). No MuJoCo here.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,6 +57,9 @@ __all__ = [
     "FORMAT",
     "VERSION",
     "PAPER_TESTSETS",
+    "SHIPPED_TESTSETS",
+    "SITES_TESTSETS",
+    "SNR_BANDS",
     "GroupSpec",
     "TestCase",
     "TestSet",
@@ -65,10 +69,13 @@ __all__ = [
     "replica_seed",
     "resolve_testset_path",
     "save_testset",
+    "shipped_testset",
     "testset_from_dict",
 ]
 
 FORMAT = "saccl-testset"
+MAX_SNR_DRAWS = 10_000
+"""Cases drawn per accepted case of a group with an SNR band, at most."""
 MAX_TESTSET_BYTES = 64 * 1024 * 1024
 """Largest test-set file read (about 60,000 cases)."""
 VERSION = 1
@@ -263,10 +270,10 @@ def testset_from_dict(data: Any, source: str = "") -> TestSet:
 
 
 def resolve_testset_path(name_or_path: str | Path) -> Path:
-    """``"free"``/``"fixed"``/``"unknown"`` -> the shipped ``eval/testsets/<name>.json`` (in a source
+    """``"free"``/``"fixed"``/``"unknown"`` (or another ``SHIPPED_TESTSETS`` name) -> the shipped ``eval/testsets/<name>.json`` (in a source
     checkout); anything else is a path."""
     text = str(name_or_path)
-    if text in PAPER_TESTSETS and not Path(text).exists():
+    if text in SHIPPED_TESTSETS and not Path(text).exists():
         path = shipped_testsets_dir() / f"{text}.json"
         if not path.is_file():
             raise ConfigError(f"shipped test set {text!r} not found at {path} (needs a source checkout)")
@@ -339,6 +346,21 @@ class GroupSpec:
     """Dotted overrides of the scenario (``saccl.config.override``), e.g.
     ``{"unknown_obstacles.mu_per_m": 10.0, "min_start_source_distance_m": 1.0}``."""
 
+    snr: tuple[float, float] | None = None
+    """Keep only cases whose start SNR (``Case.snr``) lies in ``[lo, hi)`` (``hi`` may be inf), by
+    rejection; None = every case."""
+
+    def __post_init__(self) -> None:
+        if self.snr is not None:
+            lo, hi = (float(v) for v in self.snr)
+            if not (0.0 <= lo < hi) or math.isnan(hi):
+                raise ValueError(f"group {self.label!r}: snr needs 0 <= lo < hi, got {self.snr!r}")
+            object.__setattr__(self, "snr", (lo, hi))
+
+    def accepts(self, case: Case) -> bool:
+        """Whether ``case`` belongs to this group (its SNR band)."""
+        return self.snr is None or self.snr[0] <= case.snr < self.snr[1]
+
     def resolved(self) -> Scenario:
         sc = self.scenario if isinstance(self.scenario, Scenario) else load_scenario(self.scenario)
         return override(sc, dict(self.overrides)) if self.overrides else sc
@@ -370,7 +392,15 @@ def generate_testset(
         scenario = spec.resolved()
         case_rng, seed_rng = (np.random.default_rng(s) for s in child.spawn(2))
         for _ in range(spec.n_cases):
-            case = scenario.sample_case(case_rng)
+            for _ in range(MAX_SNR_DRAWS):
+                case = scenario.sample_case(case_rng)
+                if spec.accepts(case):
+                    break
+            else:
+                raise ValueError(
+                    f"group {spec.label!r}: no case with SNR in [{spec.snr[0]:g}, {spec.snr[1]:g}) in "
+                    f"{MAX_SNR_DRAWS} draws from scenario {scenario.name!r}"
+                )
             noise_seed = int(seed_rng.integers(0, 2**31 - 1))
             cases.append(TestCase(f"{name}-{len(cases):03d}", spec.label, noise_seed, case))
         provenance_groups.append(
@@ -379,6 +409,7 @@ def generate_testset(
                 "n_cases": spec.n_cases,
                 "scenario": scenario.name,
                 "overrides": dict(spec.overrides),
+                **({"snr": list(spec.snr)} if spec.snr is not None else {}),
                 "scenario_dict": scenario.to_dict(),
             }
         )
@@ -440,6 +471,51 @@ PAPER_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {
         "the unknown obstacle at mu = 0.1 cm^-1, 50 at 0.2 cm^-1, 20 uniform in 0.1-0.2 cm^-1.",
     ),
 }
+
+
+# ---------------------------------------------------------------------------------------------- the sites' protocols
+#: SNR bands of the ``sites_snr`` set (``Case.snr``: the source's free-space rate at the start over the
+#: background): low < 0.05 <= medium < 0.15 <= high. In the ``sites`` scenario about 27% / 43% / 30% of
+#: the cases fall in each (2000 draws).
+SNR_BANDS: dict[str, tuple[float, float]] = {
+    "snr_low": (0.0, 0.05),
+    "snr_medium": (0.05, 0.15),
+    "snr_high": (0.15, math.inf),
+}
+
+#: The bright, cluttered sites (scenario ``sites``, docs/scenarios.md): name -> (seed, groups, description).
+SITES_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {
+    "sites_obstacles": (
+        20261215,
+        tuple(
+            GroupSpec(f"obst_{lo}-{hi}", 25, "sites", {"unknown_obstacles.count": [lo, hi]})
+            for lo, hi in ((0, 1), (2, 3), (4, 5), (6, 7))
+        ),
+        "Bright, cluttered sites (scenario sites: 6,000-60,000 CPM at 1 m over 600-3,000 CPM, boxes half "
+        "full blocks), by unknown-obstacle count: 25 cases each with 0-1, 2-3, 4-5 and 6-7 boxes.",
+    ),
+    "sites_snr": (
+        20261216,
+        (
+            GroupSpec("snr_low", 34, "sites", snr=SNR_BANDS["snr_low"]),
+            GroupSpec("snr_medium", 33, "sites", snr=SNR_BANDS["snr_medium"]),
+            GroupSpec("snr_high", 33, "sites", snr=SNR_BANDS["snr_high"]),
+        ),
+        "Bright, cluttered sites (scenario sites, 0-7 boxes), by start SNR (source's free-space rate at the "
+        "start over the background): low < 0.05 (34 cases), medium 0.05-0.15 (33), high >= 0.15 (33).",
+    ),
+}
+
+#: Every shipped test set (``eval/testsets/<name>.json``), found by name by ``load_testset``.
+SHIPPED_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {**PAPER_TESTSETS, **SITES_TESTSETS}
+
+
+def shipped_testset(name: str) -> TestSet:
+    """Any shipped test set (the paper's or the sites'), generated afresh."""
+    if name not in SHIPPED_TESTSETS:
+        raise ConfigError(f"unknown shipped test set {name!r}; valid: {', '.join(SHIPPED_TESTSETS)}")
+    seed, groups, description = SHIPPED_TESTSETS[name]
+    return generate_testset(name, groups, seed, description=description)
 
 
 def paper_testset(name: str) -> TestSet:

@@ -299,3 +299,29 @@ def test_observation_layout_names_the_parts_of_the_vector():
     assert after[at["history_readings"]][0] == pytest.approx(before[at["reading"]][0])
     assert after[at["history_actions"]][:2] == pytest.approx([0.0, 1.0], abs=1e-6)
     assert np.all(np.abs(after[at["belief"]]) <= 1.5)
+
+
+def test_background_relative_speed_rule_keys_the_tiers_on_the_source_not_the_background():
+    rule = SpeedConfig(reference="case")
+    assert [rule.speed(c, 1500.0) for c in (2000.0, 2600.0, 7000.0)] == [1.0, 0.8, 0.6]
+    assert SpeedConfig().speed(2000.0) == 0.8  # the paper's absolute rule: background alone is "medium"
+    # A bright site, source far away: the absolute rule crawls at 0.8 m/s, the relative ones drive at 1.0.
+    case = free_case(source=(18.0, 18.0), start=(2.0, 2.0), background_cpm=2000.0, intensity_cpm=6000.0)
+    speeds = {}
+    for ref in ("absolute", "case", "estimate"):
+        env = RadSearchEnv("free", config={"speed": {"reference": ref}})
+        env.reset(seed=1, options={"case": case})
+        speeds[ref] = [env.step(np.array([0.0, 1.0]))[4]["speed_m_s"] for _ in range(6)]
+    assert set(speeds["absolute"]) == {0.8}
+    assert set(speeds["case"]) == {1.0} and set(speeds["estimate"]) == {1.0}
+    with pytest.raises(ConfigError, match="reference"):
+        RadSearchEnv("free", config={"speed": {"reference": "relative"}})
+
+
+def test_reading_scale_neither_saturates_nor_vanishes_over_the_sites_range():
+    """log10(1 + cpm) / log10(1 + 1e6): 20 CPM -> 0.22, 3000 -> 0.58, 60,000 at 0.1 m -> 1.13 (cap 1.5)."""
+    env = RadSearchEnv("free")
+    scale = env._scaled_reading
+    values = [scale(c) for c in (20.0, 600.0, 3000.0, 63000.0, 6.0e6 + 3000.0)]
+    assert values == sorted(values) and 0.2 < values[0] and values[-1] < 1.2 < 1.5
+    assert scale(3000.0) - scale(600.0) > 0.1  # backgrounds stay apart

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -21,6 +21,7 @@ from saccl.config import (
     check_fields,
     from_dict,
 )
+from saccl.estimation.background import background_cpm
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
 from saccl.sim.drive import DiffDriveController, DriveConfig
@@ -47,6 +48,12 @@ class SpeedConfig:
     """Speed in the low, medium and high tiers, m/s."""
     constant_speed_m_s: Annotated[float, Gt(0), Le(2.0)] = 1.0
     """Speed when ``adaptive`` is False, m/s."""
+    reference: Literal["absolute", "case", "estimate"] = "absolute"
+    """What the tiers compare with ``thresholds_cpm``: ``absolute`` (the paper) the reading itself;
+    ``case`` the reading less the case's background (a surveyed site); ``estimate`` the reading less a
+    background estimated on line from the episode's readings so far (``saccl.estimation.background``: their
+    25% quantile, corrected for Poisson noise). The relative forms keep the tiers about the source where
+    the background alone exceeds 1000 CPM."""
 
     def __post_init__(self) -> None:
         check_fields(self)  # speeds in (0, 2] m/s: the wheels top out near 1.6 m/s
@@ -54,16 +61,20 @@ class SpeedConfig:
         if not 0 <= lo <= hi:
             raise ConfigError(f"need 0 <= low <= high, got {self.thresholds_cpm}", path="thresholds_cpm")
 
-    def tier(self, reading_cpm: float) -> int:
-        """0 = low, 1 = medium, 2 = high radiation tier."""
+    def tier(self, reading_cpm: float, background_cpm: float = 0.0) -> int:
+        """0 = low, 1 = medium, 2 = high radiation tier, of ``reading_cpm - background_cpm`` (pass the
+        background that ``reference`` names; 0 for ``absolute``)."""
         if not self.adaptive:
             return 0
         lo, hi = self.thresholds_cpm
-        return 0 if reading_cpm < lo else (1 if reading_cpm <= hi else 2)
+        value = reading_cpm - background_cpm
+        return 0 if value < lo else (1 if value <= hi else 2)
 
-    def speed(self, reading_cpm: float) -> float:
+    def speed(self, reading_cpm: float, background_cpm: float = 0.0) -> float:
         """Commanded speed for the next control period, m/s."""
-        return self.speeds_m_s[self.tier(reading_cpm)] if self.adaptive else self.constant_speed_m_s
+        if not self.adaptive:
+            return self.constant_speed_m_s
+        return self.speeds_m_s[self.tier(reading_cpm, background_cpm)]
 
 
 @dataclass(frozen=True)
@@ -289,6 +300,7 @@ class RadSearchEnv(gym.Env):
 
         reading = self._measure()
         self._reading_cpm = reading.cpm
+        self._readings_cpm = [reading.cpm]
         self._max_reading_cpm = reading.cpm
         self._steps = 0
         self._path_length_m = 0.0
@@ -314,8 +326,9 @@ class RadSearchEnv(gym.Env):
 
         cfg = self.config
         w = self.world
-        speed = cfg.speed.speed(self._reading_cpm)
-        tier = cfg.speed.tier(self._reading_cpm)
+        background = self._speed_background_cpm()
+        speed = cfg.speed.speed(self._reading_cpm, background)
+        tier = cfg.speed.tier(self._reading_cpm, background)
         # R_o looks along the intended path from where the robot is now.
         x0, y0, _ = w.robot_pose()
         obstacle_term = 0.0
@@ -342,6 +355,7 @@ class RadSearchEnv(gym.Env):
 
         reading = self._measure()
         previous, self._reading_cpm = self._reading_cpm, reading.cpm
+        self._readings_cpm.append(reading.cpm)
         distance = math.hypot(x1 - self.case.source_xy[0], y1 - self.case.source_xy[1])
         success = distance <= self.case.success_radius_m
         rw = cfg.reward
@@ -438,6 +452,15 @@ class RadSearchEnv(gym.Env):
             self.estimator.update(detector[:2], reading.counts, self.case.dwell_s)
             self._estimate = self.estimator.estimate()
         return reading
+
+    def _speed_background_cpm(self) -> float:
+        """The background the speed rule subtracts (``SpeedConfig.reference``), CPM."""
+        ref = self.config.speed.reference
+        if ref == "case":
+            return self.case.background_cpm
+        if ref == "estimate":
+            return background_cpm(self._readings_cpm, self.case.dwell_s)
+        return 0.0
 
     def _scaled_reading(self, cpm: float) -> float:
         return min(1.5, math.log10(1.0 + cpm) * self._log_scale)

@@ -9,6 +9,7 @@ from saccl.config import ConfigError
 from saccl.evaluation.baselines import (
     BASELINES,
     Decoded,
+    GradientConfig,
     GradientPolicy,
     ObservationDecoder,
     RandomPolicy,
@@ -36,6 +37,10 @@ def case(source=(10.0, 9.0), start=(10.0, 2.0), yaw=math.pi / 2, obstacles=(), m
 
 def run(policy, c, seed=0, env=None):
     env = env or RadSearchEnv("free")
+    if hasattr(policy, "set_site"):  # as the evaluation does: the site map (its background, for gradient)
+        from saccl.estimation.filter import SiteMap
+
+        policy.set_site(SiteMap.from_case(c))
     policy.reset(seed)
     obs, info = env.reset(seed=seed, options={"case": c})
     actions = []
@@ -149,3 +154,64 @@ def test_gradient_policy_goes_around_an_obstacle_in_the_way():
     )
     assert success
     assert info["collisions"] <= 5
+
+
+def _sweep_readings(policy, background_cpm, n=40, seed=0):
+    rng = np.random.default_rng(seed)
+    obs_cfg = ObservationConfig()
+    scale = math.log10(1.0 + obs_cfg.reading_scale_cpm)
+    policy.reset(0)
+    for counts in rng.poisson(background_cpm / 60.0, size=n):
+        obs = np.zeros(obs_cfg.size(), dtype=np.float32)
+        obs[0] = math.log10(1.0 + counts * 60.0) / scale
+        obs[1], obs[3], obs[4] = 1.0, -0.8, -0.8  # heading +x, at (2, 2) m: far from any source
+        obs[5 : 5 + obs_cfg.n_ranges] = 1.0
+        policy.act(obs)
+
+
+@pytest.mark.parametrize("background", [600.0, 1500.0, 3000.0])
+def test_gradient_estimates_the_background_and_does_not_climb_on_it(background):
+    pol = GradientPolicy(GradientConfig(background="estimate"))
+    _sweep_readings(pol, background)
+    assert pol.background_cpm() == pytest.approx(background, rel=0.15)
+    detect, lose = pol.thresholds_cpm()
+    assert background < lose < detect < 1.6 * background
+    assert not pol.state.climbing  # background alone never looks like a source
+    # The fixed thresholds of the paper's sites would climb on background noise at once.
+    fixed = GradientPolicy(GradientConfig(adapt_to_background=False))
+    _sweep_readings(fixed, background)
+    assert fixed.state.climbing
+
+
+def test_gradient_keeps_the_papers_thresholds_at_20_cpm():
+    pol = GradientPolicy(GradientConfig(background="estimate"))
+    _sweep_readings(pol, 20.0)
+    assert pol.thresholds_cpm() == (180.0, 60.0)
+
+
+def test_gradient_finds_a_strong_source_over_a_bright_background():
+    c = Case(
+        arena=(20.0, 20.0),
+        source_xy=(12.0, 9.0),
+        intensity_cpm=30000.0,
+        background_cpm=1500.0,
+        start_xy=(10.0, 2.0),
+        start_yaw=math.pi / 2,
+        success_radius_m=0.5,
+        max_steps=120,
+        dwell_s=1.0,
+    )
+    for background in ("site", "estimate"):
+        info, term, _ = run(GradientPolicy(GradientConfig(background=background)), c)
+        assert term, (background, info["distance_m"])
+
+
+def test_gradient_takes_the_site_maps_background_when_given():
+    from saccl.estimation.filter import SiteMap
+
+    pol = GradientPolicy()
+    pol.set_site(
+        SiteMap(arena_m=(20.0, 20.0), boxes=np.zeros((0, 5)), mu_per_m=np.zeros(0), background_cpm=900.0)
+    )
+    pol.reset(0)
+    assert pol.background_cpm() == 900.0

@@ -28,10 +28,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from statistics import NormalDist
+from typing import Annotated, Literal
 
 import numpy as np
 
-from saccl.config import ConfigError
+from saccl.config import ConfigError, Ge, Gt, Le, check_fields
+from saccl.estimation.background import background_cpm, reading_sigma_cpm
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
 from saccl.sim.drive import wrap_angle
@@ -159,8 +162,34 @@ class GradientConfig:
     """Steps over which less than ``stuck_distance_m`` of progress counts as stuck."""
     stuck_distance_m: float = 1.0
     """See ``stuck_window``, m; when stuck the wall-following side flips and a sweep waypoint is skipped."""
+    adapt_to_background: bool = True
+    """Set the thresholds from the background (below); False = ``detect_cpm`` and ``lose_cpm`` alone (the
+    paper's 20 CPM sites)."""
+    background: Literal["site", "estimate"] = "site"
+    """Where the background comes from: ``site`` = the site map's surveyed value when the evaluation gives
+    one (``set_site``, as for the ``pf_*`` baselines), else the estimate; ``estimate`` = always the on-line
+    estimate from the policy's own readings (the ``gradient_online`` baseline)."""
+    background_quantile: Annotated[float, Gt(0), Le(0.5)] = 0.25
+    """The background estimate is this quantile of the sweep's readings, corrected for Poisson noise
+    (``saccl.estimation.background``); readings taken while climbing are left out (they hold the source)."""
+    detect_sigma: Annotated[float, Ge(0)] = 3.0
+    """Climb when the mean of the last ``detect_window`` readings reaches max(``detect_cpm``, B + this many
+    standard deviations of that mean at the background rate B)."""
+    lose_sigma: Annotated[float, Ge(0)] = 1.0
+    """Back to the sweep when the mean of the last ``lose_window`` readings falls below max(``lose_cpm``,
+    B + this many standard deviations of that mean)."""
+    dispersion_window: Annotated[int, Ge(0)] = 6
+    """Also climb when the last this many readings vary far more than Poisson noise at their mean allows
+    (a chi-square test at ``dispersion_p``): a field with a gradient, e.g. a start near a source, where
+    the readings themselves lift the background estimate. 0 = off (and off with ``adapt_to_background``
+    False)."""
+    dispersion_p: Annotated[float, Gt(0.5), Le(0.999999)] = 0.999
+    """Confidence of that test (a flat field triggers it with probability 1 - p per step)."""
+    dwell_s: Annotated[float, Gt(0)] = 1.0
+    """Dwell of one reading, s (the Poisson noise of the thresholds); the shipped sets' 1 s."""
 
     def __post_init__(self) -> None:
+        check_fields(self)
         for name in ("detect_window", "lose_window", "fit_window", "waypoint_patience", "stuck_window"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"must be >= 1, got {getattr(self, name)}", name)
@@ -193,6 +222,8 @@ class _GradientState:
     side: int = 0
     step: int = 0
     unstuck_at: int = 0
+    sweep_cpm: list[float] = field(default_factory=list)
+    """Readings taken while sweeping (the background estimate's sample)."""
 
 
 class GradientPolicy:
@@ -212,6 +243,12 @@ class GradientPolicy:
         self.config = config or GradientConfig()
         self.decode = ObservationDecoder(obs_config, arena_m)
         self.state = _GradientState()
+        self.site_background_cpm: float | None = None
+        """The site map's background, CPM (``set_site``); None = not given."""
+
+    def set_site(self, site: SiteMap) -> None:
+        """The map of the next episodes: ``gradient`` uses only its surveyed background."""
+        self.site_background_cpm = site.background_cpm
 
     def reset(self, seed: int | None) -> None:
         self.state = _GradientState()
@@ -338,6 +375,53 @@ class GradientPolicy:
                 return True
         return False
 
+    # ------------------------------------------------------------------ background
+    def background_cpm(self) -> float:
+        """The background, CPM: the site map's (``background`` = ``site`` and a map given), else the
+        estimate from the sweep's readings so far (0 before any), lowered by one
+        standard error of the quantile (about 1.36 sigma / sqrt(n) for the 25% one): with few readings, near
+        a source at the start, it is not yet taken for the background."""
+        s, c = self.state, self.config
+        if c.background == "site" and self.site_background_cpm is not None:
+            return self.site_background_cpm
+        # The sweep's readings once there are enough; before that (a climb started early) all of them, so
+        # that a climb on background noise still ends when the estimate matures.
+        readings = s.sweep_cpm if len(s.sweep_cpm) >= c.fit_window else s.cpm
+        b = background_cpm(readings, c.dwell_s, c.background_quantile)
+        q = c.background_quantile
+        z = NormalDist().inv_cdf(q)
+        se = math.sqrt(q * (1.0 - q) / max(len(readings), 1)) / NormalDist().pdf(z)
+        return max(0.0, b - se * reading_sigma_cpm(b, c.dwell_s))
+
+    def thresholds_cpm(self) -> tuple[float, float]:
+        """(detect, lose) thresholds on the mean reading, CPM: the configured ones, raised to the background
+        estimate plus ``detect_sigma`` / ``lose_sigma`` standard deviations of the window's mean. At the
+        paper's 20 CPM the configured 180 / 60 CPM are the larger, so nothing changes there."""
+        c = self.config
+        if not c.adapt_to_background:
+            return c.detect_cpm, c.lose_cpm
+        b = self.background_cpm()
+        detect = b + c.detect_sigma * reading_sigma_cpm(b, c.dwell_s, c.detect_window)
+        lose = b + c.lose_sigma * reading_sigma_cpm(b, c.dwell_s, c.lose_window)
+        return max(c.detect_cpm, detect), max(c.lose_cpm, lose)
+
+    def _overdispersed(self) -> bool:
+        """Whether the last ``dispersion_window`` readings spread more than Poisson noise allows (chi-square
+        with n - 1 degrees of freedom at ``dispersion_p``, Wilson-Hilferty approximation)."""
+        c = self.config
+        n = c.dispersion_window
+        if not c.adapt_to_background or n < 3 or len(self.state.cpm) < n:
+            return False
+        r = np.asarray(self.state.cpm[-n:])
+        mean = float(r.mean())
+        if mean <= 0.0:
+            return False
+        chi2 = float(((r - mean) ** 2).sum()) / (mean * 60.0 / c.dwell_s)
+        dof = n - 1
+        z = NormalDist().inv_cdf(c.dispersion_p)
+        limit = dof * (1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))) ** 3
+        return chi2 > limit
+
     # ------------------------------------------------------------------ act
     def act(self, obs: np.ndarray) -> np.ndarray:
         d = self.decode(obs)
@@ -345,13 +429,16 @@ class GradientPolicy:
         s.xs.append(d.x_m)
         s.ys.append(d.y_m)
         s.cpm.append(d.reading_cpm)
+        if not s.climbing:
+            s.sweep_cpm.append(d.reading_cpm)
         s.step += 1
+        detect_cpm, lose_cpm = self.thresholds_cpm()
         recent = float(np.mean(s.cpm[-c.detect_window :]))
-        if not s.climbing and recent >= c.detect_cpm:
+        if not s.climbing and (recent >= detect_cpm or self._overdispersed()):
             s.climbing = True
             s.climb_start = max(0, len(s.cpm) - c.detect_window)
         elif s.climbing and len(s.cpm) - s.climb_start >= c.lose_window:
-            if float(np.mean(s.cpm[-c.lose_window :])) < c.lose_cpm:
+            if float(np.mean(s.cpm[-c.lose_window :])) < lose_cpm:
                 s.climbing = False  # resume the sweep where it was left
 
         if self._stuck() and not s.climbing and s.waypoints:
@@ -400,6 +487,7 @@ class PFGreedyPolicy(GradientPolicy):
 
     def set_site(self, site: SiteMap) -> None:
         """The map of the next episodes (call before ``reset``)."""
+        super().set_site(site)
         self.site = site
         self.decode.arena_m = site.arena_m
 
@@ -506,7 +594,7 @@ class PFInfotaxisPolicy(PFGreedyPolicy):
 
 
 # ---------------------------------------------------------------------------------------------- registry
-BASELINES = ("random", "gradient", "pf_greedy", "pf_infotaxis")
+BASELINES = ("random", "gradient", "gradient_online", "pf_greedy", "pf_infotaxis")
 
 
 def make_baseline(
@@ -522,8 +610,9 @@ def make_baseline(
     obs_cfg = env_config.observation
     if name == "random":
         return RandomPolicy(seed)
-    if name == "gradient":
-        return GradientPolicy(obs_config=obs_cfg, arena_m=arena_m)
+    if name in ("gradient", "gradient_online"):
+        background = "site" if name == "gradient" else "estimate"
+        return GradientPolicy(GradientConfig(background=background), obs_config=obs_cfg, arena_m=arena_m)
     if name in ("pf_greedy", "pf_infotaxis"):
         cls = PFGreedyPolicy if name == "pf_greedy" else PFInfotaxisPolicy
         return cls(obs_cfg.estimator, obs_config=obs_cfg, arena_m=arena_m, speed=env_config.speed, seed=seed)

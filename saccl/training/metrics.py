@@ -69,12 +69,7 @@ class MetricLogger:
         if fields is None:
             return
         keep = [r for r in rows if r.get(column) not in (None, "") and int(float(r[column])) <= last]
-        tmp = path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=fields)
-            w.writeheader()
-            w.writerows(keep)
-        tmp.replace(path)
+        _rewrite(path, fields, keep)
 
     @staticmethod
     def _extend_header(path: Path, fields: list[str]) -> list[str]:
@@ -88,12 +83,7 @@ class MetricLogger:
         if not missing:
             return header or fields
         header += missing
-        tmp = path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=header)
-            w.writeheader()
-            w.writerows(rows)
-        tmp.replace(path)
+        _rewrite(path, header, rows)
         return header
 
     def log(self, table: str, row: Mapping[str, Any], step: int, prefix: str | None = None) -> None:
@@ -150,6 +140,16 @@ class MetricLogger:
         if self.tb is not None:
             self.tb.close()
             self.tb = None
+
+
+def _rewrite(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> None:
+    """Replace the CSV table at ``path`` (through a temporary file and a rename)."""
+    tmp = path.with_suffix(".csv.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+    tmp.replace(path)
 
 
 def _plain(value: Any) -> Any:

@@ -3,10 +3,13 @@
     python eval/evaluate.py gradient fixed                       # baseline on eval/testsets/fixed.json
     python eval/evaluate.py runs/my_run eval/testsets/unknown.json --noise-seeds 3 --out runs/eval/x
     python eval/evaluate.py saccl_ckpt/ free --record runs/rrd --video runs/vid --video-cases 0,3,7
+    python eval/evaluate.py gradient fixed --ray                   # cases sharded over a local Ray
+    python eval/evaluate.py runs/my_run unknown --ray HEAD:6379    # ... or over a running cluster
 
 Writes OUT/episodes.csv (one row per episode), OUT/summary.md and OUT/summary.json (per test set and
 subgroup), OUT/paths.png and OUT/sources.png. Runs on one core; the same policy and test set give
-identical numbers. Protocol and formats: docs/evaluation.md.
+identical numbers. Protocol and formats: docs/evaluation.md. With ``--ray`` the cases run on Ray workers
+(one core each) and the outputs are those of the serial run (docs/distributed.md).
 """
 
 from __future__ import annotations
@@ -78,6 +81,20 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--video-fps", type=int_in(1, 120), default=4)
     p.add_argument("--video-format", default="gif", choices=("gif", "mp4"))
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="shard the cases over Ray workers: a local Ray (no ADDRESS) or a cluster (auto, HOST:PORT)",
+    )
+    p.add_argument(
+        "--ray-workers", type=int_in(1), default=None, help="Ray workers (default: the cluster's CPUs)"
+    )
+    p.add_argument(
+        "--ray-cpus", type=int_in(1), default=None, help="CPUs of a local Ray (default: all of them)"
+    )
     return p.parse_args(argv)
 
 
@@ -121,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
         set_single_thread()  # after loading: a trained policy brings torch
         config = EvalConfig(noise_seeds=args.noise_seeds, progress=not args.no_progress)
         env_for_case = None
-        if args.record is not None or args.video is not None or args.video_cases:
+        recording = args.record is not None or args.video is not None or bool(args.video_cases)
+        if recording:
             env_for_case = RecordingEnvs(
                 loaded.env_config,
                 testset,
@@ -132,15 +150,21 @@ def main(argv: list[str] | None = None) -> int:
                 video_fps=args.video_fps,
                 video_format=args.video_format,
             )
+        if args.ray is not None:
+            if env_for_case is not None:  # built only to check the options; the workers record
+                env_for_case.close()
+                env_for_case = None
+            result = _evaluate_on_ray(args, loaded.name, testset, config, recording, video_cases)
     except user_errors() as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
-    try:
-        result = evaluate(loaded, testset, config, env_for_case=env_for_case)
-    finally:
-        if env_for_case is not None:
-            env_for_case.close()
+    if args.ray is None:
+        try:
+            result = evaluate(loaded, testset, config, env_for_case=env_for_case)
+        finally:
+            if env_for_case is not None:
+                env_for_case.close()
     try:
         write_report(result, out, plot_cases=plot_cases, plots=not args.no_plots)
     except OSError as err:
@@ -151,6 +175,32 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(result.episodes)} episodes in {result.wall_time_s:.1f} s ({result.episodes_per_s:.2f} episodes/s); wrote {out}"
     )
     return 0
+
+
+def _evaluate_on_ray(args, name, testset, config, recording, video_cases):
+    """The same evaluation with the cases on Ray workers (a local Ray unless ``--ray ADDRESS``)."""
+    from saccl.evaluation.distributed import RecordOptions, evaluate_distributed, init_ray, require_ray
+
+    ray = require_ray()
+    started = init_ray(None if args.ray == "local" else args.ray, num_cpus=args.ray_cpus)
+    record = None
+    if recording:
+        record = RecordOptions(
+            record_dir=None if args.record is None else str(args.record.resolve()),
+            record_frames_every=args.record_frames_every,
+            video_dir=None if args.video is None else str(args.video.resolve()),
+            video_cases=tuple(video_cases),
+            video_fps=args.video_fps,
+            video_format=args.video_format,
+        )
+    policy = args.policy if not Path(args.policy).exists() else str(Path(args.policy).resolve())
+    try:
+        return evaluate_distributed(
+            policy, testset, config, name=name, num_workers=args.ray_workers, seed=args.seed, record=record
+        )
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def _positions(indices: list[int], chosen: list[int], flag: str) -> list[int]:

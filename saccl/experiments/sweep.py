@@ -6,6 +6,10 @@ with a budget, target or wall-clock stop) is skipped; one with a checkpoint resu
 anything else starts over. So a sweep stopped at any moment (a session's end, SIGTERM, a crash) continues
 where it was when the same command runs again.
 
+``engine="ray"`` (``--engine ray [--address ADDR]``) runs every job as a Ray task instead
+(``saccl.experiments.ray_sweep``): the same command, ``num_cpus`` CPUs each, retried from its checkpoint
+when it dies (docs/distributed.md).
+
 Jobs run in a fixed order: seed 0 of the default method in every scenario first, then scenario by scenario,
 seed 0 of every variant before seed 1, so a stopped sweep leaves the most complete table it could.
 """
@@ -59,6 +63,12 @@ class SweepConfig:
     """Jobs at once (one core each)."""
     checkpoint_every: int = 100
     """Episodes between checkpoints: at most this much is retrained after a stop."""
+    engine: str = "subprocess"
+    """``subprocess`` (``parallel`` local processes) or ``ray`` (one Ray task per job)."""
+    num_cpus: int = 1
+    """Ray engine: CPUs per job (also its trainer's ``--threads``)."""
+    max_retries: int = 3
+    """Ray engine: retries of a job whose task died or whose trainer failed (each resumes)."""
     overrides: Mapping[str, Any] = field(default_factory=dict)
     """Extra dotted ``TrainConfig`` overrides for every job (``--set``), e.g. small networks for a smoke run;
     the same for all, so the budgets stay equal."""
@@ -77,6 +87,12 @@ class SweepConfig:
             raise ConfigError(f"must be > 0, got {self.max_wall_clock_s}", "max_wall_clock_s")
         if self.parallel < 1:
             raise ConfigError(f"must be >= 1, got {self.parallel}", "parallel")
+        if self.engine not in ("subprocess", "ray"):
+            raise ConfigError(f"must be 'subprocess' or 'ray', got {self.engine!r}", "engine")
+        if self.num_cpus < 1:
+            raise ConfigError(f"must be >= 1, got {self.num_cpus}", "num_cpus")
+        if self.max_retries < 0:
+            raise ConfigError(f"must be >= 0, got {self.max_retries}", "max_retries")
 
 
 @dataclass(frozen=True)
@@ -87,7 +103,8 @@ class Job:
 
     @property
     def name(self) -> str:
-        return f"{self.scenario}__{self.variant}__{self.seed}"
+        scenario = Path(self.scenario).stem if self.scenario.endswith((".yaml", ".yml")) else self.scenario
+        return f"{scenario}__{self.variant}__{self.seed}"
 
 
 def plan(cfg: SweepConfig) -> list[Job]:
@@ -116,7 +133,7 @@ def job_state(run_dir: Path) -> str:
     return "new"
 
 
-def _command(cfg: SweepConfig, job: Job, state: str) -> list[str]:
+def _command(cfg: SweepConfig, job: Job, state: str, threads: int = 1) -> list[str]:
     run_dir = cfg.runs_dir / job.name
     if state == "partial":
         return [sys.executable, str(TRAIN_SCRIPT), "--resume", str(run_dir)]
@@ -128,7 +145,7 @@ def _command(cfg: SweepConfig, job: Job, state: str) -> list[str]:
         "--seed", str(job.seed),
         "--episodes", str(cfg.episodes),
         "--wall-clock-s", str(cfg.max_wall_clock_s),
-        "--threads", "1",
+        "--threads", str(threads),
         "--out", str(cfg.runs_dir),
         "--run-name", job.name,
         "--set", f"checkpoint.every_episodes={cfg.checkpoint_every}",
@@ -136,12 +153,19 @@ def _command(cfg: SweepConfig, job: Job, state: str) -> list[str]:
     ]  # fmt: skip
 
 
-def run_sweep(cfg: SweepConfig, *, log: Callable[[str], None] = print) -> dict[str, str]:
+def run_sweep(
+    cfg: SweepConfig, *, log: Callable[[str], None] = print, address: str | None = None
+) -> dict[str, str]:
     """Train every job that is not done, ``cfg.parallel`` at a time. Returns job name -> final state.
 
     SIGTERM / SIGINT are passed on to the running trainings, which checkpoint and exit; the sweep then
-    returns, and the same call later resumes them.
+    returns, and the same call later resumes them. ``cfg.engine == "ray"``: every job a Ray task
+    (``ray_sweep.run_sweep_ray``) on the cluster at ``address`` or a local one.
     """
+    if cfg.engine == "ray":
+        from saccl.experiments.ray_sweep import run_sweep_ray
+
+        return run_sweep_ray(cfg, address=address, log=log)
     cfg.runs_dir.mkdir(parents=True, exist_ok=True)
     pending = [j for j in plan(cfg) if job_state(cfg.runs_dir / j.name) != "done"]
     log(f"[sweep] {len(plan(cfg)) - len(pending)} of {len(plan(cfg))} jobs done; {len(pending)} to run")
@@ -191,13 +215,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--runs-dir", type=Path, default=SweepConfig.runs_dir)
     p.add_argument("--scenarios", default=",".join(SweepConfig.scenarios))
     p.add_argument("--parallel", type=int, default=SweepConfig.parallel)
+    p.add_argument("--engine", choices=("subprocess", "ray"), default=SweepConfig.engine)
+    p.add_argument("--address", default=None, help="Ray engine: a cluster (auto, HOST:PORT); default local")
+    p.add_argument("--num-cpus", type=int, default=SweepConfig.num_cpus, help="Ray engine: CPUs per job")
+    p.add_argument("--max-retries", type=int, default=SweepConfig.max_retries)
     args = p.parse_args(argv)
     cfg = SweepConfig(
         scenarios=tuple(s for s in args.scenarios.split(",") if s),
         runs_dir=args.runs_dir,
         parallel=args.parallel,
+        engine=args.engine,
+        num_cpus=args.num_cpus,
+        max_retries=args.max_retries,
     )
-    states = run_sweep(cfg)
+    states = run_sweep(cfg, address=args.address)
     print(json.dumps(states, indent=1))
     return 0
 

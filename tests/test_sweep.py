@@ -1,0 +1,116 @@
+"""The ablation sweep: job order and command (the default subprocess engine), and the Ray engine: each job a
+Ray task, and a task whose worker is SIGKILLed in the middle is retried and resumes from its checkpoint."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from saccl.config import ConfigError
+from saccl.experiments.sweep import Job, SweepConfig, _command, plan
+
+
+def test_default_engine_command_and_order_are_unchanged():
+    cfg = SweepConfig(scenarios=("fixed",), seeds={"saccl": 1, "saccl_belief": 1})
+    assert cfg.engine == "subprocess"
+    assert [j.name for j in plan(cfg)] == ["fixed__saccl_belief__0", "fixed__saccl__0"]
+    cmd = _command(cfg, Job("fixed", "saccl", 0), "new")
+    assert cmd[cmd.index("--threads") + 1] == "1"
+    assert cmd[-2:] == ["--set", "checkpoint.every_episodes=100"]
+    assert _command(cfg, Job("fixed", "saccl", 0), "partial")[-2:] == [
+        "--resume",
+        str(cfg.runs_dir / "fixed__saccl__0"),
+    ]
+
+
+def test_engine_options_are_checked():
+    with pytest.raises(ConfigError, match="engine"):
+        SweepConfig(engine="slurm")
+    with pytest.raises(ConfigError, match="num_cpus"):
+        SweepConfig(num_cpus=0)
+    assert (
+        Job("/tmp/x/tiny.yaml", "sac", 1).name == "tiny__sac__1"
+    )  # a scenario file names the run by its stem
+
+
+def _train_process(name: str) -> tuple[int, int] | None:
+    """(pid, parent pid) of the running ``train/sac.py`` of run ``name``."""
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmd = (entry / "cmdline").read_bytes().split(b"\0")
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        if any(c.endswith(b"sac.py") for c in cmd) and name.encode() in b" ".join(cmd):
+            return int(entry.name), int(stat.rsplit(")", 1)[1].split()[1])
+    return None
+
+
+@pytest.mark.slow
+def test_ray_engine_retries_a_killed_job_from_its_checkpoint(tiny, tmp_path):
+    ray = pytest.importorskip("ray")
+    from saccl.experiments.ray_sweep import run_sweep_ray
+
+    settings = {
+        "agent.hidden_sizes": [16, 16],
+        "sac.batch_size": 32,
+        "sac.random_steps": 20,
+        "sac.learning_starts": 20,
+        "replay.capacity": 5000,
+        "eval.n_cases": 3,
+        "eval.every_episodes": 7,
+        "eval.target_success": None,
+        "log.progress": False,
+        "log.tensorboard": False,
+        "curriculum.episodes_per_region": 3,
+    }
+    cfg = SweepConfig(
+        scenarios=(str(tiny),),
+        seeds={"sac": 1},
+        episodes=14,
+        runs_dir=tmp_path / "sweep",
+        parallel=1,
+        checkpoint_every=2,
+        engine="ray",
+        overrides=settings,
+    )
+    name = "tiny__sac__0"
+    run = cfg.runs_dir / name
+    killed: list[int] = []
+
+    def kill_worker_after_a_checkpoint() -> None:
+        deadline = time.time() + 240
+        while time.time() < deadline:
+            ckpts = run / "checkpoints"
+            found = _train_process(name)
+            if found and ckpts.is_dir() and any(p.name.startswith("ckpt_") for p in ckpts.iterdir()):
+                os.kill(found[1], signal.SIGKILL)  # the Ray worker running the task
+                killed.append(found[1])
+                return
+            time.sleep(0.05)
+
+    watcher = threading.Thread(target=kill_worker_after_a_checkpoint, daemon=True)
+    watcher.start()
+    lines: list[str] = []
+    states = run_sweep_ray(cfg, log=lines.append)
+    watcher.join(timeout=5)
+    assert not ray.is_initialized()  # the local Ray it started is shut down
+    assert killed, "the worker was never killed"
+    assert states == {name: "done"}, lines
+    log = (cfg.runs_dir / f"{name}.log").read_text()
+    assert log.count("[sweep:ray] start") == 1 and log.count("[sweep:ray] resume") == 1, log[-3000:]
+    assert "resumed from ckpt_" in log
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["episodes"] == 14 and summary["stop_reason"] == "budget"
+    with open(run / "metrics" / "episodes.csv", newline="") as f:
+        assert [int(r["episode"]) for r in csv.DictReader(f)] == list(range(1, 15))
+    assert _train_process(name) is None  # no orphan trainer

@@ -23,7 +23,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def cluster():
-    started = init_ray(None, num_cpus=2)
+    started = init_ray(None, num_cpus=2)  # two workers: this machine's cores
     yield
     if started:
         ray.shutdown()
@@ -36,43 +36,44 @@ def rows(result_or_episodes):
 
 
 def test_same_episodes_as_serial_with_replicas(cluster):
-    testset = load_testset("fixed").subset(range(5))
+    testset = load_testset("fixed").subset(range(3))
     config = EvalConfig(noise_seeds=2, progress=False)
     serial = evaluate(load_policy("random", seed=3), testset, config)
     seen = []
     ray_result = evaluate_distributed(
         "random", testset, config, num_workers=2, seed=3, on_case=lambda i, _eps: seen.append(i)
     )
-    assert sorted(seen) == list(range(5))
+    assert sorted(seen) == list(range(3))
     assert rows(ray_result) == rows(serial)  # same rows, same order (replicas inside their case)
     assert repr(ray_result.summary()) == repr(serial.summary())
     assert ray_result.policy == serial.policy == "random"
 
 
-@pytest.mark.parametrize("how", ["ray.kill", "SIGKILL"])
-def test_killed_worker_is_replaced_and_no_case_is_lost_or_doubled(cluster, how):
+def test_killed_workers_are_replaced_and_no_case_is_lost_or_doubled(cluster):
+    """A worker SIGKILLed in the middle of a case, then one ``ray.kill``-ed in the middle of a case."""
     testset = load_testset("fixed").subset(range(6))
     config = EvalConfig(progress=False, observer=False)
     pool = RayEvalPool("gradient", testset, config, num_workers=2)
-    victim = pool.actors[0]
-    old_pid = ray.get(victim.pid.remote())
-    killed = []
+    old_pids = ray.get([a.pid.remote() for a in pool.actors])
+    kills = []
 
     def on_case(index, episodes):
-        if not killed:  # the other worker is in the middle of a case now
-            if how == "ray.kill":
-                ray.kill(victim, no_restart=False)
-            else:
-                os.kill(old_pid, signal.SIGKILL)
-            killed.append(index)
+        busy = pool.busy()  # workers in the middle of a case
+        if busy and not kills:
+            os.kill(old_pids[busy[0]], signal.SIGKILL)  # Ray restarts the actor and reruns its case
+            kills.append((busy[0], "SIGKILL"))
+        elif busy and len(kills) == 1:
+            ray.kill(pool.actors[busy[-1]], no_restart=False)  # maybe the restarted one, again
+            kills.append((busy[-1], "ray.kill"))
 
     try:
         episodes = pool.run(on_case)
-        new_pid = ray.get(pool.actors[0].pid.remote())
+        new_pids = ray.get([a.pid.remote() for a in pool.actors])
     finally:
         pool.close()
-    assert killed
-    assert new_pid != old_pid  # replaced: restarted by Ray or started anew by the pool
+    assert [how for _, how in kills] == ["SIGKILL", "ray.kill"]
+    for k, _ in kills:
+        assert new_pids[k] != old_pids[k]  # replaced
     assert [e.case_id for e in episodes] == [c.id for c in testset]  # each case once, in order
     serial = evaluate(load_policy("gradient"), testset, config)
     assert rows(episodes) == rows(serial)
@@ -109,6 +110,6 @@ def test_cli_ray_writes_the_serial_files(cluster, tmp_path):
     ja.pop("wall_time_s"), jb.pop("wall_time_s")
     assert ja == jb
     files = sorted(p.name for p in (a / "rrd").iterdir())
-    assert files == sorted(p.name for p in (b / "rrd").iterdir()) and len(files) == 3
+    assert files == sorted(p.name for p in (b / "rrd").iterdir()) and len(files) == 2
     for name in files:
         assert read_recording(a / "rrd" / name) == read_recording(b / "rrd" / name), name

@@ -164,6 +164,11 @@ class RayEvalPool:
         # Passed by value (a test set is small): an actor restart must not depend on an object-store ref.
         self._args = (str(policy), seed, testset, config, record or RecordOptions())
         self.actors = [self._remote.remote(*self._args) for _ in range(min(num_workers, len(testset)))]
+        self._inflight: dict[Any, tuple[int, Any]] = {}
+
+    def busy(self) -> list[int]:
+        """Positions in ``actors`` of the workers in the middle of a case (e.g. while ``on_case`` runs)."""
+        return [self.actors.index(actor) for _, actor in self._inflight.values()]
 
     def _replace(self, dead: Any) -> Any:
         new = self._remote.remote(*self._args)
@@ -176,7 +181,7 @@ class RayEvalPool:
         pending = list(range(len(self.testset)))
         attempts = dict.fromkeys(pending, 0)
         results: dict[int, list[EpisodeResult]] = {}
-        inflight: dict[Any, tuple[int, Any]] = {}  # object ref -> (case index, actor)
+        inflight = self._inflight = {}  # object ref -> (case index, actor)
 
         def submit(actor: Any) -> None:
             if pending:

@@ -44,6 +44,9 @@ FLAG_FIELDS = {  # CLI flag -> config field
     "wall_clock_s": "max_wall_clock_s",
     "target_success": "eval.target_success",
     "record_every": "log.record_every",
+    "collector": "collector.kind",
+    "num_workers": "collector.num_workers",
+    "ray_address": "collector.address",
 }
 NOT_WITH_RESUME = ("scenario", "variant", "seed", "out", "run_name", "config")
 
@@ -80,6 +83,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         metavar="N",
         help="record every N-th training episode to RUN_DIR/recordings/*.rrd (default 0 = off)",
     )
+    p.add_argument(
+        "--collector", choices=("local", "ray"), help="who steps the env: local (default) or Ray workers"
+    )
+    p.add_argument(
+        "--num-workers", dest="num_workers", type=int_in(1, 1024), help="Ray env workers (default 2)"
+    )
+    p.add_argument("--ray-address", dest="ray_address", help="Ray cluster to join (default: a local Ray)")
     p.add_argument(
         "--set",
         dest="overrides",

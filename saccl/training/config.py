@@ -34,7 +34,7 @@ from typing import Annotated, Any, Literal
 
 from saccl.agents.replay import ReplayConfig
 from saccl.agents.sac import AgentConfig, SACConfig
-from saccl.config import ConfigError, Ge, Gt, Le, check_fields, from_dict, override, to_dict
+from saccl.config import ConfigError, Ge, Gt, In, Le, check_fields, from_dict, override, to_dict
 from saccl.evaluation.policy_file import REMOVED_OPTIONS, drop_removed
 from saccl.safeio import safe_name, short
 from saccl.task.env import EnvConfig, ObservationConfig
@@ -43,6 +43,7 @@ from saccl.training.curriculum import CurriculumConfig
 __all__ = [
     "VARIANTS",
     "CheckpointConfig",
+    "CollectorConfig",
     "EvalConfig",
     "LogConfig",
     "TrainConfig",
@@ -169,6 +170,22 @@ class CheckpointConfig:
     __post_init__ = check_fields
 
 
+@dataclass(frozen=True)
+class CollectorConfig:
+    """Who steps the env: the learner's own loop (``local``), or Ray workers (``ray``) that each collect whole
+    episodes with the latest policy weights and hand them to the learner's replay buffer
+    (``saccl.training.ray_collector``; docs/distributed.md)."""
+
+    kind: Annotated[str, In("local", "ray")] = "local"
+    """``local`` (the default, hand-written loop) or ``ray``."""
+    num_workers: Count = 2
+    """Ray: env workers (one CPU each), each with one episode in flight."""
+    address: str | None = None
+    """Ray: the cluster to join (``auto``, ``HOST:PORT``); None starts a local Ray of ``num_workers`` CPUs."""
+
+    __post_init__ = check_fields
+
+
 # ---------------------------------------------------------------------------------------------- top level
 @dataclass(frozen=True)
 class TrainConfig:
@@ -212,6 +229,8 @@ class TrainConfig:
     """Metrics and progress bar."""
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     """Checkpoints."""
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
+    """Experience collection: the local loop or Ray workers."""
     env: EnvConfig = field(default_factory=lambda: EnvConfig(observation=ObservationConfig(belief=True)))
     """The task's interface (observation, reward, speed rule, drive); the default variant's belief is on."""
 

@@ -140,7 +140,8 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         torch.set_num_threads(cfg.threads)
         seed_everything(cfg.seed)
         parts, state = build(cfg, run, scenario)
-        loop = _Loop(cfg, run.run_dir, parts, state, resumed_from=run.checkpoint)
+        loop_class = _RayLoop if cfg.collector.kind == "ray" else _Loop
+        loop = loop_class(cfg, run.run_dir, parts, state, resumed_from=run.checkpoint)
         stop_reason = loop.run()
         return loop.finish(stop_reason, time.perf_counter() - t_session)
 
@@ -370,6 +371,66 @@ class _Loop:
         self.logger.close()
         self.p.env.close()
         return summary
+
+
+class _RayLoop(_Loop):
+    """The loop with experience from Ray workers (``collector.kind = "ray"``,
+    ``saccl.training.ray_collector``): whole episodes arrive, are stored, and pay for their updates; the
+    episode end is the local loop's."""
+
+    def run(self) -> str:
+        from saccl.training.ray_collector import RayEpisodeCollector, to_store
+
+        cfg, p, c = self.cfg, self.p, self.s.counters
+        stop_reason = self.budget_spent()
+        if stop_reason is not None:
+            return stop_reason
+        collector = RayEpisodeCollector(cfg, p.store_keys, episodes_done=c.episodes)
+        self.progress.say(f"collector: {cfg.collector.num_workers} Ray workers")
+        submitted_steps = (
+            c.env_steps
+        )  # random phase, counted at submission (estimated: 1 episode = max steps)
+
+        def send(worker: int, weights: Any) -> None:
+            nonlocal submitted_steps
+            random_steps = max(0, cfg.sac.random_steps - submitted_steps)
+            collector.submit(worker, weights, p.curriculum.region, random_steps)
+            submitted_steps += p.scenario.max_steps if random_steps else 0
+
+        try:
+            with self.stop_signal:
+                weights = collector.weights(p.actor)
+                for k in collector.idle:
+                    send(k, weights)
+                while stop_reason is None:
+                    t0 = time.perf_counter()
+                    ep = collector.next()
+                    p.rb.extend(to_store(ep, c.episodes))
+                    c.env_steps += ep.steps
+                    self.progress.time("env", t0)
+                    if c.env_steps >= cfg.sac.learning_starts and len(p.rb) >= cfg.sac.batch_size:
+                        t0 = time.perf_counter()
+                        c.update_debt += cfg.sac.utd_ratio * ep.steps
+                        while c.update_debt >= 1.0:
+                            self.update()
+                            c.update_debt -= 1.0
+                        self.progress.time("update", t0)
+                    self.end_episode(ep.last, ep.terms)
+                    stop_reason = self.budget_spent()
+                    if stop_reason is None and self.stop_signal.received:
+                        stop_reason = f"signal {self.stop_signal.received}"
+                    if c.episodes % cfg.eval.every_episodes == 0:
+                        success = self.validate()
+                        if cfg.eval.target_success is not None and success >= cfg.eval.target_success:
+                            stop_reason = "target_success"
+                    every = cfg.checkpoint.every_episodes
+                    if stop_reason is None and every and c.episodes % every == 0:
+                        self.checkpoint()
+                    if stop_reason is None:
+                        send(ep.worker, collector.weights(p.actor))  # the newest weights
+        finally:
+            collector.close()  # episodes still in flight are dropped (never stored, never counted)
+        return stop_reason
 
 
 # ---------------------------------------------------------------------------------------------- small bits

@@ -31,6 +31,7 @@ RESUMABLE_FIELDS = (
     "log",
     "checkpoint",
     "replay.save_in_checkpoint",
+    "collector",
 )
 """Config entries a resumed run may change (budgets, limits, logging); everything else must match."""
 

@@ -59,6 +59,9 @@ def init_ray(address: str | None = None, *, num_cpus: int | None = None) -> bool
     runtime_env = {"env_vars": {"PYTHONPATH": path, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}}
     kwargs: dict[str, Any] = {"runtime_env": runtime_env, "log_to_driver": False}
     if address is None:
+        # Ray runs its workers at niceness 15 by default (on top of the driver's): on a machine shared with
+        # other work they then get a tenth of a core. A local cluster's workers keep the driver's priority.
+        os.environ.setdefault("RAY_worker_niceness", "0")
         kwargs.update(num_cpus=num_cpus, include_dashboard=False)
     else:
         kwargs["address"] = address

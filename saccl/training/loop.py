@@ -415,7 +415,7 @@ class _RayLoop(_Loop):
                             self.update()
                             c.update_debt -= 1.0
                         self.progress.time("update", t0)
-                    self.end_episode(ep.last, ep.terms)
+                    self.end_episode(*ep.end())
                     stop_reason = self.budget_spent()
                     if stop_reason is None and self.stop_signal.received:
                         stop_reason = f"signal {self.stop_signal.received}"

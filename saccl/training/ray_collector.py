@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 
 from saccl.agents.replay import EPISODE_KEY
 from saccl.config import ConfigError, from_dict, to_dict
@@ -45,18 +45,20 @@ class CollectedEpisode:
     """One episode from a worker."""
 
     worker: int
-    transitions: TensorDictBase
-    """[T] transitions (the loop's ``store_keys`` without the episode index)."""
-    last: TensorDictBase
+    steps: int
+    transitions: dict[str, Any]
+    """[T] transitions (the loop's ``store_keys`` without the episode index), as nested plain dicts of
+    tensors: Ray moves those ~10x faster than a TensorDict (4 ms against 53 ms for 150 steps here)."""
+    last: dict[str, Any]
     """The last step's ``next`` (``END_KEYS``)."""
-    terms: TensorDictBase
+    terms: dict[str, Any]
     """Reward terms summed over the episode."""
     seconds: float
     """Time the worker spent on it, s."""
 
-    @property
-    def steps(self) -> int:
-        return int(self.transitions.batch_size[0])
+    def end(self) -> tuple[TensorDictBase, TensorDictBase]:
+        """(last step's ``next``, summed reward terms) as the loop's ``end_episode`` reads them."""
+        return TensorDict(self.last, batch_size=[]), TensorDict(self.terms, batch_size=[])
 
 
 class _EnvWorker:
@@ -107,7 +109,14 @@ class _EnvWorker:
                     break
                 td = step_mdp(td)
         last = nxt.select(*END_KEYS).clone()
-        return CollectedEpisode(self.index, torch.stack(steps), last, terms, time.perf_counter() - t0)
+        return CollectedEpisode(
+            self.index,
+            len(steps),
+            torch.stack(steps).to_dict(),
+            last.to_dict(),
+            terms.to_dict(),
+            time.perf_counter() - t0,
+        )
 
     def close(self) -> None:
         self.env.close()
@@ -163,6 +172,6 @@ class RayEpisodeCollector:
 
 def to_store(ep: CollectedEpisode, episode_index: int) -> TensorDictBase:
     """The episode's transitions with the loop's episode index (``EPISODE_KEY``)."""
-    out = ep.transitions
+    out = TensorDict(ep.transitions, batch_size=[ep.steps])
     out.set(EPISODE_KEY, torch.full((ep.steps,), episode_index, dtype=torch.int64))
     return out

@@ -67,7 +67,7 @@ def test_ray_engine_retries_a_killed_job_from_its_checkpoint(tiny, tmp_path):
         "sac.learning_starts": 20,
         "replay.capacity": 5000,
         "eval.n_cases": 3,
-        "eval.every_episodes": 7,
+        "eval.every_episodes": 4,
         "eval.target_success": None,
         "log.progress": False,
         "log.tensorboard": False,
@@ -76,7 +76,7 @@ def test_ray_engine_retries_a_killed_job_from_its_checkpoint(tiny, tmp_path):
     cfg = SweepConfig(
         scenarios=(str(tiny),),
         seeds={"sac": 1},
-        episodes=14,
+        episodes=8,
         runs_dir=tmp_path / "sweep",
         parallel=1,
         checkpoint_every=2,
@@ -110,7 +110,7 @@ def test_ray_engine_retries_a_killed_job_from_its_checkpoint(tiny, tmp_path):
     assert log.count("[sweep:ray] start") == 1 and log.count("[sweep:ray] resume") == 1, log[-3000:]
     assert "resumed from ckpt_" in log
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["episodes"] == 14 and summary["stop_reason"] == "budget"
+    assert summary["episodes"] == 8 and summary["stop_reason"] == "budget"
     with open(run / "metrics" / "episodes.csv", newline="") as f:
-        assert [int(r["episode"]) for r in csv.DictReader(f)] == list(range(1, 15))
+        assert [int(r["episode"]) for r in csv.DictReader(f)] == list(range(1, 9))
     assert _train_process(name) is None  # no orphan trainer

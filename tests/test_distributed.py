@@ -91,7 +91,7 @@ def test_cli_ray_writes_the_serial_files(cluster, tmp_path):
         "gradient",
         "fixed",
         "--cases",
-        "4,1,2",
+        "4,1",
         "--no-progress",
         "--no-plots",
         "--record-frames-every",

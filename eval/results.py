@@ -48,16 +48,21 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    args.out = args.out.resolve()
     from saccl.safeio import check_writable_dir
 
     check_writable_dir(args.out.parent, "--out")  # before any training or evaluation
     from saccl.experiments.ablation import collect, figures, results_page
     from saccl.experiments.sweep import SweepConfig, run_sweep
 
+    runs_dir = args.runs_dir.resolve()
+    if runs_dir.is_relative_to(ROOT):
+        runs_dir = runs_dir.relative_to(ROOT)  # the page names it as a user of this checkout types it
+        os.chdir(ROOT)
     cfg = SweepConfig(
         scenarios=tuple(s.strip() for s in args.scenarios.split(",") if s.strip()),
         episodes=args.episodes,
-        runs_dir=args.runs_dir,
+        runs_dir=runs_dir,
         parallel=args.parallel,
     )
     if args.train:
@@ -68,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python eval/results.py" + "".join(
         f" {flag} {value}"
         for flag, value, default in (
-            ("--runs-dir", args.runs_dir, Path("runs/ablation")),
+            ("--runs-dir", runs_dir, Path("runs/ablation")),
             ("--scenarios", args.scenarios, "fixed,unknown,free"),
             ("--episodes", args.episodes, 3000),
         )

@@ -238,7 +238,7 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     assert not calls  # the cached score is reused while the policy and the test set are unchanged
     monkeypatch.undo()
     figs = {g.scenario: ablation.figures(g, tmp_path / "img") for g in grids}
-    assert [f.name for f in figs["fixed"]] == ["results_fixed_curves.png", "results_fixed_paths.png"]
+    assert [f.name for f in figs["fixed"]] == ["results_fixed_curves.png", "results_fixed_paths_saccl.png"]
     page = ablation.results_page(grids, figs, command="python eval/results.py", cfg=cfg, page_dir=tmp_path)
     assert "| SACCL | all | 1 | 2 of 2 ep" in page and "| SAC | all | 1 |" in page
     assert "not tested" in page and "![results_fixed_curves](img/results_fixed_curves.png)" in page

@@ -113,22 +113,24 @@ def _best_run(grid: GridScores, variant: str) -> Path | None:
     return min(pairs, key=lambda p: (-p[1]["all"]["success_rate"], p[1]["all"]["mean_error_m"]))[0]
 
 
-def figures(grid: GridScores, img_dir: Path, *, path_variant: str = "saccl") -> list[Path]:
+def figures(
+    grid: GridScores, img_dir: Path, *, path_variants: Sequence[str] = ("saccl", "saccl_belief")
+) -> list[Path]:
     """Training curves over seeds (all variants) and, for scenarios with obstacles, the paths of
-    ``PATH_CASES`` by the best run of ``path_variant``."""
+    ``PATH_CASES`` by the best run of each of ``path_variants`` that has one."""
     made = []
     if grid.runs:
-        made.append(
-            plot_variant_curves(
-                grid.runs, img_dir / f"results_{grid.scenario}_curves.png", title=grid.scenario
-            )
-        )
-    best = _best_run(grid, path_variant)
-    if best is not None and grid.scenario != "free":
+        curves = img_dir / f"results_{grid.scenario}_curves.png"
+        made.append(plot_variant_curves(grid.runs, curves, title=grid.scenario))
+    for variant in path_variants:
+        best = _best_run(grid, variant)
+        if best is None or grid.scenario == "free":
+            continue
         ts = load_testset(grid.testset)
         cases = [i for i in PATH_CASES if i < len(ts)]
         res = evaluate(load_policy(best), ts.subset(cases), EvalConfig(progress=False, observer=False))
-        made.append(plot_paths(res, list(range(len(cases))), img_dir / f"results_{grid.scenario}_paths.png"))
+        out = img_dir / f"results_{grid.scenario}_paths_{variant}.png"
+        made.append(plot_paths(res, list(range(len(cases))), out))
     return made
 
 
@@ -141,6 +143,8 @@ def results_page(
     page_dir: Path,
 ) -> str:
     """``docs/results.md``: per scenario the table over seeds, the paper's orderings, the figures."""
+    jobs = plan(cfg)
+    done = sum(job_state(cfg.runs_dir / j.name) == "done" for j in jobs)
     lines = [
         "# Results",
         "",
@@ -151,7 +155,8 @@ def results_page(
         f"Runs: the sweep grid under `{cfg.runs_dir}` (`saccl/experiments/sweep.py`): every variant trained with "
         f"the same budget, {cfg.episodes} episodes and {cfg.max_wall_clock_s / 3600:g} h of wall clock at most, "
         "early stop on a perfect validation (the default), the same reward, curriculum regions and networks; "
-        "seeds " + ", ".join(f"{v} {n}" for v, n in cfg.seeds.items()) + ". Only finished runs are counted; "
+        "seeds " + ", ".join(f"{v} {n}" for v, n in cfg.seeds.items()) + ". "
+        f"**{done} of {len(jobs)} jobs have finished**; only finished runs are counted, "
         "the 'runs' column says how many. Protocol (docs/evaluation.md): every case of the shipped test set "
         "once, deterministic policy, the case's own noise seed.",
         "",

@@ -155,26 +155,10 @@ def _meta_value(key: str, raw: str, source: Path, line: int) -> Any:
         raise ConfigError(err.message, f"line {line}: {err.path}", str(source)) from None
 
 
-def load_survey(path: str | Path, arena: Sequence[float] | None = None) -> Survey:
-    """Read a ``saccl-survey v1`` CSV (docs/survey.md).
-
-    Args:
-        path: the file.
-        arena: (W, H) m to check the points against, if the file states none.
-    Raises:
-        ConfigError: naming the file and the line: a missing or wrong version line, an unknown metadata
-            key or column, missing columns, a row with the wrong number of cells, a value that is not a
-            number, NaN, infinite, a negative reading, a dwell <= 0, a row with neither (x_m, y_m) nor r_m,
-            a point outside the arena, no data rows.
-    """
-    source = Path(path)
-    if not source.is_file():
-        raise ConfigError("survey file not found", "", str(source))
-    text = read_text_bounded(source, MAX_SURVEY_BYTES)
-    lines = text.splitlines()
-    if not lines or lines[0].strip() != FORMAT_LINE:
-        first = lines[0].strip()[:40] if lines else ""
-        raise _err(f"the first line must be {FORMAT_LINE!r} (got {first!r})", source, 1)
+def _split_file(
+    lines: list[str], source: Path
+) -> tuple[dict[str, Any], list[str], list[tuple[int, list[str]]]]:
+    """The metadata, the checked header and the (line number, cells) data rows of a survey file's lines."""
     meta: dict[str, Any] = {}
     header: list[str] | None = None
     header_line = 0
@@ -221,6 +205,39 @@ def load_survey(path: str | Path, arena: Sequence[float] | None = None) -> Surve
     if not rows:
         raise _err("no data rows", source, header_line)
 
+    return meta, header, rows
+
+
+def _check_obstacles_inside(obstacles: Sequence[Any], arena_wh: Any, source: Path) -> None:
+    if arena_wh is None:
+        return
+    for j, ob in enumerate(obstacles):
+        for cx, cy in ob.corners():
+            if not (-1e-9 <= cx <= arena_wh[0] + 1e-9 and -1e-9 <= cy <= arena_wh[1] + 1e-9):
+                raise _err(f"obstacles[{j}] ({ob.name or 'unnamed'}) extends outside the arena", source)
+
+
+def load_survey(path: str | Path, arena: Sequence[float] | None = None) -> Survey:
+    """Read a ``saccl-survey v1`` CSV (docs/survey.md).
+
+    Args:
+        path: the file.
+        arena: (W, H) m to check the points against, if the file states none.
+    Raises:
+        ConfigError: naming the file and the line: a missing or wrong version line, an unknown metadata
+            key or column, missing columns, a row with the wrong number of cells, a value that is not a
+            number, NaN, infinite, a negative reading, a dwell <= 0, a row with neither (x_m, y_m) nor r_m,
+            a point outside the arena, no data rows.
+    """
+    source = Path(path)
+    if not source.is_file():
+        raise ConfigError("survey file not found", "", str(source))
+    text = read_text_bounded(source, MAX_SURVEY_BYTES)
+    lines = text.splitlines()
+    if not lines or lines[0].strip() != FORMAT_LINE:
+        first = lines[0].strip()[:40] if lines else ""
+        raise _err(f"the first line must be {FORMAT_LINE!r} (got {first!r})", source, 1)
+    meta, header, rows = _split_file(lines, source)
     arena_wh = meta.get("arena") or (tuple(float(v) for v in arena) if arena is not None else None)
     src = meta.get("source_xy")
     default_dwell = meta.get("dwell_s", DEFAULT_DWELL_S)
@@ -294,11 +311,7 @@ def load_survey(path: str | Path, arena: Sequence[float] | None = None) -> Surve
                 "profile",
             )
         profile.append(label)
-    if arena_wh is not None:
-        for j, ob in enumerate(meta.get("obstacles", ())):
-            for cx, cy in ob.corners():
-                if not (-1e-9 <= cx <= arena_wh[0] + 1e-9 and -1e-9 <= cy <= arena_wh[1] + 1e-9):
-                    raise _err(f"obstacles[{j}] ({ob.name or 'unnamed'}) extends outside the arena", source)
+    _check_obstacles_inside(meta.get("obstacles", ()), arena_wh, source)
     return Survey(
         xy_m=xy,
         r_m=r,

@@ -216,18 +216,25 @@ class _Loop:
                 # episode end: log, curriculum, validate, checkpoint, stop?
                 self.end_episode(nxt, ep_terms)
                 ep_terms = None
-                stop_reason = self.budget_spent()
-                if stop_reason is None and self.stop_signal.received:
-                    stop_reason = f"signal {self.stop_signal.received}"
-                if c.episodes % cfg.eval.every_episodes == 0:
-                    success = self.validate()
-                    if cfg.eval.target_success is not None and success >= cfg.eval.target_success:
-                        stop_reason = "target_success"
-                every = cfg.checkpoint.every_episodes
-                if stop_reason is None and every and c.episodes % every == 0:
-                    self.checkpoint()
+                stop_reason = self.after_episode()
                 if stop_reason is None:
                     td = p.env.reset()
+        return stop_reason
+
+    def after_episode(self) -> str | None:
+        """After an episode's end: the stop reason (budget, signal, validation target) or None; validates
+        and checkpoints when due."""
+        c, cfg = self.s.counters, self.cfg
+        stop_reason = self.budget_spent()
+        if stop_reason is None and self.stop_signal.received:
+            stop_reason = f"signal {self.stop_signal.received}"
+        if c.episodes % cfg.eval.every_episodes == 0:
+            success = self.validate()
+            if cfg.eval.target_success is not None and success >= cfg.eval.target_success:
+                stop_reason = "target_success"
+        every = cfg.checkpoint.every_episodes
+        if stop_reason is None and every and c.episodes % every == 0:
+            self.checkpoint()
         return stop_reason
 
     # ------------------------------------------------------------------------------------------ steps
@@ -416,16 +423,7 @@ class _RayLoop(_Loop):
                             c.update_debt -= 1.0
                         self.progress.time("update", t0)
                     self.end_episode(*ep.end())
-                    stop_reason = self.budget_spent()
-                    if stop_reason is None and self.stop_signal.received:
-                        stop_reason = f"signal {self.stop_signal.received}"
-                    if c.episodes % cfg.eval.every_episodes == 0:
-                        success = self.validate()
-                        if cfg.eval.target_success is not None and success >= cfg.eval.target_success:
-                            stop_reason = "target_success"
-                    every = cfg.checkpoint.every_episodes
-                    if stop_reason is None and every and c.episodes % every == 0:
-                        self.checkpoint()
+                    stop_reason = self.after_episode()
                     if stop_reason is None:
                         send(ep.worker, collector.weights(p.actor))  # the newest weights
         finally:

@@ -104,6 +104,48 @@ class FieldFit:
         return "\n".join(lines + list(self.notes))
 
 
+def _checked_inputs(r_m, cpm, dwell_s, profile, exclude, exclude_within_m):
+    """The readings as arrays (distance m, CPM, dwell s), their profile labels ("" = unobstructed) and the
+    mask of those the fit uses; ``ValueError`` on a bad input."""
+    r = np.asarray(r_m, dtype=float).reshape(-1)
+    x = np.asarray(cpm, dtype=float).reshape(-1)
+    t = np.broadcast_to(np.asarray(dwell_s, dtype=float), r.shape).astype(float)
+    if x.shape != r.shape:
+        raise ValueError(f"r_m and cpm differ in length ({r.size} vs {x.size})")
+    if not (np.all(np.isfinite(r)) and np.all(r >= 0)):
+        raise ValueError("r_m must be finite and >= 0 m")
+    if not (np.all(np.isfinite(x)) and np.all(x >= 0)):
+        raise ValueError("cpm must be finite and >= 0")
+    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
+        raise ValueError("dwell_s must be finite and > 0 s")
+    labels = ["" if p in (None, "", "free") else str(p) for p in (profile or [""] * r.size)]
+    if len(labels) != r.size:
+        raise ValueError(f"profile has {len(labels)} entries for {r.size} readings")
+    used = r >= float(exclude_within_m)
+    if exclude is not None:
+        ex = np.asarray(exclude, dtype=bool).reshape(-1)
+        if ex.shape != r.shape:
+            raise ValueError(f"exclude has {ex.size} entries for {r.size} readings")
+        used &= ~ex
+    return r, x, t, labels, used
+
+
+def _start(a, xx, e, n, which, m):
+    """Starting values: weighted least squares for (K, H_b) on the free rows; taus from the mean log ratio."""
+    fa, fx, fe = a[which < 0], xx[which < 0], e[which < 0]
+    w = fe / np.maximum(fx, 0.5 / fe)
+    design = np.column_stack([fa, np.ones_like(fa)])
+    k0, h0 = np.linalg.lstsq(design * np.sqrt(w)[:, None], fx * np.sqrt(w), rcond=None)[0]
+    k0 = max(float(k0), 1e-9 * max(float(np.max(fx / fa)), 1.0))
+    h0 = max(float(h0), 1e-3)
+    taus = []
+    for j in range(m):
+        sel = which == j
+        ratio = (np.sum(n[sel]) + 0.5) / np.sum(e[sel] * (k0 * a[sel] + h0))
+        taus.append(max(-math.log(max(ratio, 1e-6)), 0.0))
+    return k0, h0, taus
+
+
 def fit_survey_model(
     r_m: Sequence[float] | np.ndarray,
     cpm: Sequence[float] | np.ndarray,
@@ -133,26 +175,7 @@ def fit_survey_model(
         ValueError: bad inputs, or fewer than 2 free readings left to fit (K, H_b), or an obstacle with
             no readings left.
     """
-    r = np.asarray(r_m, dtype=float).reshape(-1)
-    x = np.asarray(cpm, dtype=float).reshape(-1)
-    t = np.broadcast_to(np.asarray(dwell_s, dtype=float), r.shape).astype(float)
-    if x.shape != r.shape:
-        raise ValueError(f"r_m and cpm differ in length ({r.size} vs {x.size})")
-    if not (np.all(np.isfinite(r)) and np.all(r >= 0)):
-        raise ValueError("r_m must be finite and >= 0 m")
-    if not (np.all(np.isfinite(x)) and np.all(x >= 0)):
-        raise ValueError("cpm must be finite and >= 0")
-    if not (np.all(np.isfinite(t)) and np.all(t > 0)):
-        raise ValueError("dwell_s must be finite and > 0 s")
-    labels = ["" if p in (None, "", "free") else str(p) for p in (profile or [""] * r.size)]
-    if len(labels) != r.size:
-        raise ValueError(f"profile has {len(labels)} entries for {r.size} readings")
-    used = r >= float(exclude_within_m)
-    if exclude is not None:
-        ex = np.asarray(exclude, dtype=bool).reshape(-1)
-        if ex.shape != r.shape:
-            raise ValueError(f"exclude has {ex.size} entries for {r.size} readings")
-        used &= ~ex
+    r, x, t, labels, used = _checked_inputs(r_m, cpm, dwell_s, profile, exclude, exclude_within_m)
     obstacles = sorted({lab for lab, u in zip(labels, used, strict=True) if lab and u})
     free = used & np.array([lab == "" for lab in labels])
     if int(free.sum()) < 2:
@@ -169,18 +192,7 @@ def fit_survey_model(
     n = xx * e  # counts
     m = len(obstacles)
 
-    # Start: weighted least squares for (K, H) on the free rows; taus from the mean log ratio.
-    fa, fx, fe = a[which < 0], xx[which < 0], e[which < 0]
-    w = fe / np.maximum(fx, 0.5 / fe)
-    design = np.column_stack([fa, np.ones_like(fa)])
-    k0, h0 = np.linalg.lstsq(design * np.sqrt(w)[:, None], fx * np.sqrt(w), rcond=None)[0]
-    k0 = max(float(k0), 1e-9 * max(float(np.max(fx / fa)), 1.0))
-    h0 = max(float(h0), 1e-3)
-    taus = []
-    for j in range(m):
-        sel = which == j
-        ratio = (np.sum(n[sel]) + 0.5) / np.sum(e[sel] * (k0 * a[sel] + h0))
-        taus.append(max(-math.log(max(ratio, 1e-6)), 0.0))
+    k0, h0, taus = _start(a, xx, e, n, which, m)
     theta = np.array([k0, h0, *taus], dtype=float)
 
     def rates(th: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

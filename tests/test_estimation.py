@@ -261,3 +261,144 @@ def test_first_leg_goes_round_a_box_and_straight_when_clear():
     # The goal inside a box: straight there (the estimate may sit in a shielded spot).
     leg, _ = first_leg((6.0, 7.0), (6.0, 10.0), boxes, 0.45, (20.0, 20.0))
     np.testing.assert_allclose(leg, [0.0, 1.0])
+
+
+# ---------------------------------------------------------------------------------------------- the shadow mixture
+def test_shadow_mixture_is_the_two_component_likelihood_and_off_is_the_plain_model():
+    site = _site(background=B_CPM)
+    cfg = {"intensity_prior_cpm": (I_CPM, I_CPM), "intensity_bins": 1, "n_particles": 10}
+    det, counts = (12.0, 10.0), 1  # a low reading 4 m from the source: it says "not there" unless shadowed
+    weights = {}
+    for p in (0.0, 0.3):
+        pf = ParticleFilter(site, EstimatorConfig(shadow_prob=p, **cfg), np.random.default_rng(0))
+        pf.particles[:, :2] = [SOURCE, (2.0, 2.0), *[(18.0, 2.0)] * 8]
+        pf.update(det, counts)
+        weights[p] = pf.weights()
+    lam = [(I_CPM * float(ParticleFilter(site).geometry(det, np.asarray([s]))[0]) + B_CPM) / 60.0 for s in (SOURCE, (2.0, 2.0))]
+    lam_b = B_CPM / 60.0
+
+    def pois(c, mean):
+        return math.exp(c * math.log(mean) - mean)
+
+    plain = [pois(counts, m) for m in lam]
+    assert weights[0.0][0] / weights[0.0][1] == pytest.approx(plain[0] / plain[1], rel=1e-4)
+    mixed = [0.7 * pois(counts, m) + 0.3 * pois(counts, lam_b) for m in lam]
+    assert weights[0.3][0] / weights[0.3][1] == pytest.approx(mixed[0] / mixed[1], rel=1e-4)
+    assert weights[0.3][0] > 5 * weights[0.0][0]  # the source survives a shadowed reading
+
+
+def test_shadow_mixture_keeps_a_source_behind_an_unseen_full_block_credible():
+    """An unknown full block hides the source from the approach; the plain model's 95% region misses it
+    in nearly every survey, the shadow mixture's covers it several times more often."""
+    box = np.array([[12.0, 11.0, 2.0, 0.8, 0.0]])
+    intensity, background = 20000.0, 1000.0
+
+    def rate(det):
+        r2 = max((det[0] - SOURCE[0]) ** 2 + (det[1] - SOURCE[1]) ** 2, 0.01)
+        hidden = slab_chords(box, np.asarray(SOURCE)[None], np.asarray(det))[0, 0] > 0
+        return (0.0 if hidden else intensity / r2) + background
+
+    path = np.vstack(
+        [
+            np.column_stack([np.full(10, 12.0), np.linspace(1, 9.5, 10)]),  # up, in the shadow
+            np.column_stack([np.linspace(12, 16.5, 6), np.full(6, 9.5)]),
+            np.column_stack([np.full(8, 16.5), np.linspace(10, 15, 8)]),  # beside it, in the clear
+        ]
+    )
+    blind = _site(background=background)
+    covered = {}
+    for p in (0.0, 0.3):
+        covered[p] = 0
+        for seed in range(20):
+            rng = np.random.default_rng(seed)
+            pf = ParticleFilter(blind, EstimatorConfig(shadow_prob=p), np.random.default_rng(seed + 99))
+            for det in path:
+                pf.update(det, int(rng.poisson(rate(det) / 60.0)))
+            covered[p] += pf.estimate().region_contains(SOURCE)
+    assert covered[0.0] <= 3
+    assert covered[0.3] >= covered[0.0] + 5
+
+
+def test_shadow_prob_is_validated():
+    from saccl.config import ConfigError
+
+    with pytest.raises(ConfigError, match="shadow_prob"):
+        EstimatorConfig(shadow_prob=0.6)
+
+
+# ---------------------------------------------------------------------------------------------- the obstacle map
+def test_obstacle_map_goes_round_seen_hits_and_straight_otherwise():
+    from saccl.estimation.mapping import ObstacleMap
+
+    m = ObstacleMap((20.0, 20.0))
+    leg, length = m.first_leg((10.0, 8.0), (10.0, 12.0))
+    np.testing.assert_allclose(leg, [0.0, 1.0])  # nothing seen: straight
+    assert length == pytest.approx(4.0)
+    m.add_hits(np.column_stack([np.linspace(8.0, 12.0, 17), np.full(17, 10.0)]))  # a box face at y = 10
+    leg, length = m.first_leg((10.0, 8.0), (10.0, 12.0))
+    assert abs(leg[0]) > 0.7  # sideways, round an end of the face
+    assert length > 2 * math.hypot(2.5, 2.0)  # longer than the straight 4 m: round an end (~2.5 m off)
+    clear, _ = m.first_leg((5.0, 8.0), (5.0, 12.0))  # beside the face: straight again
+    np.testing.assert_allclose(clear, [0.0, 1.0])
+    # A robot whose own cell is within the clearance still gets a path, and a goal walled in the straight line.
+    leg, _ = m.first_leg((10.0, 9.8), (10.0, 12.0))
+    assert np.hypot(*leg) == pytest.approx(1.0)
+    ring = np.array([(10 + 2 * math.cos(t), 12 + 2 * math.sin(t)) for t in np.linspace(0, 2 * math.pi, 200)])
+    m.add_hits(ring)
+    leg, _ = m.first_leg((10.0, 2.0), (10.0, 12.0))
+    np.testing.assert_allclose(leg, [0.0, 1.0])
+
+
+def test_obstacle_map_caches_its_graph_only_while_the_hits_stay():
+    from saccl.estimation.mapping import ObstacleMap
+
+    m = ObstacleMap((20.0, 20.0))
+    m.add_hits(np.column_stack([np.linspace(8.0, 12.0, 17), np.full(17, 10.0)]))
+    a = m.first_leg((10.0, 8.0), (10.0, 12.0))
+    m.add_hits(np.column_stack([np.linspace(4.0, 16.0, 49), np.full(49, 10.0)]))  # the face grows
+    b = m.first_leg((10.0, 8.0), (10.0, 12.0))
+    fresh = ObstacleMap((20.0, 20.0))
+    fresh.add_hits(np.column_stack([np.linspace(4.0, 16.0, 49), np.full(49, 10.0)]))
+    c = fresh.first_leg((10.0, 8.0), (10.0, 12.0))
+    assert b[1] > a[1] + 3.0  # the longer face: a longer way round
+    np.testing.assert_allclose(b[0], c[0])
+    assert b[1] == pytest.approx(c[1])
+
+
+def test_mapped_belief_leg_turns_round_an_unknown_box_the_rays_hit():
+    from saccl.task.env import BELIEF_SIZE, RadSearchEnv
+    from saccl.task.scenario import Case, Obstacle
+
+    box = Obstacle(center=(10.0, 8.0), size=(4.0, 1.0), known=False)
+    case = Case(
+        arena=(20.0, 20.0),
+        source_xy=(10.0, 14.0),
+        intensity_cpm=20000.0,
+        background_cpm=1000.0,
+        start_xy=(10.0, 5.5),
+        start_yaw=math.pi / 2,
+        success_radius_m=0.5,
+        max_steps=150,
+        dwell_s=1.0,
+        obstacles=(box,),
+    )
+    legs = {}
+    for mapped in (False, True):
+        env = RadSearchEnv("unknown", config={"observation": {"belief": True, "map_obstacles": mapped}})
+        obs, _ = env.reset(seed=0, options={"case": case})
+        for _ in range(2):
+            obs, *_ = env.step(np.zeros(2, dtype=np.float32))  # stay: the rays see the face ahead
+        legs[mapped] = obs[-BELIEF_SIZE:][2:4]
+        assert (env.obstacle_map is not None) == mapped
+    assert env.obstacle_map.hits.any()
+    # Off, the leg is the straight line to the estimate; on, it leaves the line to pass the face.
+    assert not np.allclose(legs[True], legs[False], atol=0.05)
+
+
+def test_map_obstacles_needs_the_belief():
+    from saccl.config import ConfigError
+    from saccl.task.env import ObservationConfig
+
+    with pytest.raises(ConfigError, match="map_obstacles"):
+        ObservationConfig(map_obstacles=True)
+    assert ObservationConfig(belief=True, map_obstacles=True).map_obstacles

@@ -146,7 +146,10 @@ class ObservationConfig:
         out["belief"] = slice(end - BELIEF_SIZE * int(self.belief), end)
         return out
 
-    __post_init__ = check_fields
+    def __post_init__(self) -> None:
+        check_fields(self)
+        if self.map_obstacles and not self.belief:
+            raise ConfigError("needs belief: true (the map shapes the belief's first leg)", "map_obstacles")
 
 
 @dataclass(frozen=True)

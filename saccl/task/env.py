@@ -146,10 +146,7 @@ class ObservationConfig:
         out["belief"] = slice(end - BELIEF_SIZE * int(self.belief), end)
         return out
 
-    def __post_init__(self) -> None:
-        check_fields(self)
-        if self.map_obstacles and not self.belief:
-            raise ConfigError("needs belief: true (the map shapes the belief's first leg)", "map_obstacles")
+    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)

@@ -165,10 +165,6 @@ class EstimatorConfig:
     """Distances below this are clamped in the inverse-square law, m (the env's ``r_min_m``)."""
     r0_m: PositiveFloat = 1.0
     """Reference distance of the intensity, m."""
-    shadow_prob: Annotated[float, Ge(0), Le(0.5)] = 0.0
-    """Chance that a reading's line of sight crosses an unknown obstacle, in [0, 0.5]. Each reading's
-    likelihood becomes ``(1 - p) Pois(c; lambda) + p Pois(c; B t / 60)``: a source seen or a source fully
-    shadowed (unknown boxes of 10 m^-1 and more let through under 1e-4 over 1 m). 0: the plain model."""
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -270,8 +266,6 @@ class ParticleFilter:
         self.n_updates = 0
         self.n_resamples = 0
         self._attenuating = site.boxes.shape[0] > 0
-        p = cfg.shadow_prob
-        self._log_shadow = (np.float32(math.log1p(-p)), np.float32(math.log(p))) if p > 0 else None
 
     # -- model ---------------------------------------------------------------------------------------
     def geometry(self, detector_xy: Sequence[float], source_xy: np.ndarray | None = None) -> np.ndarray:
@@ -317,12 +311,7 @@ class ParticleFilter:
         background = np.exp(self.particles[:, 2:3]).astype(np.float32)
         lam = (self._intensity_grid_f32[None, :] * g[:, None] + background) * np.float32(dwell / 60.0)
         lam = np.maximum(lam, np.float32(1e-12))
-        loglik = np.float32(c) * np.log(lam) - lam  # lgamma(c + 1) is common: dropped
-        if self._log_shadow is not None:  # or a shadowed source: the background alone
-            lam_b = np.maximum(background * np.float32(dwell / 60.0), np.float32(1e-12))
-            log_seen, log_hidden = self._log_shadow
-            loglik = np.logaddexp(log_seen + loglik, log_hidden + (np.float32(c) * np.log(lam_b) - lam_b))
-        joint = self.log_p_intensity + loglik
+        joint = self.log_p_intensity + (np.float32(c) * np.log(lam) - lam)  # lgamma(c + 1) is common: dropped
         top = joint.max(axis=1, keepdims=True)
         marginal = top[:, 0] + np.log(np.exp(joint - top).sum(axis=1))
         self.log_p_intensity = joint - marginal[:, None]

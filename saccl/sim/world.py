@@ -248,10 +248,6 @@ class World:
         """Detector site position in the world, m. Call after ``sync()`` if physics stepped."""
         return self.data.site_xpos[self.detector_site_id].copy()
 
-    def lidar_position(self) -> np.ndarray:
-        """Range finder site position in the world (the rays' origin), m."""
-        return self.data.site_xpos[self.lidar_site_id].copy()
-
     def sync(self) -> None:
         """Recompute poses after ``mj_step`` (whose site/geom poses are one step stale)."""
         mujoco.mj_kinematics(self.model, self.data)

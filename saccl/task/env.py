@@ -23,7 +23,6 @@ from saccl.config import (
 )
 from saccl.estimation.background import background_cpm
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
-from saccl.estimation.mapping import ObstacleMap
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
 from saccl.sim.drive import DiffDriveController, DriveConfig
 from saccl.sim.radiation import ChordTracer, PointSource, measure
@@ -118,9 +117,6 @@ class ObservationConfig:
     the background and the *known* obstacles, never the source or the unknown obstacles."""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     """The filter behind ``belief`` (unused when it is off)."""
-    map_obstacles: bool = False
-    """The belief's first leg (``belief`` only) goes round what the range rays have hit so far too, on an
-    occupancy grid (``saccl.estimation.mapping``); off: round the known obstacles only."""
 
     def size(self) -> int:
         """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief."""
@@ -253,8 +249,6 @@ class RadSearchEnv(gym.Env):
         self._source_region: Region | None = None
         self.estimator: ParticleFilter | None = None
         """The belief's particle filter in this episode (``observation.belief`` only)."""
-        self.obstacle_map: ObstacleMap | None = None
-        """What the range rays have hit in this episode (``observation.map_obstacles`` only)."""
         self.world: World | None = None
         self._renderer = None
         self.case: Case | None = None
@@ -303,10 +297,6 @@ class RadSearchEnv(gym.Env):
                 self.config.observation.estimator,
                 np.random.default_rng(estimator_seed),
             )
-            self.obstacle_map = None
-            if self.config.observation.map_obstacles:
-                self.obstacle_map = ObstacleMap(case.arena, clearance_m=PATH_CLEARANCE_M)
-                self.obstacle_map.add_hits(_box_points(self.estimator.site.boxes, self.obstacle_map.cell_m))
 
         reading = self._measure()
         self._reading_cpm = reading.cpm
@@ -492,12 +482,7 @@ class RadSearchEnv(gym.Env):
         if cfg.n_ranges:
             ang = self._range_angles_rad + yaw
             dirs = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1)
-            ranges = w.ranges(dirs, cfg.range_max_m)
-            parts.append(ranges / cfg.range_max_m)
-            if self.obstacle_map is not None:
-                hit = ranges < cfg.range_max_m - 1e-6
-                origin = w.lidar_position()[:2]
-                self.obstacle_map.add_hits(origin + ranges[hit, None] * dirs[hit, :2])
+            parts.append(w.ranges(dirs, cfg.range_max_m) / cfg.range_max_m)
         if cfg.history_steps:
             parts.append(self._history_readings)
             parts.append(self._history_actions.reshape(-1))
@@ -513,10 +498,7 @@ class RadSearchEnv(gym.Env):
         d = math.hypot(dx, dy)
         ux, uy = (dx / d, dy / d) if d > 1e-6 else (0.0, 0.0)
         site = self.estimator.site
-        if self.obstacle_map is not None:
-            leg, _ = self.obstacle_map.first_leg((x, y), est.mean_xy)
-        else:
-            leg, _ = first_leg((x, y), est.mean_xy, site.boxes, PATH_CLEARANCE_M, site.arena_m)
+        leg, _ = first_leg((x, y), est.mean_xy, site.boxes, PATH_CLEARANCE_M, site.arena_m)
         lo, hi = self._log_intensity_prior
         log_i = (math.log(est.intensity_cpm) - lo) / (hi - lo) if hi > lo else 0.5
         sx, sy = (math.sqrt(max(float(v), 0.0)) for v in np.diag(est.cov_xy))
@@ -573,18 +555,6 @@ def _state_seed(rng: np.random.Generator) -> list[int]:
     for w in words:
         out += [w & (2**64 - 1), (w >> 64) & (2**64 - 1)]
     return [*out, 0xBE1]
-
-
-def _box_points(boxes: np.ndarray, spacing_m: float) -> np.ndarray:
-    """Points (n, 2) m covering (K, 5) boxes ``(cx, cy, hx, hy, yaw)`` at ``spacing_m``, edges included."""
-    out = []
-    for cx, cy, hx, hy, yaw in np.asarray(boxes, dtype=float).reshape(-1, 5):
-        u = np.linspace(-hx, hx, max(2, math.ceil(2 * hx / spacing_m) + 1))
-        v = np.linspace(-hy, hy, max(2, math.ceil(2 * hy / spacing_m) + 1))
-        lx, ly = (a.ravel() for a in np.meshgrid(u, v))
-        c, s = math.cos(yaw), math.sin(yaw)
-        out.append(np.column_stack([cx + c * lx - s * ly, cy + s * lx + c * ly]))
-    return np.vstack(out) if out else np.zeros((0, 2))
 
 
 def _zero_terms() -> dict[str, float]:

@@ -113,13 +113,16 @@ def test_grid_table_for_unknown_lists_the_mu_subgroups():
 def test_paper_orderings_are_tested_against_the_seeds():
     got = dict(
         paper_orderings(
-            "fixed", {"sac_cl": {ALL: [0.5, 0.6]}, "sac_lstm": {ALL: [0.7]}, "saccl": {ALL: [0.65, 0.9]}}
+            "fixed",
+            {"sac_cl": {ALL: [0.5, 0.6]}, "sac_lstm": {ALL: [0.7, 0.72]}, "saccl": {ALL: [0.65, 0.9]}},
         )
     )
     assert got["SAC_CL < SAC_LSTM (Table 5)"].startswith("holds, clearly")
     assert got["SAC_LSTM < SACCL (Table 5)"].startswith("holds, within the seed spread")
-    free = dict(paper_orderings("free", {"sac": {ALL: [0.9]}, "sac_cl": {ALL: [0.4]}}))
+    free = dict(paper_orderings("free", {"sac": {ALL: [0.9, 0.85]}, "sac_cl": {ALL: [0.4, 0.5]}}))
     assert free["SAC < SAC_CL (Table 8)"].startswith("does not hold, clearly")
+    single = dict(paper_orderings("fixed", {"sac_lstm": {ALL: [0.15]}, "saccl": {ALL: [0.55]}}))
+    assert single["SAC_LSTM < SACCL (Table 5)"].startswith("holds, one run on a side")
     assert free["SAC_CL < SAC_LSTM (Table 8)"].startswith("not tested")
     unknown = dict(paper_orderings("unknown", {"saccl": {"mu_0.2cm": [0.95], "mu_0.1cm": [0.9]}}))
     assert unknown["SACCL [mu_0.2cm] < SACCL [mu_0.1cm] (Table 6)"].startswith("does not hold")

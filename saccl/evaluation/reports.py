@@ -272,7 +272,7 @@ def paper_orderings(
 ) -> list[tuple[str, str]]:
     """Which of the paper's success orderings hold in ``success`` (method -> group -> the runs' rates):
     ``(claim, verdict)`` pairs. A claim "A < B" holds when A's mean is below B's, and is called clear when
-    the seed ranges do not overlap either."""
+    both have at least 2 runs and their seed ranges do not overlap."""
     table, paper = PAPER_RESULTS.get(protocol, ("", {}))
     claims: list[tuple[str, str, str, str]] = []  # (method a, group a, method b, group b): a < b
     ranked = sorted(
@@ -295,12 +295,16 @@ def paper_orderings(
             continue
         ma, mb = sum(xa) / len(xa), sum(xb) / len(xb)
         nums = f"ours {100 * ma:.0f}% vs {100 * mb:.0f}% over {len(xa)} and {len(xb)} runs"
-        if ma < mb:
-            verdict = "holds" + (", clearly" if max(xa) < min(xb) else ", within the seed spread")
-        elif ma == mb:
+        if min(len(xa), len(xb)) < 2:  # one run has no spread: no verdict on clarity
+            spread = ", one run on a side (no seed spread yet)"
+        elif ma < mb:
+            spread = ", clearly" if max(xa) < min(xb) else ", within the seed spread"
+        else:
+            spread = ", clearly" if min(xa) > max(xb) else ", within the seed spread"
+        if ma == mb:
             verdict = "does not hold: equal"
         else:
-            verdict = "does not hold" + (", clearly" if min(xa) > max(xb) else ", within the seed spread")
+            verdict = ("holds" if ma < mb else "does not hold") + spread
         out.append((claim, f"{verdict} ({nums})"))
     return out
 

@@ -239,6 +239,16 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     monkeypatch.setattr(ablation, "evaluate", lambda *a, **k: calls.append(a))
     ablation.score_run(tmp_path / "runs" / "fixed__saccl__0", str(ts_path))
     assert not calls  # the cached score is reused while the policy and the test set are unchanged
+    baseline = ablation.score_baseline("gradient", str(ts_path), tmp_path / "runs" / "baselines")
+    assert not calls and baseline == grids[0].scores["gradient"][0]  # so is a baseline's
+    monkeypatch.setattr(ablation, "code_sha", lambda: "other code")
+
+    def rescored(*a, **k):
+        raise LookupError("scored again")
+
+    monkeypatch.setattr(ablation, "evaluate", rescored)
+    with pytest.raises(LookupError, match="scored again"):  # ... until saccl's code changes
+        ablation.score_baseline("gradient", str(ts_path), tmp_path / "runs" / "baselines")
     monkeypatch.undo()
     figs = {g.scenario: ablation.figures(g, tmp_path / "img") for g in grids}
     assert [f.name for f in figs["fixed"]] == ["results_fixed_curves.png", "results_fixed_paths_saccl.png"]

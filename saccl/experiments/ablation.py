@@ -2,7 +2,8 @@
 
 Every finished run of the grid is scored on its scenario's shipped test set (each case once, the standard
 protocol; the score is cached in ``RUN_DIR/test/<testset>.json`` and redone only when the policy or the
-test set changes), the baselines beside them; the runs of a variant are aggregated (mean, min-max over
+test set changes), the baselines beside them (cached in ``RUNS_DIR/baselines/``, redone when the test set
+or saccl's code changes); the runs of a variant are aggregated (mean, min-max over
 seeds); the paper's numbers and its orderings stand beside ours; and the figures are drawn: training curves
 over seeds per scenario (the paper's Figs 4, 6, 13) and paths of a few test cases (Figs 5, 7).
 ``eval/results.py`` writes ``docs/results.md`` from it, after training what is missing with ``--train``.
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from saccl import paths
 from saccl.config import write_json
 from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
 from saccl.evaluation.reports import (
@@ -30,7 +32,7 @@ from saccl.evaluation.reports import (
 from saccl.experiments.sweep import SweepConfig, job_state, plan
 from saccl.task.testset import load_testset, resolve_testset_path
 
-__all__ = ["GridScores", "PATH_CASES", "collect", "results_page", "score_run"]
+__all__ = ["GridScores", "PATH_CASES", "code_sha", "collect", "results_page", "score_baseline", "score_run"]
 
 #: Test-set cases drawn in the paths figure (the first case of each of six source areas of the set).
 PATH_CASES = (0, 1, 2, 3, 4, 5)
@@ -54,7 +56,34 @@ def score_run(run_dir: Path, testset: str) -> dict[str, dict[str, Any]]:
     )
     groups = {m.group: {k: v for k, v in m.row().items() if k != "group"} for m in result.summary()}
     write_json({"key": key, "groups": groups}, cache)
-    return groups
+    return json.loads(cache.read_text())["groups"]  # as a cached read gives it (NaN is null there)
+
+
+def code_sha() -> str:
+    """A hash of what a baseline's score depends on besides the test set: saccl's modules and its MJCF."""
+    h = hashlib.sha256()
+    for root in (Path(__file__).resolve().parents[1], paths.mjcf_dir()):
+        for f in sorted(p for p in root.rglob("*") if p.suffix in (".py", ".xml")):
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def score_baseline(name: str, testset: str, cache_dir: Path) -> dict[str, dict[str, Any]]:
+    """A baseline on ``testset``: group -> ``GroupMetrics.row()``, cached in ``cache_dir``."""
+    cache = cache_dir / f"{name}__{Path(testset).stem}.json"
+    key = {"baseline": name, "testset": _sha(resolve_testset_path(testset)), "code": code_sha()}
+    if cache.is_file():
+        saved = json.loads(cache.read_text())
+        if saved.get("key") == key:
+            return saved["groups"]
+    set_single_thread()
+    ts = load_testset(testset)
+    res = evaluate(
+        load_policy(name, arena_m=ts[0].case.arena), ts, EvalConfig(progress=False, keep_paths=False)
+    )
+    groups = {m.group: m.row() for m in res.summary()}
+    write_json({"key": key, "groups": groups}, cache)
+    return json.loads(cache.read_text())["groups"]  # as a cached read gives it (NaN is null there)
 
 
 @dataclass
@@ -94,12 +123,7 @@ def collect(
             minutes = sum(s["wall_clock_s"] for s in summaries) / len(summaries) / 60
             grid.trained[variant] = f"{eps:.0f} of {cfg.episodes} ep, {minutes:.0f} min"
         for name in baselines:
-            set_single_thread()
-            ts = load_testset(testset)
-            res = evaluate(
-                load_policy(name, arena_m=ts[0].case.arena), ts, EvalConfig(progress=False, keep_paths=False)
-            )
-            grid.scores[name] = [{m.group: m.row() for m in res.summary()}]
+            grid.scores[name] = [score_baseline(name, testset, cfg.runs_dir / "baselines")]
             grid.trained[name] = "no training"
         out.append(grid)
     return out

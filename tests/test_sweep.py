@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 
 from saccl.config import ConfigError
-from saccl.experiments.sweep import Job, SweepConfig, _command, plan
+from saccl.experiments.sweep import Job, SweepConfig, _command, job_state, plan
+from saccl.training.checkpoint import list_checkpoints
 
 
 def test_default_engine_command_and_order_are_unchanged():
@@ -90,9 +91,8 @@ def test_ray_engine_retries_a_killed_job_from_its_checkpoint(tiny, tmp_path):
     def kill_worker_after_a_checkpoint() -> None:
         deadline = time.time() + 240
         while time.time() < deadline:
-            ckpts = run / "checkpoints"
             found = _train_process(name)
-            if found and ckpts.is_dir() and any(p.name.startswith("ckpt_") for p in ckpts.iterdir()):
+            if found and list_checkpoints(run):  # a complete one: a .tmp being written is not
                 os.kill(found[1], signal.SIGKILL)  # the Ray worker running the task
                 killed.append(found[1])
                 return
@@ -114,3 +114,13 @@ def test_ray_engine_retries_a_killed_job_from_its_checkpoint(tiny, tmp_path):
     with open(run / "metrics" / "episodes.csv", newline="") as f:
         assert [int(r["episode"]) for r in csv.DictReader(f)] == list(range(1, 9))
     assert _train_process(name) is None  # no orphan trainer
+
+
+def test_a_checkpoint_left_half_written_by_a_kill_is_not_resumable(tmp_path):
+    """A job killed while writing its first checkpoint leaves ``ckpt_*.tmp``: the sweep starts it anew (it
+    used to call it partial, and every retry failed on "no checkpoint to resume from")."""
+    run = tmp_path / "fixed__sac__0"
+    (run / "checkpoints" / "ckpt_00000002.tmp").mkdir(parents=True)
+    assert job_state(run) == "new"
+    (run / "checkpoints" / "ckpt_00000002").mkdir()
+    assert job_state(run) == "partial"

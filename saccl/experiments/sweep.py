@@ -30,6 +30,7 @@ from types import MappingProxyType
 from typing import Any
 
 from saccl.config import ConfigError
+from saccl.training.checkpoint import list_checkpoints
 
 __all__ = ["Job", "SweepConfig", "job_state", "plan", "run_sweep"]
 
@@ -127,10 +128,8 @@ def job_state(run_dir: Path) -> str:
             reason = ""
         if reason and not reason.startswith("signal"):
             return "done"
-    ckpts = run_dir / "checkpoints"
-    if ckpts.is_dir() and any(p.name.startswith("ckpt_") for p in ckpts.iterdir()):
-        return "partial"
-    return "new"
+    # Complete checkpoints only: a ``ckpt_*.tmp`` left by a kill mid-write holds nothing to resume.
+    return "partial" if list_checkpoints(run_dir) else "new"
 
 
 def _command(cfg: SweepConfig, job: Job, state: str, threads: int = 1) -> list[str]:

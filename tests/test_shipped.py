@@ -16,6 +16,7 @@ from saccl.task.testset import load_testset
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ("saccl-free", "saccl-fixed", "saccl-unknown")
+GENERALIST = "saccl-sites"  # one policy for the paper's and the bright, cluttered sites (issue #16)
 
 
 def test_every_scenario_has_a_shipped_policy_with_a_full_card():
@@ -31,14 +32,22 @@ def test_every_scenario_has_a_shipped_policy_with_a_full_card():
         assert (paths.policies_dir() / f"{name}.pt").stat().st_size < 2_000_000  # small files
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_a_shipped_policy_scores_what_its_card_says(name):
+def test_the_generalist_ships_with_its_scores_on_the_paper_and_the_sites_sets():
+    card = read_card(GENERALIST)
+    assert card["trained"]["scenario"] == "sites_mix" and card["trained"]["episodes"] == 6000
+    assert set(card["scores"]) == {"free", "fixed", "unknown", "sites_obstacles", "sites_snr"}
+    assert (paths.policies_dir() / f"{GENERALIST}.pt").stat().st_size < 2_000_000
+
+
+@pytest.mark.parametrize(
+    ("name", "testset"), [*((n, n.split("-", 1)[1]) for n in NAMES), (GENERALIST, "sites_obstacles")]
+)
+def test_a_shipped_policy_scores_what_its_card_says(name, testset):
     card = read_card(name)
-    scenario = card["trained"]["scenario"]
     loaded = load_policy(name)  # torch.load(weights_only=True), checked against its .sha256
     quiet = EvalConfig(progress=False, observer=False, keep_paths=False)  # the observer does not steer
-    got = evaluate(loaded, load_testset(scenario), quiet).summary()[0]
-    want = card["scores"][scenario]
+    got = evaluate(loaded, load_testset(testset), quiet).summary()[0]
+    want = card["scores"][testset]
     assert got.success_rate == want["success_rate"]
     assert got.mean_steps == pytest.approx(want["mean_steps"], abs=1e-9)
     assert got.mean_error_m == pytest.approx(want["mean_error_m"], rel=1e-6)

@@ -8,12 +8,12 @@
 #   python train/sac.py --config train/configs/sites.yaml --threads 1 --out runs/sites --run-name generalist_s0
 scenario: sites_mix
 variant: saccl_belief
-episodes: 12000            # the paper-physics default needs ~7000 on fixed; the mixture is harder
+episodes: 6000             # the shipped saccl-sites: 6000 episodes, ~2 h on a shared 2-core machine
 env:
   speed:
     reference: estimate    # the tiers on (reading - background estimate), docs/env.md
 eval:
   every_episodes: 200      # validation on 100 sites_mix cases costs more (longer episodes)
-  target_success: 0.95
+  target_success: 1.0      # no early stop: at 0.95 it stopped at episode 2000 with 92% on the new groups
 checkpoint:
   every_episodes: 200

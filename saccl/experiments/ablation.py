@@ -42,21 +42,28 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def score_run(run_dir: Path, testset: str) -> dict[str, dict[str, Any]]:
-    """The run's final policy on ``testset``: group -> ``GroupMetrics.row()``, cached in the run."""
-    cache = run_dir / "test" / f"{Path(testset).stem}.json"
-    key = {"policy": _sha(run_dir / "policy.pt"), "testset": _sha(resolve_testset_path(testset))}
+def _scored(
+    make_policy: Callable[[Any], Any], testset: str, cache: Path, key: dict[str, str]
+) -> dict[str, dict[str, Any]]:
+    """``make_policy(the test set)`` on ``testset`` (group -> ``GroupMetrics.row()``), read from ``cache``
+    while its key is ``key``, else evaluated and written there."""
     if cache.is_file():
         saved = json.loads(cache.read_text())
         if saved.get("key") == key:
             return saved["groups"]
     set_single_thread()
-    result = evaluate(
-        load_policy(run_dir), load_testset(testset), EvalConfig(progress=False, keep_paths=False)
-    )
+    ts = load_testset(testset)
+    result = evaluate(make_policy(ts), ts, EvalConfig(progress=False, keep_paths=False))
     groups = {m.group: {k: v for k, v in m.row().items() if k != "group"} for m in result.summary()}
     write_json({"key": key, "groups": groups}, cache)
     return json.loads(cache.read_text())["groups"]  # as a cached read gives it (NaN is null there)
+
+
+def score_run(run_dir: Path, testset: str) -> dict[str, dict[str, Any]]:
+    """The run's final policy on ``testset``: group -> ``GroupMetrics.row()``, cached in the run."""
+    key = {"policy": _sha(run_dir / "policy.pt"), "testset": _sha(resolve_testset_path(testset))}
+    cache = run_dir / "test" / f"{Path(testset).stem}.json"
+    return _scored(lambda _ts: load_policy(run_dir), testset, cache, key)
 
 
 def code_sha() -> str:
@@ -70,20 +77,9 @@ def code_sha() -> str:
 
 def score_baseline(name: str, testset: str, cache_dir: Path) -> dict[str, dict[str, Any]]:
     """A baseline on ``testset``: group -> ``GroupMetrics.row()``, cached in ``cache_dir``."""
-    cache = cache_dir / f"{name}__{Path(testset).stem}.json"
     key = {"baseline": name, "testset": _sha(resolve_testset_path(testset)), "code": code_sha()}
-    if cache.is_file():
-        saved = json.loads(cache.read_text())
-        if saved.get("key") == key:
-            return saved["groups"]
-    set_single_thread()
-    ts = load_testset(testset)
-    res = evaluate(
-        load_policy(name, arena_m=ts[0].case.arena), ts, EvalConfig(progress=False, keep_paths=False)
-    )
-    groups = {m.group: m.row() for m in res.summary()}
-    write_json({"key": key, "groups": groups}, cache)
-    return json.loads(cache.read_text())["groups"]  # as a cached read gives it (NaN is null there)
+    cache = cache_dir / f"{name}__{Path(testset).stem}.json"
+    return _scored(lambda ts: load_policy(name, arena_m=ts[0].case.arena), testset, cache, key)
 
 
 @dataclass

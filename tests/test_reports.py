@@ -255,6 +255,25 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     page = ablation.results_page(grids, figs, command="python eval/results.py", cfg=cfg, page_dir=tmp_path)
     assert "| SACCL | all | 1 | 2 of 2 ep" in page and "| SAC | all | 1 |" in page
     assert "not tested" in page and "![results_fixed_curves](img/results_fixed_curves.png)" in page
+    # The paper's stated setup stands beside the values the runs were trained with (their config.yaml).
+    assert "fixed__saccl__0/config.yaml" in page
+    assert "| training budget | 8000 episodes" in page and "`episodes` 2;" in page
+    assert "`agent.hidden_sizes` [8];" in page
+
+
+def test_setup_table_without_runs_shows_the_planned_config():
+    """Before any run has finished, the setup table reads the config the sweep would train with; every
+    key of ``PAPER_SETUP`` exists in a TrainConfig (a renamed option fails here, not on the page)."""
+    from saccl.evaluation.reports import PAPER_SETUP
+    from saccl.experiments import ablation, sweep
+
+    cfg = sweep.SweepConfig(episodes=1234, max_wall_clock_s=60.0, overrides={"sac.batch_size": 64})
+    lines = ablation.setup_markdown(cfg, [])
+    rows = [ln for ln in lines if ln.startswith("| ") and not ln.startswith("| setting")]
+    assert len(rows) == len(PAPER_SETUP)
+    text = "\n".join(lines)
+    assert "the sweep's planned config" in text
+    assert "`episodes` 1234;" in text and "`max_wall_clock_s` 60.0" in text and "`sac.batch_size` 64;" in text
 
 
 def test_variant_curves_average_seeds_and_mark_stage_changes(tmp_path, monkeypatch):

@@ -29,6 +29,7 @@ from saccl.task.testset import TestSet
 
 __all__ = [
     "PAPER_RESULTS",
+    "PAPER_SETUP",
     "PAPER_VARIANTS",
     "TRAINING_COLUMNS",
     "PaperNumber",
@@ -86,6 +87,53 @@ PAPER_RESULTS: dict[str, tuple[str, dict[str, dict[str, PaperNumber]]]] = {
         },
     ),
 }
+
+
+#: What the paper's text states of its training setup: (setting, the paper's words and where, the dotted
+#: keys of a run's config that this grid sets for it). ``docs/results.md`` puts our values beside them.
+PAPER_SETUP: tuple[tuple[str, str, tuple[str, ...]], ...] = (
+    (
+        "training budget",
+        "8000 episodes on fixed and on unknown (sec. IV.1, IV.2); the curves settle near episode 3000",
+        ("episodes", "max_wall_clock_s"),
+    ),
+    (
+        "curriculum",
+        "sources in U1, U2, U3, U4 in turn, 500 episodes each, then the whole area (sec. IV.1, Fig. 1)",
+        (
+            "curriculum.mode",
+            "curriculum.episodes_per_region",
+            "curriculum.success_threshold",
+            "curriculum.window",
+        ),
+    ),
+    (
+        "networks and SAC",
+        "its Table 4, which the text does not reproduce",
+        ("agent.hidden_sizes", "sac.batch_size", "sac.actor_lr", "sac.gamma", "sac.utd_ratio"),
+    ),
+    (
+        "prioritized replay",
+        "alpha, beta and capacity: Table 4 again",
+        ("replay.alpha", "replay.beta", "replay.capacity"),
+    ),
+    (
+        "reward",
+        "R_s, R_d, R_i, R_o (within 1.2 m), R_t named; no weights given (sec. III)",
+        (
+            "env.reward.success",
+            "env.reward.rise",
+            "env.reward.new_max",
+            "env.reward.obstacle",
+            "env.reward.time",
+        ),
+    ),
+    (
+        "speed rule",
+        "1.0 / 0.8 / 0.6 m/s below 1000, to 5000, above 5000 CPM (sec. III)",
+        ("env.speed.thresholds_cpm", "env.speed.speeds_m_s"),
+    ),
+)
 
 
 #: The paper's methods (the variants its tables report), in table order; labelled in capitals.

@@ -20,9 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from saccl import paths
-from saccl.config import write_json
+from saccl.config import load_file, to_dict, write_json
 from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
 from saccl.evaluation.reports import (
+    PAPER_SETUP,
     grid_markdown,
     machine_description,
     paper_orderings,
@@ -32,7 +33,16 @@ from saccl.evaluation.reports import (
 from saccl.experiments.sweep import SweepConfig, job_state, plan
 from saccl.task.testset import load_testset, resolve_testset_path
 
-__all__ = ["GridScores", "PATH_CASES", "code_sha", "collect", "results_page", "score_baseline", "score_run"]
+__all__ = [
+    "GridScores",
+    "PATH_CASES",
+    "code_sha",
+    "collect",
+    "results_page",
+    "score_baseline",
+    "score_run",
+    "setup_markdown",
+]
 
 #: Test-set cases drawn in the paths figure (the first case of each of six source areas of the set).
 PATH_CASES = (0, 1, 2, 3, 4, 5)
@@ -154,6 +164,47 @@ def figures(
     return made
 
 
+def _dotted(data: dict[str, Any], key: str) -> Any:
+    for part in key.split("."):
+        data = data[part]
+    return data
+
+
+def setup_markdown(cfg: SweepConfig, grids: Sequence[GridScores]) -> list[str]:
+    """The paper's stated training setup (``PAPER_SETUP``) beside this grid's, read from the saved
+    config of a finished ``saccl`` run (else the config the sweep would train with)."""
+    runs = [d for g in grids for d in g.runs.get("saccl", [])]
+    if runs:
+        ours, source = load_file(runs[0] / "config.yaml"), f"`{runs[0] / 'config.yaml'}`"
+    else:
+        from saccl.training.config import make_config
+
+        planned = {**cfg.overrides, "episodes": cfg.episodes, "max_wall_clock_s": cfg.max_wall_clock_s}
+        ours, source = to_dict(make_config(overrides=planned, variant="saccl")), "the sweep's planned config"
+    lines = [
+        "### The paper's setup and this grid's",
+        "",
+        f"What the paper's text states, beside this grid's values ({source}; the same for every variant "
+        "but the flags of `VARIANTS`):",
+        "",
+        "| setting | the paper | this grid |",
+        "|---|---|---|",
+    ]
+    for setting, paper, keys in PAPER_SETUP:
+        values = "; ".join(f"`{k}` {_dotted(ours, k)}" for k in keys)
+        lines.append(f"| {setting} | {paper} | {values} |")
+    lines += [
+        "",
+        "Where our numbers fall short of the paper's, this is what differs: the budget above is the paper's "
+        "stabilisation point, not its 8000 episodes, and the wall-clock cap can end a slow variant first "
+        "(the 'trained' column); the obstacles' positions and sizes and everything Table 4 holds are this "
+        "project's choices. The paper's method trained on to 7200 and 8000 episodes at an earlier commit "
+        "scored 89% and 83% on `fixed` (two seeds; docs/training.md, 'Measured runs', 2026-12-13).",
+        "",
+    ]
+    return lines
+
+
 def results_page(
     grids: Sequence[GridScores],
     figures_by_scenario: dict[str, list[Path]],
@@ -181,6 +232,7 @@ def results_page(
         "once, deterministic policy, the case's own noise seed.",
         "",
     ]
+    lines += setup_markdown(cfg, grids)
     for grid in grids:
         lines.append(grid_markdown(grid.scenario, grid.scores, trained=grid.trained))
         success = {

@@ -31,6 +31,24 @@ def test_default_engine_command_and_order_are_unchanged():
     ]
 
 
+def test_grid_runs_seed_by_seed_after_the_default_methods_seed_0():
+    """Seed 0 of every variant in every scenario comes before any seed 1, so a stopped sweep has a first
+    run on each side of as many of the paper's orderings as it could."""
+    cfg = SweepConfig(scenarios=("fixed", "free"), seeds={"saccl": 2, "sac": 1, "saccl_belief": 2})
+    assert [j.name for j in plan(cfg)] == [
+        "fixed__saccl_belief__0",
+        "free__saccl_belief__0",
+        "fixed__saccl__0",
+        "fixed__sac__0",
+        "free__saccl__0",
+        "free__sac__0",
+        "fixed__saccl__1",
+        "fixed__saccl_belief__1",
+        "free__saccl__1",
+        "free__saccl_belief__1",
+    ]
+
+
 def test_engine_options_are_checked():
     with pytest.raises(ConfigError, match="engine"):
         SweepConfig(engine="slurm")

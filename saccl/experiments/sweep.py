@@ -10,8 +10,9 @@ where it was when the same command runs again.
 (``saccl.experiments.ray_sweep``): the same command, ``num_cpus`` CPUs each, retried from its checkpoint
 when it dies (docs/distributed.md).
 
-Jobs run in a fixed order: seed 0 of the default method in every scenario first, then scenario by scenario,
-seed 0 of every variant before seed 1, so a stopped sweep leaves the most complete table it could.
+Jobs run in a fixed order: seed 0 of the default method in every scenario first, then seed by seed (seed 0
+of every variant in every scenario before any seed 1), so a stopped sweep has tested as many of the paper's
+orderings as it could.
 """
 
 from __future__ import annotations
@@ -110,10 +111,11 @@ class Job:
 
 def plan(cfg: SweepConfig) -> list[Job]:
     """Every job of the grid, in run order: first seed 0 of ``FIRST`` in every scenario (the default
-    method, cheap: it stops early; its runs are the shipped policies), then scenario by scenario."""
+    method, cheap: it stops early; its runs are the shipped policies), then seed by seed: seed 0 of every
+    variant in every scenario before any seed 1, so every ordering of the paper is tested as soon as it can be."""
     jobs = []
-    for scenario in cfg.scenarios:
-        for seed in range(max(cfg.seeds.values(), default=0)):
+    for seed in range(max(cfg.seeds.values(), default=0)):
+        for scenario in cfg.scenarios:
             jobs += [Job(scenario, v, seed) for v, n in cfg.seeds.items() if seed < n]
     return sorted(jobs, key=lambda j: not (j.variant == FIRST and j.seed == 0))  # stable: keeps the rest
 

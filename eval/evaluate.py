@@ -41,9 +41,18 @@ def _ints(text: str) -> list[int]:
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = CliParser(description=__doc__.split("\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("policy", help="a baseline (random, gradient) or a trained run directory / checkpoint")
+    from saccl import paths
+    from saccl.evaluation.baselines import BASELINES
+    from saccl.evaluation.shipped import shipped_names
+
     p.add_argument(
-        "testset", help="free | fixed | unknown (the shipped eval/testsets/*.json) or a test-set .json"
+        "policy",
+        help=f"a baseline ({', '.join(BASELINES)}), a shipped policy ({', '.join(shipped_names())}: "
+        "assets/policies), or a trained run directory, checkpoint or policy.pt",
+    )
+    shipped_sets = sorted(f.stem for f in paths.testsets_dir().glob("*.json"))
+    p.add_argument(
+        "testset", help=f"{' | '.join(shipped_sets)} (the shipped eval/testsets/*.json) or a test-set .json"
     )
     p.add_argument(
         "--out", type=Path, default=None, help="output folder (default runs/eval/<testset>__<policy>)"

@@ -345,6 +345,21 @@ def test_config_file_errors_name_the_file(tmp_path, capsys):
     assert "bad.yaml" in err and "sac.actor_lr" in err
 
 
+@pytest.mark.parametrize("name", ["paper", "sites"])
+def test_shipped_configs_resolve_with_nothing_dropped(name):
+    """train/configs/*.yaml load as they stand: no removed option silently dropped, and paper.yaml is the
+    paper's method (no belief), not the default variant."""
+    from saccl.config import load_file
+    from saccl.training.config import drop_removed
+
+    data = load_file(ROOT / "train" / "configs" / f"{name}.yaml")
+    assert drop_removed(data) == data
+    cfg = make_config(data)
+    if name == "paper":
+        assert cfg.variant == "saccl" and not cfg.env.observation.belief
+        assert (cfg.episodes, cfg.curriculum.mode, cfg.curriculum.episodes_per_region) == (8000, "partition", 500)
+
+
 def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path, capsys):
     cli = _cli()
     # no such run / no checkpoint

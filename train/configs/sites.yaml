@@ -14,6 +14,6 @@ env:
     reference: estimate    # the tiers on (reading - background estimate), docs/env.md
 eval:
   every_episodes: 200      # validation on 100 sites_mix cases costs more (longer episodes)
-  target_success: 1.0      # no early stop: at 0.95 it stopped at episode 2000 with 92% on the new groups
+  target_success: 1.0      # stop on a perfect validation only: at 0.95 it stopped at episode 2000 with 92% on the new groups
 checkpoint:
   every_episodes: 200

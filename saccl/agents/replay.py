@@ -79,7 +79,8 @@ class ReplayConfig:
     """epsilon of p_i = |delta_i| + epsilon (keeps zero-error transitions sampleable)."""
     save_in_checkpoint: bool = True
     """Write the buffer's contents (and priorities) into every checkpoint, so a resumed run really
-    continues; costs ~250 B per stored transition of disk and a second or two per checkpoint."""
+    continues; costs ~250 B per stored transition of disk (an estimate for the 22-D observation) and a
+    second or two per checkpoint."""
 
     __post_init__ = check_fields
 

@@ -209,8 +209,9 @@ class TrainConfig:
     """Torch device of the networks and the replay storage ("cpu", "cuda", "cuda:0")."""
     threads: Count = 1
     """``torch.set_num_threads``. 1 by default: on the 2-core reference machine 2 threads make an update
-    ~1.4x faster when the machine is otherwise idle, but 10-30x slower when anything else keeps a core
-    busy (OpenMP threads wait for each other). Use 2 on an idle machine."""
+    ~1.4x faster when the machine is otherwise idle, but up to 50x slower when anything else keeps a core
+    busy (OpenMP threads wait for each other; `bench/bench_train.py`, 2026-12-13, docs/training.md
+    "Speed"). Use 2 on an idle machine."""
     out_dir: Path = Path("runs")
     """Parent of the run directories ``{scenario}__{variant}__{seed}__{timestamp}``."""
     run_name: str | None = None

@@ -66,7 +66,15 @@ def main(argv: list[str] | None = None) -> int:
         parallel=args.parallel,
     )
     if args.train:
-        run_sweep(cfg)
+        states = run_sweep(cfg)
+        left = sum(v != "done" for v in states.values())
+        if left:  # stopped (a signal) or a job failed: no minutes of scoring in a session that is ending
+            print(
+                f"the grid is not complete ({left} of {len(states)} jobs not done); the page was not written: "
+                "run again to resume, or `python eval/results.py` (no --train) for a page of the finished runs",
+                file=sys.stderr,
+            )
+            return 1
     grids = collect(cfg)
     img = args.out.parent / "img"
     figs = {g.scenario: figures(g, img) for g in grids}

@@ -142,3 +142,71 @@ def test_a_checkpoint_left_half_written_by_a_kill_is_not_resumable(tmp_path):
     assert job_state(run) == "new"
     (run / "checkpoints" / "ckpt_00000002").mkdir()
     assert job_state(run) == "partial"
+
+
+def test_a_finished_run_resumed_past_its_end_is_partial_again(tmp_path):
+    """``--resume RUN --episodes N`` on a finished run, stopped before N: its summary and policy.pt still
+    describe the old end, but its newest checkpoint is later, so the sweep resumes it instead of scoring
+    the old policy."""
+    run = tmp_path / "fixed__sac__0"
+    (run / "checkpoints" / "ckpt_00000300").mkdir(parents=True)
+    (run / "policy.pt").write_bytes(b"x")
+    (run / "summary.json").write_text(json.dumps({"stop_reason": "budget", "episodes": 300}))
+    assert job_state(run) == "done"
+    (run / "checkpoints" / "ckpt_00000400").mkdir()
+    assert job_state(run) == "partial"
+
+
+def test_a_run_with_another_budget_is_refused_by_the_sweep_and_the_page(tmp_path, capsys):
+    """Every run of a grid has the sweep's budget: a run trained with another (an earlier --episodes) is
+    named in one line, before anything trains or is scored."""
+    from saccl.config import save_file
+    from saccl.experiments import ablation, sweep
+    from saccl.training import make_config
+
+    cfg = SweepConfig(scenarios=("fixed",), seeds={"sac": 1}, episodes=3000, runs_dir=tmp_path)
+    run = tmp_path / "fixed__sac__0"
+    run.mkdir()
+    save_file(
+        make_config(variant="sac", overrides={"episodes": 3000, "max_wall_clock_s": 7200.0}),
+        run / "config.yaml",
+    )
+    sweep.check_budgets(cfg)  # the same budget: fine
+    save_file(
+        make_config(variant="sac", overrides={"episodes": 200, "max_wall_clock_s": 7200.0}),
+        run / "config.yaml",
+    )
+    with pytest.raises(ConfigError, match=r"fixed__sac__0: trained with episodes=200, the sweep's is 3000"):
+        sweep.run_sweep(cfg, log=lambda _m: None)
+    with pytest.raises(ConfigError, match="trained with episodes=200"):
+        ablation.collect(cfg, baselines=(), log=lambda _m: None)
+    assert sweep.main(["--runs-dir", str(tmp_path), "--scenarios", "fixed"]) == 2
+    assert capsys.readouterr().err.startswith("error: runs_dir: ")
+    assert sweep.main(["--parallel", "0"]) == 2
+    assert "error: parallel: must be >= 1" in capsys.readouterr().err
+
+
+def test_a_live_run_is_never_deleted_as_new(tmp_path):
+    """A run directory without a checkpoint is deleted and started over, unless a training process holds
+    its lock (a second sweep on the same folder): then the job is skipped."""
+    from saccl.experiments import sweep
+    from saccl.safeio import RunLock
+
+    # A budget that ends in seconds, should the lock be ignored and a training start.
+    tiny = {"agent.hidden_sizes": [8], "sac.batch_size": 8, "eval.n_cases": 1, "log.progress": False}
+    cfg = SweepConfig(
+        scenarios=("fixed",),
+        seeds={"sac": 1},
+        runs_dir=tmp_path,
+        episodes=1,
+        max_wall_clock_s=60,
+        overrides=tiny,
+    )
+    run = tmp_path / "fixed__sac__0"
+    run.mkdir()
+    (run / "metrics.csv").write_text("live\n")
+    logs = []
+    with RunLock(run):
+        states = sweep.run_sweep(cfg, log=logs.append)
+    assert states == {"fixed__sac__0": "new"} and (run / "metrics.csv").is_file()
+    assert any("skip fixed__sac__0" in m and "in use" in m for m in logs)

@@ -357,7 +357,11 @@ def test_shipped_configs_resolve_with_nothing_dropped(name):
     cfg = make_config(data)
     if name == "paper":
         assert cfg.variant == "saccl" and not cfg.env.observation.belief
-        assert (cfg.episodes, cfg.curriculum.mode, cfg.curriculum.episodes_per_region) == (8000, "partition", 500)
+        assert (cfg.episodes, cfg.curriculum.mode, cfg.curriculum.episodes_per_region) == (
+            8000,
+            "partition",
+            500,
+        )
 
 
 def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path, capsys):

@@ -17,6 +17,7 @@ orderings as it could.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -31,9 +32,10 @@ from types import MappingProxyType
 from typing import Any
 
 from saccl.config import ConfigError
+from saccl.safeio import RunLock, RunLockedError
 from saccl.training.checkpoint import list_checkpoints
 
-__all__ = ["Job", "SweepConfig", "job_state", "plan", "run_sweep"]
+__all__ = ["Job", "SweepConfig", "check_budgets", "job_state", "plan", "run_sweep"]
 
 ROOT = Path(__file__).resolve().parents[2]
 TRAIN_SCRIPT = ROOT / "train" / "sac.py"
@@ -76,8 +78,18 @@ class SweepConfig:
     the same for all, so the budgets stay equal."""
 
     def __post_init__(self) -> None:
+        from saccl.task.scenario import builtin_scenarios
         from saccl.training import VARIANTS
 
+        if not self.scenarios:
+            raise ConfigError("no scenario given", "scenarios")
+        builtin = builtin_scenarios()
+        unknown = [s for s in self.scenarios if s not in builtin and not Path(s).is_file()]
+        if unknown:
+            raise ConfigError(
+                f"unknown scenario(s) {unknown}; valid: {', '.join(builtin)} or a scenario .yaml file",
+                "scenarios",
+            )
         bad = [v for v in self.seeds if v not in VARIANTS]
         if bad:
             raise ConfigError(f"unknown variant(s) {bad}; valid: {', '.join(VARIANTS)}", "seeds")
@@ -121,17 +133,55 @@ def plan(cfg: SweepConfig) -> list[Job]:
 
 
 def job_state(run_dir: Path) -> str:
-    """``done`` (a finished run), ``partial`` (a checkpoint to resume) or ``new``."""
+    """``done`` (a finished run), ``partial`` (a checkpoint to resume) or ``new``.
+
+    A run resumed past an earlier finish (``--resume RUN --episodes N``) and stopped before its new end is
+    ``partial``: its newest checkpoint is later than the episode its summary and policy.pt describe.
+    """
+    # Complete checkpoints only: a ``ckpt_*.tmp`` left by a kill mid-write holds nothing to resume.
+    ckpts = list_checkpoints(run_dir)
     summary = run_dir / "summary.json"
     if summary.is_file() and (run_dir / "policy.pt").is_file():
         try:
-            reason = str(json.loads(summary.read_text()).get("stop_reason", ""))
-        except (OSError, ValueError):
-            reason = ""
-        if reason and not reason.startswith("signal"):
+            data = json.loads(summary.read_text())
+            reason, episodes = str(data.get("stop_reason", "")), int(data.get("episodes", -1))
+        except (OSError, ValueError, TypeError):
+            reason, episodes = "", -1
+        newest = max((int(c.name.split("_")[-1]) for c in ckpts), default=-1)
+        if reason and not reason.startswith("signal") and episodes >= newest:
             return "done"
-    # Complete checkpoints only: a ``ckpt_*.tmp`` left by a kill mid-write holds nothing to resume.
-    return "partial" if list_checkpoints(run_dir) else "new"
+    return "partial" if ckpts else "new"
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, Mapping):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def check_budgets(cfg: SweepConfig) -> None:
+    """Every run of the grid that exists was (or is being) trained with the sweep's budget and overrides,
+    so a table over them compares equal budgets. Raises ``ConfigError`` naming the first that was not."""
+    from saccl.config import load_file
+
+    planned = {"episodes": cfg.episodes, "max_wall_clock_s": cfg.max_wall_clock_s, **cfg.overrides}
+    for job in plan(cfg):
+        config = cfg.runs_dir / job.name / "config.yaml"
+        if not config.is_file():
+            continue
+        saved = load_file(config)
+        for key, want in planned.items():
+            got: Any = saved
+            for part in key.split("."):
+                got = got.get(part) if isinstance(got, Mapping) else None
+            if _plain(got) != _plain(want):
+                raise ConfigError(
+                    f"{config.parent}: trained with {key}={got!r}, the sweep's is {want!r}; every run of a "
+                    "grid has the same budget (use another --runs-dir, or the run's own budget)",
+                    "runs_dir",
+                )
 
 
 def _command(cfg: SweepConfig, job: Job, state: str, threads: int = 1) -> list[str]:
@@ -163,6 +213,8 @@ def run_sweep(
     returns, and the same call later resumes them. ``cfg.engine == "ray"``: every job a Ray task
     (``ray_sweep.run_sweep_ray``) on the cluster at ``address`` or a local one.
     """
+    cfg = dataclasses.replace(cfg, runs_dir=cfg.runs_dir.resolve())  # the trainers run in ROOT
+    check_budgets(cfg)
     if cfg.engine == "ray":
         from saccl.experiments.ray_sweep import run_sweep_ray
 
@@ -188,13 +240,20 @@ def run_sweep(
                 run_dir = cfg.runs_dir / job.name
                 state = job_state(run_dir)
                 if state == "new" and run_dir.exists():
-                    shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to keep
+                    try:  # killed before its first checkpoint: nothing to keep, unless it is live
+                        with RunLock(run_dir):
+                            shutil.rmtree(run_dir)
+                    except RunLockedError as err:
+                        log(f"[sweep] skip {job.name}: {err}")
+                        continue
                 logf = open(cfg.runs_dir / f"{job.name}.log", "ab")  # noqa: SIM115 (closed on exit)
                 log(f"[sweep] {'resume' if state == 'partial' else 'start'} {job.name}")
                 proc = subprocess.Popen(
                     _command(cfg, job, state), stdout=logf, stderr=subprocess.STDOUT, env=env, cwd=ROOT
                 )
                 running[job.name] = (proc, logf)
+                if stopping:  # the signal came while it started: pass it on too
+                    proc.send_signal(signal.SIGTERM)
             time.sleep(2.0)
             for name, (proc, logf) in list(running.items()):
                 if proc.poll() is not None:
@@ -210,9 +269,9 @@ def run_sweep(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    import argparse
+    from saccl.safeio import CliParser, run_cli
 
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = CliParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--runs-dir", type=Path, default=SweepConfig.runs_dir)
     p.add_argument("--scenarios", default=",".join(SweepConfig.scenarios))
     p.add_argument("--parallel", type=int, default=SweepConfig.parallel)
@@ -221,17 +280,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--num-cpus", type=int, default=SweepConfig.num_cpus, help="Ray engine: CPUs per job")
     p.add_argument("--max-retries", type=int, default=SweepConfig.max_retries)
     args = p.parse_args(argv)
-    cfg = SweepConfig(
-        scenarios=tuple(s for s in args.scenarios.split(",") if s),
-        runs_dir=args.runs_dir,
-        parallel=args.parallel,
-        engine=args.engine,
-        num_cpus=args.num_cpus,
-        max_retries=args.max_retries,
-    )
-    states = run_sweep(cfg, address=args.address)
-    print(json.dumps(states, indent=1))
-    return 0
+
+    def sweep() -> int:
+        cfg = SweepConfig(
+            scenarios=tuple(s for s in args.scenarios.split(",") if s),
+            runs_dir=args.runs_dir,
+            parallel=args.parallel,
+            engine=args.engine,
+            num_cpus=args.num_cpus,
+            max_retries=args.max_retries,
+        )
+        states = run_sweep(cfg, address=args.address)
+        print(json.dumps(states, indent=1))
+        return 0 if all(v == "done" for v in states.values()) else 1  # 1: stopped, or a job failed
+
+    return run_cli(sweep)
 
 
 if __name__ == "__main__":

@@ -117,10 +117,10 @@ def test_paper_orderings_are_tested_against_the_seeds():
             {"sac_cl": {ALL: [0.5, 0.6]}, "sac_lstm": {ALL: [0.7, 0.72]}, "saccl": {ALL: [0.65, 0.9]}},
         )
     )
-    assert got["SAC_CL < SAC_LSTM (Table 5)"].startswith("holds, clearly")
+    assert got["SAC_CL < SAC_LSTM (Table 5)"].startswith("holds, on every seed")
     assert got["SAC_LSTM < SACCL (Table 5)"].startswith("holds, within the seed spread")
     free = dict(paper_orderings("free", {"sac": {ALL: [0.9, 0.85]}, "sac_cl": {ALL: [0.4, 0.5]}}))
-    assert free["SAC < SAC_CL (Table 8)"].startswith("does not hold, clearly")
+    assert free["SAC < SAC_CL (Table 8)"].startswith("does not hold, on every seed")
     single = dict(paper_orderings("fixed", {"sac_lstm": {ALL: [0.15]}, "saccl": {ALL: [0.55]}}))
     assert single["SAC_LSTM < SACCL (Table 5)"].startswith("holds, one run on a side")
     assert free["SAC_CL < SAC_LSTM (Table 8)"].startswith("not tested")
@@ -220,11 +220,12 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
         "log.progress": False,
         "replay.capacity": 2000,
     }
+    monkeypatch.chdir(tmp_path)  # a relative runs dir: the trainers run elsewhere but write here
     cfg = sweep.SweepConfig(
         scenarios=("fixed",),
         seeds={"saccl": 1, "sac": 1},
         episodes=2,
-        runs_dir=tmp_path / "runs",
+        runs_dir=Path("runs"),
         overrides=tiny,
     )
     states = sweep.run_sweep(cfg, log=lambda _m: None)
@@ -250,6 +251,7 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     with pytest.raises(LookupError, match="scored again"):  # ... until saccl's code changes
         ablation.score_baseline("gradient", str(ts_path), tmp_path / "runs" / "baselines")
     monkeypatch.undo()
+    monkeypatch.chdir(tmp_path)  # undo() restored the working directory too
     figs = {g.scenario: ablation.figures(g, tmp_path / "img") for g in grids}
     assert [f.name for f in figs["fixed"]] == ["results_fixed_curves.png", "results_fixed_paths_saccl.png"]
     page = ablation.results_page(grids, figs, command="python eval/results.py", cfg=cfg, page_dir=tmp_path)
@@ -274,6 +276,42 @@ def test_setup_table_without_runs_shows_the_planned_config():
     text = "\n".join(lines)
     assert "the sweep's planned config" in text
     assert "`episodes` 1234;" in text and "`max_wall_clock_s` 60.0" in text and "`sac.batch_size` 64;" in text
+
+
+def test_variant_curves_do_not_average_a_stopped_seed_away(tmp_path, monkeypatch):
+    """One seed stopped at episode 9 (an early stop), the other ran 15: the solid mean and the band end at
+    episode 9; the rest, over one seed only, is dashed, and a dot marks each run's end."""
+    from saccl.evaluation import reports
+
+    cols = ["episode", "episode_reward", "final_error_m", "success", "region"]
+    dirs = []
+    for seed, keep in ((0, 9), (1, 15)):
+        run = tmp_path / f"saccl_{seed}" / "metrics"
+        run.mkdir(parents=True)
+        _training_csv(run / "episodes.csv", cols)
+        lines = (run / "episodes.csv").read_text().splitlines()[: keep + 1]
+        (run / "episodes.csv").write_text("\n".join(lines) + "\n")
+        dirs.append(run.parent)
+    calls = []
+    real_subplots = reports._pyplot().subplots
+
+    def spy(*a, **k):
+        fig, axes = real_subplots(*a, **k)
+        plot, fill = axes[0].plot, axes[0].fill_between
+        axes[0].plot = lambda *x, **y: (
+            calls.append(("plot", list(x[0]), x[2] if len(x) > 2 else y.get("ls"))),
+            plot(*x, **y),
+        )[1]
+        axes[0].fill_between = lambda *x, **y: (calls.append(("fill", list(x[0]), None)), fill(*x, **y))[1]
+        return fig, axes
+
+    monkeypatch.setattr(reports._pyplot(), "subplots", spy)
+    reports.plot_variant_curves({"saccl": dirs}, tmp_path / "c.png", window=3)
+    solid, dashed, band, dots = calls[0], calls[1], calls[2], calls[3]
+    assert solid[0] == "plot" and solid[1][-1] == 9.0 and solid[2] is None
+    assert dashed[2] == "--" and dashed[1][0] == 9.0 and dashed[1][-1] == 15.0
+    assert band[0] == "fill" and band[1][-1] == 9.0
+    assert dots[1] == [9, 15] and dots[2] == "o"
 
 
 def test_variant_curves_average_seeds_and_mark_stage_changes(tmp_path, monkeypatch):

@@ -319,8 +319,9 @@ def paper_orderings(
     protocol: str, success: Mapping[str, Mapping[str, Sequence[float]]]
 ) -> list[tuple[str, str]]:
     """Which of the paper's success orderings hold in ``success`` (method -> group -> the runs' rates):
-    ``(claim, verdict)`` pairs. A claim "A < B" holds when A's mean is below B's, and is called clear when
-    both have at least 2 runs and their seed ranges do not overlap."""
+    ``(claim, verdict)`` pairs. A claim "A < B" holds when A's mean is below B's, "on every seed" when both
+    have at least 2 runs and their seed ranges do not overlap (a description, not a significance test: with
+    2 runs a side that happens by chance often)."""
     table, paper = PAPER_RESULTS.get(protocol, ("", {}))
     claims: list[tuple[str, str, str, str]] = []  # (method a, group a, method b, group b): a < b
     ranked = sorted(
@@ -346,9 +347,9 @@ def paper_orderings(
         if min(len(xa), len(xb)) < 2:  # one run has no spread: no verdict on clarity
             spread = ", one run on a side (no seed spread yet)"
         elif ma < mb:
-            spread = ", clearly" if max(xa) < min(xb) else ", within the seed spread"
+            spread = ", on every seed" if max(xa) < min(xb) else ", within the seed spread"
         else:
-            spread = ", clearly" if min(xa) > max(xb) else ", within the seed spread"
+            spread = ", on every seed" if min(xa) > max(xb) else ", within the seed spread"
         if ma == mb:
             verdict = "does not hold: equal"
         else:
@@ -589,7 +590,9 @@ def plot_variant_curves(
     """The paper's Figs 4, 6 and 13 over seeds: episode reward, final error and success rate against the
     episode for every variant, each a rolling mean over ``window`` episodes averaged over the variant's
     runs (``runs``: variant -> run directories), the spread over seeds (min to max) shaded, and each run's
-    curriculum stage changes marked as short ticks at the top in the variant's colour."""
+    curriculum stage changes marked as short ticks at the top in the variant's colour. Past the episode where
+    the first seed stopped (an early stop, or the wall clock) the mean is over fewer seeds: drawn dashed and
+    not shaded, with a dot where each run ended."""
     plt = _pyplot()
     panels = (("reward", "episode reward"), ("final_error_m", "final error (m)"), ("success", "success rate"))
     fig, axes = plt.subplots(len(panels), 1, figsize=(8.0, 7.5), sharex=True)
@@ -601,6 +604,7 @@ def plot_variant_curves(
         if not cols:
             continue
         n = max(len(c["episode"]) for c in cols)
+        all_seeds = min(len(c["episode"]) for c in cols)  # episodes every seed reached
         ep = np.arange(1, n + 1, dtype=float)
         for ax, (key, label) in zip(axes, panels, strict=True):
             curves = np.full((len(cols), n), np.nan)
@@ -611,10 +615,20 @@ def plot_variant_curves(
                 warnings.simplefilter("ignore", RuntimeWarning)  # episodes that only some seeds reached
                 mean, lo, hi = np.nanmean(curves, 0), np.nanmin(curves, 0), np.nanmax(curves, 0)
             ax.plot(
-                ep, mean, color=colour, lw=1.3, label=f"{variant} ({len(cols)} seed{'s' * (len(cols) > 1)})"
+                ep[:all_seeds],
+                mean[:all_seeds],
+                color=colour,
+                lw=1.3,
+                label=f"{variant} ({len(cols)} seed{'s' * (len(cols) > 1)})",
             )
+            if n > all_seeds:
+                ax.plot(ep[all_seeds - 1 :], mean[all_seeds - 1 :], color=colour, lw=1.0, ls="--")
             if len(cols) > 1:
-                ax.fill_between(ep, lo, hi, color=colour, alpha=0.18, lw=0)
+                ax.fill_between(
+                    ep[:all_seeds], lo[:all_seeds], hi[:all_seeds], color=colour, alpha=0.18, lw=0
+                )
+                ends = [len(c["episode"]) for c in cols]
+                ax.plot(ends, [curves[i, e - 1] for i, e in enumerate(ends)], "o", color=colour, ms=3)
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
         for c in cols:
@@ -627,7 +641,8 @@ def plot_variant_curves(
     axes[-1].set_ylim(-0.05, 1.05)
     fig.suptitle(
         (title + "\n" if title else "")
-        + f"rolling mean over {window} episodes, mean over seeds, shaded: min-max; ticks: curriculum stage changes",
+        + f"rolling mean over {window} episodes, mean over seeds, shaded: min-max; dashed: after a seed "
+        "stopped (dots: run ends); ticks: curriculum stage changes",
         fontsize=9,
     )
     fig.tight_layout()

@@ -133,6 +133,11 @@ def test_a_corrupt_newest_checkpoint_falls_back_to_the_previous_one(run, capsys)
     resumed = train(load_run_config(run, {"episodes": 6}), resume=run)
     assert resumed["episodes"] == 6
     assert [int(r["episode"]) for r in read_csv(run / "metrics" / "episodes.csv")] == list(range(1, 7))
+    # The resumed run saved episode 4 again: it replaced the corrupt folder instead of keeping it (it would
+    # shadow the good one, and the next resume would fall back again).
+    assert second in list_checkpoints(run)
+    for ckpt in list_checkpoints(run):
+        ckpt_mod.load_one(ckpt)
 
 
 def test_every_checkpoint_corrupt_is_one_clear_error(run, capsys):

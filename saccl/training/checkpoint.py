@@ -32,6 +32,7 @@ import json
 import math
 import os
 import shutil
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +51,7 @@ __all__ = [
     "list_checkpoints",
     "load_checkpoint",
     "load_state",
+    "new_writer",
     "save_checkpoint",
     "verify_checkpoint",
 ]
@@ -163,6 +165,7 @@ def save_checkpoint(
     replay: Any | None = None,
     keep: int = 2,
     extra: dict[str, dict[str, Any]] | None = None,
+    writer: str | None = None,
 ) -> Path:
     """Write ``state`` (and optionally the replay buffer) as ``ckpt_<episode>`` atomically; prune old ones.
 
@@ -173,6 +176,9 @@ def save_checkpoint(
         replay: a TorchRL replay buffer (saved as ``saccl.agents.replay.replay_state``), or None.
         keep: how many of the newest checkpoints to keep.
         extra: more ``weights_only``-loadable files by name (only ``policy.pt``).
+        writer: who saves (one token per training session, kept in the manifest). A checkpoint already
+            at this episode by the same writer is kept (periodic, then final); any other is replaced: it
+            is the corrupt one a resume fell back past, as a valid one would have been resumed from.
 
     Raises:
         CheckpointError: not enough free space, or a write failed (ENOSPC, EIO...); the partial folder
@@ -186,8 +192,8 @@ def save_checkpoint(
     final = root / name
     for leftover in root.glob(f"{_PREFIX}*.tmp"):
         shutil.rmtree(leftover, ignore_errors=True)
-    if final.exists():  # already saved at this episode (e.g. periodic + final)
-        return final
+    if final.exists() and writer is not None and _writer_of(final) == writer:
+        return final  # this session saved this episode already (periodic, then final)
     files: dict[str, Any] = {"state.pt": state, **(extra or {})}
     unknown = set(files) - set(ALLOWED_FILES)
     if unknown:
@@ -199,7 +205,12 @@ def save_checkpoint(
     tmp = root / f"{name}.tmp"
     try:
         tmp.mkdir()
-        manifest: dict[str, Any] = {"format": LAYOUT_FORMAT, "episode": int(episode), "files": {}}
+        manifest: dict[str, Any] = {
+            "format": LAYOUT_FORMAT,
+            "episode": int(episode),
+            "writer": writer,
+            "files": {},
+        }
         for file_name, content in files.items():
             manifest["files"][file_name] = _write_pt(content, tmp / file_name)
         if replay is not None:
@@ -209,7 +220,16 @@ def save_checkpoint(
             f.flush()
             os.fsync(f.fileno())
         _fsync_dir(tmp)
-        os.replace(tmp, final)
+        if final.exists():
+            # Another session's checkpoint at this episode: the corrupt one a resume fell back past (a
+            # valid one would have been resumed from). Left in place it would shadow this one.
+            aside = root / f"{name}.replaced"
+            shutil.rmtree(aside, ignore_errors=True)
+            os.replace(final, aside)
+            os.replace(tmp, final)
+            shutil.rmtree(aside, ignore_errors=True)
+        else:
+            os.replace(tmp, final)
         _fsync_dir(root)
     except (OSError, RuntimeError) as err:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -220,6 +240,18 @@ def save_checkpoint(
     for old in list_checkpoints(run_dir)[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def new_writer() -> str:
+    """A token for ``save_checkpoint(writer=...)``: one per training session."""
+    return uuid.uuid4().hex
+
+
+def _writer_of(ckpt: Path) -> str | None:
+    try:
+        return str(json.loads((ckpt / MANIFEST).read_text(encoding="utf-8")).get("writer"))
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 def _why(err: BaseException) -> str:

@@ -34,6 +34,7 @@ from saccl.task.testset import TestSet
 from saccl.training.checkpoint import (
     POLICY_FORMAT,
     CheckpointError,
+    new_writer,
     save_checkpoint,
     write_policy_file,
 )
@@ -153,6 +154,7 @@ class _Loop:
         self, cfg: TrainConfig, run_dir: Path, parts: Parts, state: TrainState, resumed_from
     ) -> None:
         self.cfg, self.run_dir, self.p, self.s = cfg, run_dir, parts, state
+        self.writer = new_writer()  # this session's checkpoints (see save_checkpoint)
         c = state.counters
         self.logger = MetricLogger(
             run_dir,
@@ -334,6 +336,7 @@ class _Loop:
             replay=self.p.rb if self.cfg.replay.save_in_checkpoint else None,
             keep=self.cfg.checkpoint.keep,
             extra={"policy.pt": self.policy_state()},
+            writer=self.writer,
         )
         self.progress.time("checkpoint", t0)
 

@@ -210,3 +210,23 @@ def test_a_live_run_is_never_deleted_as_new(tmp_path):
         states = sweep.run_sweep(cfg, log=logs.append)
     assert states == {"fixed__sac__0": "new"} and (run / "metrics.csv").is_file()
     assert any("skip fixed__sac__0" in m and "in use" in m for m in logs)
+
+
+@pytest.mark.slow
+def test_ray_engine_does_not_retry_a_refused_job(tiny, tmp_path):
+    """A trainer that refuses its job (exit 2: here a checkpoint folder with no manifest, so nothing to
+    resume) fails the same way every time: the Ray engine gives up on it at once, without retries."""
+    pytest.importorskip("ray")
+    from saccl.experiments.ray_sweep import run_sweep_ray
+
+    cfg = SweepConfig(
+        scenarios=(str(tiny),), seeds={"sac": 1}, episodes=4, runs_dir=tmp_path, parallel=1, engine="ray"
+    )
+    name = "tiny__sac__0"
+    (tmp_path / name / "checkpoints" / "ckpt_00000002").mkdir(parents=True)
+    lines: list[str] = []
+    states = run_sweep_ray(cfg, log=lines.append)
+    assert states == {name: "partial"}
+    assert any("gave up" in m and "refused the job (exit 2" in m for m in lines), lines
+    log = (tmp_path / f"{name}.log").read_text()
+    assert log.count("[sweep:ray] resume") == 1, log  # tried once, not max_retries + 1 times

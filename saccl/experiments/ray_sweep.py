@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-import shutil
 import signal
 import subprocess
 from collections.abc import Callable
@@ -25,13 +24,18 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from saccl.experiments.sweep import ROOT, Job, SweepConfig, _command, job_state, plan
+from saccl.experiments.sweep import ROOT, Job, SweepConfig, _command, clear_new_run, job_state, plan
 
-__all__ = ["TrainingFailed", "run_sweep_ray", "train_job"]
+__all__ = ["TrainingFailed", "TrainingRefused", "run_sweep_ray", "train_job"]
 
 
 class TrainingFailed(RuntimeError):
     """``train/sac.py`` ended with a non-zero status (Ray retries the task: the retry resumes)."""
+
+
+class TrainingRefused(RuntimeError):
+    """The job cannot run as it stands (``train/sac.py`` exit 2: a refused config or checkpoint, or a run
+    directory in use): not retried, as a retry would fail the same way."""
 
 
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
@@ -49,8 +53,8 @@ def train_job(cfg: SweepConfig, job: Job) -> tuple[str, int, str]:
     state = job_state(run_dir)
     if state == "done":
         return job.name, 0, state
-    if state == "new" and run_dir.exists():
-        shutil.rmtree(run_dir)  # killed before its first checkpoint: nothing to keep
+    if state == "new" and not clear_new_run(run_dir, log=lambda _m: None):
+        raise TrainingRefused(f"{job.name}: run directory is in use by another training process")
     env = {
         **os.environ,
         "OMP_NUM_THREADS": str(cfg.num_cpus),
@@ -75,6 +79,8 @@ def train_job(cfg: SweepConfig, job: Job) -> tuple[str, int, str]:
             proc.wait()
             raise
     final = job_state(run_dir)
+    if rc == 2:  # a refused config or checkpoint: a retry would fail the same way
+        raise TrainingRefused(f"{job.name}: train/sac.py refused the job (exit 2; see {job.name}.log)")
     if rc != 0:
         raise TrainingFailed(f"{job.name}: train/sac.py exited with {rc} (state {final})")
     return job.name, rc, final
@@ -116,7 +122,8 @@ def run_sweep_ray(
             try:
                 _name, rc, state = ray.get(done[0])
                 log(f"[sweep:ray] {job.name}: exit {rc}, {state}")
-            except (ray.exceptions.RayError, TrainingFailed) as err:
+            except (ray.exceptions.RayError, TrainingFailed, TrainingRefused) as err:
+                err = getattr(err, "cause", None) or err  # a task's own exception, not Ray's wrapper
                 first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
                 log(f"[sweep:ray] {job.name}: gave up ({first}), {job_state(cfg.runs_dir / job.name)}")
     finally:

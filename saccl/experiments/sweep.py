@@ -153,6 +153,20 @@ def job_state(run_dir: Path) -> str:
     return "partial" if ckpts else "new"
 
 
+def clear_new_run(run_dir: Path, log: Callable[[str], None]) -> bool:
+    """Delete the folder of a ``new`` job (killed before its first checkpoint: nothing to keep) so that it
+    can start over; False (and a log line) if a training process holds its lock: it is live, skip it."""
+    if not run_dir.exists():
+        return True
+    try:
+        with RunLock(run_dir):
+            shutil.rmtree(run_dir)
+    except RunLockedError as err:
+        log(f"[sweep] skip {run_dir.name}: {err}")
+        return False
+    return True
+
+
 def _plain(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
@@ -239,13 +253,8 @@ def run_sweep(
                 job = pending.pop(0)
                 run_dir = cfg.runs_dir / job.name
                 state = job_state(run_dir)
-                if state == "new" and run_dir.exists():
-                    try:  # killed before its first checkpoint: nothing to keep, unless it is live
-                        with RunLock(run_dir):
-                            shutil.rmtree(run_dir)
-                    except RunLockedError as err:
-                        log(f"[sweep] skip {job.name}: {err}")
-                        continue
+                if state == "new" and not clear_new_run(run_dir, log):
+                    continue
                 logf = open(cfg.runs_dir / f"{job.name}.log", "ab")  # noqa: SIM115 (closed on exit)
                 log(f"[sweep] {'resume' if state == 'partial' else 'start'} {job.name}")
                 proc = subprocess.Popen(

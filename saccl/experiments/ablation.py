@@ -227,7 +227,8 @@ def setup_markdown(cfg: SweepConfig, grids: Sequence[GridScores]) -> list[str]:
         "",
         "Where our numbers fall short of the paper's, this is what differs: the budget above is the paper's "
         "stabilisation point, not its 8000 episodes, and the wall-clock cap can end a slow variant first "
-        "(the 'trained' column); the obstacles' positions and sizes and everything Table 4 holds are this "
+        "(the 'trained' column; it is wall clock on a shared machine, so how many episodes fit in it varies "
+        "with the load); the obstacles' positions and sizes and everything Table 4 holds are this "
         "project's choices. The paper's method trained on to 7200 and 8000 episodes at an earlier commit "
         "scored 89% and 83% on `fixed` (two seeds; docs/training.md, 'Measured runs', 2026-12-13).",
         "",

@@ -246,7 +246,20 @@ def results_page(
 ) -> str:
     """``docs/results.md``: per scenario the table over seeds, the paper's orderings, the figures."""
     jobs = plan(cfg)
-    done = sum(job_state(cfg.runs_dir / j.name) == "done" for j in jobs)
+    finished = [j for j in jobs if job_state(cfg.runs_dir / j.name) == "done"]
+    done = len(finished)
+    left = ""
+    if 0 < done < len(jobs):
+        minutes = [
+            json.loads((cfg.runs_dir / j.name / "summary.json").read_text())["wall_clock_s"] / 60
+            for j in finished
+        ]
+        hours = (len(jobs) - done) * sum(minutes) / len(minutes) / 60
+        left = (
+            f" The {len(jobs) - done} left need about {hours:.0f} core-hours more (the finished jobs' mean of "
+            f"{sum(minutes) / len(minutes):.0f} min each; an estimate: the early-stopping default is cheaper, "
+            "the ablations run to the cap)."
+        )
     lines = [
         "# Results",
         "",
@@ -259,7 +272,7 @@ def results_page(
         "early stop on a perfect validation (the default), the same reward, curriculum regions and networks; "
         "seeds " + ", ".join(f"{v} {n}" for v, n in cfg.seeds.items()) + ". "
         f"**{done} of {len(jobs)} jobs have finished**; only finished runs are counted, "
-        "the 'runs' column says how many. Protocol (docs/evaluation.md): every case of the shipped test set "
+        f"the 'runs' column says how many.{left} Protocol (docs/evaluation.md): every case of the shipped test set "
         "once, deterministic policy, the case's own noise seed.",
         "",
     ]

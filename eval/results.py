@@ -3,6 +3,7 @@
     python eval/results.py                  # score the finished runs of runs/ablation, write docs/results.md
     python eval/results.py --train          # first train what is missing (resuming stopped runs), then the same
     python eval/results.py --train --scenarios fixed --episodes 200 --runs-dir runs/smoke --out /tmp/r.md
+    python eval/results.py --train --engine ray --address auto   # the grid as Ray tasks on a cluster
 
 The grid (scenarios x variants x seeds, one budget for all) is saccl/experiments/sweep.py's; each run's
 test-set score is cached in the run and redone only when its policy changes. Figures go to img/ beside
@@ -42,6 +43,16 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--episodes", type=int_in(1), default=3000, help="the budget of every run (default 3000)")
     p.add_argument("--parallel", type=int_in(1), default=2, help="trainings at once with --train (default 2)")
+    p.add_argument(
+        "--engine",
+        choices=("subprocess", "ray"),
+        default="subprocess",
+        help="how --train runs the jobs: local processes (default) or Ray tasks (docs/distributed.md)",
+    )
+    p.add_argument(
+        "--address", default=None, help="--engine ray: a cluster (auto, HOST:PORT); default a local one"
+    )
+    p.add_argument("--num-cpus", type=int_in(1), default=1, help="--engine ray: CPUs per job (default 1)")
     p.add_argument("--out", type=Path, default=ROOT / "docs" / "results.md")
     return p.parse_args(argv)
 
@@ -64,9 +75,11 @@ def main(argv: list[str] | None = None) -> int:
         episodes=args.episodes,
         runs_dir=runs_dir,
         parallel=args.parallel,
+        engine=args.engine,
+        num_cpus=args.num_cpus,
     )
     if args.train:
-        states = run_sweep(cfg)
+        states = run_sweep(cfg, address=args.address)
         left = sum(v != "done" for v in states.values())
         if left:  # stopped (a signal) or a job failed: no minutes of scoring in a session that is ending
             print(

@@ -342,3 +342,29 @@ def test_variant_curves_average_seeds_and_mark_stage_changes(tmp_path, monkeypat
     assert out.stat().st_size > 10_000
     assert seen["fill"] == 2  # one seed band per variant on the reward panel
     assert sorted(set(seen["ticks"])) == [6, 11]  # U1 -> U2 at episode 6, U2 -> all at 11
+
+
+def test_results_command_runs_the_grid_on_ray_when_asked(tmp_path, monkeypatch, capsys):
+    """`eval/results.py --train --engine ray` hands the grid to the Ray engine (with its address and CPUs
+    per job), and writes no page while the grid is unfinished."""
+    import importlib.util
+
+    from saccl.experiments import sweep
+
+    spec = importlib.util.spec_from_file_location(
+        "results_cli", Path(__file__).parents[1] / "eval" / "results.py"
+    )
+    cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(cli)
+    seen = {}
+
+    def fake_run_sweep(cfg, address=None, **_):
+        seen.update(engine=cfg.engine, num_cpus=cfg.num_cpus, address=address)
+        return {"fixed__saccl__0": "partial"}
+
+    monkeypatch.setattr(sweep, "run_sweep", fake_run_sweep)
+    out = tmp_path / "results.md"
+    argv = ["--train", "--engine", "ray", "--address", "auto", "--num-cpus", "2", "--scenarios", "fixed"]
+    assert cli.main([*argv, "--runs-dir", str(tmp_path / "runs"), "--out", str(out)]) == 1
+    assert seen == {"engine": "ray", "num_cpus": 2, "address": "auto"}
+    assert not out.exists() and "the page was not written" in capsys.readouterr().err

@@ -641,8 +641,8 @@ def plot_variant_curves(
     axes[-1].set_ylim(-0.05, 1.05)
     fig.suptitle(
         (title + "\n" if title else "")
-        + f"rolling mean over {window} episodes, mean over seeds, shaded: min-max; dashed: after a seed "
-        "stopped (dots: run ends); ticks: curriculum stage changes",
+        + f"rolling mean over {window} episodes, mean over seeds, shaded: min-max\n"
+        "dashed: after a seed stopped (dots: run ends); ticks: curriculum stage changes",
         fontsize=9,
     )
     fig.tight_layout()

@@ -83,8 +83,9 @@ def score_run(run_dir: Path, testset: str) -> dict[str, dict[str, Any]]:
 
 
 def code_sha() -> str:
-    """A hash of what a score depends on besides the policy and the test set: saccl's modules, its
-    built-in scenarios and MJCF, and the versions of the libraries that compute it."""
+    """A hash of what a score depends on besides the policy and the test set: saccl's modules (but the
+    plotting, recording and experiment ones), its built-in scenarios and MJCF, and the versions of the
+    libraries that compute it."""
     import mujoco
     import numpy
     import torch
@@ -92,9 +93,13 @@ def code_sha() -> str:
     h = hashlib.sha256(
         f"mujoco {mujoco.__version__} numpy {numpy.__version__} torch {torch.__version__}".encode()
     )
-    for root in (Path(__file__).resolve().parents[1], paths.mjcf_dir()):
+    pkg = Path(__file__).resolve().parents[1]
+    # Not what computes a score, only what draws, records and orchestrates: editing a plot rescores nothing.
+    skip = (pkg / "experiments", pkg / "review", pkg / "evaluation" / "reports.py")
+    for root in (pkg, paths.mjcf_dir()):
         for f in sorted(p for p in root.rglob("*") if p.suffix in (".py", ".xml", ".yaml")):
-            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+            if not any(f == s or s in f.parents for s in skip):
+                h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
     return h.hexdigest()
 
 

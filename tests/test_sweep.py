@@ -186,6 +186,29 @@ def test_a_run_with_another_budget_is_refused_by_the_sweep_and_the_page(tmp_path
     assert "error: parallel: must be >= 1" in capsys.readouterr().err
 
 
+def test_a_scenario_file_named_like_a_built_in_does_not_take_over_its_runs(tmp_path):
+    """`my/fixed.yaml` names its runs `fixed__...` too: a runs dir holding the built-in fixed's runs is
+    refused for it, instead of counting them as its own."""
+    import shutil
+
+    from saccl.config import save_file
+    from saccl.experiments import sweep
+    from saccl.task.scenario import _builtin_dir
+    from saccl.training import make_config
+
+    mine = tmp_path / "my" / "fixed.yaml"
+    mine.parent.mkdir()
+    shutil.copy(str(_builtin_dir().joinpath("fixed.yaml")), mine)
+    run = tmp_path / "runs" / "fixed__sac__0"
+    run.mkdir(parents=True)
+    budget = {"episodes": 3000, "max_wall_clock_s": 7200.0}
+    save_file(make_config(variant="sac", overrides=budget), run / "config.yaml")  # scenario: fixed
+    builtin = SweepConfig(scenarios=("fixed",), seeds={"sac": 1}, runs_dir=tmp_path / "runs")
+    sweep.check_budgets(builtin)
+    with pytest.raises(ConfigError, match=r"holds a run of 'fixed' / 'sac' / seed 0, not this job's"):
+        sweep.check_budgets(SweepConfig(scenarios=(str(mine),), seeds={"sac": 1}, runs_dir=tmp_path / "runs"))
+
+
 def test_a_live_run_is_never_deleted_as_new(tmp_path):
     """A run directory without a checkpoint is deleted and started over, unless a training process holds
     its lock (a second sweep on the same folder): then the job is skipped."""

@@ -176,8 +176,9 @@ def _plain(value: Any) -> Any:
 
 
 def check_budgets(cfg: SweepConfig) -> None:
-    """Every run of the grid that exists was (or is being) trained with the sweep's budget and overrides,
-    so a table over them compares equal budgets. Raises ``ConfigError`` naming the first that was not."""
+    """Every run of the grid that exists is this job's (scenario, variant, seed) and was (or is being)
+    trained with the sweep's budget and overrides, so a table over them compares equal budgets. Raises
+    ``ConfigError`` naming the first that is not."""
     from saccl.config import load_file
 
     planned = {"episodes": cfg.episodes, "max_wall_clock_s": cfg.max_wall_clock_s, **cfg.overrides}
@@ -186,6 +187,17 @@ def check_budgets(cfg: SweepConfig) -> None:
         if not config.is_file():
             continue
         saved = load_file(config)
+        same_scenario = str(saved.get("scenario")) == job.scenario or (
+            Path(job.scenario).is_file()
+            and Path(str(saved.get("scenario"))).resolve() == Path(job.scenario).resolve()
+        )
+        if not same_scenario or saved.get("variant") != job.variant or saved.get("seed") != job.seed:
+            raise ConfigError(
+                f"{config.parent}: holds a run of {saved.get('scenario')!r} / {saved.get('variant')!r} / seed "
+                f"{saved.get('seed')!r}, not this job's {job.scenario!r} / {job.variant!r} / seed {job.seed} "
+                "(two scenario files with the same name?); use another --runs-dir",
+                "runs_dir",
+            )
         for key, want in planned.items():
             got: Any = saved
             for part in key.split("."):

@@ -59,8 +59,9 @@ def test_engine_options_are_checked():
     )  # a scenario file names the run by its stem
 
 
-def _train_process(name: str) -> tuple[int, int] | None:
-    """(pid, parent pid) of the running ``train/sac.py`` of run ``name``."""
+def _train_process(runs_dir: Path) -> tuple[int, int] | None:
+    """(pid, parent pid) of a running ``train/sac.py`` of a run under ``runs_dir`` (a test's own folder:
+    another suite on the same machine may train a run of the same name)."""
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
@@ -69,7 +70,9 @@ def _train_process(name: str) -> tuple[int, int] | None:
             stat = (entry / "stat").read_text()
         except OSError:
             continue
-        if any(c.endswith(b"sac.py") for c in cmd) and name.encode() in b" ".join(cmd):
+        if any(c.endswith(b"sac.py") for c in cmd) and str(Path(runs_dir).resolve()).encode() in b" ".join(
+            cmd
+        ):
             return int(entry.name), int(stat.rsplit(")", 1)[1].split()[1])
     return None
 
@@ -109,7 +112,7 @@ def test_ray_engine_retries_a_killed_job_from_its_checkpoint(tiny, tmp_path):
     def kill_worker_after_a_checkpoint() -> None:
         deadline = time.time() + 240
         while time.time() < deadline:
-            found = _train_process(name)
+            found = _train_process(cfg.runs_dir)
             if found and list_checkpoints(run):  # a complete one: a .tmp being written is not
                 os.kill(found[1], signal.SIGKILL)  # the Ray worker running the task
                 killed.append(found[1])
@@ -131,7 +134,7 @@ def test_ray_engine_retries_a_killed_job_from_its_checkpoint(tiny, tmp_path):
     assert summary["episodes"] == 8 and summary["stop_reason"] == "budget"
     with open(run / "metrics" / "episodes.csv", newline="") as f:
         assert [int(r["episode"]) for r in csv.DictReader(f)] == list(range(1, 9))
-    assert _train_process(name) is None  # no orphan trainer
+    assert _train_process(cfg.runs_dir) is None  # no orphan trainer
 
 
 def test_a_checkpoint_left_half_written_by_a_kill_is_not_resumable(tmp_path):
@@ -253,3 +256,58 @@ def test_ray_engine_does_not_retry_a_refused_job(tiny, tmp_path):
     assert any("gave up" in m and "refused the job (exit 2" in m for m in lines), lines
     log = (tmp_path / f"{name}.log").read_text()
     assert log.count("[sweep:ray] resume") == 1, log  # tried once, not max_retries + 1 times
+
+
+@pytest.mark.slow
+def test_a_stopped_or_killed_sweep_leaves_its_trainings_checkpointed(tiny, tmp_path):
+    """SIGTERM to the sweep reaches its training, which checkpoints and stops (the job is then partial);
+    a sweep killed outright (SIGKILL) still stops its training cleanly (parent-death signal), with no
+    trainer left behind holding the run."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "runs"
+    script = f"""
+from pathlib import Path
+from saccl.experiments.sweep import SweepConfig, run_sweep
+tiny = {{"agent.hidden_sizes": [8], "sac.batch_size": 8, "sac.random_steps": 8, "sac.learning_starts": 8,
+        "eval.n_cases": 1, "eval.every_episodes": 1000, "log.progress": False, "log.tensorboard": False,
+        "replay.capacity": 5000}}
+cfg = SweepConfig(scenarios=({str(tiny)!r},), seeds={{"sac": 1}}, episodes=100000, runs_dir=Path({str(out)!r}),
+                  parallel=1, checkpoint_every=2, overrides=tiny)
+print(run_sweep(cfg, log=lambda m: None), flush=True)
+"""
+    name = "tiny__sac__0"
+    run = out / name
+
+    def sweep_until_a_checkpoint(after: int) -> subprocess.Popen:
+        proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            ckpts = list_checkpoints(run)
+            if ckpts and int(ckpts[-1].name.split("_")[-1]) > after and _train_process(out):
+                return proc
+            time.sleep(0.1)
+        proc.kill()
+        raise AssertionError("no checkpoint within 120 s")
+
+    proc = sweep_until_a_checkpoint(0)
+    proc.send_signal(signal.SIGTERM)
+    stdout, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0 and f"'{name}': 'partial'" in stdout
+    first = json.loads((run / "summary.json").read_text())
+    assert first["stop_reason"] == "signal SIGTERM" and _train_process(out) is None
+
+    proc = sweep_until_a_checkpoint(first["episodes"])  # it resumed; now kill the sweep outright
+    proc.kill()
+    proc.wait(timeout=30)
+    deadline = time.time() + 120
+    while _train_process(out) is not None and time.time() < deadline:
+        time.sleep(0.2)
+    orphan = _train_process(out)
+    if orphan is not None:  # do not leave it training for 100000 episodes after the test
+        os.kill(orphan[0], signal.SIGKILL)
+    assert orphan is None, "the training outlived its sweep"
+    second = json.loads((run / "summary.json").read_text())
+    assert second["stop_reason"] == "signal SIGTERM" and second["episodes"] > first["episodes"]
+    assert job_state(run) == "partial"

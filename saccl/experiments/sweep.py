@@ -153,6 +153,12 @@ def job_state(run_dir: Path) -> str:
     return "partial" if ckpts else "new"
 
 
+def _term_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
+    import ctypes
+
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
 def clear_new_run(run_dir: Path, log: Callable[[str], None]) -> bool:
     """Delete the folder of a ``new`` job (killed before its first checkpoint: nothing to keep) so that it
     can start over; False (and a log line) if a training process holds its lock: it is live, skip it."""
@@ -270,7 +276,15 @@ def run_sweep(
                 logf = open(cfg.runs_dir / f"{job.name}.log", "ab")  # noqa: SIM115 (closed on exit)
                 log(f"[sweep] {'resume' if state == 'partial' else 'start'} {job.name}")
                 proc = subprocess.Popen(
-                    _command(cfg, job, state), stdout=logf, stderr=subprocess.STDOUT, env=env, cwd=ROOT
+                    _command(cfg, job, state),
+                    stdout=logf,
+                    stderr=subprocess.STDOUT,
+                    env=env,
+                    cwd=ROOT,
+                    # Its own session: a Ctrl-C reaches it once, through the sweep; and a sweep that dies
+                    # (even SIGKILLed) still stops it cleanly, with a checkpoint.
+                    start_new_session=True,
+                    preexec_fn=_term_with_parent if sys.platform.startswith("linux") else None,  # noqa: PLW1509
                 )
                 running[job.name] = (proc, logf)
                 if stopping:  # the signal came while it started: pass it on too

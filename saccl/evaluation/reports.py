@@ -34,6 +34,7 @@ __all__ = [
     "TRAINING_COLUMNS",
     "PaperNumber",
     "grid_markdown",
+    "method_label",
     "paper_orderings",
     "plot_paths",
     "plot_sources",
@@ -138,6 +139,11 @@ PAPER_SETUP: tuple[tuple[str, str, tuple[str, ...]], ...] = (
 
 #: The paper's methods (the variants its tables report), in table order; labelled in capitals.
 PAPER_VARIANTS = tuple(dict.fromkeys(v for _table, methods in PAPER_RESULTS.values() for v in methods))
+
+
+def method_label(method: str) -> str:
+    """A method as the tables write it: the paper's in capitals (SACCL), the others as named."""
+    return method.upper() if method in PAPER_VARIANTS else method
 
 
 # ---------------------------------------------------------------------------------------------- CSV
@@ -282,7 +288,7 @@ def grid_markdown(
         "|" + "---|" * 13,
     ]
     for method in dict.fromkeys([*paper, *scores]):
-        label = method.upper() if method in PAPER_VARIANTS else method
+        label = method_label(method)
         runs = list(scores.get(method, []))
         theirs = paper.get(method, {})
         groups = list(dict.fromkeys([g for r in runs for g in r] + list(theirs))) or [ALL]

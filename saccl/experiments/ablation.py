@@ -20,13 +20,13 @@ from pathlib import Path
 from typing import Any
 
 from saccl import paths
-from saccl.config import load_file, to_dict, write_json
+from saccl.config import load_file, to_plain, write_json
 from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
 from saccl.evaluation.reports import (
     PAPER_SETUP,
-    PAPER_VARIANTS,
     grid_markdown,
     machine_description,
+    method_label,
     paper_orderings,
     plot_paths,
     plot_variant_curves,
@@ -157,11 +157,6 @@ def collect(
     return out
 
 
-def _method_label(method: str) -> str:
-    """As the tables write it: the paper's methods in capitals."""
-    return method.upper() if method in PAPER_VARIANTS else method
-
-
 def _mean_range(values: Sequence[float]) -> str:
     """'mean' for one value, 'mean (min-max)' for several."""
     mean = sum(values) / len(values)
@@ -199,23 +194,16 @@ def figures(
     return made
 
 
-def _dotted(data: dict[str, Any], key: str) -> Any:
-    for part in key.split("."):
-        data = data[part]
-    return data
-
-
 def setup_markdown(cfg: SweepConfig, grids: Sequence[GridScores]) -> list[str]:
     """The paper's stated training setup (``PAPER_SETUP``) beside this grid's, read from the saved
     config of a finished ``saccl`` run (else the config the sweep would train with)."""
+    from saccl.training.config import get_field, saved_config
+
     runs = [d for g in grids for d in g.runs.get("saccl", [])]
     if runs:
-        ours, source = load_file(runs[0] / "config.yaml"), f"`{runs[0] / 'config.yaml'}`"
+        ours, source = saved_config(load_file(runs[0] / "config.yaml")), f"`{runs[0] / 'config.yaml'}`"
     else:
-        from saccl.training.config import make_config
-
-        planned = {**cfg.overrides, "episodes": cfg.episodes, "max_wall_clock_s": cfg.max_wall_clock_s}
-        ours, source = to_dict(make_config(overrides=planned, variant="saccl")), "the sweep's planned config"
+        ours, source = cfg.planned_config("saccl"), "the sweep's planned config"
     lines = [
         "### The paper's setup and this grid's",
         "",
@@ -226,7 +214,7 @@ def setup_markdown(cfg: SweepConfig, grids: Sequence[GridScores]) -> list[str]:
         "|---|---|---|",
     ]
     for setting, paper, keys in PAPER_SETUP:
-        values = "; ".join(f"`{k}` {_dotted(ours, k)}" for k in keys)
+        values = "; ".join(f"`{k}` {to_plain(get_field(ours, k))}" for k in keys)
         lines.append(f"| {setting} | {paper} | {values} |")
     lines += [
         "",
@@ -291,7 +279,7 @@ def results_page(
         orders = paper_orderings(grid.scenario, success)
         if orders:
             lines += ["The paper's orderings:", ""] + [f"- {c}: {v}." for c, v in orders] + [""]
-        cut = [f"{_method_label(m)} ({n} of {len(grid.runs[m])})" for m, n in grid.cut.items() if n]
+        cut = [f"{method_label(m)} ({n} of {len(grid.runs[m])})" for m, n in grid.cut.items() if n]
         if cut:
             lines += [
                 "Stopped by the wall clock before the episode budget, so trained on fewer episodes than the "
@@ -303,7 +291,7 @@ def results_page(
             if "_paths_" in fig.stem:
                 variant = fig.stem.split("_paths_", 1)[1]
                 lines += [
-                    f"Paths of six test cases by the {_method_label(variant)} run with the best test-set success:",
+                    f"Paths of six test cases by the {method_label(variant)} run with the best test-set success:",
                     "",
                 ]
             lines += [f"![{fig.stem}]({rel})", ""]

@@ -15,7 +15,6 @@ Ray is imported here only (an optional extra: ``pip install -e .[ray]``).
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import subprocess
@@ -24,7 +23,16 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from saccl.experiments.sweep import ROOT, Job, SweepConfig, _command, clear_new_run, job_state, plan
+from saccl.experiments.sweep import (
+    ROOT,
+    Job,
+    SweepConfig,
+    _command,
+    clear_new_run,
+    job_state,
+    on_parent_death,
+    plan,
+)
 
 __all__ = ["TrainingFailed", "TrainingRefused", "run_sweep_ray", "train_job"]
 
@@ -36,11 +44,6 @@ class TrainingFailed(RuntimeError):
 class TrainingRefused(RuntimeError):
     """The job cannot run as it stands (``train/sac.py`` exit 2: a refused config or checkpoint, or a run
     directory in use): not retried, as a retry would fail the same way."""
-
-
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
-    libc = ctypes.CDLL("libc.so.6", use_errno=True)
-    libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: the trainer dies with the task's worker
 
 
 def train_job(cfg: SweepConfig, job: Job) -> tuple[str, int, str]:
@@ -70,7 +73,7 @@ def train_job(cfg: SweepConfig, job: Job) -> tuple[str, int, str]:
             stderr=subprocess.STDOUT,
             env=env,
             cwd=ROOT,
-            preexec_fn=_die_with_parent if os.name == "posix" else None,  # noqa: PLW1509
+            preexec_fn=on_parent_death(signal.SIGKILL),  # noqa: PLW1509 - it dies with the task's worker
         )
         try:
             rc = proc.wait()

@@ -33,7 +33,7 @@ from typing import Any
 
 from saccl.config import ConfigError
 from saccl.safeio import RunLock, RunLockedError
-from saccl.training.checkpoint import list_checkpoints
+from saccl.training.checkpoint import checkpoint_episode, list_checkpoints
 
 __all__ = ["Job", "SweepConfig", "check_budgets", "job_state", "plan", "run_sweep"]
 
@@ -108,6 +108,14 @@ class SweepConfig:
         if self.max_retries < 0:
             raise ConfigError(f"must be >= 0, got {self.max_retries}", "max_retries")
 
+    def planned_config(self, variant: str) -> Any:
+        """The ``TrainConfig`` a job of ``variant`` trains with: the defaults, the variant's flags, this
+        sweep's budget and ``overrides`` (the scenario and seed aside)."""
+        from saccl.training.config import make_config
+
+        budget = {"episodes": self.episodes, "max_wall_clock_s": self.max_wall_clock_s}
+        return make_config(overrides={**self.overrides, **budget}, variant=variant)
+
 
 @dataclass(frozen=True)
 class Job:
@@ -147,16 +155,24 @@ def job_state(run_dir: Path) -> str:
             reason, episodes = str(data.get("stop_reason", "")), int(data.get("episodes", -1))
         except (OSError, ValueError, TypeError):
             reason, episodes = "", -1
-        newest = max((int(c.name.split("_")[-1]) for c in ckpts), default=-1)
+        newest = max((checkpoint_episode(c) for c in ckpts), default=-1)
         if reason and not reason.startswith("signal") and episodes >= newest:
             return "done"
     return "partial" if ckpts else "new"
 
 
-def _term_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
-    import ctypes
+def on_parent_death(sig: signal.Signals) -> Callable[[], None] | None:
+    """A ``preexec_fn`` that has the child get ``sig`` when the process that started it dies (Linux's
+    ``PR_SET_PDEATHSIG``); None elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return None
 
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    def arm() -> None:  # pragma: no cover - runs in the child between fork and exec
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, sig)
+
+    return arm
 
 
 def clear_new_run(run_dir: Path, log: Callable[[str], None]) -> bool:
@@ -173,42 +189,35 @@ def clear_new_run(run_dir: Path, log: Callable[[str], None]) -> bool:
     return True
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, Mapping):
-        return {k: _plain(v) for k, v in value.items()}
-    return value
-
-
 def check_budgets(cfg: SweepConfig) -> None:
     """Every run of the grid that exists is this job's (scenario, variant, seed) and was (or is being)
     trained with the sweep's budget and overrides, so a table over them compares equal budgets. Raises
     ``ConfigError`` naming the first that is not."""
     from saccl.config import load_file
+    from saccl.training.config import get_field, saved_config
 
-    planned = {"episodes": cfg.episodes, "max_wall_clock_s": cfg.max_wall_clock_s, **cfg.overrides}
     for job in plan(cfg):
         config = cfg.runs_dir / job.name / "config.yaml"
         if not config.is_file():
             continue
-        saved = load_file(config)
-        same_scenario = str(saved.get("scenario")) == job.scenario or (
-            Path(job.scenario).is_file()
-            and Path(str(saved.get("scenario"))).resolve() == Path(job.scenario).resolve()
+        try:
+            saved = saved_config(load_file(config))
+        except ConfigError as err:
+            raise err.in_file(config) from None
+        same_scenario = saved.scenario == job.scenario or (
+            Path(job.scenario).is_file() and Path(saved.scenario).resolve() == Path(job.scenario).resolve()
         )
-        if not same_scenario or saved.get("variant") != job.variant or saved.get("seed") != job.seed:
+        if not same_scenario or saved.variant != job.variant or saved.seed != job.seed:
             raise ConfigError(
-                f"{config.parent}: holds a run of {saved.get('scenario')!r} / {saved.get('variant')!r} / seed "
-                f"{saved.get('seed')!r}, not this job's {job.scenario!r} / {job.variant!r} / seed {job.seed} "
+                f"{config.parent}: holds a run of {saved.scenario!r} / {saved.variant!r} / seed "
+                f"{saved.seed!r}, not this job's {job.scenario!r} / {job.variant!r} / seed {job.seed} "
                 "(two scenario files with the same name?); use another --runs-dir",
                 "runs_dir",
             )
-        for key, want in planned.items():
-            got: Any = saved
-            for part in key.split("."):
-                got = got.get(part) if isinstance(got, Mapping) else None
-            if _plain(got) != _plain(want):
+        planned = cfg.planned_config(job.variant)
+        for key in ("episodes", "max_wall_clock_s", *cfg.overrides):
+            got, want = get_field(saved, key), get_field(planned, key)
+            if got != want:
                 raise ConfigError(
                     f"{config.parent}: trained with {key}={got!r}, the sweep's is {want!r}; every run of a "
                     "grid has the same budget (use another --runs-dir, or the run's own budget)",
@@ -284,7 +293,7 @@ def run_sweep(
                     # Its own session: a Ctrl-C reaches it once, through the sweep; and a sweep that dies
                     # (even SIGKILLed) still stops it cleanly, with a checkpoint.
                     start_new_session=True,
-                    preexec_fn=_term_with_parent if sys.platform.startswith("linux") else None,  # noqa: PLW1509
+                    preexec_fn=on_parent_death(signal.SIGTERM),  # noqa: PLW1509
                 )
                 running[job.name] = (proc, logf)
                 if stopping:  # the signal came while it started: pass it on too

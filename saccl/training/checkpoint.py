@@ -46,6 +46,7 @@ __all__ = [
     "CHECKPOINT_FORMAT",
     "CheckpointError",
     "LoadedCheckpoint",
+    "checkpoint_episode",
     "POLICY_FORMAT",
     "latest_checkpoint",
     "list_checkpoints",
@@ -80,12 +81,16 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
     found = [
         p
         for p in root.iterdir()
-        if p.is_dir() and p.name.startswith(_PREFIX) and not p.name.endswith(".tmp") and _episode_of(p) >= 0
+        if p.is_dir()
+        and p.name.startswith(_PREFIX)
+        and not p.name.endswith(".tmp")
+        and checkpoint_episode(p) >= 0
     ]
     return sorted(found, key=lambda p: p.name)
 
 
-def _episode_of(path: Path) -> int:
+def checkpoint_episode(path: Path) -> int:
+    """The episode a ``ckpt_<episode:08d>`` folder was saved at (-1 for any other name)."""
     tail = path.name[len(_PREFIX) :]
     return int(tail) if tail.isdigit() and len(tail) == 8 else -1
 

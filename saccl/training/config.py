@@ -49,6 +49,7 @@ __all__ = [
     "TrainConfig",
     "REMOVED_OPTIONS",
     "drop_removed",
+    "get_field",
     "make_config",
     "saved_config",
     "variant_flags",
@@ -96,7 +97,8 @@ Variant = Literal[(*VARIANTS, "custom")]  # type: ignore[valid-type]
 """The ``variant`` field's values: the variants above, or ``custom``."""
 
 
-def _get(obj: Any, dotted: str) -> Any:
+def get_field(obj: Any, dotted: str) -> Any:
+    """A config's value at a dotted path, e.g. ``get_field(cfg, "sac.batch_size")``."""
     for part in dotted.split("."):
         obj = getattr(obj, part)
     return obj
@@ -242,7 +244,7 @@ class TrainConfig:
         if self.run_name is not None:
             safe_name(self.run_name, "run_name")  # a directory name: no '..', no separators
         for key, want in variant_flags(self.variant).items():
-            have = _get(self, key)
+            have = get_field(self, key)
             if have != want:
                 raise ConfigError(
                     f"{key}={have!r} contradicts variant {self.variant!r}, which sets {key}={want!r}; "

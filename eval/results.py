@@ -1,6 +1,6 @@
 """The paper's tables and figures at equal budgets over seeds: regenerate docs/results.md from the sweep's runs.
 
-    python eval/results.py                  # score the finished runs of runs/ablation, write docs/results.md
+    python eval/results.py                  # score the finished runs of eval/ablation, write docs/results.md
     python eval/results.py --train          # first train what is missing (resuming stopped runs), then the same
     python eval/results.py --train --scenarios fixed --episodes 200 --runs-dir runs/smoke --out /tmp/r.md
     python eval/results.py --train --engine ray --address auto   # the grid as Ray tasks on a cluster
@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a sourc
 from saccl.safeio import CliParser, int_in, run_cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+SWEEP_RUNS_DIR = Path("eval/ablation")  # SweepConfig.runs_dir, without importing saccl before the env is set
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -34,8 +35,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--runs-dir",
         type=Path,
-        default=Path("runs/ablation"),
-        help="the sweep's runs (default runs/ablation)",
+        default=SWEEP_RUNS_DIR,
+        help=f"the sweep's runs (default {SWEEP_RUNS_DIR}: the committed grid)",
     )
     p.add_argument("--scenarios", default="fixed,unknown,free")
     p.add_argument(
@@ -94,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     command = "python eval/results.py" + "".join(
         f" {flag} {value}"
         for flag, value, default in (
-            ("--runs-dir", runs_dir, Path("runs/ablation")),
+            ("--runs-dir", runs_dir, SWEEP_RUNS_DIR),
             ("--scenarios", args.scenarios, "fixed,unknown,free"),
             ("--episodes", args.episodes, 3000),
         )

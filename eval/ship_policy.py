@@ -1,6 +1,6 @@
 """Ship a trained policy with saccl: copy it to assets/policies/<name>.pt and write its card.
 
-    python eval/ship_policy.py runs/ablation/fixed__saccl_belief__0 saccl-fixed
+    python eval/ship_policy.py eval/ablation/fixed__saccl_belief__0 saccl-fixed
     python eval/ship_policy.py RUN_DIR NAME --testsets fixed --trained-commit 92b66f0
 
 The card (assets/policies/<name>.json) holds the run's config, budget, seed, stop, commit, the date and

@@ -311,3 +311,37 @@ print(run_sweep(cfg, log=lambda m: None), flush=True)
     second = json.loads((run / "summary.json").read_text())
     assert second["stop_reason"] == "signal SIGTERM" and second["episodes"] > first["episodes"]
     assert job_state(run) == "partial"
+
+
+def test_the_committed_grid_holds_only_finished_runs_of_its_budget():
+    """``eval/ablation`` is the sweep's default runs dir and is committed: every run folder there is a job
+    of the default grid, finished (``done``: a clone that lacks its checkpoints must not retrain it),
+    trained with the grid's budget, with a policy that loads without executing code; and none of the
+    sweep's bulky working files is tracked."""
+    import importlib.util
+    import subprocess
+
+    from saccl.evaluation.policy_file import read_policy
+    from saccl.experiments.sweep import ROOT, check_budgets
+
+    cfg = SweepConfig()
+    assert cfg.runs_dir == Path("eval/ablation")
+    spec = importlib.util.spec_from_file_location("results_cli", ROOT / "eval" / "results.py")
+    results_cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(results_cli)
+    assert results_cli.SWEEP_RUNS_DIR == cfg.runs_dir  # the page's default is the sweep's
+    grid = ROOT / cfg.runs_dir
+    jobs = {j.name for j in plan(cfg)}
+    ls = subprocess.run(["git", "ls-files", str(cfg.runs_dir)], cwd=ROOT, capture_output=True, text=True)
+    if ls.returncode != 0:
+        pytest.skip("not a git checkout")
+    tracked = ls.stdout.split()
+    runs = sorted({Path(f).parts[2] for f in tracked if len(Path(f).parts) > 3} - {"baselines"})
+    assert set(runs) <= jobs, f"not jobs of the grid: {set(runs) - jobs}"
+    check_budgets(SweepConfig(runs_dir=grid))
+    for name in runs:
+        assert job_state(grid / name) == "done", name
+        read_policy(grid / name / "policy.pt")
+    bulky = [f for f in tracked if any(p in Path(f).parts for p in ("checkpoints", "snapshots", "tb"))]
+    assert not bulky
+    assert all((ROOT / f).stat().st_size < 2_000_000 for f in tracked)

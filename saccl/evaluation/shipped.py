@@ -7,7 +7,7 @@ and shipped, and its scores on the shipped test sets. ``load_policy("saccl-fixed
 ``python eval/evaluate.py saccl-fixed fixed``) finds it by name; ``tests/test_shipped.py`` fails when a
 shipped policy no longer loads or no longer scores what its card says.
 
-    python eval/ship_policy.py runs/ablation/fixed__saccl_belief__0 saccl-fixed --trained-commit 92b66f0
+    python eval/ship_policy.py eval/ablation/fixed__saccl_belief__0 saccl-fixed --trained-commit 92b66f0
 """
 
 from __future__ import annotations

@@ -2,6 +2,7 @@
 eval/results.py end to end (train a tiny grid, score it, write the page)."""
 
 import csv
+import dataclasses
 import subprocess
 import sys
 from pathlib import Path
@@ -261,6 +262,12 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     assert "fixed__saccl__0/config.yaml" in page
     assert "| training budget | 8000 episodes" in page and "`episodes` 2;" in page
     assert "`agent.hidden_sizes` [8];" in page
+    assert "**2 of 2 jobs have finished**" in page and "left need" not in page
+    assert "Trained at commit `" in page  # each run's summary.json code_commit
+    # A grid with a job left estimates what it costs from the finished jobs' wall clock.
+    bigger = dataclasses.replace(cfg, seeds={"saccl": 1, "sac": 1, "sac_cl": 1})
+    page = ablation.results_page(grids, figs, command="python eval/results.py", cfg=bigger, page_dir=tmp_path)
+    assert "**2 of 3 jobs have finished**" in page and "The 1 left need about 0 core-hours more" in page
 
 
 def test_setup_table_without_runs_shows_the_planned_config():

@@ -43,15 +43,29 @@ def test_the_generalist_ships_with_its_scores_on_the_paper_and_the_sites_sets():
     ("name", "testset"), [*((n, n.split("-", 1)[1]) for n in NAMES), (GENERALIST, "sites_obstacles")]
 )
 def test_a_shipped_policy_scores_what_its_card_says(name, testset):
+    """Exactly on the machine (CPU, kernel, library versions) that wrote the card. Elsewhere the last bits
+    of MuJoCo's and torch's arithmetic differ with the CPU, and a closed loop can turn one case's path
+    aside: measured on an AMD EPYC against the cards' Intel Xeon (2026-12-17, mujoco 4.1.0 and 4.0.1
+    alike), success moved by at most 1 case in 100, mean steps by 2.5%, mean path by 3.8%, median error
+    by 0.03 m. So there the test allows 3 cases, 8% and 0.1 m; a policy that no longer loads right or no
+    longer finds the source still fails it (a random policy: 12% success, 141 steps)."""
+    from saccl.evaluation.reports import machine_description
+
     card = read_card(name)
     loaded = load_policy(name)  # torch.load(weights_only=True), checked against its .sha256
     quiet = EvalConfig(progress=False, observer=False, keep_paths=False)  # the observer does not steer
     got = evaluate(loaded, load_testset(testset), quiet).summary()[0]
     want = card["scores"][testset]
-    assert got.success_rate == want["success_rate"]
-    assert got.mean_steps == pytest.approx(want["mean_steps"], abs=1e-9)
-    assert got.mean_error_m == pytest.approx(want["mean_error_m"], rel=1e-6)
-    assert got.mean_path_length_m == pytest.approx(want["mean_path_length_m"], rel=1e-6)
+    if machine_description() == card["shipped"]["machine"]:
+        assert got.success_rate == want["success_rate"]
+        assert got.mean_steps == pytest.approx(want["mean_steps"], abs=1e-9)
+        assert got.mean_error_m == pytest.approx(want["mean_error_m"], rel=1e-6)
+        assert got.mean_path_length_m == pytest.approx(want["mean_path_length_m"], rel=1e-6)
+    else:
+        assert got.success_rate == pytest.approx(want["success_rate"], abs=0.03 + 1e-9)
+        assert got.mean_steps == pytest.approx(want["mean_steps"], rel=0.08)
+        assert got.median_error_m == pytest.approx(want["median_error_m"], abs=0.1)
+        assert got.mean_path_length_m == pytest.approx(want["mean_path_length_m"], rel=0.08)
 
 
 def test_a_tampered_shipped_policy_is_refused(tmp_path, monkeypatch):

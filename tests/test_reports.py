@@ -264,6 +264,9 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     assert "`agent.hidden_sizes` [8];" in page
     assert "**2 of 2 jobs have finished**" in page and "left need" not in page
     assert "Trained at commit `" in page  # each run's summary.json code_commit
+    from saccl.evaluation.reports import machine_description
+
+    assert f"Scored on: {machine_description()} (" in page  # read from the caches: one machine here
     # A grid with a job left estimates what it costs from the finished jobs' wall clock.
     bigger = dataclasses.replace(cfg, seeds={"saccl": 1, "sac": 1, "sac_cl": 1})
     page = ablation.results_page(grids, figs, command="python eval/results.py", cfg=bigger, page_dir=tmp_path)

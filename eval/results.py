@@ -27,7 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a sourc
 from saccl.safeio import CliParser, int_in, run_cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-SWEEP_RUNS_DIR = Path("eval/ablation")  # SweepConfig.runs_dir, without importing saccl before the env is set
+SWEEP_RUNS_DIR = Path(
+    "eval/ablation"
+)  # SweepConfig.runs_dir (a test keeps them equal); importing it loads torch
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:

@@ -46,9 +46,10 @@ def test_a_shipped_policy_scores_what_its_card_says(name, testset):
     """Exactly on the machine (CPU, kernel, library versions) that wrote the card. Elsewhere the last bits
     of MuJoCo's and torch's arithmetic differ with the CPU, and a closed loop can turn one case's path
     aside: measured on an AMD EPYC against the cards' Intel Xeon (2026-12-17, mujoco 4.1.0 and 4.0.1
-    alike), success moved by at most 1 case in 100, mean steps by 2.5%, mean path by 3.8%, median error
-    by 0.03 m. So there the test allows 3 cases, 8% and 0.1 m; a policy that no longer loads right or no
-    longer finds the source still fails it (a random policy: 12% success, 141 steps)."""
+    alike), success moved by at most 1 case in 100, mean steps by 2.5%, mean path by 3.8%, mean error by
+    0.11 m, median error by 0.03 m. So there the test allows 3 cases, 8%, 0.25 m and 0.1 m; a policy
+    that no longer loads right or no longer finds the source still fails it (a random policy: 12%
+    success, 141 steps)."""
     from saccl.evaluation.reports import machine_description
 
     card = read_card(name)
@@ -64,6 +65,7 @@ def test_a_shipped_policy_scores_what_its_card_says(name, testset):
     else:
         assert got.success_rate == pytest.approx(want["success_rate"], abs=0.03 + 1e-9)
         assert got.mean_steps == pytest.approx(want["mean_steps"], rel=0.08)
+        assert got.mean_error_m == pytest.approx(want["mean_error_m"], abs=0.25)  # a failed case moves it
         assert got.median_error_m == pytest.approx(want["median_error_m"], abs=0.1)
         assert got.mean_path_length_m == pytest.approx(want["mean_path_length_m"], rel=0.08)
 

@@ -159,12 +159,11 @@ def collect(
     return out
 
 
-def scoring_machines(cfg: SweepConfig) -> dict[str, int]:
-    """Machine -> how many of the grid's cached scores (finished runs and baselines) it computed: caches
-    are committed with the runs, so a page may mix the scores of several sittings."""
-    caches = [c for j in plan(cfg) if job_state(cfg.runs_dir / j.name) == "done"
-              for c in sorted((cfg.runs_dir / j.name / "test").glob("*.json"))]  # fmt: skip
-    caches += sorted((cfg.runs_dir / "baselines").glob("*.json"))
+def scoring_machines(runs_dir: Path, runs: Sequence[str]) -> dict[str, int]:
+    """Machine -> how many cached scores of ``runs`` (run folder names) and of the baselines it computed:
+    caches are committed with the runs, so a page may mix the scores of several sittings."""
+    caches = [c for name in runs for c in sorted((runs_dir / name / "test").glob("*.json"))]
+    caches += sorted((runs_dir / "baselines").glob("*.json"))
     machines: dict[str, int] = {}
     for cache in caches:
         machine = str(json.loads(cache.read_text()).get("machine", "a machine not recorded"))
@@ -267,7 +266,7 @@ def results_page(
             "the ablations run to their budget or the cap)."
         )
     commits = sorted({str(s.get("code_commit")) for s in summaries})
-    machines = scoring_machines(cfg)
+    machines = scoring_machines(cfg.runs_dir, [j.name for j in finished])
     trained_at = (
         f" Trained at commit {', '.join(f'`{c[:7]}`' for c in commits)} (each run's `summary.json`: one "
         "training code for the whole grid is how its budgets stay equal)."

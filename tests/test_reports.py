@@ -273,6 +273,23 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     assert "**2 of 3 jobs have finished**" in page and "The 1 left need about 0 core-hours more" in page
 
 
+def test_the_jobs_left_are_costed_by_their_variants_wall_clock():
+    """A job left counts at its variant's mean; a variant with no finished run at the mean of the runs that
+    used their whole budget (not the cheap early stops), or at the cap when none did."""
+    from saccl.experiments.ablation import hours_left
+    from saccl.experiments.sweep import Job
+
+    finished = [Job("free", "saccl_belief", 0), Job("free", "saccl_belief", 1), Job("fixed", "saccl", 0)]
+    summaries = [
+        {"wall_clock_s": 600.0, "early_stopped": True},
+        {"wall_clock_s": 1800.0, "early_stopped": True},
+        {"wall_clock_s": 5400.0, "early_stopped": False},
+    ]
+    todo = [Job("fixed", "saccl_belief", 1), Job("fixed", "saccl", 1), Job("fixed", "sac_lstm", 0)]
+    assert hours_left(todo, finished, summaries, 7200.0) == pytest.approx((1200 + 5400 + 5400) / 3600)
+    assert hours_left([Job("fixed", "sac", 0)], finished[:2], summaries[:2], 7200.0) == pytest.approx(2.0)
+
+
 def test_setup_table_without_runs_shows_the_planned_config():
     """Before any run has finished, the setup table reads the config the sweep would train with; every
     key of ``PAPER_SETUP`` exists in a TrainConfig (a renamed option fails here, not on the page)."""

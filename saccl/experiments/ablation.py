@@ -31,7 +31,7 @@ from saccl.evaluation.reports import (
     plot_paths,
     plot_variant_curves,
 )
-from saccl.experiments.sweep import SweepConfig, check_budgets, job_state, plan
+from saccl.experiments.sweep import Job, SweepConfig, check_budgets, job_state, plan
 from saccl.task.testset import load_testset, resolve_testset_path
 
 __all__ = [
@@ -243,6 +243,25 @@ def setup_markdown(cfg: SweepConfig, grids: Sequence[GridScores]) -> list[str]:
     return lines
 
 
+def hours_left(
+    todo: Sequence[Job], finished: Sequence[Job], summaries: Sequence[dict[str, Any]], cap_s: float
+) -> float:
+    """Core-hours the ``todo`` jobs should take: each at the mean wall clock (s) of its variant's finished
+    runs (``summaries``, in the order of ``finished``). A variant with none yet counts at the mean of the
+    finished runs that did not stop early (a variant that stops early is cheaper than its budget), or at
+    the wall-clock cap ``cap_s`` when there is none of those either."""
+    by_variant: dict[str, list[float]] = {}
+    for job, summary in zip(finished, summaries, strict=True):
+        by_variant.setdefault(job.variant, []).append(float(summary["wall_clock_s"]))
+    whole = [float(s["wall_clock_s"]) for s in summaries if not s.get("early_stopped")]
+    fallback = sum(whole) / len(whole) if whole else cap_s
+    seconds = sum(
+        sum(by_variant[j.variant]) / len(by_variant[j.variant]) if j.variant in by_variant else fallback
+        for j in todo
+    )
+    return seconds / 3600
+
+
 def results_page(
     grids: Sequence[GridScores],
     figures_by_scenario: dict[str, list[Path]],
@@ -258,12 +277,12 @@ def results_page(
     summaries = [json.loads((cfg.runs_dir / j.name / "summary.json").read_text()) for j in finished]
     left = ""
     if 0 < done < len(jobs):
-        minutes = [s["wall_clock_s"] / 60 for s in summaries]
-        hours = (len(jobs) - done) * sum(minutes) / len(minutes) / 60
+        todo = [j for j in jobs if j not in finished]
+        hours = hours_left(todo, finished, summaries, cfg.max_wall_clock_s)
         left = (
-            f" The {len(jobs) - done} left need about {hours:.0f} core-hours more (the finished jobs' mean of "
-            f"{sum(minutes) / len(minutes):.0f} min each; an estimate: the early-stopping default is cheaper, "
-            "the ablations run to their budget or the cap)."
+            f" The {len(todo)} left need about {hours:.0f} core-hours more (an estimate: each job at the mean "
+            "wall clock of its variant's finished runs; a variant with none at the mean of the runs that "
+            "used their whole budget, or at the cap)."
         )
     commits = sorted({str(s.get("code_commit")) for s in summaries})
     machines = scoring_machines(cfg.runs_dir, [j.name for j in finished])

@@ -1,7 +1,10 @@
 """Ship a trained policy with saccl: copy it to assets/policies/<name>.pt and write its card.
 
-    python eval/ship_policy.py eval/ablation/fixed__saccl_belief__0 saccl-fixed
+    python eval/ship_policy.py eval/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
     python eval/ship_policy.py RUN_DIR NAME --testsets fixed --trained-commit 92b66f0
+
+Given several runs it ships the one with the best final validation (success, then mean error); the test
+sets score it, they do not choose it.
 
 The card (assets/policies/<name>.json) holds the run's config, budget, seed, stop, commit, the date and
 machine, and the policy's scores on the shipped test sets (each case once, as eval/evaluate.py).
@@ -27,7 +30,9 @@ from saccl.safeio import CliParser, run_cli  # noqa: E402
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = CliParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("source", type=Path, help="a finished run directory (its policy.pt) or a policy file")
+    p.add_argument(
+        "source", type=Path, nargs="+", help="finished run directories (their policy.pt) or one policy file"
+    )
     p.add_argument("name", help="the shipped name, e.g. saccl-fixed")
     p.add_argument("--testsets", default="free,fixed,unknown", help="shipped test sets to score it on")
     p.add_argument("--trained-commit", default=None, help="the commit that trained it (if the run lacks one)")
@@ -44,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     check_writable_dir(paths.policies_dir(), "assets/policies")
     try:
         card = ship(
-            args.source,
+            args.source[0] if len(args.source) == 1 else args.source,
             args.name,
             testsets=[t.strip() for t in args.testsets.split(",") if t.strip()],
             trained_commit=args.trained_commit,

@@ -95,3 +95,47 @@ def test_evaluate_cli_runs_a_shipped_policy_with_record_and_video(tmp_path):
     assert list((tmp_path / "rrd").glob("*.rrd")) and list((tmp_path / "vid").glob("*.gif"))
     summary = json.loads(next(out.glob("**/summary.json")).read_text())
     assert summary
+
+
+def _finished_run(folder: Path, success: float, error_m: float) -> Path:
+    folder.mkdir(parents=True)
+    (folder / "policy.pt").write_bytes((paths.policies_dir() / "saccl-free.pt").read_bytes())
+    final = {"success_rate": success, "mean_error_m": error_m}
+    (folder / "summary.json").write_text(
+        json.dumps({"variant": "saccl_belief", "seed": 0, "final_eval": final})
+    )
+    return folder
+
+
+def test_shipping_several_runs_takes_the_best_validation_and_names_them_all(tmp_path):
+    """Validation chooses (success, then the lower error); the test sets only score the choice."""
+    from saccl.evaluation.shipped import best_run, ship
+
+    runs = [
+        _finished_run(tmp_path / "s0", 0.98, 0.30),
+        _finished_run(tmp_path / "s1", 1.00, 0.40),
+        _finished_run(tmp_path / "s2", 1.00, 0.35),
+    ]
+    assert best_run(runs) == runs[2]
+    assert best_run(runs[:2]) == runs[1]
+    card = json.loads(ship(runs, "probe", testsets=(), folder=tmp_path / "shipped").read_text())
+    assert card["trained"]["run"] == str(runs[2])
+    assert card["trained"]["chosen_from"] == [str(r) for r in runs]
+    assert card["trained"]["date"]  # not in git here: the summary's file date
+    shipped = (tmp_path / "shipped" / "probe.pt").read_bytes()
+    other = tmp_path / "other.pt"
+    other.write_bytes((paths.policies_dir() / "saccl-fixed.pt").read_bytes())
+    with pytest.raises(Exception, match="no_such_set"):  # scored before anything is replaced
+        ship(other, "probe", testsets=("no_such_set",), folder=tmp_path / "shipped")
+    assert (tmp_path / "shipped" / "probe.pt").read_bytes() == shipped
+    (tmp_path / "s3").mkdir()
+    with pytest.raises(Exception, match="not a finished run"):
+        best_run([*runs, tmp_path / "s3"])
+
+
+def test_ship_policy_cli_refuses_an_unfinished_run_in_one_line(tmp_path):
+    (tmp_path / "s0").mkdir()
+    cmd = [sys.executable, str(ROOT / "eval" / "ship_policy.py"), str(tmp_path / "s0"), str(tmp_path / "s0")]
+    done = subprocess.run([*cmd, "probe"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and done.stderr.startswith("error: ") and "not a finished run" in done.stderr
+    assert done.stderr.count("\n") == 1 and not (paths.policies_dir() / "probe.json").exists()

@@ -7,7 +7,10 @@ and shipped, and its scores on the shipped test sets. ``load_policy("saccl-fixed
 ``python eval/evaluate.py saccl-fixed fixed``) finds it by name; ``tests/test_shipped.py`` fails when a
 shipped policy no longer loads or no longer scores what its card says.
 
-    python eval/ship_policy.py eval/ablation/fixed__saccl_belief__0 saccl-fixed --trained-commit 92b66f0
+    python eval/ship_policy.py eval/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
+
+Given several runs, ``ship`` takes the one with the best final validation (success, then the lower mean
+error): the test sets only score the policy, they do not choose it. The card names the runs it chose from.
 """
 
 from __future__ import annotations
@@ -23,7 +26,16 @@ from saccl import paths
 from saccl.config import ConfigError, load_file, write_json
 from saccl.safeio import safe_name
 
-__all__ = ["CARD_FORMAT", "card_path", "make_card", "read_card", "ship", "shipped_names", "shipped_policy"]
+__all__ = [
+    "CARD_FORMAT",
+    "best_run",
+    "card_path",
+    "make_card",
+    "read_card",
+    "ship",
+    "shipped_names",
+    "shipped_policy",
+]
 
 CARD_FORMAT = "saccl-policy-card-v1"
 _CARD_KEYS = ("format", "name", "policy_file", "sha256", "trained", "scores", "shipped")
@@ -107,7 +119,7 @@ def make_card(
             "stop_reason": summary.get("stop_reason"),
             "final_validation": summary.get("final_eval"),
             "commit": commit,
-            "date": _mtime_date(run_dir / "summary.json") if run_dir is not None else None,
+            "date": _finished_date(run_dir / "summary.json") if run_dir is not None else None,
             "config": loaded_config(policy_file),
         },
         "scores": scores,
@@ -127,8 +139,25 @@ def loaded_config(policy_file: Path) -> dict[str, Any]:
     return read_pt(policy_file, POLICY_FORMAT)["config"]
 
 
+def best_run(run_dirs: Sequence[Path]) -> Path:
+    """The finished run with the best final validation (``summary.json``): the higher success, then the
+    lower mean error (m), then the first given.
+
+    Raises:
+        ConfigError: a run without a summary and its final validation.
+    """
+    ranked = []
+    for i, run_dir in enumerate(run_dirs):
+        file = run_dir / "summary.json"
+        final = (load_file(file).get("final_eval") or {}) if file.is_file() else {}
+        if "success_rate" not in final or "mean_error_m" not in final:
+            raise ConfigError(f"{run_dir}: not a finished run (no summary.json with a final validation)")
+        ranked.append((-float(final["success_rate"]), float(final["mean_error_m"]), i, run_dir))
+    return min(ranked)[3]
+
+
 def ship(
-    source: Path,
+    source: Path | Sequence[Path],
     name: str,
     *,
     testsets: Sequence[str] = ("free", "fixed", "unknown"),
@@ -136,24 +165,32 @@ def ship(
     folder: Path | None = None,
 ) -> Path:
     """Copy a run's ``policy.pt`` (or a policy file) to ``folder/<name>.pt`` with its checksum, and write its
-    card. Returns the card's path.
+    card. Several runs: the one ``best_run`` picks, and the card lists them all. Returns the card's path.
 
     Raises:
-        ConfigError: a bad name, or no policy file at ``source``.
+        ConfigError: a bad name, no policy file at ``source``, or one of several runs not finished.
     """
     safe_name(name, "name")
     folder = folder or paths.policies_dir()
+    candidates = None
+    if not isinstance(source, Path):
+        candidates = list(source)
+        source = best_run(candidates) if len(candidates) > 1 else candidates[0]
     run_dir = source if source.is_dir() else None
     policy = source / "policy.pt" if source.is_dir() else source
     if not policy.is_file():
         raise ConfigError(f"{policy}: no policy file to ship")
+    # Score first: a test set that fails to load or score leaves the shipped files as they were.
+    card = make_card(name, policy, run_dir, testsets, trained_commit=trained_commit)
+    if candidates is not None and len(candidates) > 1:
+        card["trained"]["chosen_from"] = [str(c) for c in candidates]
+        card["trained"]["chosen_by"] = "final validation: success, then the lower mean error (m)"
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / f"{name}.pt"
     shutil.copyfile(policy, target)
     sidecar = policy.with_name(policy.name + ".sha256")
     if sidecar.is_file():
         shutil.copyfile(sidecar, target.with_name(target.name + ".sha256"))
-    card = make_card(name, target, run_dir, testsets, trained_commit=trained_commit)
     return write_json(card, card_path(name, folder), indent=1)
 
 
@@ -163,7 +200,25 @@ def _budget(run_dir: Path | None) -> int | None:
     return load_file(run_dir / "config.yaml").get("episodes")
 
 
-def _mtime_date(path: Path) -> str | None:
+def _finished_date(path: Path) -> str | None:
+    """The day a run finished: the date of the last commit of its ``summary.json`` when git tracks it
+    unchanged (a clone resets the file's time), else the file's modification date."""
+    import subprocess
+
     if not path.is_file():
         return None
+    try:
+        git = ["git", "-C", str(path.parent)]
+        changed = subprocess.run(
+            [*git, "status", "--porcelain", "--", path.name], capture_output=True, text=True
+        )
+        added = subprocess.run(
+            [*git, "log", "-1", "--format=%cs", "--", path.name],
+            capture_output=True,
+            text=True,
+        )
+        if changed.returncode == 0 and not changed.stdout.strip() and added.stdout.strip():
+            return added.stdout.strip()
+    except OSError:
+        pass
     return datetime.date.fromtimestamp(path.stat().st_mtime).isoformat()

@@ -33,9 +33,9 @@ BENCH = ROOT / "bench"
 
 
 def machine() -> str:
-    """``saccl.evaluation.reports.machine_description()`` plus memory, load and the bench-only versions."""
+    """``saccl.provenance.machine_description()`` plus memory, load and the bench-only versions."""
     sys.path.insert(0, str(ROOT))
-    from saccl.evaluation.reports import machine_description
+    from saccl.provenance import machine_description
 
     extra = []
     try:

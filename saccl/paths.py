@@ -46,31 +46,6 @@ def scenes_dir() -> Path:
     return assets_dir() / "scenes"
 
 
-def source_commit() -> str | None:
-    """The git commit of the source checkout saccl runs from (``+dirty`` with uncommitted changes), or
-    None outside a git checkout (an installed wheel)."""
-    import subprocess
-
-    root = _PKG.parent
-    if not (root / ".git").exists():
-        return None
-    try:
-        head = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10
-        )
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    if head.returncode != 0:
-        return None
-    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-
-
 def testsets_dir() -> Path:
     """``eval/testsets/`` of the source checkout (the shipped test sets are not in a wheel)."""
     return _PKG.parent / "eval" / "testsets"

@@ -10,7 +10,7 @@ PKG = Path(__file__).resolve().parents[1] / "saccl"
 
 #: Layers, bottom first. A module may import its own layer and every layer below; nothing above.
 LAYERS = (
-    ("base", {"saccl", "saccl.config", "saccl.safeio", "saccl.paths"}),
+    ("base", {"saccl", "saccl.config", "saccl.safeio", "saccl.paths", "saccl.provenance"}),
     ("sim", {"saccl.sim"}),
     ("estimation", {"saccl.estimation"}),
     ("task", {"saccl.task"}),

@@ -264,7 +264,7 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     assert "`agent.hidden_sizes` [8];" in page
     assert "**2 of 2 jobs have finished**" in page and "left need" not in page
     assert "Trained at commit `" in page  # each run's summary.json code_commit
-    from saccl.evaluation.reports import machine_description
+    from saccl.provenance import machine_description
 
     assert f"Scored on: {machine_description()} (" in page  # read from the caches: one machine here
     # A grid with a job left estimates what it costs from the finished jobs' wall clock.
@@ -281,12 +281,15 @@ def test_the_jobs_left_are_costed_by_their_variants_wall_clock():
 
     finished = [Job("free", "saccl_belief", 0), Job("free", "saccl_belief", 1), Job("fixed", "saccl", 0)]
     summaries = [
-        {"wall_clock_s": 600.0, "early_stopped": True},
-        {"wall_clock_s": 1800.0, "early_stopped": True},
-        {"wall_clock_s": 5400.0, "early_stopped": False},
+        {"wall_clock_s": 600.0, "stop_reason": "target_success"},
+        {"wall_clock_s": 1800.0, "stop_reason": "target_success"},
+        {"wall_clock_s": 5400.0, "stop_reason": "budget"},
     ]
     todo = [Job("fixed", "saccl_belief", 1), Job("fixed", "saccl", 1), Job("fixed", "sac_lstm", 0)]
     assert hours_left(todo, finished, summaries, 7200.0) == pytest.approx((1200 + 5400 + 5400) / 3600)
+    capped = [*finished, Job("fixed", "sac_lstm", 1)]
+    with_cap = [*summaries, {"wall_clock_s": 7300.0, "stop_reason": "wall_clock"}]  # a cap counts, in full
+    assert hours_left([Job("fixed", "sac", 0)], capped, with_cap, 7200.0) == pytest.approx(6350 / 3600)
     assert hours_left([Job("fixed", "sac", 0)], finished[:2], summaries[:2], 7200.0) == pytest.approx(2.0)
 
 

@@ -50,7 +50,7 @@ def test_a_shipped_policy_scores_what_its_card_says(name, testset):
     0.11 m, median error by 0.03 m. So there the test allows 3 cases, 8%, 0.25 m and 0.1 m; a policy
     that no longer loads right or no longer finds the source still fails it (a random policy: 12%
     success, 141 steps)."""
-    from saccl.evaluation.reports import machine_description
+    from saccl.provenance import machine_description
 
     card = read_card(name)
     loaded = load_policy(name)  # torch.load(weights_only=True), checked against its .sha256

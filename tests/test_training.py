@@ -120,6 +120,9 @@ def test_every_variant_trains_through_the_same_loop(tiny, tmp_path, variant):
         assert node == value
     summary = train(cfg)
     assert summary["episodes"] == 5 and summary["updates"] > 0
+    from saccl.provenance import machine_description
+
+    assert summary["machine"] == machine_description()  # where it trained: seeds repeat per machine only
     assert (tmp_path / variant / "policy.pt").exists()
     saved = load_run_config(tmp_path / variant)
     assert saved == cfg

@@ -682,25 +682,3 @@ def write_report(
             files["paths"] = plot_paths(result, plot_cases, out / "paths.png")
         files["sources"] = plot_sources(result.testset, out / "sources.png", result)
     return files
-
-
-def machine_description() -> str:
-    """CPU model, core count, OS, and the versions that affect the numbers."""
-    import os
-    import platform
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    versions = [f"Python {platform.python_version()}"]
-    for mod in ("numpy", "mujoco", "torch"):
-        try:
-            versions.append(f"{mod} {__import__(mod).__version__}")
-        except ImportError:
-            pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}; " + ", ".join(versions)

@@ -87,7 +87,7 @@ def make_card(
     describe it: the run's config, budget, seed and stop (from ``run_dir/summary.json``), the commits,
     the date and the machine."""
     from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
-    from saccl.evaluation.reports import machine_description
+    from saccl.provenance import machine_description, source_commit
     from saccl.task.testset import load_testset
 
     summary: dict[str, Any] = {}
@@ -119,13 +119,14 @@ def make_card(
             "stop_reason": summary.get("stop_reason"),
             "final_validation": summary.get("final_eval"),
             "commit": commit,
+            "machine": summary.get("machine") or "not recorded by the run",
             "date": _finished_date(run_dir / "summary.json") if run_dir is not None else None,
             "config": loaded_config(policy_file),
         },
         "scores": scores,
         "shipped": {
             "date": datetime.date.today().isoformat(),
-            "commit": paths.source_commit(),
+            "commit": source_commit(),
             "machine": machine_description(),
             "protocol": "every case once, deterministic policy, the case's own noise seed (docs/evaluation.md)",
         },

@@ -25,13 +25,13 @@ from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_sin
 from saccl.evaluation.reports import (
     PAPER_SETUP,
     grid_markdown,
-    machine_description,
     method_label,
     paper_orderings,
     plot_paths,
     plot_variant_curves,
 )
 from saccl.experiments.sweep import Job, SweepConfig, check_budgets, job_state, plan
+from saccl.provenance import machine_description
 from saccl.task.testset import load_testset, resolve_testset_path
 
 __all__ = [
@@ -248,12 +248,12 @@ def hours_left(
 ) -> float:
     """Core-hours the ``todo`` jobs should take: each at the mean wall clock (s) of its variant's finished
     runs (``summaries``, in the order of ``finished``). A variant with none yet counts at the mean of the
-    finished runs that did not stop early (a variant that stops early is cheaper than its budget), or at
-    the wall-clock cap ``cap_s`` when there is none of those either."""
+    finished runs that ran to their episode budget or the cap (not those stopped on a perfect validation:
+    the default is cheaper than its budget), or at the wall-clock cap ``cap_s`` when there is none."""
     by_variant: dict[str, list[float]] = {}
     for job, summary in zip(finished, summaries, strict=True):
         by_variant.setdefault(job.variant, []).append(float(summary["wall_clock_s"]))
-    whole = [float(s["wall_clock_s"]) for s in summaries if not s.get("early_stopped")]
+    whole = [float(s["wall_clock_s"]) for s in summaries if s.get("stop_reason") != "target_success"]
     fallback = sum(whole) / len(whole) if whole else cap_s
     seconds = sum(
         sum(by_variant[j.variant]) / len(by_variant[j.variant]) if j.variant in by_variant else fallback
@@ -282,7 +282,7 @@ def results_page(
         left = (
             f" The {len(todo)} left need about {hours:.0f} core-hours more (an estimate: each job at the mean "
             "wall clock of its variant's finished runs; a variant with none at the mean of the runs that "
-            "used their whole budget, or at the cap)."
+            "ran to their budget or the cap, or at the cap)."
         )
     commits = sorted({str(s.get("code_commit")) for s in summaries})
     machines = scoring_machines(cfg.runs_dir, [j.name for j in finished])

@@ -23,12 +23,12 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
-from saccl import paths
 from saccl.agents.learner import make_learner
 from saccl.agents.replay import EPISODE_KEY, make_beta_scheduler, make_replay_buffer, require_segment_tree
 from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
 from saccl.config import ConfigError, to_dict, write_json
 from saccl.evaluation.policy_file import read_policy
+from saccl.provenance import machine_description, source_commit
 from saccl.task.scenario import Scenario, load_scenario
 from saccl.task.testset import TestSet
 from saccl.training.checkpoint import (
@@ -358,7 +358,8 @@ class _Loop:
             "scenario": cfg.scenario,
             "variant": cfg.variant,
             "seed": cfg.seed,
-            "code_commit": paths.source_commit(),
+            "code_commit": source_commit(),
+            "machine": machine_description(),
             "stop_reason": stop_reason,
             "early_stopped": stop_reason in ("target_success", "wall_clock"),
             "target_success": cfg.eval.target_success,

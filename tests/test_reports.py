@@ -398,3 +398,24 @@ def test_results_command_runs_the_grid_on_ray_when_asked(tmp_path, monkeypatch, 
     assert cli.main([*argv, "--runs-dir", str(tmp_path / "runs"), "--out", str(out)]) == 1
     assert seen == {"engine": "ray", "num_cpus": 2, "address": "auto"}
     assert not out.exists() and "the page was not written" in capsys.readouterr().err
+
+
+def test_scoring_imports_nothing_the_score_cache_key_leaves_out():
+    """``code_sha`` skips saccl's training and review modules, so what computes a cached score (``evaluate``
+    of ``load_policy``) must not use them: in a fresh interpreter, scoring a trained policy and a baseline
+    imports neither (the sweep, which orchestrates, does import training)."""
+    script = (
+        "import sys\n"
+        "from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy\n"
+        "from saccl.task.testset import load_testset\n"
+        "ts = load_testset('fixed').subset([0])\n"
+        "for name in ('saccl-fixed', 'gradient'):\n"
+        "    evaluate(load_policy(name), ts, EvalConfig(progress=False))\n"
+        "print(' '.join(m for m in sys.modules if m.startswith(('saccl.training', 'saccl.review'))))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip() == ""
+    from saccl.experiments.ablation import NOT_SCORING
+
+    assert {"training", "review"} <= set(NOT_SCORING)

@@ -84,6 +84,18 @@ def score_run(run_dir: Path, testset: str) -> dict[str, dict[str, Any]]:
     return _scored(lambda _ts: load_policy(run_dir), testset, cache, key)
 
 
+# saccl's parts that do not compute a score: they train, draw, record, orchestrate or describe. Editing
+# them rescores nothing (a test checks that scoring imports no training or review module).
+NOT_SCORING = (
+    "experiments",
+    "review",
+    "training",
+    "evaluation/reports.py",
+    "evaluation/shipped.py",
+    "provenance.py",
+)
+
+
 def code_sha() -> str:
     """A hash of what a score depends on besides the policy and the test set: saccl's modules (but the
     plotting, recording and experiment ones), its built-in scenarios and MJCF, and the versions of the
@@ -96,8 +108,7 @@ def code_sha() -> str:
         f"mujoco {mujoco.__version__} numpy {numpy.__version__} torch {torch.__version__}".encode()
     )
     pkg = Path(__file__).resolve().parents[1]
-    # Not what computes a score, only what draws, records and orchestrates: editing a plot rescores nothing.
-    skip = (pkg / "experiments", pkg / "review", pkg / "evaluation" / "reports.py")
+    skip = [pkg / part for part in NOT_SCORING]
     for root in (pkg, paths.mjcf_dir()):
         for f in sorted(p for p in root.rglob("*") if p.suffix in (".py", ".xml", ".yaml")):
             if not any(f == s or s in f.parents for s in skip):

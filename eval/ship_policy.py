@@ -49,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     check_writable_dir(paths.policies_dir(), "assets/policies")
     try:
         card = ship(
-            args.source[0] if len(args.source) == 1 else args.source,
+            args.source,
             args.name,
             testsets=[t.strip() for t in args.testsets.split(",") if t.strip()],
             trained_commit=args.trained_commit,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["machine_description", "source_commit"]
+__all__ = ["commit_date", "machine_description", "source_commit"]
 
 
 def source_commit() -> str | None:
@@ -34,6 +34,26 @@ def source_commit() -> str | None:
     if head.returncode != 0:
         return None
     return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+def commit_date(path: Path) -> str | None:
+    """The date (YYYY-MM-DD) of the last commit of ``path`` when git tracks it unchanged; None for a file
+    git does not track, one changed since, or outside a git checkout."""
+    import subprocess
+
+    git = ["git", "-C", str(path.parent)]
+    try:
+        changed = subprocess.run(
+            [*git, "status", "--porcelain", "--", path.name], capture_output=True, text=True, timeout=10
+        )
+        last = subprocess.run(
+            [*git, "log", "-1", "--format=%cs", "--", path.name], capture_output=True, text=True, timeout=10
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    if changed.returncode != 0 or changed.stdout.strip():
+        return None
+    return last.stdout.strip() or None
 
 
 def machine_description() -> str:

@@ -139,3 +139,19 @@ def test_ship_policy_cli_refuses_an_unfinished_run_in_one_line(tmp_path):
     done = subprocess.run([*cmd, "probe"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and done.stderr.startswith("error: ") and "not a finished run" in done.stderr
     assert done.stderr.count("\n") == 1 and not (paths.policies_dir() / "probe.json").exists()
+
+
+def test_a_cards_training_date_is_its_runs_commit_date_not_the_clones_file_time(tmp_path):
+    """A fresh clone stamps every file with today; the commit that added a run's summary does not move."""
+    import shutil
+
+    from saccl.provenance import commit_date
+
+    card = read_card("saccl-free")
+    summary = ROOT / card["trained"]["run"] / "summary.json"
+    if shutil.which("git") is None or commit_date(summary) is None:
+        pytest.skip("not a git checkout with the grid's runs")
+    assert card["trained"]["date"] == commit_date(summary)
+    loose = tmp_path / "summary.json"
+    loose.write_text("{}")
+    assert commit_date(loose) is None  # untracked: the caller falls back to the file's time

@@ -24,6 +24,7 @@ from typing import Any
 
 from saccl import paths
 from saccl.config import ConfigError, load_file, write_json
+from saccl.provenance import commit_date
 from saccl.safeio import safe_name
 
 __all__ = [
@@ -173,17 +174,15 @@ def ship(
     """
     safe_name(name, "name")
     folder = folder or paths.policies_dir()
-    candidates = None
-    if not isinstance(source, Path):
-        candidates = list(source)
-        source = best_run(candidates) if len(candidates) > 1 else candidates[0]
+    candidates = [source] if isinstance(source, Path) else list(source)
+    source = best_run(candidates) if len(candidates) > 1 else candidates[0]
     run_dir = source if source.is_dir() else None
     policy = source / "policy.pt" if source.is_dir() else source
     if not policy.is_file():
         raise ConfigError(f"{policy}: no policy file to ship")
     # Score first: a test set that fails to load or score leaves the shipped files as they were.
     card = make_card(name, policy, run_dir, testsets, trained_commit=trained_commit)
-    if candidates is not None and len(candidates) > 1:
+    if len(candidates) > 1:
         card["trained"]["chosen_from"] = [str(c) for c in candidates]
         card["trained"]["chosen_by"] = "final validation: success, then the lower mean error (m)"
     folder.mkdir(parents=True, exist_ok=True)
@@ -204,22 +203,6 @@ def _budget(run_dir: Path | None) -> int | None:
 def _finished_date(path: Path) -> str | None:
     """The day a run finished: the date of the last commit of its ``summary.json`` when git tracks it
     unchanged (a clone resets the file's time), else the file's modification date."""
-    import subprocess
-
     if not path.is_file():
         return None
-    try:
-        git = ["git", "-C", str(path.parent)]
-        changed = subprocess.run(
-            [*git, "status", "--porcelain", "--", path.name], capture_output=True, text=True
-        )
-        added = subprocess.run(
-            [*git, "log", "-1", "--format=%cs", "--", path.name],
-            capture_output=True,
-            text=True,
-        )
-        if changed.returncode == 0 and not changed.stdout.strip() and added.stdout.strip():
-            return added.stdout.strip()
-    except OSError:
-        pass
-    return datetime.date.fromtimestamp(path.stat().st_mtime).isoformat()
+    return commit_date(path) or datetime.date.fromtimestamp(path.stat().st_mtime).isoformat()

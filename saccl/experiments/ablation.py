@@ -97,8 +97,8 @@ NOT_SCORING = (
 
 
 def code_sha() -> str:
-    """A hash of what a score depends on besides the policy and the test set: saccl's modules (but the
-    plotting, recording and experiment ones), its built-in scenarios and MJCF, and the versions of the
+    """A hash of what a score depends on besides the policy and the test set: saccl's modules (but those
+    of ``NOT_SCORING``), its built-in scenarios and MJCF, and the versions of the
     libraries that compute it."""
     import mujoco
     import numpy

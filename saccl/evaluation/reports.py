@@ -351,7 +351,8 @@ def paper_orderings(
         ma, mb = sum(xa) / len(xa), sum(xb) / len(xb)
         nums = f"ours {100 * ma:.0f}% vs {100 * mb:.0f}% over {len(xa)} and {len(xb)} runs"
         if min(len(xa), len(xb)) < 2:  # one run has no spread: no verdict on clarity
-            spread = ", one run on a side (no seed spread yet)"
+            sides = "both sides" if max(len(xa), len(xb)) < 2 else "one side"
+            spread = f", a single run on {sides} (no seed spread yet)"
         elif ma < mb:
             spread = ", on every seed" if max(xa) < min(xb) else ", within the seed spread"
         else:

@@ -275,6 +275,13 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     assert "**2 of 3 jobs have finished**" in page and "The 1 left need about 0 core-hours more" in page
 
 
+def test_a_page_scored_on_several_machines_counts_each():
+    from saccl.experiments.ablation import machines_line
+
+    assert machines_line({"box A": 31}) == "box A"
+    assert machines_line({"box A": 31, "box B": 1}) == "box A (31 scores); box B (1 score)"
+
+
 def test_the_jobs_left_are_costed_by_their_variants_wall_clock():
     """A job left counts at its variant's mean; a variant with no finished run at the mean of the runs that
     used their whole budget (not the cheap early stops), or at the cap when none did."""

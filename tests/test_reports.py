@@ -12,6 +12,7 @@ import pytest
 from saccl.evaluation.protocol import ALL, EvalConfig, GroupMetrics, evaluate, load_policy
 from saccl.evaluation.reports import (
     PAPER_RESULTS,
+    case_noise,
     grid_markdown,
     paper_orderings,
     plot_paths,
@@ -129,6 +130,25 @@ def test_paper_orderings_are_tested_against_the_seeds():
     assert free["SAC_CL < SAC_LSTM (Table 8)"].startswith("not tested")
     unknown = dict(paper_orderings("unknown", {"saccl": {"mu_0.2cm": [0.95], "mu_0.1cm": [0.9]}}))
     assert unknown["SACCL [mu_0.2cm] < SACCL [mu_0.1cm] (Table 6)"].startswith("does not hold")
+
+
+def test_orderings_say_whether_a_gap_is_beyond_the_test_sets_cases():
+    rates = {"saccl": {"mu_0.2cm": [0.5, 0.52, 0.51], "mu_0.1cm": [0.43, 0.44, 0.45]}}
+    small = dict(paper_orderings("unknown", rates, {"saccl": {"mu_0.2cm": 50, "mu_0.1cm": 30}}))
+    verdict = small["SACCL [mu_0.2cm] < SACCL [mu_0.1cm] (Table 6)"]
+    assert verdict.startswith("does not hold, on every seed; within the test set's case noise")
+    assert "difference -7 points" in verdict and "over 50 and 30 cases" in verdict
+    big = dict(paper_orderings("unknown", rates, {"saccl": {"mu_0.2cm": 5000, "mu_0.1cm": 3000}}))
+    assert "; beyond the test set's case noise" in big["SACCL [mu_0.2cm] < SACCL [mu_0.1cm] (Table 6)"]
+    fixed = {"sac_lstm": {ALL: [0.15]}, "saccl": {ALL: [0.55, 0.6, 0.63]}}
+    clear = dict(paper_orderings("fixed", fixed, {"sac_lstm": {ALL: 100}, "saccl": {ALL: 100}}))
+    assert "beyond the test set's case noise" in clear["SAC_LSTM < SACCL (Table 5)"]
+    # More cases narrow the interval; a perfect rate still leaves it some width (no zero-width certainty).
+    lo, hi = case_noise(0.5, 30, 0.44, 50)
+    lo2, hi2 = case_noise(0.5, 300, 0.44, 500)
+    assert lo < lo2 < -0.06 < hi2 < hi and hi - lo > 0.3
+    lo, hi = case_noise(1.0, 100, 1.0, 100)
+    assert lo < 0 < hi and hi - lo > 0.02
 
 
 def test_plots_are_written(tmp_path, result):

@@ -3,7 +3,8 @@
 * ``write_episodes_csv`` / ``read_episodes_csv``: one row per episode (``EpisodeResult.row``).
 * ``summary_markdown`` / ``write_summary``: success rate, mean/median localization error, steps, path
   length and collisions, per test set and per subgroup (``summary.md`` + ``summary.json``).
-* ``grid_markdown``, ``paper_orderings``: our numbers over seeds beside the paper's (Tables 5, 6, 8).
+* ``grid_markdown``, ``paper_orderings``, ``case_noise``: our numbers over seeds beside the paper's
+  (Tables 5, 6, 8), and how far the test set's cases let an ordering be read.
 * Plots (matplotlib, Agg): ``plot_training_curves`` (Figs 4, 6, 13), ``plot_paths`` (Figs 5, 7, 14),
   ``plot_sources`` (Fig 8).
 
@@ -33,6 +34,7 @@ __all__ = [
     "PAPER_VARIANTS",
     "TRAINING_COLUMNS",
     "PaperNumber",
+    "case_noise",
     "grid_markdown",
     "method_label",
     "paper_orderings",
@@ -321,13 +323,27 @@ def _label(method: str, group: str) -> str:
     return method.upper() + ("" if group == ALL else f" [{group}]")
 
 
+def case_noise(pa: float, na: int, pb: float, nb: int) -> tuple[float, float]:
+    """The 95% interval of the success-rate difference ``pb - pa`` that the test set's finite cases allow
+    (Agresti-Caffo: one success and one failure added to each side, so a rate of 0 or 1 still has width).
+    ``pa``, ``pb``: the seeds' mean rates on ``na``, ``nb`` cases. It counts the cases, not the seeds: the
+    seeds of a method share the same cases, so more seeds do not narrow it."""
+    qa, qb = (pa * na + 1) / (na + 2), (pb * nb + 1) / (nb + 2)
+    half = 1.96 * math.sqrt(qa * (1 - qa) / (na + 2) + qb * (1 - qb) / (nb + 2))
+    return qb - qa - half, qb - qa + half
+
+
 def paper_orderings(
-    protocol: str, success: Mapping[str, Mapping[str, Sequence[float]]]
+    protocol: str,
+    success: Mapping[str, Mapping[str, Sequence[float]]],
+    cases: Mapping[str, Mapping[str, int]] | None = None,
 ) -> list[tuple[str, str]]:
     """Which of the paper's success orderings hold in ``success`` (method -> group -> the runs' rates):
     ``(claim, verdict)`` pairs. A claim "A < B" holds when A's mean is below B's, "on every seed" when both
     have at least 2 runs and their seed ranges do not overlap (a description, not a significance test: with
-    2 runs a side that happens by chance often)."""
+    2 runs a side that happens by chance often). With ``cases`` (method -> group -> test cases per run) the
+    verdict also says whether the gap is beyond the test set's case noise (``case_noise``): a gap inside it
+    could turn on held-out cases of the same ranges."""
     table, paper = PAPER_RESULTS.get(protocol, ("", {}))
     claims: list[tuple[str, str, str, str]] = []  # (method a, group a, method b, group b): a < b
     ranked = sorted(
@@ -357,6 +373,15 @@ def paper_orderings(
             spread = ", on every seed" if max(xa) < min(xb) else ", within the seed spread"
         else:
             spread = ", on every seed" if min(xa) > max(xb) else ", within the seed spread"
+        na, nb = (cases or {}).get(a, {}).get(ga), (cases or {}).get(b, {}).get(gb)
+        if na and nb:
+            lo, hi = case_noise(ma, na, mb, nb)
+            beyond = "beyond" if lo > 0 or hi < 0 else "within"
+            spread += f"; {beyond} the test set's case noise"
+            nums += (
+                f"; difference {100 * (mb - ma):+.0f} points, 95% interval {100 * lo:+.0f} to {100 * hi:+.0f} "
+                f"over {na} and {nb} cases"
+            )
         if ma == mb:
             verdict = "does not hold: equal"
         else:

@@ -334,7 +334,8 @@ def results_page(
             m: {g: [r[g]["success_rate"] for r in runs if g in r] for g in {g for r in runs for g in r}}
             for m, runs in grid.scores.items()
         }
-        orders = paper_orderings(grid.scenario, success)
+        cases = {m: {g: r[g]["n_episodes"] for r in runs[:1] for g in r} for m, runs in grid.scores.items()}
+        orders = paper_orderings(grid.scenario, success, cases)
         if orders:
             lines += ["The paper's orderings:", ""] + [f"- {c}: {v}." for c, v in orders] + [""]
         cut = [f"{method_label(m)} ({n} of {len(grid.runs[m])})" for m, n in grid.cut.items() if n]

@@ -12,6 +12,7 @@ import pytest
 from saccl.evaluation.protocol import ALL, EvalConfig, GroupMetrics, evaluate, load_policy
 from saccl.evaluation.reports import (
     PAPER_RESULTS,
+    against_baseline,
     case_noise,
     grid_markdown,
     paper_orderings,
@@ -149,6 +150,19 @@ def test_orderings_say_whether_a_gap_is_beyond_the_test_sets_cases():
     assert lo < lo2 < -0.06 < hi2 < hi and hi - lo > 0.3
     lo, hi = case_noise(1.0, 100, 1.0, 100)
     assert lo < 0 < hi and hi - lo > 0.02
+
+
+def test_trained_methods_are_judged_against_the_random_baseline():
+    rates = {"random": {ALL: [0.12]}, "sac": {ALL: [0.09, 0.11]}, "saccl": {ALL: [0.55, 0.6, 0.63]}}
+    cases = {m: {ALL: 100} for m in rates}
+    got = dict(against_baseline(["sac", "saccl", "sac_cl"], rates, cases))
+    assert list(got) == ["SAC", "SACCL"]  # a method with no finished run is left out
+    assert got["SAC"].startswith("10% against 12%, not distinguishable from it (within")
+    assert "difference -2 points" in got["SAC"] and "over 100 and 100 cases" in got["SAC"]
+    assert got["SACCL"].startswith("59% against 12%, above it (beyond")
+    worse = dict(against_baseline(["sac"], {"random": {ALL: [0.9]}, "sac": {ALL: [0.1]}}, cases))
+    assert worse["SAC"].startswith("10% against 90%, below it (beyond")
+    assert against_baseline(["sac"], {"sac": {ALL: [0.1]}}, cases) == []
 
 
 def test_plots_are_written(tmp_path, result):

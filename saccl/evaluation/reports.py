@@ -34,6 +34,7 @@ __all__ = [
     "PAPER_VARIANTS",
     "TRAINING_COLUMNS",
     "PaperNumber",
+    "against_baseline",
     "case_noise",
     "grid_markdown",
     "method_label",
@@ -387,6 +388,39 @@ def paper_orderings(
         else:
             verdict = ("holds" if ma < mb else "does not hold") + spread
         out.append((claim, f"{verdict} ({nums})"))
+    return out
+
+
+def against_baseline(
+    methods: Sequence[str],
+    success: Mapping[str, Mapping[str, Sequence[float]]],
+    cases: Mapping[str, Mapping[str, int]],
+    baseline: str = "random",
+) -> list[tuple[str, str]]:
+    """Whether each of ``methods`` finds more sources than ``baseline`` on the whole test set (a policy
+    that learned nothing still finds some by chance): ``(method, verdict)`` pairs in ``methods``' order,
+    the gap judged against the test set's case noise (``case_noise``). Empty without the baseline's
+    score."""
+    base, nb = success.get(baseline, {}).get(ALL), cases.get(baseline, {}).get(ALL)
+    if not base or not nb:
+        return []
+    pb = sum(base) / len(base)
+    out = []
+    for m in methods:
+        xa, na = success.get(m, {}).get(ALL), cases.get(m, {}).get(ALL)
+        if not xa or not na:
+            continue
+        ma = sum(xa) / len(xa)
+        lo, hi = case_noise(pb, nb, ma, na)  # the interval of ma - pb
+        verdict = "above it" if lo > 0 else "below it" if hi < 0 else "not distinguishable from it"
+        noise = "beyond" if lo > 0 or hi < 0 else "within"
+        out.append(
+            (
+                method_label(m),
+                f"{100 * ma:.0f}% against {100 * pb:.0f}%, {verdict} ({noise} the test set's case noise: difference "
+                f"{100 * (ma - pb):+.0f} points, 95% interval {100 * lo:+.0f} to {100 * hi:+.0f} over {na} and {nb} cases)",
+            )
+        )
     return out
 
 

@@ -24,6 +24,7 @@ from saccl.config import load_file, to_plain, write_json
 from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
 from saccl.evaluation.reports import (
     PAPER_SETUP,
+    against_baseline,
     grid_markdown,
     method_label,
     paper_orderings,
@@ -338,6 +339,10 @@ def results_page(
         orders = paper_orderings(grid.scenario, success, cases)
         if orders:
             lines += ["The paper's orderings:", ""] + [f"- {c}: {v}." for c, v in orders] + [""]
+        chance = against_baseline(list(grid.runs), success, cases, "random")
+        if chance:
+            intro = "Against the `random` baseline (a uniformly random direction every step, no training):"
+            lines += [intro, ""] + [f"- {m}: {v}." for m, v in chance] + [""]
         cut = [f"{method_label(m)} ({n} of {len(grid.runs[m])})" for m, n in grid.cut.items() if n]
         if cut:
             lines += [

@@ -159,7 +159,7 @@ def test_trained_methods_are_judged_against_the_random_baseline():
     assert list(got) == ["SAC", "SACCL"]  # a method with no finished run is left out
     assert got["SAC"].startswith("10% against 12%, not distinguishable from it (within")
     assert "difference -2 points" in got["SAC"] and "over 100 and 100 cases" in got["SAC"]
-    assert got["SACCL"].startswith("59% against 12%, above it (beyond")
+    assert got["SACCL"].startswith("59.3% against 12%, above it (beyond")
     worse = dict(against_baseline(["sac"], {"random": {ALL: [0.9]}, "sac": {ALL: [0.1]}}, cases))
     assert worse["SAC"].startswith("10% against 90%, below it (beyond")
     assert against_baseline(["sac"], {"sac": {ALL: [0.1]}}, cases) == []

@@ -417,7 +417,7 @@ def against_baseline(
         out.append(
             (
                 method_label(m),
-                f"{100 * ma:.0f}% against {100 * pb:.0f}%, {verdict} ({noise} the test set's case noise: difference "
+                f"{100 * ma:.3g}% against {100 * pb:.3g}%, {verdict} ({noise} the test set's case noise: difference "
                 f"{100 * (ma - pb):+.0f} points, 95% interval {100 * lo:+.0f} to {100 * hi:+.0f} over {na} and {nb} cases)",
             )
         )

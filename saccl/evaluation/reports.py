@@ -334,6 +334,16 @@ def case_noise(pa: float, na: int, pb: float, nb: int) -> tuple[float, float]:
     return qb - qa - half, qb - qa + half
 
 
+def _case_gap(pa: float, na: int, pb: float, nb: int) -> tuple[bool, str]:
+    """Whether ``pb - pa`` is beyond the case noise (``case_noise``), and the gap as the pages write it."""
+    lo, hi = case_noise(pa, na, pb, nb)
+    text = (
+        f"difference {100 * (pb - pa):+.0f} points, 95% interval {100 * lo:+.0f} to {100 * hi:+.0f} "
+        f"over {na} and {nb} cases"
+    )
+    return lo > 0 or hi < 0, text
+
+
 def paper_orderings(
     protocol: str,
     success: Mapping[str, Mapping[str, Sequence[float]]],
@@ -376,13 +386,9 @@ def paper_orderings(
             spread = ", on every seed" if min(xa) > max(xb) else ", within the seed spread"
         na, nb = (cases or {}).get(a, {}).get(ga), (cases or {}).get(b, {}).get(gb)
         if na and nb:
-            lo, hi = case_noise(ma, na, mb, nb)
-            beyond = "beyond" if lo > 0 or hi < 0 else "within"
-            spread += f"; {beyond} the test set's case noise"
-            nums += (
-                f"; difference {100 * (mb - ma):+.0f} points, 95% interval {100 * lo:+.0f} to {100 * hi:+.0f} "
-                f"over {na} and {nb} cases"
-            )
+            beyond, gap = _case_gap(ma, na, mb, nb)
+            spread += f"; {'beyond' if beyond else 'within'} the test set's case noise"
+            nums += f"; {gap}"
         if ma == mb:
             verdict = "does not hold: equal"
         else:
@@ -411,16 +417,13 @@ def against_baseline(
         if not xa or not na:
             continue
         ma = sum(xa) / len(xa)
-        lo, hi = case_noise(pb, nb, ma, na)  # the interval of ma - pb
-        verdict = "above it" if lo > 0 else "below it" if hi < 0 else "not distinguishable from it"
-        noise = "beyond" if lo > 0 or hi < 0 else "within"
-        out.append(
-            (
-                method_label(m),
-                f"{100 * ma:.3g}% against {100 * pb:.3g}%, {verdict} ({noise} the test set's case noise: difference "
-                f"{100 * (ma - pb):+.0f} points, 95% interval {100 * lo:+.0f} to {100 * hi:+.0f} over {na} and {nb} cases)",
-            )
+        beyond, gap = _case_gap(pb, nb, ma, na)  # the gap ma - pb
+        verdict = ("above it" if ma > pb else "below it") if beyond else "not distinguishable from it"
+        noise = "beyond" if beyond else "within"
+        text = (
+            f"{100 * ma:.3g}% against {100 * pb:.3g}%, {verdict} ({noise} the test set's case noise: {gap})"
         )
+        out.append((method_label(m), text))
     return out
 
 

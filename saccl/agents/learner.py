@@ -187,9 +187,9 @@ class Learner(_UpdateStep):
         self._critic_params = self.critic.params()
         self._target_params = self.target_critic.params()
         self.optimizers = {
-            "actor": torch.optim.Adam(self._actor_params, lr=sac_cfg.actor_lr, foreach=True),
-            "critic": torch.optim.Adam(self._critic_params, lr=sac_cfg.critic_lr, foreach=True),
-            "alpha": torch.optim.Adam([self.log_alpha], lr=sac_cfg.alpha_lr, foreach=True),
+            "actor": torch.optim.Adam(self._actor_params, lr=sac_cfg.actor_lr, fused=True),
+            "critic": torch.optim.Adam(self._critic_params, lr=sac_cfg.critic_lr, fused=True),
+            "alpha": torch.optim.Adam([self.log_alpha], lr=sac_cfg.alpha_lr, fused=True),
         }
         self._all_params = [*self._actor_params, *self._critic_params, self.log_alpha]
         self._loss_fn = torch.compile(self._losses) if sac_cfg.compile else self._losses

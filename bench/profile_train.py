@@ -40,6 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BUCKETS = (
     "env: simulation",
     "env: TorchRL wrapper",
+    "waiting for the collector",
     "policy",
     "replay",
     "update",
@@ -56,26 +57,37 @@ def classify(frames: list[str]) -> str | None:
     top = next((i for i, f in enumerate(frames) if f.startswith("train (") and "training/loop.py" in f), None)
     if top is None:
         return None
-    below = frames[top + 1 :]
-    if not below:
+    names = [f.split(" (")[0] for f in frames[top + 1 :]]
+    if not names:
         return "loop glue"
-    child = below[0]
-    if child.startswith("train.<locals>.update ("):
-        inner = ";".join(below[1:3])
-        return "replay" if ("replay_buffers" in inner or "update_priorities" in inner) else "update"
-    if child.startswith("train.<locals>.run_eval ("):
-        return "eval"
-    if child.startswith("train.<locals>.checkpoint ("):
-        return "checkpoint"
-    if child.startswith(("make_env (", "make_actor (", "make_learner (", "make_replay_buffer (")):
+    if names[0] == "build" or names[0].startswith("_") and names[0].endswith("__init__"):
         return "setup"
-    if child.startswith(("EnvBase.step (", "EnvBase.reset (", "TransformedEnv.", "GymWrapper.")):
+    if names[0].endswith(".run"):  # the step loop of _Loop, _ProcessLoop or _RayLoop
+        names = names[1:]
+    names = [n for n in names if n not in ("_Loop.after_episode", "_Loop.finish", "_Loop.read_validations")]
+    if not names:
+        return "loop glue"
+    head = names[0]
+    if head in ("_Loop.learn", "_Loop.update"):
+        inner = ";".join(names[:4])
+        return "replay" if ("sample" in inner or "update_priorities" in inner) else "update"
+    if head in ("_Loop.validate", "ValidatorProcess.next"):
+        return "eval"
+    if head == "_Loop.checkpoint":
+        return "checkpoint"
+    if head.startswith("CollectorProcess.") or head.startswith("RayEpisodeCollector."):
+        return "waiting for the collector"
+    if head in ("EnvBase.step", "EnvBase.reset") or head.startswith(("TransformedEnv.", "GymWrapper.")):
         return (
-            "env: simulation" if any(f.startswith("RadSearchEnv.") for f in below) else "env: TorchRL wrapper"
+            "env: simulation" if any(n.startswith("RadSearchEnv.") for n in names) else "env: TorchRL wrapper"
         )
-    if "replay_buffers" in child:
+    if (
+        "ReplayBuffer" in head
+        or "replay_buffers" in frames[top + 1]
+        or head == "_maybe_delay_init.<locals>.wrapper"
+    ):
         return "replay"
-    if child.startswith("Module._wrapped_call_impl ("):  # the loop's only direct module call: actor(td)
+    if head == "Module._wrapped_call_impl":  # the loop's only direct module call: actor(td)
         return "policy"
     return "loop glue"
 

@@ -2,17 +2,19 @@
 """Time to success: validation success over wall time, and the shipped test set's score at fixed wall times.
 
     python bench/time_to_success.py                          # the default run on fixed, seeds 0 1 2, 30 min each
-    python bench/time_to_success.py --seeds 0 1 2 --parallel 2 --wall-clock-s 1800 --set sac.batch_size=128
+    python bench/time_to_success.py --seeds 0 1 2 --wall-clock-s 540 --set sac.batch_size=256
     python bench/time_to_success.py --analyze runs/tts/fixed__saccl__0 runs/tts/fixed__saccl__1   # no training
 
-Each seed is one ``train/sac.py`` run (1 torch thread, early stop at 95% validation success, a wall-clock
-limit), at most ``--parallel`` at a time (2 on the 2-core machine: one core each). Afterwards every run's
+Each seed is one ``train/sac.py`` run (1 torch thread per process, the default early stop on a perfect
+validation, a wall-clock limit), at most ``--parallel`` at a time (default 1: a run's learner, collector and
+validator processes keep the 2 cores of the development machine busy). Afterwards every run's
 ``metrics/eval.csv`` and ``metrics/episodes.csv`` are read; the time to a level is the run's wall clock
 (training, evaluations and checkpoints, as the user waits for them) at the end of the first validation
-that reached it. The table gives each seed and the median and range over seeds; a seed that never reached a
-level counts as "not reached" and the median is then reported only if more than half reached it.
+that reached it (``done_wall_s``, when the learner got a background validation's result). The table gives
+each seed and the median and range over seeds; a seed that never reached a level counts as "not reached"
+and the median is then reported only if more than half reached it.
 
-The second table is the one that counts: the policy a user holds after 5 / 10 / 15 / 30 minutes (the last
+The second table is the one that counts: the policy a user holds after 4 / 8 / 15 / 30 minutes (the last
 validated snapshot, ``RUN_DIR/snapshots/``, whose validation ended by then; the final policy if the run
 stopped earlier) scored on the scenario's shipped test set (``eval/testsets/<scenario>.json``), which no
 run sees. Scores are cached in ``RUN_DIR/test_scores.json``.
@@ -32,7 +34,7 @@ from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402,F401
 
 ROOT = Path(__file__).resolve().parents[1]
 LEVELS = (0.90, 0.95)
-TEST_AT_MIN = (5, 10, 15, 30)
+TEST_AT_MIN = (4, 8, 15, 30)
 
 
 def _read(run_dir: Path, name: str) -> list[dict]:
@@ -48,7 +50,10 @@ def validations(run_dir: Path) -> list[dict]:
             "episode": int(r["episode"]),
             "env_steps": int(r["env_steps"]),
             "success_rate": float(r["success_rate"]),
-            "wall_s": walls.get(int(r["episode"]), float("nan")) + float(r["eval_s"]),
+            # a background validation's end was logged (done_wall_s); older runs validated in the foreground
+            "wall_s": float(r["done_wall_s"])
+            if r.get("done_wall_s")
+            else walls.get(int(r["episode"]), float("nan")) + float(r["eval_s"]),
         }
         for r in _read(run_dir, "eval")
     ]
@@ -174,7 +179,7 @@ def fmt_min(s: float) -> str:
     return f"{s / 60:.1f}"
 
 
-def report(runs: list[Path], at_min: tuple[float, ...] = (10, 20, 30)) -> None:
+def report(runs: list[Path], at_min: tuple[float, ...] = (4, 8, 15)) -> None:
     print(
         "| run | "
         + " | ".join(f"{int(lv * 100)}%: episode / env steps / min" for lv in LEVELS)
@@ -222,7 +227,9 @@ def main(argv: list[str] | None = None) -> int:
     p = CliParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--scenario", default="fixed")
     p.add_argument("--seeds", type=int_in(0), nargs="+", default=[0, 1, 2])
-    p.add_argument("--parallel", type=int_in(1), default=2, help="runs at a time (default 2: one per core)")
+    p.add_argument(
+        "--parallel", type=int_in(1), default=1, help="runs at a time (default 1: a run keeps 2 cores busy)"
+    )
     p.add_argument(
         "--wall-clock-s", type=float_in(0.0, 1e12), default=1800.0, help="limit per run, s (default 1800)"
     )

@@ -35,9 +35,9 @@ def small(tiny, out, **extra) -> dict:
     }
 
 
-def test_collector_defaults_to_the_local_loop_and_checks_its_fields():
+def test_collector_defaults_to_the_collector_process_and_checks_its_fields():
     cfg = make_config()
-    assert cfg.collector.kind == "local" and cfg.collector.num_workers == 2
+    assert cfg.collector.kind == "process" and cfg.collector.num_workers == 2
     with pytest.raises(ConfigError, match="collector.kind"):
         make_config(overrides={"collector.kind": "threads"})
     with pytest.raises(ConfigError, match="collector.num_workers"):

@@ -206,7 +206,7 @@ def _assert_same(a, b, path=""):
     if isinstance(a, dict):
         assert set(a) == set(b), path
         for k in a:
-            if k in ("run_name", "elapsed_s", "eval_s"):
+            if k in ("run_name", "elapsed_s", "eval_s", "done_wall_s"):
                 continue
             _assert_same(a[k], b[k], f"{path}.{k}")
     elif isinstance(a, torch.Tensor):

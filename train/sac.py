@@ -84,7 +84,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="record every N-th training episode to RUN_DIR/recordings/*.rrd (default 0 = off)",
     )
     p.add_argument(
-        "--collector", choices=("local", "ray"), help="who steps the env: local (default) or Ray workers"
+        "--collector",
+        choices=("process", "local", "ray"),
+        help="who steps the env: a collector process (default), this process (local) or Ray workers",
     )
     p.add_argument(
         "--num-workers", dest="num_workers", type=int_in(1, 1024), help="Ray env workers (default 2)"
@@ -164,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(done.code or 0)
     gl_problem = pop_invalid_gl_backend()  # before anything imports mujoco
     from saccl.training import train
+    from saccl.training.workers import WorkerError
 
     try:
         cfg = build_config(args)
@@ -180,6 +183,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:  # the disk, mid-run (a checkpoint's own failures are CheckpointErrors)
         print(f"error: {err.filename or 'I/O'}: {err.strerror or err}", file=sys.stderr)
         return 2
+    except WorkerError as err:  # a background process failed or died (not bad input): the checkpoints stay
+        print(f"error: {err}; resume with --resume RUN_DIR", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted; resume with --resume RUN_DIR (from the newest checkpoint)", file=sys.stderr)
         return 130

@@ -128,9 +128,18 @@ class EvalConfig:
     """Seed of the validation set and of each validation episode's measurement noise (case i uses
     ``seed + i``), independent of the training seed: every run of a scenario sees the same set."""
     target_success: Annotated[float, Gt(0), Le(1)] | None = 1.0
-    """Early stopping: stop once a validation success rate reaches this (None = never). 1.0: a validation
-    with no failure; at 0.95 the first belief runs stopped on policies that scored 96% on the test set,
-    against 100% a few hundred episodes later (docs/performance.md)."""
+    """Early stopping: stop once a validation success rate reaches this (None = never); the run's policy is
+    then the validated snapshot. 1.0: a validation with no failure; at 0.95 the first belief runs stopped
+    on policies that scored 96% on the test set, against 100% a few hundred episodes later."""
+    background: bool = True
+    """Validate in a separate process, on a snapshot of the actor, while training goes on; the result of the
+    validation of episode N is read at the end of episode N + ``every_episodes``, when the next one is due
+    (waiting for it if it is late), so the numbers, the early stop and the chosen policy are the same in
+    every run of the same seed. The final validation runs in the foreground."""
+    min_train_success: Annotated[float, Ge(0), Le(1)] = 0.5
+    """Skip a due validation while the training success rate (``log.window`` episodes) is below this: the
+    policy cannot pass yet, and failures run every case to its step limit (0 = always validate). The final
+    validation always runs."""
 
     __post_init__ = check_fields
 
@@ -174,12 +183,14 @@ class CheckpointConfig:
 
 @dataclass(frozen=True)
 class CollectorConfig:
-    """Who steps the env: the learner's own loop (``local``), or Ray workers (``ray``) that each collect whole
-    episodes with the latest policy weights and hand them to the learner's replay buffer
-    (``saccl.training.ray_collector``; docs/distributed.md)."""
+    """Who steps the env: a collector process beside the learner (``process``), the learner's own loop
+    (``local``), or Ray workers (``ray``, ``saccl.training.ray_collector``; docs/distributed.md) that each
+    collect whole episodes with the latest policy weights and hand them to the learner's replay buffer."""
 
-    kind: Annotated[str, In("local", "ray")] = "local"
-    """``local`` (the default, hand-written loop) or ``ray``."""
+    kind: Annotated[str, In("local", "process", "ray")] = "process"
+    """``process`` (the default): one collector process steps the env while this one learns (both cores
+    work; deterministic, ``saccl.training.workers``); ``local``: the env steps here, one transition then its
+    update (nothing is spawned); ``ray``: Ray workers."""
     num_workers: Count = 2
     """Ray: env workers (one CPU each), each with one episode in flight."""
     address: str | None = None

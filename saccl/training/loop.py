@@ -1,11 +1,15 @@
 """The SACCL training loop: ``train(cfg)`` reads top to bottom.
 
 open the run directory -> seed -> build (env, actor, learner, replay buffer, curriculum, validation set)
--> restore a checkpoint -> loop { act, step, store, update x UTD; at episode end: log, curriculum,
-validate, checkpoint, stop? } -> final validation, checkpoint, policy and summary.
+-> restore a checkpoint -> loop { collect an episode, store it, update x UTD per step; at episode end: log,
+curriculum, validate, checkpoint, stop? } -> final validation, checkpoint, policy and summary.
 
-A hand-written loop over the TorchRL env (no collector): gradient steps are > 90% of the wall time, and
-the curriculum has to switch the source region between episodes.
+Who steps the env (``collector.kind``): ``process`` (the default) collects whole episodes in a second
+process while this one learns (``saccl.training.workers``), so both cores work; ``local`` steps the env here,
+one transition then its update; ``ray`` takes episodes from Ray workers. Validation runs in a third process
+on a snapshot (``eval.background``) and its result is read when the next validation is due. Episodes
+rather than TorchRL's frame collectors, because the curriculum switches the source region between episodes
+and all of the run's bookkeeping happens at episode ends.
 """
 
 from __future__ import annotations
@@ -41,10 +45,12 @@ from saccl.training.checkpoint import (
 from saccl.training.config import TrainConfig, saved_config
 from saccl.training.curriculum import RegionCurriculum
 from saccl.training.envs import EpisodeRecording, make_env, raw_env
+from saccl.training.episodes import to_store
 from saccl.training.metrics import MetricLogger, Progress
 from saccl.training.rundir import OpenRun, open_run
 from saccl.training.state import TrainState, seed_everything
-from saccl.training.validation import run_validation_set, validate
+from saccl.training.validation import VALIDATION_FILE, run_validation_set, validate
+from saccl.training.workers import CollectorProcess, ValidatorProcess
 
 __all__ = ["load_policy", "train"]
 
@@ -141,8 +147,9 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
         torch.set_num_threads(cfg.threads)
         seed_everything(cfg.seed)
         parts, state = build(cfg, run, scenario)
-        loop_class = _RayLoop if cfg.collector.kind == "ray" else _Loop
+        loop_class = {"local": _Loop, "process": _ProcessLoop, "ray": _RayLoop}[cfg.collector.kind]
         loop = loop_class(cfg, run.run_dir, parts, state, resumed_from=run.checkpoint)
+        locks.callback(loop.close_workers)
         stop_reason = loop.run()
         return loop.finish(stop_reason, time.perf_counter() - t_session)
 
@@ -167,6 +174,15 @@ class _Loop:
         self.progress = Progress(cfg, state, parts.learner)
         self.stop_signal = _StopOnSignal()
         self.last_eval_episode = state.evals[-1]["episode"] if state.evals else -1
+        self.target_policy: dict[str, Any] | None = None  # the snapshot that reached eval.target_success
+        self.validator: ValidatorProcess | None = None
+        self._arrived: list[dict[str, Any]] = []  # background validations done but not yet read
+        if cfg.eval.background:
+            obs_dim = parts.env.observation_spec["observation"].shape[-1]
+            act_dim = parts.env.action_spec.shape[-1]
+            self.validator = ValidatorProcess(cfg, run_dir / VALIDATION_FILE, obs_dim, act_dim)
+            for snap in state.pending_evals:  # submitted before the checkpoint, never read
+                self.validator.submit(snap)
         self.progress.say(f"run dir: {run_dir}")
         cur = parts.curriculum
         self.progress.say(
@@ -181,7 +197,7 @@ class _Loop:
     def run(self) -> str:
         cfg, p, c = self.cfg, self.p, self.s.counters
         act_spec = p.env.action_spec
-        stop_reason = self.budget_spent()  # a resumed run may have nothing left to do
+        stop_reason = self.budget_spent(start=True)  # a resumed run may have nothing left to do
         td = p.env.reset()
         ep_terms: TensorDictBase | None = None
         with self.stop_signal:  # SIGTERM / SIGINT: finish the episode, checkpoint, write the policy, exit
@@ -200,14 +216,7 @@ class _Loop:
                 ep_terms = nxt["reward_terms"].clone() if ep_terms is None else ep_terms + nxt["reward_terms"]
                 self.progress.time("env", t0)
 
-                # learn
-                if c.env_steps >= cfg.sac.learning_starts and len(p.rb) >= cfg.sac.batch_size:
-                    t0 = time.perf_counter()
-                    c.update_debt += cfg.sac.utd_ratio
-                    while c.update_debt >= 1.0:
-                        self.update()
-                        c.update_debt -= 1.0
-                    self.progress.time("update", t0)
+                self.learn(1)
 
                 if not bool(nxt["done"]):
                     td = step_mdp(td)
@@ -223,16 +232,32 @@ class _Loop:
                     td = p.env.reset()
         return stop_reason
 
+    def learn(self, new_steps: int) -> None:
+        """Pay the updates owed for the last ``new_steps`` stored transitions (``sac.utd_ratio`` each, once
+        ``sac.learning_starts`` env steps are in and the buffer holds a batch)."""
+        c, cfg = self.s.counters, self.cfg
+        t0 = time.perf_counter()
+        first = c.env_steps - new_steps + 1
+        for step in range(max(first, cfg.sac.learning_starts), c.env_steps + 1):
+            if len(self.p.rb) - (c.env_steps - step) >= cfg.sac.batch_size:
+                c.update_debt += cfg.sac.utd_ratio
+        while c.update_debt >= 1.0:
+            self.update()
+            c.update_debt -= 1.0
+        self.progress.time("update", t0)
+
     def after_episode(self) -> str | None:
-        """After an episode's end: the stop reason (budget, signal, validation target) or None; validates
-        and checkpoints when due."""
+        """After an episode's end: the stop reason (budget, signal, validation target) or None; reads the
+        background validations due, validates and checkpoints when due."""
         c, cfg = self.s.counters, self.cfg
         stop_reason = self.budget_spent()
         if stop_reason is None and self.stop_signal.received:
             stop_reason = f"signal {self.stop_signal.received}"
-        if c.episodes % cfg.eval.every_episodes == 0:
-            success = self.validate()
-            if cfg.eval.target_success is not None and success >= cfg.eval.target_success:
+        if self.read_validations(up_to_episode=c.episodes - cfg.eval.every_episodes):
+            stop_reason = "target_success"
+        due = c.episodes % cfg.eval.every_episodes == 0 and stop_reason != "target_success"
+        if due and self.worth_validating():
+            if self.validate():
                 stop_reason = "target_success"
         every = cfg.checkpoint.every_episodes
         if stop_reason is None and every and c.episodes % every == 0:
@@ -285,42 +310,92 @@ class _Loop:
         self.logger.log("episodes", row, c.env_steps, prefix="train")
         self.logger.scalars(self.progress.end_episode(row), c.env_steps)
 
-    def validate(self) -> float:
-        """Score the deterministic actor on the validation set; keeps its snapshot. Returns the success rate."""
-        c, t0 = self.s.counters, time.perf_counter()
+    def worth_validating(self) -> bool:
+        """False while the training success is below ``eval.min_train_success``: such a policy cannot pass
+        (a validation of failures runs every case to its step limit, the dearest validation there is)."""
+        rate, floor = self.s.success_rate, self.cfg.eval.min_train_success
+        if floor <= 0.0 or rate >= floor:
+            return True
+        self.progress.say(
+            f"eval @ episode {self.s.counters.episodes}: skipped (training success {rate:.2f} < "
+            f"eval.min_train_success {floor:g})"
+        )
+        return False
+
+    def validate(self, *, foreground: bool = False) -> bool:
+        """Validate the deterministic actor as it is now: here, or (``eval.background``, unless
+        ``foreground``) on a snapshot in the validator process, read later by ``read_validations``. Every
+        validated policy is kept as ``snapshots/policy_ep<N>.pt`` (small: the actor only), so a later
+        test-set evaluation can pick the policy of any moment of the run (``bench/time_to_success.py``).
+        Returns whether a validation done here reached ``eval.target_success``."""
+        c = self.s.counters
+        snapshots = self.run_dir / "snapshots"
+        snapshots.mkdir(exist_ok=True)
+        torch.save(self.policy_state(), snapshots / f"policy_ep{c.episodes:06d}.pt")
+        snap = {"episode": c.episodes, "env_steps": c.env_steps, "actor": _copy(self.p.actor.state_dict())}
+        if self.validator is not None and not foreground:
+            self.validator.submit(snap)
+            self.s.pending_evals.append(snap)
+            return False
+        t0 = time.perf_counter()
         m = validate(self.p.actor, self.p.validation, self.cfg.env)
         row = {"episode": c.episodes, "env_steps": c.env_steps, **m.row(), "eval_s": time.perf_counter() - t0}
         row.pop("group")
         self.progress.time("eval", t0)
-        self.s.evals.append(row)
-        self.last_eval_episode = c.episodes
-        # Every validated policy is kept (small: the actor only), so a later test-set evaluation can pick
-        # the policy of any moment of the run (bench/time_to_success.py scores them at fixed wall times).
-        snapshots = self.run_dir / "snapshots"
-        snapshots.mkdir(exist_ok=True)
-        torch.save(self.policy_state(), snapshots / f"policy_ep{c.episodes:06d}.pt")
-        self.logger.log("eval", row, c.env_steps, prefix="eval")
-        self.progress.say(
-            f"eval @ episode {c.episodes}: success {m.success_rate:.2f}, error {m.mean_error_m:.2f} m, "
-            f"{m.mean_steps:.0f} steps ({row['eval_s']:.0f} s)"
-        )
-        return m.success_rate
+        return self.record_eval({**row, "done_wall_s": self.progress.elapsed()}, snap["actor"])
 
-    def budget_spent(self) -> str | None:
+    def read_validations(self, up_to_episode: float) -> bool:
+        """Take in the background validations that are done, then read those of snapshots up to episode
+        ``up_to_episode`` (waiting for them). Returns whether one reached ``eval.target_success``."""
+        if self.validator is None:
+            return False
+        while self.validator.ready():
+            self._arrived.append({**self.validator.next(), "done_wall_s": self.progress.elapsed()})
+        reached = False
+        pending = self.s.pending_evals
+        while pending and pending[0]["episode"] <= up_to_episode and not reached:
+            if not self._arrived:
+                t0 = time.perf_counter()
+                self._arrived.append({**self.validator.next(), "done_wall_s": self.progress.elapsed()})
+                self.progress.time("eval", t0)
+            row, snap = self._arrived.pop(0), pending.pop(0)
+            reached = self.record_eval(row, snap["actor"])
+        return reached
+
+    def record_eval(self, row: dict[str, Any], actor_state: dict[str, Any]) -> bool:
+        """Log one validation; returns whether it reached ``eval.target_success`` (its actor becomes the
+        run's policy)."""
+        self.s.evals.append(row)
+        self.last_eval_episode = row["episode"]
+        self.logger.log("eval", row, row["env_steps"], prefix="eval")
+        self.progress.say(
+            f"eval @ episode {row['episode']}: success {row['success_rate']:.2f}, error "
+            f"{row['mean_error_m']:.2f} m, {row['mean_steps']:.0f} steps ({row['eval_s']:.0f} s)"
+        )
+        target = self.cfg.eval.target_success
+        if target is not None and row["success_rate"] >= target:
+            self.target_policy = actor_state
+            return True
+        return False
+
+    def budget_spent(self, *, start: bool = False) -> str | None:
+        """The budget that is spent, if any; at a session's ``start`` the wall clock counts only the earlier
+        sessions (so spawning the workers cannot use up a short limit before the first episode)."""
         c, cfg = self.s.counters, self.cfg
         if c.episodes >= cfg.episodes:
             return "budget"
         if cfg.max_env_steps is not None and c.env_steps >= cfg.max_env_steps:
             return "max_env_steps"
-        if self.progress.elapsed() >= cfg.max_wall_clock_s:
+        if (c.elapsed_s if start else self.progress.elapsed()) >= cfg.max_wall_clock_s:
             return "wall_clock"
         return None
 
-    def policy_state(self) -> dict[str, Any]:
+    def policy_state(self, actor_state: dict[str, Any] | None = None) -> dict[str, Any]:
+        """The policy file's content: the actor now, or ``actor_state``."""
         obs_dim = self.p.env.observation_spec["observation"].shape[-1]
         return {
             "format": POLICY_FORMAT,
-            "actor": self.p.actor.state_dict(),
+            "actor": self.p.actor.state_dict() if actor_state is None else actor_state,
             "config": to_dict(self.cfg),
             "observation_dim": int(obs_dim),
             "action_dim": int(self.p.env.action_spec.shape[-1]),
@@ -342,17 +417,23 @@ class _Loop:
 
     # ------------------------------------------------------------------------------------------ the end
     def finish(self, stop_reason: str, session_s: float) -> dict[str, Any]:
-        """Final validation (unless asked to stop), checkpoint, policy and ``summary.json``."""
+        """Final validation (unless asked to stop), checkpoint, policy and ``summary.json``. The policy is
+        the actor now, or the validated snapshot that reached ``eval.target_success``."""
         cfg, s, c = self.cfg, self.s, self.s.counters
         self.progress.close()
-        final = s.evals[-1] if s.evals and self.last_eval_episode == c.episodes else None
-        if final is None and not self.stop_signal.received:
-            self.validate()
+        if not self.stop_signal.received and stop_reason != "target_success":
+            self.read_validations(up_to_episode=math.inf)  # (a signal leaves them to the checkpoint)
+        if stop_reason == "target_success":
             final = s.evals[-1]
-        elif final is None:  # asked to stop: no final validation, report the last one (if any)
-            final = s.evals[-1] if s.evals else None
+        else:
+            final = s.evals[-1] if s.evals and self.last_eval_episode == c.episodes else None
+            if final is None and not self.stop_signal.received:
+                self.validate(foreground=True)
+                final = s.evals[-1]
+            elif final is None:  # asked to stop: no final validation, report the last one (if any)
+                final = s.evals[-1] if s.evals else None
         self.checkpoint()
-        write_policy_file(self.policy_state(), self.run_dir / "policy.pt")
+        write_policy_file(self.policy_state(self.target_policy), self.run_dir / "policy.pt")
         summary = {
             "run_dir": str(self.run_dir),
             "scenario": cfg.scenario,
@@ -383,6 +464,62 @@ class _Loop:
         self.p.env.close()
         return summary
 
+    def close_workers(self) -> None:
+        """Stop the background processes (also after an error)."""
+        if self.validator is not None:
+            self.validator.close()
+            self.validator = None
+
+
+class _ProcessLoop(_Loop):
+    """The loop with experience from a collector process (``collector.kind = "process"``,
+    ``saccl.training.workers.CollectorProcess``): while this process stores episode ``k`` and pays its
+    updates, the collector steps episode ``k + 1``, with the weights and region sent at the end of
+    ``k - 1``. The episode end is the local loop's."""
+
+    collector: CollectorProcess | None = None
+
+    def run(self) -> str:
+        p, c, s = self.p, self.s.counters, self.s
+        stop_reason = self.budget_spent(start=True)
+        if stop_reason is not None:
+            return stop_reason
+        self.collector = collector = CollectorProcess(
+            self.cfg, p.store_keys, self.run_dir, env_steps=c.env_steps
+        )
+        if not s.in_flight:  # a fresh run: the first two episodes with the initial weights
+            s.in_flight = [collector.submission(c.episodes + i, p.actor, p.curriculum.region) for i in (0, 1)]
+        for sub in s.in_flight:
+            collector.submit(sub)
+        with self.stop_signal:
+            while stop_reason is None:
+                t0 = time.perf_counter()
+                ep = collector.next()
+                s.in_flight.pop(0)
+                store = to_store(ep, c.episodes)
+                left = math.inf if self.cfg.max_env_steps is None else self.cfg.max_env_steps - c.env_steps
+                if ep.steps > left:  # as the local loop: the steps up to the budget, the episode not counted
+                    p.rb.extend(store[: int(left)])
+                    c.env_steps += int(left)
+                    self.learn(int(left))
+                    return "max_env_steps"
+                p.rb.extend(store)
+                c.env_steps += ep.steps
+                self.progress.time("env", t0)
+                self.learn(ep.steps)
+                self.end_episode(*ep.end())
+                sub = collector.submission(c.episodes + 1, p.actor, p.curriculum.region)
+                collector.submit(sub)
+                s.in_flight.append(sub)
+                stop_reason = self.after_episode()
+        return stop_reason
+
+    def close_workers(self) -> None:
+        if self.collector is not None:
+            self.collector.close(self.s.counters.episodes)  # in flight: dropped (a checkpoint holds them)
+            self.collector = None
+        super().close_workers()
+
 
 class _RayLoop(_Loop):
     """The loop with experience from Ray workers (``collector.kind = "ray"``,
@@ -390,10 +527,10 @@ class _RayLoop(_Loop):
     episode end is the local loop's."""
 
     def run(self) -> str:
-        from saccl.training.ray_collector import RayEpisodeCollector, to_store
+        from saccl.training.ray_collector import RayEpisodeCollector
 
         cfg, p, c = self.cfg, self.p, self.s.counters
-        stop_reason = self.budget_spent()
+        stop_reason = self.budget_spent(start=True)
         if stop_reason is not None:
             return stop_reason
         collector = RayEpisodeCollector(cfg, p.store_keys, episodes_done=c.episodes)
@@ -419,13 +556,7 @@ class _RayLoop(_Loop):
                     p.rb.extend(to_store(ep, c.episodes))
                     c.env_steps += ep.steps
                     self.progress.time("env", t0)
-                    if c.env_steps >= cfg.sac.learning_starts and len(p.rb) >= cfg.sac.batch_size:
-                        t0 = time.perf_counter()
-                        c.update_debt += cfg.sac.utd_ratio * ep.steps
-                        while c.update_debt >= 1.0:
-                            self.update()
-                            c.update_debt -= 1.0
-                        self.progress.time("update", t0)
+                    self.learn(ep.steps)
                     self.end_episode(*ep.end())
                     stop_reason = self.after_episode()
                     if stop_reason is None:
@@ -475,6 +606,10 @@ class _StopOnSignal:
 
     def __exit__(self, *_exc: Any) -> None:
         self._restore()
+
+
+def _copy(state: dict[str, Any]) -> dict[str, Any]:
+    return {k: v.detach().clone() for k, v in state.items()}
 
 
 def load_policy(path: Path | str, device: str = "cpu") -> tuple[torch.nn.Module, TrainConfig]:

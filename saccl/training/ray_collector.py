@@ -24,41 +24,16 @@ Ray is imported here only (an optional extra).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
 
 from saccl.agents.replay import EPISODE_KEY
 from saccl.config import ConfigError, from_dict, to_dict
+from saccl.training.episodes import CollectedEpisode, collect_episode
 
-__all__ = ["CollectedEpisode", "RayEpisodeCollector"]
-
-#: What ``end_episode`` reads from the last step's ``next``.
-END_KEYS = ("is_success", "episode_reward", "distance_m", "step_count", "path_length_m", "collisions")
-
-
-@dataclass
-class CollectedEpisode:
-    """One episode from a worker."""
-
-    worker: int
-    steps: int
-    transitions: dict[str, Any]
-    """[T] transitions (the loop's ``store_keys`` without the episode index), as nested plain dicts of
-    tensors: Ray moves those ~10x faster than a TensorDict (4 ms against 53 ms for 150 steps here)."""
-    last: dict[str, Any]
-    """The last step's ``next`` (``END_KEYS``)."""
-    terms: dict[str, Any]
-    """Reward terms summed over the episode."""
-    seconds: float
-    """Time the worker spent on it, s."""
-
-    def end(self) -> tuple[TensorDictBase, TensorDictBase]:
-        """(last step's ``next``, summed reward terms) as the loop's ``end_episode`` reads them."""
-        return TensorDict(self.last, batch_size=[]), TensorDict(self.terms, batch_size=[])
+__all__ = ["RayEpisodeCollector"]
 
 
 class _EnvWorker:
@@ -85,38 +60,11 @@ class _EnvWorker:
         return os.getpid()
 
     def episode(self, weights: dict[str, torch.Tensor], region: Any, random_steps: int) -> CollectedEpisode:
-        import time
-
-        from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
-
         from saccl.training.envs import raw_env
 
-        t0 = time.perf_counter()
         self.actor.load_state_dict(weights)
         raw_env(self.env).set_source_region(region)
-        td = self.env.reset()
-        steps, terms = [], None
-        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-            while True:
-                td = self.actor(td)
-                if len(steps) < random_steps:
-                    td.set("action", self.act_spec.rand())
-                td = self.env.step(td)
-                steps.append(td.select(*self.keys).clone())
-                nxt = td["next"]
-                terms = nxt["reward_terms"].clone() if terms is None else terms + nxt["reward_terms"]
-                if bool(nxt["done"]):
-                    break
-                td = step_mdp(td)
-        last = nxt.select(*END_KEYS).clone()
-        return CollectedEpisode(
-            self.index,
-            len(steps),
-            torch.stack(steps).to_dict(),
-            last.to_dict(),
-            terms.to_dict(),
-            time.perf_counter() - t0,
-        )
+        return collect_episode(self.env, self.actor, self.keys, random_steps, self.index)
 
     def close(self) -> None:
         self.env.close()
@@ -168,10 +116,3 @@ class RayEpisodeCollector:
             ray.kill(w, no_restart=True)
         if self._started:
             ray.shutdown()
-
-
-def to_store(ep: CollectedEpisode, episode_index: int) -> TensorDictBase:
-    """The episode's transitions with the loop's episode index (``EPISODE_KEY``)."""
-    out = TensorDict(ep.transitions, batch_size=[ep.steps])
-    out.set(EPISODE_KEY, torch.full((ep.steps,), episode_index, dtype=torch.int64))
-    return out

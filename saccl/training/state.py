@@ -59,6 +59,10 @@ class TrainState:
         self.recent_success: deque[bool] = deque(maxlen=cfg.log.window)
         self.recent_return: deque[float] = deque(maxlen=cfg.log.window)
         self.evals: list[dict[str, Any]] = []
+        self.pending_evals: list[dict[str, Any]] = []
+        """Background validations submitted but not yet read: ``episode``, ``env_steps``, ``actor``."""
+        self.in_flight: list[dict[str, Any]] = []
+        """The collector process's submissions not yet returned: ``episode``, ``actor``, ``region``."""
 
     @property
     def best_eval(self) -> dict[str, Any] | None:
@@ -82,6 +86,7 @@ class TrainState:
                 "recent_return": list(self.recent_return),
                 "evals": self.evals,
             },
+            "background": {"pending_evals": self.pending_evals, "in_flight": self.in_flight},
             "rng": _rng_state(self.env_raw, rb),
             "replay": {
                 "saved": self.cfg.replay.save_in_checkpoint,
@@ -113,6 +118,11 @@ class TrainState:
             self.recent_success.extend(state["stats"]["recent_success"])
             self.recent_return.extend(state["stats"]["recent_return"])
             self.evals = list(state["stats"]["evals"])
+            background = state.get("background", {})  # (checkpoints from before the background workers)
+            self.pending_evals = list(background.get("pending_evals", []))
+            self.in_flight = [
+                {**sub, "region": _as_tuple(sub["region"])} for sub in background.get("in_flight", [])
+            ]
         except ReplayError as err:
             raise CheckpointError(str(err)) from None
         except (KeyError, TypeError, ValueError, RuntimeError, OSError) as err:

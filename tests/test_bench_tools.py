@@ -22,32 +22,41 @@ tts = _load("time_to_success")
 TRAIN = "train (saccl/training/loop.py:520)"
 
 
+RUN = "_Loop.run (saccl/training/loop.py:200)"
+LEARN = ["_Loop.learn (saccl/training/loop.py:240)", "_Loop.update (saccl/training/loop.py:270)"]
+
+
 @pytest.mark.parametrize(
     "below, bucket",
     [
         (
-            [
-                "train.<locals>.update (saccl/training/loop.py:395)",
-                "Module._call_impl (torch/nn/modules/module.py:1)",
-            ],
+            [RUN, *LEARN, "_UpdateStep.update (saccl/agents/learner.py:134)", "Learner._step (x.py:1)"],
             "update",
         ),
         (
+            [RUN, *LEARN, "TensorDictReplayBuffer.sample (torchrl/data/replay_buffers/tensordict.py:481)"],
+            "replay",
+        ),
+        (
             [
-                "train.<locals>.update (saccl/training/loop.py:392)",
-                "TensorDictReplayBuffer.sample (torchrl/data/replay_buffers/replay_buffers/tensordict.py:481)",
+                RUN,
+                *LEARN,
+                "_UpdateStep.update (saccl/agents/learner.py:136)",
+                "update_priorities (replay.py:195)",
             ],
             "replay",
         ),
         (
             [
-                "train.<locals>.update (saccl/training/loop.py:404)",
-                "update_priorities (saccl/agents/replay.py:195)",
+                "_ProcessLoop.run (saccl/training/loop.py:500)",
+                "CollectorProcess.next (saccl/training/workers.py:1)",
+                "_Worker.recv (saccl/training/workers.py:1)",
             ],
-            "replay",
+            "waiting for the collector",
         ),
         (
             [
+                RUN,
                 "EnvBase.step (torchrl/envs/common.py:2391)",
                 "GymWrapper._step (torchrl/envs/libs/gym.py:1)",
                 "RadSearchEnv.step (saccl/task/env.py:280)",
@@ -55,19 +64,16 @@ TRAIN = "train (saccl/training/loop.py:520)"
             "env: simulation",
         ),
         (
-            [
-                "EnvBase.step (torchrl/envs/common.py:2391)",
-                "RewardSum._step (torchrl/envs/transforms/_reward.py:554)",
-            ],
+            [RUN, "EnvBase.step (torchrl/envs/common.py:2391)", "RewardSum._step (_reward.py:554)"],
             "env: TorchRL wrapper",
         ),
-        (["Module._wrapped_call_impl (torch/nn/modules/module.py:1778)"], "policy"),
-        (
-            ["_maybe_delay_init.<locals>.wrapper (torchrl/data/replay_buffers/replay_buffers/base.py:118)"],
-            "replay",
-        ),
-        (["train.<locals>.run_eval (saccl/training/loop.py:443)"], "eval"),
-        (["step_mdp (torchrl/envs/utils.py:491)"], "loop glue"),
+        ([RUN, "Module._wrapped_call_impl (torch/nn/modules/module.py:1778)"], "policy"),
+        ([RUN, "_maybe_delay_init.<locals>.wrapper (torchrl/data/replay_buffers/base.py:118)"], "replay"),
+        ([RUN, "_Loop.after_episode (loop.py:1)", "_Loop.validate (saccl/training/loop.py:443)"], "eval"),
+        (["_Loop.finish (loop.py:1)", "_Loop.validate (saccl/training/loop.py:443)"], "eval"),
+        (["_Loop.finish (loop.py:1)", "_Loop.checkpoint (saccl/training/loop.py:1)"], "checkpoint"),
+        (["build (saccl/training/loop.py:80)", "make_env (saccl/training/envs.py:1)"], "setup"),
+        ([RUN, "step_mdp (torchrl/envs/utils.py:491)"], "loop glue"),
         ([], "loop glue"),
     ],
 )
@@ -79,8 +85,8 @@ def test_samples_outside_train_are_not_counted(tmp_path):
     raw = tmp_path / "raw.txt"
     raw.write_text(
         "<module> (<string>:5);_find_and_load (<frozen importlib._bootstrap>:1176) 40\n"
-        f"<module> (<string>:5);{TRAIN};train.<locals>.update (saccl/training/loop.py:395) 7\n"
-        f"<module> (<string>:5);{TRAIN};Module._wrapped_call_impl (torch/nn/modules/module.py:1778) 3\n"
+        f"<module> (<string>:5);{TRAIN};{RUN};{';'.join(LEARN)};_UpdateStep.update (learner.py:134) 7\n"
+        f"<module> (<string>:5);{TRAIN};{RUN};Module._wrapped_call_impl (torch/nn/modules/module.py:1778) 3\n"
     )
     assert dict(profile.parse_raw(raw)) == {"update": 7, "policy": 3}
 

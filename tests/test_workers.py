@@ -60,25 +60,11 @@ def test_an_episode_depends_only_on_its_submission(tiny, tmp_path):
 
 
 def _small(tiny, out, **extra):
-    return {
-        "scenario": str(tiny),
-        "out_dir": str(out),
-        "agent.hidden_sizes": [16, 16],
-        "sac.batch_size": 32,
-        "sac.random_steps": 20,
-        "sac.learning_starts": 20,
-        "replay.capacity": 5000,
-        "eval.n_cases": 3,
-        "eval.every_episodes": 3,
-        "eval.min_train_success": 0.0,
-        "eval.target_success": None,
-        "log.progress": False,
-        "log.tensorboard": False,
-        "checkpoint.every_episodes": 0,
-        "curriculum.episodes_per_region": 3,
-        "episodes": 9,
-        **extra,
-    }
+    """test_training's quick-run overrides: validation every 3 of 9 episodes, no checkpoints."""
+    from test_training import small
+
+    over = {"eval.every_episodes": 3, "eval.min_train_success": 0.0, "log.tensorboard": False}
+    return small(tiny, out, episodes=9, **{**over, "checkpoint.every_episodes": 0, **extra})
 
 
 def _eval_rows(run_dir):

@@ -69,15 +69,19 @@ class _Worker:
         """The next answer (blocks)."""
         while not self._conn.poll(0.5):
             if not self._proc.is_alive():
-                raise WorkerError(f"{self.name}: the process died (exit code {self._proc.exitcode})")
+                raise self._died()
         try:
             kind, payload = self._conn.recv()
         except (EOFError, OSError):
-            raise WorkerError(f"{self.name}: the process died (exit code {self._proc.exitcode})") from None
+            raise self._died() from None
         self.in_flight -= 1
         if kind == "error":
             raise WorkerError(f"{self.name}: {payload}")
         return payload
+
+    def _died(self) -> WorkerError:
+        self._proc.join(timeout=2.0)  # the pipe can close before the process is reaped
+        return WorkerError(f"{self.name}: the process died (exit code {self._proc.exitcode})")
 
     def close(self, wait_s: float) -> None:
         """Ask the child to stop after its current work; its answers are dropped, and after ``wait_s`` it is

@@ -2,7 +2,7 @@
 
 On a 2-core machine one process cannot keep both cores busy: the gradient step, the env (MuJoCo, the
 heading controller, the particle filter) and validation take turns. Here each runs beside the learner in
-its own spawned process with one torch thread, fed through a pipe and answering in the order it was asked,
+its own child process (from a fork server, ``_context``) with one torch thread, fed through a pipe and answering in the order it was asked,
 so a run that uses them is exactly as deterministic as one that does not:
 
 - ``CollectorProcess`` (``collector.kind = "process"``, the default): episode ``k`` is collected with the
@@ -43,11 +43,23 @@ def episode_seed(run_seed: int, episode: int) -> np.random.SeedSequence:
     return np.random.SeedSequence([int(run_seed) % 2**63, int(episode)])
 
 
+def _context() -> Any:
+    """Children fork from a fork server that has imported the training stack once, so a child starts
+    without importing it again; spawn where there is no fork server. Never a plain fork of the learner,
+    whose torch threads and MuJoCo state a child must not inherit. Either way the child imports the
+    caller's ``__main__`` (hence the ``if __name__ == "__main__":`` guard a training script needs)."""
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["saccl.training.workers", "saccl.training.loop"])
+    return ctx
+
+
 class _Worker:
-    """A spawned child running ``make_handler(*args)`` on each message, answers in order."""
+    """A child process running ``make_handler(*args)`` on each message, answers in order."""
 
     def __init__(self, name: str, make_handler: Callable[..., Any], args: tuple) -> None:
-        ctx = mp.get_context("spawn")  # fork would copy the learner's torch threads and MuJoCo state
+        ctx = _context()
         self.name = name
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(target=_serve, args=(make_handler, args, child), name=name, daemon=True)

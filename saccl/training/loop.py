@@ -331,7 +331,7 @@ class _Loop:
         c = self.s.counters
         snapshots = self.run_dir / "snapshots"
         snapshots.mkdir(exist_ok=True)
-        torch.save(self.policy_state(), snapshots / f"policy_ep{c.episodes:06d}.pt")
+        write_policy_file(self.policy_state(), snapshots / f"policy_ep{c.episodes:06d}.pt")  # (+ .sha256)
         snap = {"episode": c.episodes, "env_steps": c.env_steps, "actor": _copy(self.p.actor.state_dict())}
         if self.validator is not None and not foreground:
             self.validator.submit(snap)

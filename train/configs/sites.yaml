@@ -8,7 +8,7 @@
 #   python train/sac.py --config train/configs/sites.yaml --threads 1 --out runs/sites --run-name generalist_s0
 scenario: sites_mix
 variant: saccl_belief
-episodes: 6000             # the shipped saccl-sites: 6000 episodes, ~2 h on a shared 2-core machine
+episodes: 6000             # 38.9 min on an idle 2-core machine (2026-12-20, docs/performance.md); ~2 h before
 env:
   speed:
     reference: estimate    # the tiers on (reading - background estimate), docs/env.md

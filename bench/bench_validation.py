@@ -27,7 +27,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E4
 
 from saccl.agents.sac import make_actor  # noqa: E402
 from saccl.evaluation.protocol import EvalConfig, TorchActorPolicy, evaluate  # noqa: E402
-from saccl.task.scenario import load_scenario  # noqa: E402
+from saccl.task.catalog import load_scenario  # noqa: E402
 from saccl.training import make_config  # noqa: E402
 from saccl.training.envs import make_env  # noqa: E402
 from saccl.training.validation import validation_set  # noqa: E402

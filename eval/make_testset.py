@@ -2,6 +2,7 @@
 
     python eval/make_testset.py --paper                    # (re)writes eval/testsets/{free,fixed,unknown}.json
     python eval/make_testset.py --sites                    # (re)writes eval/testsets/{sites_obstacles,sites_snr}.json
+    python eval/make_testset.py --world                    # (re)writes eval/testsets/world_*.json
     python eval/make_testset.py --scenario fixed --n 50 --seed 7 --out my_fixed.json \\
         --set source.intensity_cpm=[3000,8000] --set min_start_source_distance_m=5
     python eval/make_testset.py --scenario unknown --seed 1 --out mu.json \\
@@ -30,7 +31,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help="write the sites' shipped sets (sites_obstacles, sites_snr) into --out-dir",
     )
-    p.add_argument("--out-dir", type=Path, default=None, help="with --paper: folder (default eval/testsets)")
+    p.add_argument(
+        "--world",
+        action="store_true",
+        help="write the world family's shipped sets (world_6m, ..., world_rooms) into --out-dir",
+    )
+    p.add_argument(
+        "--out-dir",
+        type=Path,
+        default=None,
+        help="with --paper/--sites/--world: folder (default eval/testsets)",
+    )
     p.add_argument("--scenario", help="built-in scenario name or scenario file")
     p.add_argument("--name", help="test-set name (default: the scenario's name)")
     p.add_argument(
@@ -57,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     from saccl.task.testset import (
         PAPER_TESTSETS,
         SITES_TESTSETS,
+        WORLD_TESTSETS,
         GroupSpec,
         generate_testset,
         save_testset,
@@ -65,16 +77,20 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     try:
-        if args.paper or args.sites:
+        if args.paper or args.sites or args.world:
             out_dir = args.out_dir or shipped_testsets_dir()
             check_writable_dir(out_dir, "--out-dir")
-            names = [*(PAPER_TESTSETS if args.paper else ()), *(SITES_TESTSETS if args.sites else ())]
+            names = [
+                *(PAPER_TESTSETS if args.paper else ()),
+                *(SITES_TESTSETS if args.sites else ()),
+                *(WORLD_TESTSETS if args.world else ()),
+            ]
             for name in names:
                 path = save_testset(shipped_testset(name), out_dir / f"{name}.json")
                 print(f"wrote {path}")
             return 0
         if not args.scenario or not args.out:
-            print("error: give --paper, --sites, or --scenario and --out", file=sys.stderr)
+            print("error: give --paper, --sites, --world, or --scenario and --out", file=sys.stderr)
             return 2
         check_writable_dir(args.out.parent, "--out")
         common = parse_overrides(args.set)

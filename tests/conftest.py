@@ -17,7 +17,8 @@ settings.load_profile("saccl")
 def tiny(tmp_path_factory) -> Path:
     """6 m x 6 m free arena; start near the entrance, the source in a 2 m x 1.5 m patch; radius 1 m, 20 steps
     (the training tests' scenario file)."""
-    from saccl.task.scenario import Region, Scenario, save_scenario
+    from saccl.task.catalog import save_scenario
+    from saccl.task.scenario import Region, Scenario
 
     scenario = Scenario(
         name="tiny",

@@ -10,8 +10,9 @@ from gymnasium.utils.env_checker import check_env
 
 import saccl  # noqa: F401  (registers the envs)
 from saccl.config import ConfigError
+from saccl.task.catalog import load_scenario
 from saccl.task.env import EnvConfig, ObservationConfig, RadSearchEnv, SpeedConfig
-from saccl.task.scenario import Case, load_scenario
+from saccl.task.scenario import Case
 
 
 def free_case(source=(10.0, 18.0), start=(10.0, 2.0), yaw=math.pi / 2, **kw):
@@ -325,3 +326,47 @@ def test_reading_scale_neither_saturates_nor_vanishes_over_the_sites_range():
     values = [scale(c) for c in (20.0, 600.0, 3000.0, 63000.0, 6.0e6 + 3000.0)]
     assert values == sorted(values) and 0.2 < values[0] and values[-1] < 1.2 < 1.5
     assert scale(3000.0) - scale(600.0) > 0.1  # backgrounds stay apart
+
+
+def _metric_env(belief: bool) -> RadSearchEnv:
+    return RadSearchEnv("free", config={"observation": {"frame": "metric", "belief": belief}})
+
+
+def test_metric_frame_reads_the_same_situation_the_same_in_a_6_m_and_a_40_m_arena():
+    # Robot 1.5 m from two walls, source 2.5 m ahead, nothing else within the 3 m ranges: the same
+    # situation. The arena frame tells the two apart (the position is a fraction of the arena); the
+    # metric frame must not.
+    def run(arena, frame):
+        env = RadSearchEnv("free", config={"observation": {"frame": frame}})
+        case = free_case(arena=arena, source=(4.0, 1.5), start=(1.5, 1.5), yaw=0.0)
+        obs = [env.reset(seed=3, options={"case": case})[0]]
+        for a in ([0.0, 1.0], [-1.0, 0.0]):  # the far walls stay beyond the 3 m ranges
+            obs.append(env.step(np.array(a, dtype=np.float32))[0])
+        return np.array(obs)
+
+    small, large = run((6.0, 6.0), "metric"), run((40.0, 40.0), "metric")
+    assert small.shape[1] == ObservationConfig(frame="metric").size() == ObservationConfig().size() - 2
+    np.testing.assert_array_equal(small, large)
+    assert not np.array_equal(run((6.0, 6.0), "arena"), run((40.0, 40.0), "arena"))
+
+
+def test_metric_belief_block_depends_on_the_estimate_relative_to_the_robot_not_on_the_arena():
+    small, large = _metric_env(True), _metric_env(True)
+    small.reset(seed=0, options={"case": free_case(arena=(6.0, 6.0), source=(4.0, 1.5), start=(1.5, 1.5))})
+    large.reset(seed=0, options={"case": free_case(arena=(40.0, 40.0), source=(4.0, 1.5), start=(1.5, 1.5))})
+    large._estimate = small._estimate  # the same posterior: the block must read the same
+    np.testing.assert_array_equal(small._belief(1.5, 1.5, None), large._belief(1.5, 1.5, None))
+    # Distances are metres on one log scale: 1 m reads 0.15, 100 m reads 1.
+    from saccl.task.env import metric_distance
+
+    assert metric_distance(1.0) == pytest.approx(math.log(2) / math.log(101))
+    assert metric_distance(100.0) == pytest.approx(1.0)
+    obs = small._observation()
+    assert small.observation_space.contains(obs)
+
+
+def test_baselines_refuse_the_metric_frame_they_cannot_decode():
+    from saccl.evaluation.baselines import ObservationDecoder
+
+    with pytest.raises(ValueError, match="metric"):
+        ObservationDecoder(ObservationConfig(frame="metric"))

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from test_training import PY, ROOT, read_csv, small
 
 from saccl.config import ConfigError, load_file, to_dict
-from saccl.task.scenario import load_scenario
+from saccl.task.catalog import load_scenario
 from saccl.task.testset import load_testset
 from saccl.training import CheckpointError, make_config, train
 from saccl.training.checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint

@@ -37,9 +37,9 @@ def test_wheel_contains_assets_and_resolves_them(tmp_path):
     zipfile.ZipFile(wheel).extractall(target)
     # Import from the unpacked wheel, away from the source tree, and build a world from its assets.
     code = (
-        "import saccl.paths, saccl.sim.world, saccl.task.scenario; "
+        "import saccl.paths, saccl.sim.world, saccl.task.catalog; "
         "p = saccl.paths.assets_dir(); assert 'site' in str(p), p; "
-        "saccl.sim.world.World(); print(saccl.task.scenario.load_scenario('fixed').name)"
+        "saccl.sim.world.World(); print(saccl.task.catalog.load_scenario('fixed').name)"
     )
     out = subprocess.run(
         [sys.executable, "-c", code],

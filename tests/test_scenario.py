@@ -17,6 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from saccl.config import ConfigError, _Loader, convert, override, to_dict
+from saccl.task.catalog import builtin_scenarios, load_scenario, save_scenario
+from saccl.task.family import InteriorWalls, ObstacleGroup, SiteFamily
 from saccl.task.scenario import (
     ROBOT_RADIUS_M,
     Case,
@@ -27,10 +29,7 @@ from saccl.task.scenario import (
     Scenario,
     SourceSpec,
     UnknownObstacles,
-    builtin_scenarios,
-    load_scenario,
     point_box_distance,
-    save_scenario,
 )
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
@@ -79,7 +78,7 @@ def check_case(scenario: Scenario, case: Case, source_region: Region | None = No
 
 # ---------------------------------------------------------------------------------------------- built-ins
 def test_builtin_names_and_unknown_name_error():
-    assert builtin_scenarios() == ("fixed", "free", "sites", "sites_mix", "unknown")
+    assert builtin_scenarios() == ("fixed", "free", "sites", "sites_mix", "unknown", "world")
     msg = err(load_scenario, "fixd")
     assert "unknown scenario 'fixd'" in msg and "fixed, free, sites, sites_mix, unknown" in msg
 
@@ -106,8 +105,7 @@ def test_builtins_match_the_documented_choices():
 def test_load_scenario_from_file_and_save_round_trip(tmp_path):
     for name in builtin_scenarios():
         s = load_scenario(name)
-        assert Scenario.from_dict(s.to_dict()) == s
-        assert Scenario.from_dict(s.to_dict()) == s
+        assert type(s).from_dict(s.to_dict()) == s
         for suffix in (".yaml", ".json"):
             path = save_scenario(s, tmp_path / f"{name}{suffix}")
             assert load_scenario(path) == s and load_scenario(str(path)) == s
@@ -600,7 +598,21 @@ def _close(a, b) -> bool:
     return a == b
 
 
-@pytest.mark.parametrize("cls", [Scenario, SourceSpec, Obstacle, UnknownObstacles, Region, Range, Case])
+@pytest.mark.parametrize(
+    "cls",
+    [
+        Scenario,
+        SourceSpec,
+        Obstacle,
+        UnknownObstacles,
+        Region,
+        Range,
+        Case,
+        SiteFamily,
+        InteriorWalls,
+        ObstacleGroup,
+    ],
+)
 def test_docs_table_lists_every_field_with_its_default(cls):
     """The docs' default column is a YAML value in backticks (or "required"); it must match the code."""
     rows = _doc_rows()[cls.__name__]

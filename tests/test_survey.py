@@ -15,9 +15,10 @@ from saccl.estimation.fieldfit import fit_survey_model
 from saccl.experiments import real_scene as rs
 from saccl.sim.fields import FittedField, InverseSquare, MeasuredField
 from saccl.sim.radiation import AnalyticField, PointSource
+from saccl.task.catalog import load_scenario
 from saccl.task.env import RadSearchEnv
 from saccl.task.fieldspec import FieldSpec
-from saccl.task.scenario import Scenario, load_scenario
+from saccl.task.scenario import Scenario
 from saccl.task.survey import load_survey, save_survey
 from saccl.task.testset import load_testset
 

@@ -196,7 +196,7 @@ def test_a_scenario_file_named_like_a_built_in_does_not_take_over_its_runs(tmp_p
 
     from saccl.config import save_file
     from saccl.experiments import sweep
-    from saccl.task.scenario import _builtin_dir
+    from saccl.task.catalog import _builtin_dir
     from saccl.training import make_config
 
     mine = tmp_path / "my" / "fixed.yaml"

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from saccl.config import ConfigError
+from saccl.task.catalog import load_scenario
 from saccl.task.env import RadSearchEnv
-from saccl.task.scenario import Case, Obstacle, load_scenario
+from saccl.task.scenario import Case, Obstacle
 from saccl.task.testset import (
     FORMAT,
     PAPER_TESTSETS,

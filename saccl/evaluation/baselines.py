@@ -70,6 +70,11 @@ class ObservationDecoder:
 
     def __init__(self, obs_config: ObservationConfig | None = None, arena_m: Sequence[float] = (20.0, 20.0)):
         self.cfg = obs_config or ObservationConfig()
+        if self.cfg.frame != "arena":
+            raise ValueError(
+                f"the baselines read the robot's position, which the {self.cfg.frame!r} frame leaves out; "
+                "run them with observation.frame='arena'"
+            )
         self.arena_m = (float(arena_m[0]), float(arena_m[1]))
         self._log_scale = math.log10(1.0 + self.cfg.reading_scale_cpm)
         n = self.cfg.n_ranges
@@ -247,8 +252,9 @@ class GradientPolicy:
         """The site map's background, CPM (``set_site``); None = not given."""
 
     def set_site(self, site: SiteMap) -> None:
-        """The map of the next episodes: ``gradient`` uses only its surveyed background."""
+        """The map of the next episodes: ``gradient`` uses its arena and its surveyed background."""
         self.site_background_cpm = site.background_cpm
+        self.decode.arena_m = site.arena_m
 
     def reset(self, seed: int | None) -> None:
         self.state = _GradientState()

@@ -23,8 +23,9 @@ import numpy as np
 from saccl import paths
 from saccl.estimation.fieldfit import FieldFit, pearson_residuals
 from saccl.estimation.filter import slab_chords
+from saccl.task.catalog import load_scenario
 from saccl.task.fieldspec import FieldSpec
-from saccl.task.scenario import Case, Scenario, load_scenario
+from saccl.task.scenario import Case, Scenario
 from saccl.task.survey import FREE, SCENE, Survey, load_survey
 from saccl.task.testset import GroupSpec, TestCase, TestSet, generate_testset
 

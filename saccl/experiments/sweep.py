@@ -80,7 +80,7 @@ class SweepConfig:
     the same for all, so the budgets stay equal."""
 
     def __post_init__(self) -> None:
-        from saccl.task.scenario import builtin_scenarios
+        from saccl.task.catalog import builtin_scenarios
         from saccl.training import VARIANTS
 
         if not self.scenarios:

@@ -27,12 +27,17 @@ from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
 from saccl.sim.drive import DiffDriveController, DriveConfig
 from saccl.sim.radiation import ChordTracer, PointSource, measure
 from saccl.sim.world import GROUP_OBSTACLES, World
+from saccl.task.catalog import Site, load_scenario
+from saccl.task.family import SiteFamily
 from saccl.task.fields import FieldBuilder
-from saccl.task.scenario import Case, Region, Scenario, load_scenario
+from saccl.task.scenario import Case, Region, Scenario
 
 _NEAR_ZERO_ACTION = 1e-6  # |a| below this means "hold still for this period"
 BELIEF_SIZE = 10  # entries of the belief block (ObservationConfig.belief)
 _NEAR_FIELD_M = 3.0  # scale of the belief block's near-field distance, m
+METRIC_SCALE_M = 100.0
+"""The metric frame's distance scale: a distance d enters as log(1 + d / 1 m) / log(1 + 100), so 1 m reads
+0.15, 10 m 0.52, 50 m 0.85 and 100 m 1.0 in every site (``ObservationConfig.frame``)."""
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -117,19 +122,26 @@ class ObservationConfig:
     the background and the *known* obstacles, never the source or the unknown obstacles."""
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
     """The filter behind ``belief`` (unused when it is off)."""
+    frame: Literal["arena", "metric"] = "arena"
+    """How geometry is scaled. ``arena`` (the paper's, and every policy trained before 2026-12-20): the
+    position as fractions of the arena, the belief's distances over max(W, H). ``metric``: no absolute
+    position, every distance in metres on one fixed log scale (``METRIC_SCALE_M``), so that the same
+    situation around the robot reads the same in a 6 m and a 40 m site (docs/env.md, "Frames")."""
 
     def size(self) -> int:
-        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief."""
-        return 5 + self.n_ranges + 3 * self.history_steps + BELIEF_SIZE * int(self.belief)
+        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief, less the 2
+        position entries in the ``metric`` frame."""
+        position = 2 if self.frame == "arena" else 0
+        return 3 + position + self.n_ranges + 3 * self.history_steps + BELIEF_SIZE * int(self.belief)
 
     def layout(self) -> dict[str, slice]:
         """Where the parts of the observation vector lie: ``reading``, ``heading`` (cos, sin), ``position``
-        (x, y), ``ranges``, ``history_readings``, ``history_actions`` (newest first, (x, y) each) from the
-        front, ``belief`` at the end (empty slices for parts that are off)."""
+        (x, y; ``arena`` frame only), ``ranges``, ``history_readings``, ``history_actions`` (newest first,
+        (x, y) each) from the front, ``belief`` at the end (empty slices for parts that are off)."""
         lengths = {
             "reading": 1,
             "heading": 2,
-            "position": 2,
+            "position": 2 if self.frame == "arena" else 0,
             "ranges": self.n_ranges,
             "history_readings": self.history_steps,
             "history_actions": 2 * self.history_steps,
@@ -194,6 +206,10 @@ class RadSearchEnv(gym.Env):
 
     R = ``n_ranges`` (default 8), K = ``history_steps`` (default 3, the paper's selective history).
 
+    In the ``metric`` frame (``ObservationConfig.frame``) indices 3, 4 (the position) are left out, so
+    everything after them moves up by 2, and the belief's three distances (to the mean, and the two
+    standard deviations) read ``log(1 + d / 1 m) / log(1 + 100)`` in [0, 1.5] instead of ``d / max(W, H)``.
+
     **Rewards** (weights in ``RewardConfig``; each term is in ``info["reward_terms"]``, and they sum to
     the reward): ``success`` R_s on reaching the source; ``rise`` R_d when the reading rises; ``new_max``
     R_i for a new episode maximum; ``obstacle`` R_o (<= 0) when a wall or obstacle lies within 1.2 m along
@@ -205,21 +221,22 @@ class RadSearchEnv(gym.Env):
     **Episode end**: terminated when the robot is within ``success_radius_m`` (default 0.5 m) of the
     source; truncated after the case's ``max_steps`` (default 150) steps.
 
-    **Arguments**: ``scenario`` (a built-in name, a file path or a ``Scenario``), ``config``
+    **Arguments**: ``scenario`` (a built-in name, a file path, a ``Scenario`` or a ``SiteFamily``), ``config``
     (``EnvConfig`` or a dict of overrides), ``render_mode`` (``"rgb_array"`` or None).
 
-    **Version history**: v0, the first release.
+    **Version history**: v0, the first release; ``frame="metric"`` added 2026-12-20 (the default
+    ``arena`` frame is unchanged).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(
         self,
-        scenario: str | Scenario = "fixed",
+        scenario: str | Site = "fixed",
         config: EnvConfig | dict | None = None,
         render_mode: str | None = None,
     ) -> None:
-        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        self.scenario = scenario if isinstance(scenario, (Scenario, SiteFamily)) else load_scenario(scenario)
         if config is None:
             config = EnvConfig()
         elif isinstance(config, dict):
@@ -231,11 +248,15 @@ class RadSearchEnv(gym.Env):
 
         obs_cfg = config.observation
         k, r = obs_cfg.history_steps, obs_cfg.n_ranges
+        spread_hi = 1.0 if obs_cfg.frame == "arena" else 1.5
         b_low, b_high = (
-            ([-1.0] * 4 + [0.0] * 6, [1.0] * 4 + [1.5, 1, 1, 1, 1, 1]) if obs_cfg.belief else ([], [])
+            ([-1.0] * 4 + [0.0] * 6, [1.0] * 4 + [1.5, 1, spread_hi, spread_hi, 1, 1])
+            if obs_cfg.belief
+            else ([], [])
         )
-        low = np.concatenate([[0.0], -np.ones(4), np.zeros(r), np.zeros(k), -np.ones(2 * k), b_low])
-        high = np.concatenate([[1.5], np.ones(4), np.ones(r), np.full(k, 1.5), np.ones(2 * k), b_high])
+        pose = 4 if obs_cfg.frame == "arena" else 2  # heading (cos, sin), then x, y in the arena frame
+        low = np.concatenate([[0.0], -np.ones(pose), np.zeros(r), np.zeros(k), -np.ones(2 * k), b_low])
+        high = np.concatenate([[1.5], np.ones(pose), np.ones(r), np.full(k, 1.5), np.ones(2 * k), b_high])
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._obs_low, self._obs_high = low, high
@@ -410,7 +431,7 @@ class RadSearchEnv(gym.Env):
             or self.world.arena_size_m != tuple(case.arena)
             or n > self.world.obstacle_slots
         ):
-            slots = max(n, len(self.scenario.obstacles) + self.scenario.unknown_obstacles.count[1])
+            slots = max(n, self.scenario.max_obstacles)
             self.world = World(arena_size_m=tuple(case.arena), obstacle_slots=slots)
             self._build_sensors()
         self.case = case
@@ -470,15 +491,10 @@ class RadSearchEnv(gym.Env):
         x, y, yaw = w.robot_pose()
         width, height = w.arena_size_m
         cfg = self.config.observation
-        parts = [
-            [
-                self._scaled_reading(self._reading_cpm),
-                math.cos(yaw),
-                math.sin(yaw),
-                2 * x / width - 1,
-                2 * y / height - 1,
-            ]
-        ]
+        head = [self._scaled_reading(self._reading_cpm), math.cos(yaw), math.sin(yaw)]
+        if cfg.frame == "arena":
+            head += [2 * x / width - 1, 2 * y / height - 1]
+        parts = [head]
         if cfg.n_ranges:
             ang = self._range_angles_rad + yaw
             dirs = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1)
@@ -487,12 +503,13 @@ class RadSearchEnv(gym.Env):
             parts.append(self._history_readings)
             parts.append(self._history_actions.reshape(-1))
         if cfg.belief:
-            parts.append(self._belief(x, y, max(width, height)))
+            parts.append(self._belief(x, y, max(width, height) if cfg.frame == "arena" else None))
         obs = np.concatenate(parts)
         # Clip only guards the declared bounds (e.g. a robot pushed onto a wall edge); values are already scaled.
         return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
 
-    def _belief(self, x: float, y: float, side_m: float) -> list[float]:
+    def _belief(self, x: float, y: float, side_m: float | None) -> list[float]:
+        """The belief block; distances over ``side_m`` (the arena frame) or on the metric log scale (None)."""
         est = self._estimate
         dx, dy = est.mean_xy[0] - x, est.mean_xy[1] - y
         d = math.hypot(dx, dy)
@@ -502,15 +519,16 @@ class RadSearchEnv(gym.Env):
         lo, hi = self._log_intensity_prior
         log_i = (math.log(est.intensity_cpm) - lo) / (hi - lo) if hi > lo else 0.5
         sx, sy = (math.sqrt(max(float(v), 0.0)) for v in np.diag(est.cov_xy))
+        scale = (lambda m: m / side_m) if side_m is not None else metric_distance
         return [
             ux,
             uy,
             float(leg[0]),
             float(leg[1]),
-            d / side_m,
+            scale(d),
             min(d, _NEAR_FIELD_M) / _NEAR_FIELD_M,
-            sx / side_m,
-            sy / side_m,
+            scale(sx),
+            scale(sy),
             log_i,
             est.mass_within_1m,
         ]
@@ -539,6 +557,11 @@ class RadSearchEnv(gym.Env):
         if self.estimator is not None:
             info["estimate"] = self._estimate
         return info
+
+
+def metric_distance(d_m: float) -> float:
+    """A distance (m) on the metric frame's log scale: log(1 + d / 1 m) / log(1 + ``METRIC_SCALE_M``)."""
+    return math.log1p(max(d_m, 0.0)) / math.log1p(METRIC_SCALE_M)
 
 
 def _state_seed(rng: np.random.Generator) -> list[int]:

@@ -10,7 +10,7 @@ attenuation ``mu`` in m^-1 (files may give ``mu_per_cm``; 0.1 cm^-1 = 10 m^-1; `
 Frame: origin at the corner of the entrance wall, x in [0, W], y in [0, H], the entrance is y = 0.
 
 Built-ins ``free``, ``fixed`` and ``unknown`` (the paper's section IV) are YAML files in
-``saccl/scenarios/``, loaded by ``load_scenario(name)``; the format is described in
+``saccl/scenarios/``, loaded by ``saccl.task.catalog.load_scenario(name)``; the format is described in
 ``docs/scenarios.md``. No MuJoCo here.
 """
 
@@ -19,12 +19,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
-import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from decimal import Decimal
-from importlib import resources
-from pathlib import Path
 from typing import Annotated, Any, NamedTuple
 
 import numpy as np
@@ -44,8 +41,6 @@ from saccl.config import (
     check_fields,
     convert,
     from_dict,
-    load_file,
-    save_file,
     to_dict,
 )
 from saccl.task.fieldspec import FieldSpec
@@ -61,13 +56,7 @@ __all__ = [
     "SourceComponent",
     "SourceSpec",
     "UnknownObstacles",
-    "builtin_scenarios",
-    "is_scenario_path",
-    "load_scenario",
-    "scenario_stem",
     "point_box_distance",
-    "save_scenario",
-    "scenario_stem",
 ]
 
 Point = tuple[float, float]
@@ -898,73 +887,3 @@ class Scenario:
     def from_dict(cls, data: Mapping[str, Any], where: str = "") -> Scenario:
         """A validated ``Scenario`` from a plain dict (raises ``ConfigError`` naming the field)."""
         return from_dict(cls, data, where)
-
-
-# ---------------------------------------------------------------------------------------------- files
-_SUFFIXES = (".yaml", ".yml", ".json")
-
-
-def _builtin_dir() -> Any:
-    return resources.files("saccl").joinpath("scenarios")
-
-
-def builtin_scenarios() -> tuple[str, ...]:
-    """The names of the built-in scenarios (the YAML files in ``saccl/scenarios/``)."""
-    return tuple(
-        sorted(p.name[: -len(".yaml")] for p in _builtin_dir().iterdir() if p.name.endswith(".yaml"))
-    )
-
-
-def is_scenario_path(name_or_path: str | Path) -> bool:
-    """A ``Path``, or a string with a path separator or a scenario file suffix: a file, not a built-in name."""
-    text = str(name_or_path)
-    return (
-        isinstance(name_or_path, Path)
-        or Path(text).suffix.lower() in _SUFFIXES
-        or "/" in text
-        or os.sep in text
-    )
-
-
-def scenario_stem(name_or_path: str | Path) -> str:
-    """The name a scenario goes by in run and report names: a built-in name itself, a file its stem."""
-    return Path(name_or_path).stem if is_scenario_path(name_or_path) else str(name_or_path)
-
-
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """A built-in scenario by name (``"free"``, ``"fixed"``, ``"unknown"``) or one from a .yaml/.yml/.json file.
-
-    A ``Path``, or a string with a path separator or a file suffix, is read as a file.
-
-    Raises:
-        ConfigError: an unknown name (listing the valid ones), or a file that is missing, malformed
-            or invalid (naming the file and the field).
-    """
-    text = str(name_or_path)
-    if is_scenario_path(name_or_path):
-        return _load_scenario_file(Path(name_or_path))
-    names = builtin_scenarios()
-    if text not in names:
-        raise ConfigError(
-            f"unknown scenario {text!r}; valid names: {', '.join(names)} "
-            f"(or a path to a {'/'.join(_SUFFIXES)} file)"
-        )
-    with resources.as_file(_builtin_dir().joinpath(f"{text}.yaml")) as path:
-        return _load_scenario_file(Path(path))
-
-
-def _load_scenario_file(path: Path) -> Scenario:
-    data = load_file(path)
-    try:
-        scenario = Scenario.from_dict(data)
-        if scenario.field is not None:  # a relative survey path is read beside the scenario file
-            object.__setattr__(scenario, "field", scenario.field.with_base_dir(Path(path).resolve().parent))
-        scenario.check_sampling()
-        return scenario
-    except ConfigError as err:
-        raise err.in_file(path) from None
-
-
-def save_scenario(scenario: Scenario, path: str | Path) -> Path:
-    """Write ``scenario`` as YAML or JSON (by suffix), in the format ``load_scenario`` reads."""
-    return save_file(scenario, path)

@@ -51,7 +51,9 @@ import numpy as np
 from saccl import paths
 from saccl.config import ConfigError, load_file, override, required_in_files, to_json, to_plain
 from saccl.safeio import safe_name, short
-from saccl.task.scenario import Case, Obstacle, Scenario, load_scenario
+from saccl.task.catalog import load_scenario
+from saccl.task.family import SiteFamily
+from saccl.task.scenario import Case, Obstacle, Scenario
 
 __all__ = [
     "FORMAT",
@@ -340,8 +342,8 @@ class GroupSpec:
     """Subgroup label written into every case (``group``)."""
     n_cases: int
     """How many cases, >= 1."""
-    scenario: str | Scenario
-    """A built-in scenario name, a scenario file, or a ``Scenario``."""
+    scenario: str | Scenario | SiteFamily
+    """A built-in scenario name, a scenario file, a ``Scenario`` or a ``SiteFamily``."""
     overrides: Mapping[str, Any] = field(default_factory=dict)
     """Dotted overrides of the scenario (``saccl.config.override``), e.g.
     ``{"unknown_obstacles.mu_per_m": 10.0, "min_start_source_distance_m": 1.0}``."""
@@ -361,8 +363,12 @@ class GroupSpec:
         """Whether ``case`` belongs to this group (its SNR band)."""
         return self.snr is None or self.snr[0] <= case.snr < self.snr[1]
 
-    def resolved(self) -> Scenario:
-        sc = self.scenario if isinstance(self.scenario, Scenario) else load_scenario(self.scenario)
+    def resolved(self) -> Scenario | SiteFamily:
+        sc = (
+            self.scenario
+            if isinstance(self.scenario, (Scenario, SiteFamily))
+            else load_scenario(self.scenario)
+        )
         return override(sc, dict(self.overrides)) if self.overrides else sc
 
 
@@ -506,8 +512,62 @@ SITES_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {
     ),
 }
 
+
+# ---------------------------------------------------------------------------------------------- the world's protocols
+def _world(label: str, n: int, **overrides: Any) -> GroupSpec:
+    return GroupSpec(label, n, "world", overrides)
+
+
+#: Slices of the ``world`` family (docs/scenarios.md, "Site families"): name -> (seed, groups, description).
+#: Each keeps the family's clutter, physics and starts anywhere; only the site's shape is pinned.
+WORLD_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {
+    "world_6m": (
+        20261220,
+        (_world("all", 100, side_m=6.0, aspect=1.0),),
+        "Family world in a 6 m x 6 m arena: 100 cases, clutter, physics and starts as in the family.",
+    ),
+    "world_10m": (
+        20261221,
+        (_world("all", 100, side_m=10.0, aspect=1.0),),
+        "Family world in a 10 m x 10 m arena: 100 cases.",
+    ),
+    "world_30m": (
+        20261222,
+        (_world("all", 100, side_m=30.0, aspect=1.0),),
+        "Family world in a 30 m x 30 m arena: 100 cases (step limit 225).",
+    ),
+    "world_50m": (
+        20261223,
+        (_world("all", 100, side_m=50.0, aspect=1.0),),
+        "Family world in a 50 m x 50 m arena: 100 cases (step limit 625).",
+    ),
+    "world_corridor": (
+        20261224,
+        (_world("all", 100, side_m=[20.0, 40.0], aspect=4.0),),
+        "Family world in corridors of 1:4, 20 m x 5 m to 40 m x 10 m: 100 cases.",
+    ),
+    "world_rooms": (
+        20261225,
+        (
+            _world(
+                "all",
+                100,
+                side_m=[10.0, 30.0],
+                aspect=[1.0, 2.0],
+                **{"walls.count": [1, 2], "obstacles.2.count": [1, 2], "obstacles.3.count": [1, 2]},
+            ),
+        ),
+        "Family world as rooms: 10-30 m, aspect up to 1:2, 1-2 interior walls with doorways and 2-4 thin "
+        "plates (1-2 known, 1-2 unknown) besides the family's boxes: 100 cases.",
+    ),
+}
+
 #: Every shipped test set (``eval/testsets/<name>.json``), found by name by ``load_testset``.
-SHIPPED_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {**PAPER_TESTSETS, **SITES_TESTSETS}
+SHIPPED_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {
+    **PAPER_TESTSETS,
+    **SITES_TESTSETS,
+    **WORLD_TESTSETS,
+}
 
 
 def shipped_testset(name: str) -> TestSet:

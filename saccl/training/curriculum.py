@@ -8,7 +8,8 @@ area until the episode budget ends.
 
 Regions are given as fractions of the source area (so one config serves a 20 m and a 6 m arena):
 ``((fx0, fx1), (fy0, fy1))`` with 0 = the area's low edge and 1 = its high edge. The default is the
-four equal bands in y, which the paper's Fig. 1 suggests.
+four equal bands in y, which the paper's Fig. 1 suggests. For a site family (``saccl.task.family``) the
+area is its difficulty square, so the same regions are stages of site size (x) and clutter (y).
 
 ``RegionCurriculum`` knows nothing of the env: the trainer asks for ``region`` and applies it with
 ``env.unwrapped.set_source_region(region)`` (None = the whole area), and reports each finished episode
@@ -24,6 +25,7 @@ from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 from saccl.config import ConfigError, Ge, Gt, Le, check_fields
+from saccl.task.family import DIFFICULTY
 from saccl.task.scenario import Region
 
 __all__ = ["WHOLE_AREA", "CurriculumConfig", "RegionCurriculum"]
@@ -203,6 +205,12 @@ class RegionCurriculum:
 
     def describe(self) -> str:
         """One line per stage, for logs."""
-        parts = [f"U{i + 1}: {r}" for i, r in enumerate(self.regions)]
+        show = _difficulty if self.area == DIFFICULTY else str
+        parts = [f"U{i + 1}: {show(r)}" for i, r in enumerate(self.regions)]
         mode = "" if self.cfg.mode == "partition" else " (expanding: stage k draws from U1..Uk)"
-        return "; ".join(parts) + f"; then {WHOLE_AREA}: {self.area}{mode}"
+        return "; ".join(parts) + f"; then {WHOLE_AREA}: {show(self.area)}{mode}"
+
+
+def _difficulty(r: Region) -> str:
+    """A region of a site family's difficulty square, in its own words."""
+    return f"size {r.x[0]:g}-{r.x[1]:g}, clutter {r.y[0]:g}-{r.y[1]:g}"

@@ -30,7 +30,7 @@ from torchrl.envs import (
 from torchrl.envs.gym_like import BaseInfoDictReader
 
 from saccl.task.env import EnvConfig, RadSearchEnv
-from saccl.task.scenario import Scenario, load_scenario
+from saccl.task.scenario import Scenario
 
 __all__ = ["INFO_KEYS", "EpisodeRecording", "make_env", "raw_env"]
 
@@ -78,16 +78,14 @@ def make_env(
     """``RadSearchEnv`` in TorchRL with ``InitTracker``, ``StepCounter``, ``DoubleToFloat``, ``RewardSum``.
 
     Args:
-        scenario: a built-in name, a scenario file, or a ``Scenario``.
+        scenario: a built-in name, a scenario file, a ``Scenario`` or a ``SiteFamily``.
         env_cfg: the task's interface config.
         seed: seeds the env's ``np_random`` (the only randomness of cases and measurements).
         device: device of the tensordicts the env returns.
         wrap: an optional Gymnasium wrapper factory applied to the raw env before TorchRL wraps it (the
             episode recorder); it sees every reset and step that training makes.
     """
-    raw = RadSearchEnv(
-        scenario=scenario if isinstance(scenario, Scenario) else load_scenario(scenario), config=env_cfg
-    )
+    raw = RadSearchEnv(scenario=scenario, config=env_cfg)
     _, info = raw.reset(seed=seed)
     base = GymWrapper(raw if wrap is None else wrap(raw), device=device)
     base.set_info_dict_reader(_InfoReader(tuple(info["reward_terms"]), device=device))

@@ -33,7 +33,8 @@ from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
 from saccl.config import ConfigError, to_dict, write_json
 from saccl.evaluation.policy_file import read_policy
 from saccl.provenance import machine_description, source_commit
-from saccl.task.scenario import Scenario, load_scenario
+from saccl.task.catalog import load_scenario
+from saccl.task.scenario import Scenario
 from saccl.task.testset import TestSet
 from saccl.training.checkpoint import (
     POLICY_FORMAT,

@@ -41,7 +41,7 @@ class _EnvWorker:
 
     def __init__(self, cfg_dict: dict[str, Any], index: int, seed: int, store_keys: list[Any]) -> None:
         from saccl.agents.sac import find_lstm, make_actor
-        from saccl.task.scenario import load_scenario
+        from saccl.task.catalog import load_scenario
         from saccl.training.config import TrainConfig
         from saccl.training.envs import make_env
 

@@ -15,7 +15,7 @@ from typing import Any
 
 from saccl.config import ConfigError, load_file, save_file, to_dict
 from saccl.safeio import RunLock
-from saccl.task.scenario import scenario_stem
+from saccl.task.catalog import scenario_stem
 from saccl.training.checkpoint import CheckpointError, LoadedCheckpoint, load_checkpoint
 from saccl.training.config import TrainConfig, make_config, saved_config
 

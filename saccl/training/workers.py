@@ -151,7 +151,7 @@ class _Collect:
         from saccl.agents.replay import EPISODE_KEY
         from saccl.agents.sac import find_lstm, make_actor
         from saccl.config import from_dict
-        from saccl.task.scenario import load_scenario
+        from saccl.task.catalog import load_scenario
         from saccl.training.config import TrainConfig
         from saccl.training.envs import EpisodeRecording, make_env, raw_env
 

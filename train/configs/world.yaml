@@ -1,0 +1,26 @@
+# The any-site generalist (issue #35): one saccl_belief run over the built-in family "world" (5-50 m
+# sites, corridors, rooms with doorways, boxes and thin plates, the paper's and the bright sites'
+# physics; docs/scenarios.md, "Site families"), with the metric observation frame, so that a situation
+# around the robot reads the same in every site (docs/env.md, "Frames"). The curriculum's regions are, for a
+# family, regions of its difficulty square (x the site size, y the clutter): the four stages below grow
+# both together, 5-9 m and the least clutter first, up to 5-50 m and all of it.
+#   python train/sac.py --config train/configs/world.yaml --out runs/world --run-name world_s0
+scenario: world
+variant: saccl_belief
+episodes: 6000
+env:
+  observation:
+    frame: metric
+  speed:
+    reference: estimate    # the tiers on (reading - background estimate), docs/env.md
+curriculum:
+  regions:
+    - [[0.0, 0.25], [0.0, 0.25]]
+    - [[0.25, 0.5], [0.25, 0.5]]
+    - [[0.5, 0.75], [0.5, 0.75]]
+    - [[0.75, 1.0], [0.75, 1.0]]
+eval:
+  every_episodes: 200
+  target_success: 1.0
+checkpoint:
+  every_episodes: 200

@@ -108,11 +108,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
+    gl_problem = pop_invalid_gl_backend()  # before anything imports mujoco (parse_args lists the baselines)
     try:
         args = parse_args(argv)
     except SystemExit as done:  # --help, or a usage error (already printed as one line)
         return int(done.code or 0)
-    gl_problem = pop_invalid_gl_backend()  # before anything imports mujoco
 
     from saccl.config import ConfigError
     from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
@@ -140,6 +140,10 @@ def main(argv: list[str] | None = None) -> int:
         )
         if gl_problem and renders:
             raise ConfigError(gl_problem, "--video" if args.video is not None else "--record")
+        if renders:  # no GL context: one line now, and no output folder
+            from saccl.sim.rendering import check_rendering
+
+            check_rendering()
         out = args.out or Path("runs") / "eval" / f"{testset.name}__{_slug(loaded.name)}"
         for flag, folder in (("--out", out), ("--record", args.record), ("--video", args.video)):
             if folder is not None:  # before the evaluation, not after it
@@ -168,13 +172,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
-    if args.ray is None:
-        try:
-            result = evaluate(loaded, testset, config, env_for_case=env_for_case)
-        finally:
-            if env_for_case is not None:
-                env_for_case.close()
-    try:
+    try:  # a full disk mid-way (a video, a recording, the report): one line naming the file
+        if args.ray is None:
+            try:
+                result = evaluate(loaded, testset, config, env_for_case=env_for_case)
+            finally:
+                if env_for_case is not None:
+                    env_for_case.close()
         write_report(result, out, plot_cases=plot_cases, plots=not args.no_plots)
     except OSError as err:
         print(f"error: {err.filename or out}: {err.strerror or err}", file=sys.stderr)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
-from saccl.safeio import CliParser, check_writable_dir, int_in, user_errors  # noqa: E402
+from saccl.safeio import CliParser, check_writable_dir, int_in, pop_invalid_gl_backend, user_errors  # noqa: E402
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -60,6 +60,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
+    pop_invalid_gl_backend()  # nothing here renders: a bad MUJOCO_GL must not stop the import of mujoco
     try:
         args = parse_args(argv)
     except SystemExit as done:  # --help, or a usage error (already printed as one line)

@@ -12,6 +12,10 @@ from __future__ import annotations
 
 import gymnasium as gym
 
+from saccl.safeio import pop_invalid_gl_backend
+
+pop_invalid_gl_backend()  # a MUJOCO_GL that mujoco rejects at import would stop even --help; rendering reports it
+
 __version__ = "0.1.0"
 
 BUILTIN_SCENARIOS = ("free", "fixed", "unknown", "sites")

@@ -122,7 +122,8 @@ class ConfigError(ValueError, UserError):
         super().__init__(self._text())
 
     def _text(self) -> str:
-        return ": ".join(p for p in (self.source, self.path, self.message) if p)
+        path = self.path if len(self.path) <= 120 else self.path[:117] + "..."  # a 5,000-character --set key
+        return ": ".join(p for p in (self.source, path, self.message) if p)
 
     def __str__(self) -> str:
         return self._text()
@@ -570,7 +571,9 @@ _FLOAT_RE = re.compile(
 )
 
 
-class _Loader(yaml.SafeLoader):
+class _Loader(
+    getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+):  # libyaml's parser where there is one: ~20x faster
     """SafeLoader that rejects duplicate keys and reads ``1e-3`` as a float (YAML 1.2), not a string."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
@@ -706,6 +709,8 @@ def override(obj: T, dotted: Mapping[str, Any]) -> T:
     """
     data = to_dict(obj)
     for key, value in dotted.items():
+        if _holds_nan(value):  # plain data writes NaN as null: say what was given
+            raise ConfigError("expected a number, got NaN (not allowed)", key)
         parts = _split_dotted(key)
         node: Any = data
         for depth, part in enumerate(parts):
@@ -731,6 +736,16 @@ def override(obj: T, dotted: Mapping[str, Any]) -> T:
                     f"is {_short_repr(node)}, which has no field {part!r}; set it whole", parent
                 )
     return from_dict(type(obj), data)
+
+
+def _holds_nan(value: Any) -> bool:
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return math.isnan(float(value))
+    if isinstance(value, (list, tuple)):
+        return any(_holds_nan(v) for v in value)
+    if isinstance(value, Mapping):
+        return any(_holds_nan(v) for v in value.values())
+    return False
 
 
 def _parse_override_value(text: str) -> Any:

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import fcntl
 import json
@@ -26,6 +27,7 @@ import re
 import reprlib
 import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +41,7 @@ __all__ = [
     "MAX_NODES",
     "RunLock",
     "RunLockedError",
+    "atomic_path",
     "atomic_write_text",
     "check_writable_dir",
     "inside",
@@ -53,8 +56,9 @@ MAX_FILE_BYTES = 4 * 1024 * 1024
 """Largest config / scenario file read, bytes (test sets have their own, larger limit)."""
 MAX_DEPTH = 32
 """Deepest nesting of mappings and lists in a config, scenario or test-set file."""
-MAX_NODES = 2_000_000
-"""Most scalars + collections in a YAML document once its aliases are expanded."""
+MAX_NODES = 250_000
+"""Most values (scalars, and JSON's containers) in a config, scenario or test-set file, YAML aliases
+expanded: at the limit a file parses in a few seconds (a 100-case test set holds about 10,000)."""
 
 _repr = reprlib.Repr()
 _repr.maxlevel, _repr.maxdict, _repr.maxlist, _repr.maxtuple, _repr.maxset = 3, 6, 6, 6, 6
@@ -94,9 +98,10 @@ def read_text_bounded(path: Path, limit: int = MAX_FILE_BYTES) -> str:
 
 
 def parse_yaml_bounded(text: str, loader: type, source: str = "") -> Any:
-    """``yaml.load(text, loader)`` after checking depth on the event stream and the alias-expanded size on
-    the node graph (aliases are shared nodes there, so the check is linear in the file)."""
-    depth = 0
+    """``yaml.load(text, loader)`` within ``MAX_DEPTH`` and ``MAX_NODES``: both are counted on the event
+    stream and the parse stops at the first excess, before any node is built; aliases are then counted
+    expanded on the node graph (shared nodes there, so that check is linear in the file too)."""
+    depth = nodes = 0
     try:
         for event in yaml.parse(text, Loader=loader):
             if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
@@ -105,14 +110,21 @@ def parse_yaml_bounded(text: str, loader: type, source: str = "") -> Any:
                     raise ConfigError(f"nested deeper than {MAX_DEPTH} levels", source=source)
             elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
                 depth -= 1
-        node = yaml.compose(text, Loader=loader)
-    except yaml.YAMLError as err:
-        raise _yaml_error(err, source) from None
-    if node is None:
-        return None
-    _check_expanded_size(node, source)
-    try:
-        return yaml.load(text, Loader=loader)  # noqa: S506 - loader is a SafeLoader subclass
+                continue
+            elif not isinstance(event, (yaml.ScalarEvent, yaml.AliasEvent)):
+                continue
+            nodes += 1
+            if nodes > MAX_NODES:
+                raise ConfigError(f"more than {MAX_NODES} values", source=source)
+        load = loader(text)
+        try:
+            node = load.get_single_node()
+            if node is None:
+                return None
+            _check_expanded_size(node, source)
+            return load.construct_document(node)
+        finally:
+            load.dispose()
     except yaml.YAMLError as err:
         raise _yaml_error(err, source) from None
 
@@ -154,17 +166,38 @@ def _check_expanded_size(root: yaml.Node, source: str) -> None:
         sizes[id(node)] = total
 
 
-_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
-_JSON_BRACKETS = re.compile(r"[\[\]{}]")
+_JSON_MARK = re.compile(r'["\[\]{},]')
+_JSON_STRING_REST = re.compile(
+    r'(?:[^"\\]++|\\.)*+"', re.S
+)  # after an opening quote; possessive: no backtracking
 
 
 def parse_json_bounded(text: str, source: str = "", **kwargs: Any) -> Any:
-    """``json.loads`` after a nesting-depth check (strings stripped first, so brackets in them don't count)."""
-    depth = 0
-    for m in _JSON_BRACKETS.finditer(_JSON_STRING.sub("", text)):
-        depth += 1 if m.group() in "[{" else -1
-        if depth > MAX_DEPTH:
-            raise ConfigError(f"nested deeper than {MAX_DEPTH} levels", source=source)
+    """``json.loads`` after one left-to-right scan that counts nesting depth and values (containers, strings
+    and commas) outside strings, and stops at ``MAX_DEPTH`` or ``MAX_NODES``: linear in the text, and
+    nothing is built for a file that is refused."""
+    depth = nodes = 0
+    pos, n = 0, len(text)
+    while pos < n:
+        m = _JSON_MARK.search(text, pos)
+        if m is None:
+            break
+        mark, pos = m.group(), m.end()
+        if mark == '"':
+            rest = _JSON_STRING_REST.match(text, pos)
+            if rest is None:
+                break  # an unterminated string: json.loads names the place
+            pos = rest.end()
+        elif mark in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise ConfigError(f"nested deeper than {MAX_DEPTH} levels", source=source)
+        elif mark in "]}":
+            depth -= 1
+            continue
+        nodes += 1
+        if nodes > MAX_NODES:
+            raise ConfigError(f"more than {MAX_NODES} values", source=source)
     try:
         return json.loads(text, **kwargs)
     except json.JSONDecodeError as err:
@@ -233,6 +266,23 @@ def atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
+@contextlib.contextmanager
+def atomic_path(path: Path) -> Iterator[Path]:
+    """A temporary sibling of ``path`` with the same suffix (so writers that go by it pick the format), moved
+    to ``path`` when the block ends; removed if it raises (a full disk leaves no partial file)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except OSError as err:  # name the file the user asked for, not its temporary sibling
+        tmp.unlink(missing_ok=True)
+        raise OSError(err.errno, err.strerror or str(err), str(path)) from None
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 class RunLockedError(ConfigError):
     """Another process holds the run directory's lock."""
 
@@ -289,14 +339,21 @@ _GL_DISABLED = ("disable", "disabled", "off", "false", "0")
 _GL_VALID = ("enable", "enabled", "on", "true", "1", "glfw", "", "glx", "egl", "osmesa")
 
 
+_GL_PROBLEM: list[str] = []  # the problem of a MUJOCO_GL value removed earlier in this process
+
+
 def pop_invalid_gl_backend() -> str | None:
     """If ``MUJOCO_GL`` holds a value MuJoCo rejects at import, remove it (so a run that renders nothing
-    works) and return the error to raise should rendering be asked for; None when the value is fine."""
+    works) and return the error to raise should rendering be asked for; None when the value is fine.
+    ``import saccl`` calls it first, so later calls return the problem it found."""
     value = os.environ.get("MUJOCO_GL")
     if value is None or value.lower().strip() in _GL_VALID + _GL_DISABLED:
-        return None
+        return _GL_PROBLEM[0] if _GL_PROBLEM and value is None else None
     del os.environ["MUJOCO_GL"]
-    return f"MUJOCO_GL={short(value, 40)[1:-1]}: not a MuJoCo GL backend; use egl (offscreen), osmesa or glfw"
+    _GL_PROBLEM[:] = [
+        f"MUJOCO_GL={short(value, 40)[1:-1]}: not a MuJoCo GL backend; use egl (offscreen), osmesa or glfw"
+    ]
+    return _GL_PROBLEM[0]
 
 
 class CliParser(argparse.ArgumentParser):

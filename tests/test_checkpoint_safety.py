@@ -166,8 +166,15 @@ def test_nonsense_values_are_refused_at_load(run, what):
 
 
 def test_random_bytes_as_a_policy_file_is_a_clear_error(tmp_path, capsys):
+    import hashlib
+
     bad = tmp_path / "policy.pt"
-    bad.write_bytes(os.urandom(5000))
+    data = os.urandom(5000)
+    bad.write_bytes(data)
+    with pytest.raises(CheckpointError, match="no checksum"):
+        load_policy(bad)
+    # with a matching checksum (the file is what was written, and still not a policy)
+    (tmp_path / "policy.pt.sha256").write_text(f"{hashlib.sha256(data).hexdigest()}  {len(data)}\n")
     with pytest.raises(CheckpointError, match="not a readable checkpoint"):
         load_policy(bad)
 
@@ -277,3 +284,79 @@ def test_checkpoint_size_follows_the_content(base_run):
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(pytest.main([__file__, "-q"]))
+
+
+def _flip(path: Path, bit: int) -> None:
+    data = bytearray(path.read_bytes())
+    data[bit // 8] ^= 1 << (bit % 8)
+    path.write_bytes(bytes(data))
+
+
+def _policy_kinds(run: Path, tmp_path: Path) -> dict[str, Path]:
+    """Every kind of weight file a user loads: shipped, a run's final policy, a snapshot, a checkpoint."""
+    from saccl import paths
+
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    for suffix in (".pt", ".pt.sha256"):
+        shutil.copy(paths.policies_dir() / f"saccl-fixed{suffix}", shipped / f"saccl-fixed{suffix}")
+    snapshots = sorted((run / "snapshots").glob("*.pt"))
+    assert snapshots, "the run wrote no snapshot"
+    return {
+        "shipped": shipped / "saccl-fixed.pt",
+        "run": run / "policy.pt",
+        "snapshot": snapshots[0],
+        "checkpoint": newest(run) / "policy.pt",
+    }
+
+
+@pytest.mark.parametrize("kind", ["shipped", "run", "snapshot", "checkpoint"])
+def test_no_weight_file_loads_with_a_flipped_bit(run, tmp_path, kind):
+    import random
+
+    from saccl.evaluation.policy_file import read_policy
+
+    file = _policy_kinds(run, tmp_path)[kind]
+    target = file.parent if kind == "checkpoint" else file  # evaluate.py takes the checkpoint folder
+    read_policy(target)  # intact: loads
+    original = file.read_bytes()
+    rng = random.Random(kind)
+    for bit in rng.sample(range(8 * len(original)), 50):
+        _flip(file, bit)
+        with pytest.raises(CheckpointError):
+            read_policy(target)
+        file.write_bytes(original)
+
+
+@pytest.mark.parametrize("kind", ["shipped", "run", "snapshot"])
+def test_a_policy_without_its_checksum_is_not_loaded(run, tmp_path, kind):
+    from saccl.evaluation.policy_file import read_policy
+
+    file = _policy_kinds(run, tmp_path)[kind]
+    file.with_name(file.name + ".sha256").unlink()
+    with pytest.raises(CheckpointError, match="no checksum"):
+        read_policy(file)
+
+
+def test_a_full_disk_during_evaluation_outputs_is_one_line_and_leaves_no_partial_file(tmp_path):
+    """Videos, recordings and the report are written through temporary files: a write the kernel refuses
+    (RLIMIT_FSIZE, as a full disk would) ends in one line naming the file, and no 0-byte or partial file."""
+    out, video, record = tmp_path / "out", tmp_path / "video", tmp_path / "record"
+    cmd = [PY, str(ROOT / "eval" / "evaluate.py"), "gradient", "free", "--limit", "1", "--no-progress"]
+    cmd += ["--out", str(out), "--video", str(video), "--video-cases", "0", "--record", str(record)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        cmd,
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        preexec_fn=_file_size_limit(20_000),
+    )
+    assert done.returncode == 2, done.stderr[-2000:]
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: ") and "too large" in last and str(tmp_path) in last, last
+    assert "Traceback" not in done.stderr
+    written = [p for d in (out, video, record) if d.exists() for p in d.iterdir()]
+    assert all(p.stat().st_size > 0 and ".tmp" not in p.name for p in written), written

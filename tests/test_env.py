@@ -370,3 +370,23 @@ def test_baselines_refuse_the_metric_frame_they_cannot_decode():
 
     with pytest.raises(ValueError, match="metric"):
         ObservationDecoder(ObservationConfig(frame="metric"))
+
+
+def test_the_rise_term_is_paid_only_for_a_strictly_higher_reading():
+    # No background and a vanishing source: every reading is 0 CPM, so none is higher than the last.
+    env = RadSearchEnv("free")
+    env.reset(seed=0, options={"case": free_case(intensity_cpm=1e-9, background_cpm=0.0)})
+    for _ in range(5):
+        _, _, _, _, info = env.step(np.array([0.0, 1.0], dtype=np.float32))
+        assert info["reading_cpm"] == 0.0 and info["reward_terms"]["rise"] == 0.0
+    # ...and paid when it does rise: a bright source ahead.
+    env.reset(seed=0, options={"case": free_case(intensity_cpm=1e6, background_cpm=0.0, source=(10.0, 8.0))})
+    rises = [env.step(np.array([0.0, 1.0], dtype=np.float32))[4]["reward_terms"]["rise"] for _ in range(4)]
+    assert max(rises) == pytest.approx(0.1)
+
+
+def test_complex_actions_are_refused_not_truncated():
+    env = RadSearchEnv("free")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="real"):
+        env.step(np.array([1 + 2j, 0.0]))

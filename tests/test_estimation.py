@@ -261,3 +261,13 @@ def test_first_leg_goes_round_a_box_and_straight_when_clear():
     # The goal inside a box: straight there (the estimate may sit in a shielded spot).
     leg, _ = first_leg((6.0, 7.0), (6.0, 10.0), boxes, 0.45, (20.0, 20.0))
     np.testing.assert_allclose(leg, [0.0, 1.0])
+
+
+def test_posterior_mean_and_spread_are_weighted_by_the_particle_weights():
+    pf = ParticleFilter(_site(), EstimatorConfig(n_particles=10), np.random.default_rng(0))
+    pf.particles = np.array([[2.0, 3.0, math.log(20.0)]] * 5 + [[12.0, 15.0, math.log(20.0)]] * 5)
+    w = np.array([0.02] * 5 + [0.18] * 5)
+    pf.log_w = np.log(w)
+    est = pf.estimate()
+    assert est.mean_xy == pytest.approx((0.1 * 2 + 0.9 * 12, 0.1 * 3 + 0.9 * 15))  # not the plain mean (7, 9)
+    assert est.cov_xy[0][0] == pytest.approx(0.1 * 0.9 * 10.0**2)

@@ -256,6 +256,7 @@ def _save_policy(tmp_path, lstm):
     from saccl.config import to_dict
     from saccl.evaluation.policy_file import POLICY_FORMAT
     from saccl.training import make_config
+    from saccl.training.checkpoint import write_policy_file
 
     cfg = make_config(None, {"scenario": "free"}, variant="sac_lstm" if lstm else "saccl")
     obs_dim = 5 + cfg.env.observation.n_ranges + 3 * cfg.env.observation.history_steps
@@ -263,7 +264,7 @@ def _save_policy(tmp_path, lstm):
     actor = make_actor(cfg.agent, Unbounded((obs_dim,)), Bounded(-1.0, 1.0, (2,)))
     run = tmp_path / ("lstm" if lstm else "mlp")
     run.mkdir()
-    torch.save(
+    write_policy_file(
         {
             "format": POLICY_FORMAT,
             "actor": actor.state_dict(),

@@ -303,3 +303,50 @@ def test_sigkill_at_random_moments_then_resume_leaves_one_consistent_record(tiny
         record("SIGKILL + resume", "silent")
         raise AssertionError(f"duplicated or missing rows: {rows}")
     assert not list((run / "checkpoints").glob("*.tmp"))
+
+
+# ---------------------------------------------------------------------------------------------- worst-case inputs
+def _worst_shapes(n_bytes: int) -> dict[str, tuple[str, str]]:
+    """name -> (suffix, text of about ``n_bytes``): the shapes that once made a check quadratic or unbounded."""
+    k = n_bytes // 2
+    laughs = "a: &a [1,1,1,1,1,1,1,1,1,1]\n" + "".join(
+        f"{chr(98 + i)}: &{chr(98 + i)} [" + ",".join([f"*{chr(97 + i)}"] * 10) + "]\n" for i in range(8)
+    )
+    return {
+        "json escaped quotes, unterminated": (".json", '{"a": ["' + '\\"' * (k - 6)),
+        "json escaped quotes": (".json", '{"a": "' + '\\"' * (k - 6) + '"}'),
+        "json wide list": (".json", '{"a": [' + "1," * (k - 6) + "1]}"),
+        "json deep": (".json", '{"a": ' + "[" * (k - 4) + "]" * (k - 4) + "}"),
+        "yaml escaped quotes": (".yaml", 'a: "' + '\\"' * (k - 4) + '"\n'),
+        "yaml flow list": (".yaml", "a: [" + "1," * (k - 4) + "1]\n"),
+        "yaml block list": (".yaml", "a:\n" + "- 1\n" * (n_bytes // 4 - 1)),
+        "yaml deep": (".yaml", "a: " + "[" * (k - 4) + "]" * (k - 4) + "\n"),
+        "yaml aliases": (".yaml", laughs),
+    }
+
+
+def _time_load(tmp_path: Path, name: str, suffix: str, text: str) -> float:
+    path = tmp_path / f"{abs(hash(name))}{suffix}"
+    path.write_text(text)
+    t0 = time.perf_counter()
+    try:
+        load_file(path)
+    except ConfigError:
+        pass  # refused with one line: what the worst shapes should get (or accepted, for the valid ones)
+    return time.perf_counter() - t0
+
+
+def test_worst_case_inputs_at_the_size_limit_end_within_seconds_and_scale_linearly(tmp_path):
+    from saccl.safeio import MAX_FILE_BYTES
+
+    limit = MAX_FILE_BYTES - 1024
+    full = _worst_shapes(limit)
+    quarter = _worst_shapes(limit // 4)
+    for name, (suffix, text) in full.items():
+        t_full = _time_load(tmp_path, name, suffix, text)
+        assert t_full < 5.0, f"{name}: {t_full:.1f} s at {len(text)} bytes"
+        if t_full > 0.2:  # long enough to compare: a linear check takes ~4x at 4x the size, a quadratic ~16x
+            t_quarter = _time_load(tmp_path, name + "/4", suffix, quarter[name][1])
+            assert t_full < 8 * max(t_quarter, 0.02), (
+                f"{name}: {t_quarter:.2f} s -> {t_full:.2f} s for 4x the size"
+            )

@@ -99,7 +99,8 @@ def test_evaluate_cli_runs_a_shipped_policy_with_record_and_video(tmp_path):
 
 def _finished_run(folder: Path, success: float, error_m: float) -> Path:
     folder.mkdir(parents=True)
-    (folder / "policy.pt").write_bytes((paths.policies_dir() / "saccl-free.pt").read_bytes())
+    for suffix in (".pt", ".pt.sha256"):  # a run's policy comes with its checksum
+        (folder / f"policy{suffix}").write_bytes((paths.policies_dir() / f"saccl-free{suffix}").read_bytes())
     final = {"success_rate": success, "mean_error_m": error_m}
     (folder / "summary.json").write_text(
         json.dumps({"variant": "saccl_belief", "seed": 0, "final_eval": final})
@@ -124,7 +125,10 @@ def test_shipping_several_runs_takes_the_best_validation_and_names_them_all(tmp_
     assert card["trained"]["date"]  # not in git here: the summary's file date
     shipped = (tmp_path / "shipped" / "probe.pt").read_bytes()
     other = tmp_path / "other.pt"
-    other.write_bytes((paths.policies_dir() / "saccl-fixed.pt").read_bytes())
+    for suffix in ("", ".sha256"):
+        (tmp_path / f"other.pt{suffix}").write_bytes(
+            (paths.policies_dir() / f"saccl-fixed.pt{suffix}").read_bytes()
+        )
     with pytest.raises(Exception, match="no_such_set"):  # scored before anything is replaced
         ship(other, "probe", testsets=("no_such_set",), folder=tmp_path / "shipped")
     assert (tmp_path / "shipped" / "probe.pt").read_bytes() == shipped

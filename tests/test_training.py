@@ -222,7 +222,7 @@ def _assert_same(a, b, path=""):
 
 
 def test_resume_continues_with_identical_state(tiny, tmp_path):
-    base = small(tiny, tmp_path)
+    base = small(tiny, tmp_path, **{"log.update_every": 7})  # an updates.csv row then spans the resume
     train(make_config(overrides={**base, "episodes": 8, "run_name": "straight"}))
     train(make_config(overrides={**base, "episodes": 4, "run_name": "split"}))
     first = load_state(latest_checkpoint(tmp_path / "split"))
@@ -243,6 +243,9 @@ def test_resume_continues_with_identical_state(tiny, tmp_path):
     # one consistent metrics record
     eps = read_csv(tmp_path / "split" / "metrics" / "episodes.csv")
     assert [int(r["episode"]) for r in eps] == list(range(1, 9))
+    # and the update means, the row across the resume too (its interval sums are checkpointed)
+    ua, ub = (read_csv(tmp_path / r / "metrics" / "updates.csv") for r in ("straight", "split"))
+    assert len(ua) > 2 and ua == ub
 
 
 def test_killed_run_can_be_resumed(tiny, tmp_path):

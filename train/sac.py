@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 from pathlib import Path
 
 import yaml
@@ -168,13 +169,23 @@ def main(argv: list[str] | None = None) -> int:
     from saccl.training import train
     from saccl.training.workers import WorkerError
 
+    thread_errors: list[BaseException] = []
+    # TensorBoard writes from a thread of its own: on a full disk it would print a traceback there; the
+    # main thread's next write fails too and names its file, so keep the thread's error for the end.
+    threading.excepthook = lambda hook: thread_errors.append(hook.exc_value)
+
     try:
         cfg = build_config(args)
         if args.print_config:
             print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
             return 0
-        if gl_problem and cfg.log.record_every:  # only recording renders (camera frames)
+        renders = cfg.log.record_every and cfg.log.record_frames_every  # only recorded frames render
+        if gl_problem and renders:
             raise ConfigError(gl_problem, "--record-every")
+        if renders:  # no GL context: one line now, before the run folder exists
+            from saccl.sim.rendering import check_rendering
+
+            check_rendering()
         check_writable_dir(args.resume if args.resume is not None else Path(cfg.out_dir), "--out")
         summary = train(cfg, resume=args.resume)
     except user_errors() as err:
@@ -191,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     print_summary(summary)
     print(f"summary:    {Path(summary['run_dir']) / 'summary.json'}")
+    for err in thread_errors:  # the run itself finished; say what the background writer lost
+        print(f"warning: a background writer (TensorBoard) failed: {str(err)[:200]}", file=sys.stderr)
     return 0
 
 

@@ -1,7 +1,9 @@
 """The trained policy file, ``policy.pt``: its format, checked reading, and the actor it holds.
 
-A run's final ``RUN_DIR/policy.pt`` (with a ``policy.pt.sha256`` sidecar) and each checkpoint's
-``policy.pt`` are a plain dict read with ``torch.load(weights_only=True)`` (no pickled code): the format tag
+A run's final ``RUN_DIR/policy.pt`` and its snapshots (each with a ``.sha256`` sidecar) and each checkpoint's
+``policy.pt`` (checksummed in the folder's ``manifest.json``) are a plain dict read with
+``torch.load(weights_only=True)`` (no pickled code) after their checksum is checked; a file with neither is
+not loaded. The dict holds the format tag
 ``POLICY_FORMAT``, the run's config (a plain mapping, as ``config.yaml``), ``observation_dim``,
 ``action_dim`` and the actor's ``state_dict``. Training writes it (``saccl.training.checkpoint``); evaluation
 reads it here, without the training package.
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import json
 import pickle
 import zipfile
 from collections.abc import Mapping
@@ -24,9 +27,15 @@ from saccl.agents.sac import AgentConfig, make_actor
 from saccl.config import ConfigError, UserError, from_dict
 from saccl.task.env import EnvConfig
 
-__all__ = ["POLICY_FORMAT", "CheckpointError", "PolicyFile", "read_policy", "read_pt"]
+__all__ = ["POLICY_FORMAT", "CheckpointError", "PolicyFile", "read_policy", "read_pt", "verify_checkpoint"]
 
 POLICY_FORMAT = "saccl-policy-v1"
+LAYOUT_FORMAT = "saccl-checkpoint-v2"
+"""A checkpoint folder's layout: checksummed manifest, pickle-free ``replay.pt``."""
+MANIFEST = "manifest.json"
+ALLOWED_FILES = ("state.pt", "policy.pt", "replay.pt")
+_MAX_MANIFEST_BYTES = 64 * 1024
+_MAX_PT_BYTES = 64 * 1024**3
 _LOAD_ERRORS = (
     RuntimeError,
     pickle.UnpicklingError,
@@ -76,10 +85,17 @@ def torch_load(file: Path) -> Any:
         ) from None
 
 
-def verify_sidecar(file: Path) -> None:
-    """Check ``file`` against ``<file>.sha256`` (size and digest), if there is one."""
+def verify_sidecar(file: Path, required: bool = False) -> None:
+    """Check ``file`` against ``<file>.sha256`` (size and digest); a missing sidecar is an error if
+    ``required``, else nothing is checked."""
     side = file.with_name(file.name + ".sha256")
     if not side.is_file():
+        if required:
+            raise CheckpointError(
+                f"{file}: no checksum ({side.name} is missing): weights that cannot be verified are not loaded "
+                "(saccl writes one beside every policy; a policy from before 2026-12-15 needs one written by hand, "
+                "docs/hardening.md)"
+            )
         return
     try:
         digest, size = side.read_text()[:200].split()
@@ -92,6 +108,66 @@ def verify_sidecar(file: Path) -> None:
         )
     if sha256(file) != digest:
         raise CheckpointError(f"{file}: checksum mismatch against {side.name} (corrupt)")
+
+
+def verify_checkpoint(ckpt: Path) -> dict[str, Any]:
+    """Check a checkpoint folder against its manifest; returns the manifest.
+
+    Raises:
+        CheckpointError: no or a malformed manifest (a v1 checkpoint), a file not listed in it (e.g. a
+            grafted TorchRL ``replay/`` folder), or a listed file missing, of the wrong size or checksum.
+    """
+    ckpt = Path(ckpt)
+    mpath = ckpt / MANIFEST
+    if not mpath.is_file():
+        if (ckpt / "replay").exists() or (ckpt / "state.pt").exists():
+            raise CheckpointError(
+                f"{ckpt}: a checkpoint of the old format (v1, no {MANIFEST}) is not loaded: its replay "
+                "folder is restored by TorchRL with pickle, which can run code; retrain, or resume from a "
+                "v2 checkpoint"
+            )
+        raise CheckpointError(f"{ckpt}: no {MANIFEST} (incomplete or not a saccl checkpoint)")
+    try:
+        if mpath.stat().st_size > _MAX_MANIFEST_BYTES:
+            raise ValueError("manifest too large")
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+        files = manifest["files"]
+        if manifest.get("format") != LAYOUT_FORMAT or not isinstance(files, dict):
+            raise ValueError(f"format {str(manifest.get('format'))[:40]!r}")
+        for fname, entry in files.items():
+            if fname not in ALLOWED_FILES:
+                raise ValueError(f"lists an unexpected file {fname[:40]!r}")
+            if not (
+                isinstance(entry, dict)
+                and type(entry.get("bytes")) is int
+                and 0 <= entry["bytes"] <= _MAX_PT_BYTES
+                and isinstance(entry.get("sha256"), str)
+                and len(entry["sha256"]) == 64
+            ):
+                raise ValueError(f"bad entry for {fname}")
+        if "state.pt" not in files:
+            raise ValueError("no state.pt")
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError) as err:
+        raise CheckpointError(f"{mpath}: malformed manifest ({str(err)[:120]})") from None
+    present = {p.name for p in ckpt.iterdir()}
+    unexpected = sorted(present - set(files) - {MANIFEST})
+    if unexpected:
+        raise CheckpointError(
+            f"{ckpt}: unexpected entr{'y' if len(unexpected) == 1 else 'ies'} {', '.join(unexpected[:4])} "
+            "(not in the manifest); refusing to load anything else from a checkpoint"
+        )
+    for fname, entry in files.items():
+        p = ckpt / fname
+        if not p.is_file() or p.is_symlink():
+            raise CheckpointError(f"{p}: missing (listed in the manifest)")
+        size = p.stat().st_size
+        if size != entry["bytes"]:
+            raise CheckpointError(
+                f"{p}: truncated or padded ({size} bytes, the manifest says {entry['bytes']})"
+            )
+        if sha256(p) != entry["sha256"]:
+            raise CheckpointError(f"{p}: checksum mismatch (corrupt: bit flips or a modified file)")
+    return manifest
 
 
 def nonfinite(obj: Any, where: str = "") -> str | None:
@@ -115,15 +191,18 @@ def nonfinite(obj: Any, where: str = "") -> str | None:
     return None
 
 
-def read_pt(file: Path, expected_format: str) -> dict[str, Any]:
-    """A saccl ``.pt`` file: sidecar checked, read ``weights_only``, of ``expected_format``, finite.
+def read_pt(file: Path, expected_format: str, *, verified: bool = False) -> dict[str, Any]:
+    """A saccl ``.pt`` file: its checksum checked (the sidecar, which must exist unless ``verified``: the
+    caller checked the file against a manifest), read ``weights_only``, of ``expected_format``, finite.
 
     Raises:
-        CheckpointError: missing, truncated/corrupt, not a saccl file, of another format, non-finite.
+        CheckpointError: missing, without a checksum, truncated/corrupt, not a saccl file, of another
+            format, non-finite.
     """
     if not file.exists():
         raise CheckpointError(f"{file}: no such checkpoint file")
-    verify_sidecar(file)
+    if not verified:
+        verify_sidecar(file, required=True)
     state = torch_load(file)
     if not isinstance(state, dict) or state.get("format") != expected_format:
         found = state.get("format") if isinstance(state, dict) else type(state).__name__
@@ -157,7 +236,13 @@ def read_policy(path: Path | str, device: str = "cpu") -> PolicyFile:
 
     path = Path(path)
     file = path / "policy.pt" if path.is_dir() else path
-    state = read_pt(file, POLICY_FORMAT)
+    folder = file.parent
+    in_checkpoint = (folder / MANIFEST).is_file()
+    if in_checkpoint:  # a checkpoint's policy: its manifest holds the checksum, as on resume
+        verify_checkpoint(folder)
+        if file.name not in json.loads((folder / MANIFEST).read_text(encoding="utf-8"))["files"]:
+            raise CheckpointError(f"{file}: not listed in {folder / MANIFEST}")
+    state = read_pt(file, POLICY_FORMAT, verified=in_checkpoint)
     config = drop_removed(state["config"])
     env = from_dict(EnvConfig, config.get("env", {}), "env")
     if int(state["observation_dim"]) != env.observation.size():

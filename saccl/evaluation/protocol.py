@@ -333,6 +333,8 @@ def make_env(env_config: EnvConfig | None = None, render_mode: str | None = None
 
 
 def _check_action(action: Any, case_id: str) -> np.ndarray:
+    if np.iscomplexobj(action):
+        raise ValueError(f"case {case_id}: the policy returned {action!r}; expected 2 real numbers")
     a = np.asarray(action, dtype=np.float64).reshape(-1)
     if a.shape != (2,) or not np.all(np.isfinite(a)):
         raise ValueError(f"case {case_id}: the policy returned {action!r}; expected 2 finite numbers")

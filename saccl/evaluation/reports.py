@@ -25,6 +25,7 @@ import numpy as np
 
 from saccl.config import write_json
 from saccl.evaluation.protocol import ALL, EpisodeResult, EvalResult
+from saccl.safeio import atomic_path, atomic_write_text
 from saccl.sim.world import obstacle_rgba
 from saccl.task.testset import TestSet
 
@@ -165,7 +166,7 @@ def write_episodes_csv(result: EvalResult, path: str | Path) -> Path:
     """One row per episode, columns ``EPISODE_COLUMNS`` (floats at full precision)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="", encoding="utf-8") as f:
+    with atomic_path(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as f:
         writer = csv.writer(f, lineterminator="\n")
         writer.writerow(EPISODE_COLUMNS)
         for ep in result.episodes:
@@ -251,7 +252,7 @@ def write_summary(result: EvalResult, out_dir: str | Path) -> tuple[Path, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     md = out / "summary.md"
-    md.write_text(summary_markdown(result, f"{result.policy} on {result.testset.name}"), encoding="utf-8")
+    atomic_write_text(md, summary_markdown(result, f"{result.policy} on {result.testset.name}"))
     js = out / "summary.json"
     write_json(summary_dict(result), js)
     return md, js
@@ -722,8 +723,11 @@ def _save(fig: Any, path: str | Path) -> Path:
     plt = _pyplot()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, metadata={"Software": None} if path.suffix == ".png" else None)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=120, metadata={"Software": None} if path.suffix == ".png" else None)
+    finally:
+        plt.close(fig)
     return path
 
 

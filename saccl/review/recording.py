@@ -44,6 +44,7 @@ import rerun.blueprint as rrb
 from saccl.config import Ge, Le, NonEmpty, check_fields
 from saccl.estimation.filter import ParticleFilter, SiteMap
 from saccl.review.recorder import EpisodeRecorder, check_name
+from saccl.safeio import atomic_path
 from saccl.sim.rendering import WorldRenderer
 from saccl.sim.world import GROUP_WALLS, obstacle_rgba
 
@@ -124,15 +125,28 @@ def open_recording(
     # The default properties hold the wall-clock start time; send only the name when that is off.
     rec = rr.RecordingStream(cfg.application_id, recording_id=rid, send_properties=cfg.log_wall_time)
     rec.set_log_time_enabled(cfg.log_wall_time)
-    rec.save(path, default_blueprint=blueprint)
+    # In memory, written by close_recording: rerun's own file sink logs a failed write (a full disk) and
+    # goes on, leaving a truncated file; Python's write raises, and atomic_path leaves nothing partial.
+    _PENDING[id(rec)] = (rec.memory_recording(), path)
+    if blueprint is not None:
+        rec.send_blueprint(blueprint, make_active=True, make_default=True)
     rec.send_recording_name(name)
     return rec
 
 
+_PENDING: dict[int, tuple[rr.MemoryRecording, Path]] = {}
+"""Open streams' in-memory sinks and file paths (by ``id`` of the stream)."""
+
+
 def close_recording(rec: rr.RecordingStream) -> None:
-    """Flush and close a stream; the file's footer (needed by ``RrdReader.store()``) is written here."""
+    """Flush and close a stream and write its file (through a temporary sibling and a rename), footer
+    included (``RrdReader.store()`` needs it)."""
+    memory, path = _PENDING.pop(id(rec))
     rec.flush()
+    data = memory.drain_as_bytes()
     rec.disconnect()
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def episode_blueprint(

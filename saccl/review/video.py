@@ -18,6 +18,7 @@ import imageio.v3 as iio
 import numpy as np
 
 from saccl.review.recorder import EpisodeRecorder
+from saccl.safeio import atomic_path
 
 __all__ = ["VIDEO_FORMATS", "VideoRecorder", "mp4_available", "write_video"]
 
@@ -48,13 +49,16 @@ def write_video(path: str | Path, frames: Sequence[np.ndarray], fps: float = 4.0
     if not fps > 0:
         raise ValueError(f"fps must be > 0, got {fps}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    if fmt == "gif":
-        # Pillow takes the frame time in ms (rounded to 10 ms by the format); loop=0 repeats forever.
-        iio.imwrite(path, np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
-    else:
-        with _Mp4Writer(path, fps) as w:
-            for f in frames:
-                w.append(f)
+    with atomic_path(path) as tmp:  # a failed write (a full disk) leaves no partial video
+        if fmt == "gif":
+            # Pillow takes the frame time in ms (rounded to 10 ms by the format); loop=0 repeats forever.
+            # Encoded in memory: a failed write to a file of Pillow's also fails again at exit, as a traceback.
+            data = iio.imwrite("<bytes>", np.stack(frames), extension=".gif", duration=1000.0 / fps, loop=0)
+            tmp.write_bytes(data)
+        else:
+            with _Mp4Writer(tmp, fps) as w:
+                for f in frames:
+                    w.append(f)
     return path
 
 

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
+from saccl.config import UserError
 from saccl.sim.world import GROUP_OBSTACLES, ROBOT_PREFIX
 
 EGL_HELP = (
@@ -28,7 +29,7 @@ TRAIL_RADIUS_M = 0.05  # about 2 px wide in a 480 px top-down frame of a 20 m ar
 _TRAIL_Z_M = 0.02  # just above the floor, below the robot
 
 
-class RenderError(RuntimeError):
+class RenderError(RuntimeError, UserError):
     """No OpenGL context could be made (EGL/OSMesa missing or misconfigured); the message names the fix."""
 
 
@@ -47,6 +48,11 @@ class WorldRenderer:
                 f"frame size {height}x{width} (height x width) px must be positive and fit the model's offscreen "
                 f"buffer {buf_h}x{buf_w}; raise <visual><global offwidth/offheight> in the MJCF for larger frames"
             )
+        from saccl.safeio import pop_invalid_gl_backend
+
+        problem = pop_invalid_gl_backend()  # a bad MUJOCO_GL removed at import: say so, not "no GL library"
+        if problem:
+            raise RenderError(f"cannot create a MuJoCo renderer: {problem}")
         try:
             self._renderer = mujoco.Renderer(model, height=height, width=width)
         except (
@@ -143,3 +149,12 @@ class WorldRenderer:
 
 def make_renderer(model: mujoco.MjModel, height: int = 480, width: int = 480) -> WorldRenderer:
     return WorldRenderer(model, height=height, width=width)
+
+
+def check_rendering() -> None:
+    """Make and close one small renderer: ``RenderError`` now, before a run or an evaluation writes anything,
+    rather than when the first frame is due."""
+    model = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><geom size='1' type='sphere'/></worldbody></mujoco>"
+    )
+    make_renderer(model, 8, 8).close()

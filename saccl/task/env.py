@@ -336,6 +336,8 @@ class RadSearchEnv(gym.Env):
 
     def step(self, action):
         self._require_reset()
+        if np.iscomplexobj(action):  # float64 would drop the imaginary part, with only a warning
+            raise ValueError(f"action must be real, got {np.asarray(action).tolist()}")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,), got {np.shape(action)}")

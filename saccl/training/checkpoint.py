@@ -40,7 +40,16 @@ from typing import Any
 
 import torch
 
-from saccl.evaluation.policy_file import POLICY_FORMAT, CheckpointError, read_pt, sha256, torch_load
+from saccl.evaluation.policy_file import (
+    ALLOWED_FILES,
+    LAYOUT_FORMAT,
+    MANIFEST,
+    POLICY_FORMAT,
+    CheckpointError,
+    read_pt,
+    torch_load,
+    verify_checkpoint,
+)
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -59,14 +68,8 @@ __all__ = [
 
 CHECKPOINT_FORMAT = "saccl-checkpoint-v1"
 """The format tag inside ``state.pt`` (its content; unchanged since v1)."""
-LAYOUT_FORMAT = "saccl-checkpoint-v2"
-"""The folder layout: checksummed manifest, pickle-free ``replay.pt``."""
 REPLAY_FILE = "replay.pt"
-MANIFEST = "manifest.json"
-ALLOWED_FILES = ("state.pt", "policy.pt", REPLAY_FILE)
 _PREFIX = "ckpt_"
-_MAX_MANIFEST_BYTES = 64 * 1024
-_MAX_PT_BYTES = 64 * 1024**3
 
 
 def checkpoint_root(run_dir: Path) -> Path:
@@ -300,74 +303,16 @@ def write_policy_file(obj: dict[str, Any], path: Path) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- reading
-def verify_checkpoint(ckpt: Path) -> dict[str, Any]:
-    """Check a checkpoint folder against its manifest; returns the manifest.
-
-    Raises:
-        CheckpointError: no or a malformed manifest (a v1 checkpoint), a file not listed in it (e.g. a
-            grafted TorchRL ``replay/`` folder), or a listed file missing, of the wrong size or checksum.
-    """
-    ckpt = Path(ckpt)
-    mpath = ckpt / MANIFEST
-    if not mpath.is_file():
-        if (ckpt / "replay").exists() or (ckpt / "state.pt").exists():
-            raise CheckpointError(
-                f"{ckpt}: a checkpoint of the old format (v1, no {MANIFEST}) is not loaded: its replay "
-                "folder is restored by TorchRL with pickle, which can run code; retrain, or resume from a "
-                "v2 checkpoint"
-            )
-        raise CheckpointError(f"{ckpt}: no {MANIFEST} (incomplete or not a saccl checkpoint)")
-    try:
-        if mpath.stat().st_size > _MAX_MANIFEST_BYTES:
-            raise ValueError("manifest too large")
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
-        files = manifest["files"]
-        if manifest.get("format") != LAYOUT_FORMAT or not isinstance(files, dict):
-            raise ValueError(f"format {str(manifest.get('format'))[:40]!r}")
-        for fname, entry in files.items():
-            if fname not in ALLOWED_FILES:
-                raise ValueError(f"lists an unexpected file {fname[:40]!r}")
-            if not (
-                isinstance(entry, dict)
-                and type(entry.get("bytes")) is int
-                and 0 <= entry["bytes"] <= _MAX_PT_BYTES
-                and isinstance(entry.get("sha256"), str)
-                and len(entry["sha256"]) == 64
-            ):
-                raise ValueError(f"bad entry for {fname}")
-        if "state.pt" not in files:
-            raise ValueError("no state.pt")
-    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError) as err:
-        raise CheckpointError(f"{mpath}: malformed manifest ({str(err)[:120]})") from None
-    present = {p.name for p in ckpt.iterdir()}
-    unexpected = sorted(present - set(files) - {MANIFEST})
-    if unexpected:
-        raise CheckpointError(
-            f"{ckpt}: unexpected entr{'y' if len(unexpected) == 1 else 'ies'} {', '.join(unexpected[:4])} "
-            "(not in the manifest); refusing to load anything else from a checkpoint"
-        )
-    for fname, entry in files.items():
-        p = ckpt / fname
-        if not p.is_file() or p.is_symlink():
-            raise CheckpointError(f"{p}: missing (listed in the manifest)")
-        size = p.stat().st_size
-        if size != entry["bytes"]:
-            raise CheckpointError(
-                f"{p}: truncated or padded ({size} bytes, the manifest says {entry['bytes']})"
-            )
-        if sha256(p) != entry["sha256"]:
-            raise CheckpointError(f"{p}: checksum mismatch (corrupt: bit flips or a modified file)")
-    return manifest
-
-
 def load_state(path: Path, expected_format: str = CHECKPOINT_FORMAT) -> dict[str, Any]:
     """``state.pt`` of a checkpoint folder, verified against its manifest first, or a ``.pt`` file
-    (``saccl.evaluation.policy_file.read_pt``: sidecar checked, ``weights_only``, finite); ``CheckpointError`` if not."""
+    (``saccl.evaluation.policy_file.read_pt``: its sidecar or its folder's manifest checked, ``weights_only``,
+    finite); ``CheckpointError`` if not."""
     path = Path(path)
-    if not path.is_dir():
-        return read_pt(path, expected_format)
-    verify_checkpoint(path)
-    return read_pt(path / "state.pt", expected_format)
+    folder, file = (path, path / "state.pt") if path.is_dir() else (path.parent, path)
+    if (folder / MANIFEST).is_file() or path.is_dir():
+        verify_checkpoint(folder)
+        return read_pt(file, expected_format, verified=True)
+    return read_pt(file, expected_format)
 
 
 def _check_counters(state: dict[str, Any], file: Path) -> None:

@@ -109,8 +109,11 @@ class MetricLogger:
                     writer.writeheader()
                 self._files[table] = f
                 self._writers[table] = writer
-            writer.writerow({k: _plain(v) for k, v in row.items()})
-            self._files[table].flush()
+            try:
+                writer.writerow({k: _plain(v) for k, v in row.items()})
+                self._files[table].flush()
+            except OSError as err:  # a write to an open file names none: name it (a full disk mid-run)
+                raise OSError(err.errno, err.strerror or str(err), str(self.dir / f"{table}.csv")) from None
         if self.tb is not None:
             for name, value in row.items():
                 if isinstance(value, bool):
@@ -169,10 +172,9 @@ class Progress:
 
     def __init__(self, cfg: Any, state: Any, learner: Any) -> None:
         self.cfg, self.counters, self.learner = cfg, state.counters, learner
+        self.state = state  # its update_interval: the sums behind the next updates.csv row, checkpointed
         self.timers = dict.fromkeys(self.TIMERS, 0.0)
         self.last_update: dict[str, float] = {}
-        self._sums: dict[str, float] = {}
-        self._n = 0
         self._t0 = time.perf_counter()
         self._elapsed0 = self.counters.elapsed_s
         self._steps0, self._updates0 = self.counters.env_steps, self.counters.updates
@@ -202,18 +204,20 @@ class Progress:
 
     def add_update(self, values: Mapping[str, float], beta: float | None) -> dict[str, Any] | None:
         """Accumulate one update's metrics; every ``log.update_every`` updates returns the row of means."""
+        interval = self.state.update_interval
+        sums = interval["sums"]
         for k, v in values.items():
-            self._sums[k] = self._sums.get(k, 0.0) + v
-        self._n += 1
+            sums[k] = sums.get(k, 0.0) + float(v)
+        interval["n"] += 1
         c = self.counters
         if c.updates % self.cfg.log.update_every:
             return None
         row = {
             "update": c.updates,
             "env_steps": c.env_steps,
-            **{k: v / self._n for k, v in self._sums.items()},
+            **{k: v / interval["n"] for k, v in sums.items()},
         }
-        self._sums, self._n = {}, 0
+        self.state.update_interval = {"sums": {}, "n": 0}
         if beta is not None:
             row["beta"] = beta
         self.last_update.update(row)

@@ -63,6 +63,8 @@ class TrainState:
         """Background validations submitted but not yet read: ``episode``, ``env_steps``, ``actor``."""
         self.in_flight: list[dict[str, Any]] = []
         """The collector process's submissions not yet returned: ``episode``, ``actor``, ``region``."""
+        self.update_interval: dict[str, Any] = {"sums": {}, "n": 0}
+        """Update metrics summed since the last ``updates.csv`` row (so a row that spans a resume is exact)."""
 
     @property
     def best_eval(self) -> dict[str, Any] | None:
@@ -85,6 +87,10 @@ class TrainState:
                 "recent_success": list(self.recent_success),
                 "recent_return": list(self.recent_return),
                 "evals": self.evals,
+                "update_interval": {
+                    "sums": dict(self.update_interval["sums"]),
+                    "n": self.update_interval["n"],
+                },
             },
             "background": {"pending_evals": self.pending_evals, "in_flight": self.in_flight},
             "rng": _rng_state(self.env_raw, rb),
@@ -118,6 +124,11 @@ class TrainState:
             self.recent_success.extend(state["stats"]["recent_success"])
             self.recent_return.extend(state["stats"]["recent_return"])
             self.evals = list(state["stats"]["evals"])
+            interval = state["stats"].get("update_interval", {"sums": {}, "n": 0})  # (older checkpoints)
+            self.update_interval = {
+                "sums": {str(k): float(v) for k, v in interval["sums"].items()},
+                "n": int(interval["n"]),
+            }
             background = state.get("background", {})  # (checkpoints from before the background workers)
             self.pending_evals = list(background.get("pending_evals", []))
             self.in_flight = [

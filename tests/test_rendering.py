@@ -176,3 +176,69 @@ def test_missing_gl_driver_raises_render_error_naming_the_packages():
     assert "RENDER_ERROR" in out.stdout, out.stdout + out.stderr
     for pkg in ("libegl1", "libopengl0", "libgl1-mesa-dri", "MUJOCO_GL=egl"):
         assert pkg in out.stdout
+
+
+def _script(args: list[str], gl: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, MUJOCO_GL=gl, PYTHONPATH=str(ROOT))
+    return subprocess.run(
+        [sys.executable, *args], env=env, cwd=cwd, capture_output=True, text=True, timeout=300
+    )
+
+
+def test_a_bad_mujoco_gl_stops_only_what_renders(tmp_path):
+    for script in ("eval/evaluate.py", "eval/make_testset.py", "train/sac.py"):
+        done = _script([str(ROOT / script), "--help"], "bogus", tmp_path)
+        assert done.returncode == 0 and "Traceback" not in done.stderr, (script, done.stderr[-500:])
+    done = _script(
+        [str(ROOT / "eval/make_testset.py"), "--scenario", "free", "--n", "2", "--out", "x.json"],
+        "bogus",
+        tmp_path,
+    )
+    assert done.returncode == 0 and (tmp_path / "x.json").is_file(), done.stderr[-500:]
+    video = [
+        str(ROOT / "eval/evaluate.py"),
+        "gradient",
+        "free",
+        "--limit",
+        "1",
+        "--out",
+        "out",
+        "--video",
+        "v",
+    ]
+    done = _script([*video, "--video-cases", "0"], "bogus", tmp_path)
+    assert done.returncode == 2 and done.stderr.strip().splitlines()[-1].startswith(
+        "error: --video: MUJOCO_GL=bogus"
+    )
+
+
+def test_no_gl_context_is_one_line_before_any_folder_exists(tmp_path):
+    # osmesa is a valid value; without libOSMesa no context can be made (this machine has EGL only).
+    import ctypes.util
+
+    if ctypes.util.find_library("OSMesa"):
+        pytest.skip("OSMesa is installed here")
+    video = [
+        str(ROOT / "eval/evaluate.py"),
+        "gradient",
+        "free",
+        "--limit",
+        "1",
+        "--out",
+        "out",
+        "--video",
+        "v",
+    ]
+    done = _script([*video, "--video-cases", "0"], "osmesa", tmp_path)
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr[-1000:]
+    assert (
+        done.stderr.strip()
+        .splitlines()[-1]
+        .startswith("error: cannot create a MuJoCo renderer (MUJOCO_GL=osmesa)")
+    )
+    train = [str(ROOT / "train/sac.py"), "--scenario", "free", "--episodes", "1", "--out", "runs"]
+    done = _script(
+        [*train, "--set", "log.record_every=1", "--set", "log.record_frames_every=1"], "osmesa", tmp_path
+    )
+    assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr[-1000:]
+    assert not any(tmp_path.iterdir())  # no output, video or run folder

@@ -117,7 +117,6 @@ def main(argv: list[str] | None = None) -> int:
     from saccl.config import ConfigError
     from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
     from saccl.evaluation.reports import summary_markdown, write_report
-    from saccl.review.recorder import RecordingEnvs
     from saccl.task.testset import load_testset
 
     try:
@@ -153,6 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         env_for_case = None
         recording = args.record is not None or args.video is not None or bool(args.video_cases)
         if recording:
+            from saccl.review.envs import RecordingEnvs  # rerun and imageio: only when recording
+
             env_for_case = RecordingEnvs(
                 loaded.env_config,
                 testset,

@@ -50,6 +50,16 @@ from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 import numpy as np
 import yaml
 
+from saccl.errors import ConfigError, UserError, join_path
+from saccl.safeio import (
+    MAX_FILE_BYTES,
+    atomic_write_text,
+    parse_json_bounded,
+    parse_yaml_bounded,
+    read_text_bounded,
+    short,
+)
+
 __all__ = [
     "Check",
     "ConfigError",
@@ -94,52 +104,11 @@ _INF_STRINGS = {
 
 
 # ---------------------------------------------------------------------------------------------- errors
-def join_path(prefix: str, path: str) -> str:
-    """``join_path("obstacles[1]", "size") == "obstacles[1].size"``; index parts attach without a dot."""
-    if not prefix:
-        return path
-    if not path:
-        return prefix
-    return prefix + path if path.startswith("[") else f"{prefix}.{path}"
-
-
-class UserError(Exception):
-    """Bad input, not a bug: a CLI reports it as one ``error:`` line with exit status 2. The errors of
-    the packages above the base (scenario sampling, replay, checkpoints) subclass it."""
-
-
-class ConfigError(ValueError, UserError):
-    """A config value is missing, unknown, of the wrong type or out of range.
-
-    ``path`` names the field (``"obstacles[1].size"``, empty for the top level), ``source`` the file it
-    came from (empty when not from a file), ``message`` the problem. ``str(err)`` joins all three.
-    """
-
-    def __init__(self, message: str, path: str = "", source: str = "") -> None:
-        self.message = message
-        self.path = path
-        self.source = source
-        super().__init__(self._text())
-
-    def _text(self) -> str:
-        path = self.path if len(self.path) <= 120 else self.path[:117] + "..."  # a 5,000-character --set key
-        return ": ".join(p for p in (self.source, path, self.message) if p)
-
-    def __str__(self) -> str:
-        return self._text()
-
-    def at(self, prefix: str) -> ConfigError:
-        """The same error one level deeper: ``path`` becomes ``prefix.path``."""
-        return ConfigError(self.message, join_path(prefix, self.path), self.source)
-
-    def in_file(self, source: str | Path) -> ConfigError:
-        """The same error, attributed to the file ``source``."""
-        return ConfigError(self.message, self.path, str(source))
+# ConfigError, UserError and join_path live in saccl.errors (below saccl.safeio, which raises them too).
 
 
 def _short_repr(value: Any, limit: int = 80) -> str:
     """A bounded repr (never renders the whole value: a huge or alias-expanded one would take minutes)."""
-    from saccl.safeio import short
 
     return short(value, limit)
 
@@ -537,8 +506,6 @@ def to_json(obj: Any, indent: int | None = 2, **dumps_kwargs: Any) -> str:
 
 def write_json(obj: Any, path: str | Path, indent: int | None = 2) -> Path:
     """Write ``to_json(obj)`` (plus a newline) to ``path`` atomically; the parent folder is created."""
-    from saccl.safeio import atomic_write_text
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, to_json(obj, indent) + "\n")
@@ -611,8 +578,6 @@ def _json_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
 
 
 def _parse_text(text: str, suffix: str, source: str) -> Any:
-    from saccl.safeio import parse_json_bounded, parse_yaml_bounded
-
     if suffix == ".json":
         try:
             return parse_json_bounded(text, source, object_pairs_hook=_json_pairs)
@@ -639,8 +604,6 @@ def load_file(path: str | Path, max_bytes: int | None = None) -> dict[str, Any]:
         raise ConfigError(
             f"unsupported file type {path.suffix!r}; use one of {', '.join(_SUFFIXES)}", source=str(path)
         )
-    from saccl.safeio import MAX_FILE_BYTES, read_text_bounded
-
     text = read_text_bounded(path, MAX_FILE_BYTES if max_bytes is None else max_bytes)
     data = _parse_text(text, suffix, str(path))
     if data is None:
@@ -663,8 +626,6 @@ def save_file(obj: Any, path: str | Path) -> Path:
         raise ConfigError(
             f"unsupported file type {path.suffix!r}; use one of {', '.join(_SUFFIXES)}", source=str(path)
         )
-    from saccl.safeio import atomic_write_text
-
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, text)  # a temporary sibling and a rename: never a half-written file
     return path
@@ -749,8 +710,6 @@ def _holds_nan(value: Any) -> bool:
 
 
 def _parse_override_value(text: str) -> Any:
-    from saccl.safeio import parse_yaml_bounded
-
     try:
         return parse_yaml_bounded(text, _Loader, "--set")
     except ConfigError as err:

@@ -41,6 +41,19 @@ def policies_dir() -> Path:
     return assets_dir() / "policies"
 
 
+def shipped_names(folder: Path | None = None) -> list[str]:
+    """Names of the shipped policies (those with a card)."""
+    folder = folder or policies_dir()
+    return sorted(p.stem for p in folder.glob("*.json")) if folder.is_dir() else []
+
+
+def shipped_policy(name: str, folder: Path | None = None) -> Path | None:
+    """The policy file of the shipped policy ``name``, or None if there is none of that name."""
+    folder = folder or policies_dir()
+    file = folder / f"{name}.pt"
+    return file if name in shipped_names(folder) and file.is_file() else None
+
+
 def scenes_dir() -> Path:
     """Shipped scene files: scenarios with their surveys (``assets/scenes/``, e.g. the paper's real scene)."""
     return assets_dir() / "scenes"

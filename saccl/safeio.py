@@ -33,7 +33,7 @@ from typing import Any
 
 import yaml
 
-from saccl.config import ConfigError, UserError
+from saccl.errors import ConfigError, UserError
 
 __all__ = [
     "MAX_DEPTH",

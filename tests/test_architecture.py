@@ -74,3 +74,71 @@ def test_the_checker_sees_lazy_imports(tmp_path):
     assert (
         layer_of("saccl.training.loop") > layer_of("saccl.evaluation.protocol") > layer_of("saccl.task.env")
     )
+
+
+def import_graph() -> dict[str, set[str]]:
+    """module -> the saccl modules it imports (lazy ones too; ``from pkg import sub`` counts as ``pkg.sub``)."""
+    names = {module_name(p) for p in MODULES}
+    graph: dict[str, set[str]] = {}
+    for path in MODULES:
+        me = module_name(path)
+        found = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found |= {a.name for a in node.names if a.name in names}
+            elif isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "saccl":
+                subs = {f"{node.module}.{a.name}" for a in node.names} & names
+                found |= subs or ({node.module} & names)
+        graph[me] = found - {me}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components with more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on: set[str] = set()
+    out: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+#: A package's ``__init__`` re-exports its modules, and a module may import the package's public names:
+#: Python resolves that order at import, so it is not counted as a cycle.
+def _without_package_inits(graph: dict[str, set[str]]) -> dict[str, set[str]]:
+    packages = {m for m in graph if any(o.startswith(m + ".") for o in graph)}
+    return {m: {o for o in deps if o not in packages} for m, deps in graph.items() if m not in packages}
+
+
+def test_no_import_cycles_between_modules_lazy_imports_included():
+    found = cycles(_without_package_inits(import_graph()))
+    assert not found, f"import cycles: {found}"
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]

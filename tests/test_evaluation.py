@@ -300,7 +300,7 @@ def test_trained_policy_adapter_is_deterministic_and_uses_the_saved_env_config(t
 # ---------------------------------------------------------------------------------------------- recording
 def test_record_writes_one_rrd_per_case_named_by_id(tmp_path):
     pytest.importorskip("saccl.review.recording")
-    from saccl.review.recorder import RecordingEnvs
+    from saccl.review.envs import RecordingEnvs
 
     ts = hand_set().subset([0, 1])
     envs = RecordingEnvs(None, ts, record_dir=tmp_path / "rrd", record_frames_every=0)
@@ -315,7 +315,7 @@ def test_record_writes_one_rrd_per_case_named_by_id(tmp_path):
 
 
 def test_video_flags_are_checked(tmp_path):
-    from saccl.review.recorder import RecordingEnvs
+    from saccl.review.envs import RecordingEnvs
 
     ts = hand_set()
     with pytest.raises(ConfigError, match="outside"):
@@ -326,7 +326,7 @@ def test_video_flags_are_checked(tmp_path):
 
 def test_video_of_chosen_cases(tmp_path):
     pytest.importorskip("saccl.review.video")
-    from saccl.review.recorder import RecordingEnvs
+    from saccl.review.envs import RecordingEnvs
 
     ts = hand_set().subset([0, 1])
     envs = RecordingEnvs(None, ts, video_dir=tmp_path / "vid", video_cases=[1], video_fps=4)

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from saccl.config import ConfigError
-from saccl.experiments.sweep import Job, SweepConfig, _command, job_state, plan
+from saccl.experiments.jobs import Job, SweepConfig, command, job_state, plan
 from saccl.training.checkpoint import list_checkpoints
 
 
@@ -22,10 +22,10 @@ def test_default_engine_command_and_order_are_unchanged():
     cfg = SweepConfig(scenarios=("fixed",), seeds={"saccl": 1, "saccl_belief": 1})
     assert cfg.engine == "subprocess"
     assert [j.name for j in plan(cfg)] == ["fixed__saccl_belief__0", "fixed__saccl__0"]
-    cmd = _command(cfg, Job("fixed", "saccl", 0), "new")
+    cmd = command(cfg, Job("fixed", "saccl", 0), "new")
     assert cmd[cmd.index("--threads") + 1] == "1"
     assert cmd[-2:] == ["--set", "checkpoint.every_episodes=100"]
-    assert _command(cfg, Job("fixed", "saccl", 0), "partial")[-2:] == [
+    assert command(cfg, Job("fixed", "saccl", 0), "partial")[-2:] == [
         "--resume",
         str(cfg.runs_dir / "fixed__saccl__0"),
     ]
@@ -322,7 +322,7 @@ def test_the_committed_grid_holds_only_finished_runs_of_its_budget():
     import subprocess
 
     from saccl.evaluation.policy_file import read_policy
-    from saccl.experiments.sweep import ROOT, check_budgets
+    from saccl.experiments.jobs import ROOT, check_budgets
 
     cfg = SweepConfig()
     assert cfg.runs_dir == Path("eval/ablation")

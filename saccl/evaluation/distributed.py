@@ -98,7 +98,7 @@ class _Worker:
         set_single_thread()
         self.testset, self.config = testset, config
         if record.active:
-            from saccl.review.recorder import RecordingEnvs
+            from saccl.review.envs import RecordingEnvs
 
             self.envs: Any = RecordingEnvs(
                 self.loaded.env_config,

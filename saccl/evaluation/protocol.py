@@ -101,7 +101,7 @@ def load_policy(
         return LoadedPolicy(
             baselines.make_baseline(text, seed=seed, arena_m=arena_m), text, None, f"baseline:{text}"
         )
-    from saccl.evaluation.shipped import shipped_names, shipped_policy
+    from saccl.paths import shipped_names, shipped_policy
 
     path, label = Path(name_or_path), None
     if not path.exists() and shipped_policy(text) is not None:

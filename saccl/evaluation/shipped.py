@@ -24,6 +24,7 @@ from typing import Any
 
 from saccl import paths
 from saccl.config import ConfigError, load_file, write_json
+from saccl.paths import shipped_names, shipped_policy
 from saccl.provenance import commit_date
 from saccl.safeio import safe_name
 
@@ -41,19 +42,6 @@ __all__ = [
 CARD_FORMAT = "saccl-policy-card-v1"
 _CARD_KEYS = ("format", "name", "policy_file", "sha256", "trained", "scores", "shipped")
 _SCORE_KEYS = ("success_rate", "mean_error_m", "median_error_m", "mean_steps", "mean_path_length_m")
-
-
-def shipped_names(folder: Path | None = None) -> list[str]:
-    """Names of the shipped policies (those with a card)."""
-    folder = folder or paths.policies_dir()
-    return sorted(p.stem for p in folder.glob("*.json")) if folder.is_dir() else []
-
-
-def shipped_policy(name: str, folder: Path | None = None) -> Path | None:
-    """The policy file of the shipped policy ``name``, or None if there is none of that name."""
-    folder = folder or paths.policies_dir()
-    file = folder / f"{name}.pt"
-    return file if name in shipped_names(folder) and file.is_file() else None
 
 
 def card_path(name: str, folder: Path | None = None) -> Path:

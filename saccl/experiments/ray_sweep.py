@@ -1,6 +1,6 @@
 """The ablation sweep on Ray: each (scenario, variant, seed) one Ray task of ``SweepConfig.num_cpus`` CPUs.
 
-A task runs exactly the subprocess engine's ``train/sac.py`` command (``sweep._command``): a fresh run, or
+A task runs exactly the subprocess engine's ``train/sac.py`` command (``jobs.command``): a fresh run, or
 ``--resume`` when the run directory holds a checkpoint, the state being read *when the task starts*. So a
 task that dies (its worker SIGKILLed, its node lost, the trainer crashing) is retried by Ray
 (``max_retries``, ``retry_exceptions``) and the retry resumes from the last checkpoint; at most
@@ -23,12 +23,12 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from saccl.experiments.sweep import (
+from saccl.experiments.jobs import (
     ROOT,
     Job,
     SweepConfig,
-    _command,
     clear_new_run,
+    command,
     job_state,
     on_parent_death,
     plan,
@@ -68,7 +68,7 @@ def train_job(cfg: SweepConfig, job: Job) -> tuple[str, int, str]:
         logf.write(f"[sweep:ray] {'resume' if state == 'partial' else 'start'} {job.name}\n".encode())
         logf.flush()
         proc = subprocess.Popen(
-            _command(cfg, job, state, threads=cfg.num_cpus),
+            command(cfg, job, state, threads=cfg.num_cpus),
             stdout=logf,
             stderr=subprocess.STDOUT,
             env=env,

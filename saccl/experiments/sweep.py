@@ -20,231 +20,27 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from types import MappingProxyType
-from typing import Any
 
-from saccl.config import ConfigError
-from saccl.safeio import RunLock, RunLockedError
-from saccl.training.checkpoint import checkpoint_episode, list_checkpoints
+from saccl.experiments.jobs import (
+    ROOT,
+    Job,
+    SweepConfig,
+    check_budgets,
+    clear_new_run,
+    command,
+    job_state,
+    on_parent_death,
+    plan,
+)
+from saccl.experiments.ray_sweep import run_sweep_ray
 
 __all__ = ["Job", "SweepConfig", "check_budgets", "job_state", "plan", "run_sweep"]
-
-ROOT = Path(__file__).resolve().parents[2]
-TRAIN_SCRIPT = ROOT / "train" / "sac.py"
-
-#: Seeds per variant: at least 3 for the paper's method and ours, 2 for the other ablations (issue #15).
-DEFAULT_SEEDS: Mapping[str, int] = MappingProxyType(
-    {"saccl": 3, "sac_lstm": 2, "sac_cl": 2, "sac": 2, "saccl_belief": 3}
-)
-
-
-FIRST = "saccl_belief"
-
-
-@dataclass(frozen=True)
-class SweepConfig:
-    """The grid and its budget (identical for every job)."""
-
-    scenarios: tuple[str, ...] = ("fixed", "unknown", "free")
-    """Training scenarios, in the order they are run."""
-    seeds: Mapping[str, int] = field(default_factory=lambda: dict(DEFAULT_SEEDS))
-    """Variant -> number of seeds (0 .. n-1), in the order the variants are run within a seed."""
-    episodes: int = 3000
-    """Episode budget per job (the paper's stabilisation point)."""
-    max_wall_clock_s: float = 7200.0
-    """Wall-clock budget per job, s (the same for all; counted across resumes)."""
-    runs_dir: Path = Path("eval/ablation")
-    """Parent of the run directories. The default is committed: a finished run's small results are kept in
-    git (its ``.gitignore`` leaves out checkpoints, snapshots and logs), so the grid grows across machines
-    whose disks do not last; a run stopped part-way starts over on a fresh clone."""
-    parallel: int = 2
-    """Jobs at once (one core each)."""
-    checkpoint_every: int = 100
-    """Episodes between checkpoints: at most this much is retrained after a stop."""
-    engine: str = "subprocess"
-    """``subprocess`` (``parallel`` local processes) or ``ray`` (one Ray task per job)."""
-    num_cpus: int = 1
-    """Ray engine: CPUs per job (also its trainer's ``--threads``)."""
-    max_retries: int = 3
-    """Ray engine: retries of a job whose task died or whose trainer failed (each resumes)."""
-    overrides: Mapping[str, Any] = field(default_factory=dict)
-    """Extra dotted ``TrainConfig`` overrides for every job (``--set``), e.g. small networks for a smoke run;
-    the same for all, so the budgets stay equal."""
-
-    def __post_init__(self) -> None:
-        from saccl.task.catalog import builtin_scenarios
-        from saccl.training import VARIANTS
-
-        if not self.scenarios:
-            raise ConfigError("no scenario given", "scenarios")
-        builtin = builtin_scenarios()
-        unknown = [s for s in self.scenarios if s not in builtin and not Path(s).is_file()]
-        if unknown:
-            raise ConfigError(
-                f"unknown scenario(s) {unknown}; valid: {', '.join(builtin)} or a scenario .yaml file",
-                "scenarios",
-            )
-        bad = [v for v in self.seeds if v not in VARIANTS]
-        if bad:
-            raise ConfigError(f"unknown variant(s) {bad}; valid: {', '.join(VARIANTS)}", "seeds")
-        if any(n < 0 for n in self.seeds.values()):
-            raise ConfigError("seed counts must be >= 0", "seeds")
-        if self.episodes < 1:
-            raise ConfigError(f"must be >= 1, got {self.episodes}", "episodes")
-        if not self.max_wall_clock_s > 0:
-            raise ConfigError(f"must be > 0, got {self.max_wall_clock_s}", "max_wall_clock_s")
-        if self.parallel < 1:
-            raise ConfigError(f"must be >= 1, got {self.parallel}", "parallel")
-        if self.engine not in ("subprocess", "ray"):
-            raise ConfigError(f"must be 'subprocess' or 'ray', got {self.engine!r}", "engine")
-        if self.num_cpus < 1:
-            raise ConfigError(f"must be >= 1, got {self.num_cpus}", "num_cpus")
-        if self.max_retries < 0:
-            raise ConfigError(f"must be >= 0, got {self.max_retries}", "max_retries")
-
-    def planned_config(self, variant: str) -> Any:
-        """The ``TrainConfig`` a job of ``variant`` trains with: the defaults, the variant's flags, this
-        sweep's budget and ``overrides`` (the scenario and seed aside)."""
-        from saccl.training.config import make_config
-
-        budget = {"episodes": self.episodes, "max_wall_clock_s": self.max_wall_clock_s}
-        return make_config(overrides={**self.overrides, **budget}, variant=variant)
-
-
-@dataclass(frozen=True)
-class Job:
-    scenario: str
-    variant: str
-    seed: int
-
-    @property
-    def name(self) -> str:
-        scenario = Path(self.scenario).stem if self.scenario.endswith((".yaml", ".yml")) else self.scenario
-        return f"{scenario}__{self.variant}__{self.seed}"
-
-
-def plan(cfg: SweepConfig) -> list[Job]:
-    """Every job of the grid, in run order: first seed 0 of ``FIRST`` in every scenario (the default
-    method, cheap: it stops early; its runs are the shipped policies), then seed by seed: seed 0 of every
-    variant in every scenario before any seed 1, so every ordering of the paper is tested as soon as it can be."""
-    jobs = []
-    for seed in range(max(cfg.seeds.values(), default=0)):
-        for scenario in cfg.scenarios:
-            jobs += [Job(scenario, v, seed) for v, n in cfg.seeds.items() if seed < n]
-    return sorted(jobs, key=lambda j: not (j.variant == FIRST and j.seed == 0))  # stable: keeps the rest
-
-
-def job_state(run_dir: Path) -> str:
-    """``done`` (a finished run), ``partial`` (a checkpoint to resume) or ``new``.
-
-    A run resumed past an earlier finish (``--resume RUN --episodes N``) and stopped before its new end is
-    ``partial``: its newest checkpoint is later than the episode its summary and policy.pt describe.
-    """
-    # Complete checkpoints only: a ``ckpt_*.tmp`` left by a kill mid-write holds nothing to resume.
-    ckpts = list_checkpoints(run_dir)
-    summary = run_dir / "summary.json"
-    if summary.is_file() and (run_dir / "policy.pt").is_file():
-        try:
-            data = json.loads(summary.read_text())
-            reason, episodes = str(data.get("stop_reason", "")), int(data.get("episodes", -1))
-        except (OSError, ValueError, TypeError):
-            reason, episodes = "", -1
-        newest = max((checkpoint_episode(c) for c in ckpts), default=-1)
-        if reason and not reason.startswith("signal") and episodes >= newest:
-            return "done"
-    return "partial" if ckpts else "new"
-
-
-def on_parent_death(sig: signal.Signals) -> Callable[[], None] | None:
-    """A ``preexec_fn`` that has the child get ``sig`` when the process that started it dies (Linux's
-    ``PR_SET_PDEATHSIG``); None elsewhere."""
-    if not sys.platform.startswith("linux"):
-        return None
-
-    def arm() -> None:  # pragma: no cover - runs in the child between fork and exec
-        import ctypes
-
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, sig)
-
-    return arm
-
-
-def clear_new_run(run_dir: Path, log: Callable[[str], None]) -> bool:
-    """Delete the folder of a ``new`` job (killed before its first checkpoint: nothing to keep) so that it
-    can start over; False (and a log line) if a training process holds its lock: it is live, skip it."""
-    if not run_dir.exists():
-        return True
-    try:
-        with RunLock(run_dir):
-            shutil.rmtree(run_dir)
-    except RunLockedError as err:
-        log(f"[sweep] skip {run_dir.name}: {err}")
-        return False
-    return True
-
-
-def check_budgets(cfg: SweepConfig) -> None:
-    """Every run of the grid that exists is this job's (scenario, variant, seed) and was (or is being)
-    trained with the sweep's budget and overrides, so a table over them compares equal budgets. Raises
-    ``ConfigError`` naming the first that is not."""
-    from saccl.config import load_file
-    from saccl.training.config import get_field, saved_config
-
-    for job in plan(cfg):
-        config = cfg.runs_dir / job.name / "config.yaml"
-        if not config.is_file():
-            continue
-        try:
-            saved = saved_config(load_file(config))
-        except ConfigError as err:
-            raise err.in_file(config) from None
-        same_scenario = saved.scenario == job.scenario or (
-            Path(job.scenario).is_file() and Path(saved.scenario).resolve() == Path(job.scenario).resolve()
-        )
-        if not same_scenario or saved.variant != job.variant or saved.seed != job.seed:
-            raise ConfigError(
-                f"{config.parent}: holds a run of {saved.scenario!r} / {saved.variant!r} / seed "
-                f"{saved.seed!r}, not this job's {job.scenario!r} / {job.variant!r} / seed {job.seed} "
-                "(two scenario files with the same name?); use another --runs-dir",
-                "runs_dir",
-            )
-        planned = cfg.planned_config(job.variant)
-        for key in ("episodes", "max_wall_clock_s", *cfg.overrides):
-            got, want = get_field(saved, key), get_field(planned, key)
-            if got != want:
-                raise ConfigError(
-                    f"{config.parent}: trained with {key}={got!r}, the sweep's is {want!r}; every run of a "
-                    "grid has the same budget (use another --runs-dir, or the run's own budget)",
-                    "runs_dir",
-                )
-
-
-def _command(cfg: SweepConfig, job: Job, state: str, threads: int = 1) -> list[str]:
-    run_dir = cfg.runs_dir / job.name
-    if state == "partial":
-        return [sys.executable, str(TRAIN_SCRIPT), "--resume", str(run_dir)]
-    return [
-        sys.executable,
-        str(TRAIN_SCRIPT),
-        "--scenario", job.scenario,
-        "--variant", job.variant,
-        "--seed", str(job.seed),
-        "--episodes", str(cfg.episodes),
-        "--wall-clock-s", str(cfg.max_wall_clock_s),
-        "--threads", str(threads),
-        "--out", str(cfg.runs_dir),
-        "--run-name", job.name,
-        "--set", f"checkpoint.every_episodes={cfg.checkpoint_every}",
-        *[arg for k, v in cfg.overrides.items() for arg in ("--set", f"{k}={json.dumps(v)}")],
-    ]  # fmt: skip
 
 
 def run_sweep(
@@ -259,8 +55,6 @@ def run_sweep(
     cfg = dataclasses.replace(cfg, runs_dir=cfg.runs_dir.resolve())  # the trainers run in ROOT
     check_budgets(cfg)
     if cfg.engine == "ray":
-        from saccl.experiments.ray_sweep import run_sweep_ray
-
         return run_sweep_ray(cfg, address=address, log=log)
     cfg.runs_dir.mkdir(parents=True, exist_ok=True)
     pending = [j for j in plan(cfg) if job_state(cfg.runs_dir / j.name) != "done"]
@@ -287,7 +81,7 @@ def run_sweep(
                 logf = open(cfg.runs_dir / f"{job.name}.log", "ab")  # noqa: SIM115 (closed on exit)
                 log(f"[sweep] {'resume' if state == 'partial' else 'start'} {job.name}")
                 proc = subprocess.Popen(
-                    _command(cfg, job, state),
+                    command(cfg, job, state),
                     stdout=logf,
                     stderr=subprocess.STDOUT,
                     env=env,

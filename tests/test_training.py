@@ -3,6 +3,7 @@
 import csv
 import hashlib
 import importlib.util
+import io
 import json
 import math
 import os
@@ -310,9 +311,11 @@ def reseal(ckpt: Path) -> None:
 
 
 def load_state_dict_config(raw: bytes, tmp_path: Path) -> dict:
-    copy = tmp_path / "copy.pt"
-    copy.write_bytes(raw)
-    return load_state(copy)["config"]
+    import torch
+
+    return torch.load(io.BytesIO(raw), weights_only=True)[
+        "config"
+    ]  # the test's own bytes: no checksum to check
 
 
 def _cli():

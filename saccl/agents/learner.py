@@ -2,8 +2,8 @@
 
 ``make_learner(agent_cfg, sac_cfg, actor, observation_spec, action_spec)`` returns one of two learners with
 the same interface, ``update(batch) -> metrics``, ``alpha``, ``state_dict()`` and ``load_state_dict()``.
-``bind_replay(rb, beta_scheduler)`` makes ``update`` also write the batch's TD errors back as PER priorities
-and step the PER beta schedule, so one call is the whole gradient step:
+``update`` writes the batch's TD errors into ``batch["td_error"]``; the training loop writes them back to the
+replay as PER priorities (``saccl.agents.replay.update_priorities``) and steps the beta schedule itself:
 
 - ``Learner`` (feed-forward actors): one fused SAC step written on torch primitives. The twin critics are
   one ensemble MLP (``TwinQ``: weights stacked ``[2, out, in]``, evaluated with ``baddbmm``), the batch
@@ -43,12 +43,10 @@ import torch
 import torch.nn.functional as F
 from tensordict import TensorDictBase
 from torch import nn
-from torchrl.data import TensorDictReplayBuffer, TensorSpec
-from torchrl.data.replay_buffers.scheduler import LinearScheduler
+from torchrl.data import TensorSpec
 from torchrl.modules import ProbabilisticActor, set_recurrent_mode
 from torchrl.modules.distributions.utils import safetanh_noeps
 
-from saccl.agents.replay import update_priorities
 from saccl.agents.sac import (
     ACTIVATIONS,
     AgentConfig,
@@ -109,17 +107,10 @@ class TwinQ(nn.Module):
 
 
 class _UpdateStep:
-    """``update(batch)``: the learner's gradient step, then the replay's bookkeeping once ``bind_replay`` ran."""
-
-    _rb: TensorDictReplayBuffer | None = None
-    _beta: LinearScheduler | None = None
-
-    def bind_replay(self, rb: TensorDictReplayBuffer, beta_scheduler: LinearScheduler | None) -> None:
-        """Write each batch's TD errors back to ``rb`` as priorities and step ``beta_scheduler`` (PER)."""
-        self._rb, self._beta = rb, beta_scheduler
+    """``update(batch)``: the learner's gradient step."""
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
-        """One gradient step on ``batch`` (writes ``batch["td_error"]``), then the PER priorities and beta.
+        """One gradient step on ``batch`` (writes ``batch["td_error"]``, which PER's priorities take).
 
         Args:
             batch: a sampled batch with ``observation``, ``action``, ``("next", "observation" | "reward" |
@@ -127,17 +118,9 @@ class _UpdateStep:
 
         Returns:
             ``loss_qvalue``, ``loss_actor``, ``loss_alpha``, ``alpha``, ``entropy``, ``td_error`` (mean of the
-            finite errors), ``skipped`` (1.0 when the total loss was not finite and no step was taken), and
-            once bound to a buffer ``nonfinite_td`` (TD errors replaced before the priority update) and, with
-            PER, ``beta``.
+            finite errors) and ``skipped`` (1.0 when the total loss was not finite and no step was taken).
         """
-        out = self._step(batch)
-        if self._rb is not None:
-            out["nonfinite_td"] = float(update_priorities(self._rb, batch))
-        if self._beta is not None:
-            self._beta.step()
-            out["beta"] = float(self._rb.sampler.beta)
-        return out
+        return self._step(batch)
 
     def _step(self, batch: TensorDictBase) -> dict[str, float]:
         raise NotImplementedError

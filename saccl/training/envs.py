@@ -9,6 +9,7 @@ m), ``path_length_m``, ``collisions`` and the reward terms (``("reward_terms", n
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -89,13 +90,21 @@ def make_env(
     _, info = raw.reset(seed=seed)
     base = GymWrapper(raw if wrap is None else wrap(raw), device=device)
     base.set_info_dict_reader(_InfoReader(tuple(info["reward_terms"]), device=device))
-    return TransformedEnv(base, Compose(InitTracker(), StepCounter(), DoubleToFloat(), RewardSum()))
+    env = TransformedEnv(base, Compose(InitTracker(), StepCounter(), DoubleToFloat(), RewardSum()))
+    _RAW[env] = raw
+    return env
+
+
+_RAW: weakref.WeakKeyDictionary[EnvBase, RadSearchEnv] = weakref.WeakKeyDictionary()
+"""The ``RadSearchEnv`` of every env ``make_env`` built (so nothing reaches into TorchRL's private ``_env``)."""
 
 
 def raw_env(env: EnvBase) -> RadSearchEnv:
-    """The ``RadSearchEnv`` inside a TorchRL env built by ``make_env``."""
-    base = env.base_env if isinstance(env, TransformedEnv) else env
-    return base._env.unwrapped
+    """The ``RadSearchEnv`` inside a TorchRL env built by ``make_env`` (where the curriculum sets regions)."""
+    try:
+        return _RAW[env]
+    except KeyError:
+        raise TypeError(f"not an env built by saccl.training.envs.make_env: {type(env).__name__}") from None
 
 
 class EpisodeRecording:

@@ -28,7 +28,13 @@ from tensordict import TensorDictBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from saccl.agents.learner import make_learner
-from saccl.agents.replay import EPISODE_KEY, make_beta_scheduler, make_replay_buffer, require_segment_tree
+from saccl.agents.replay import (
+    EPISODE_KEY,
+    make_beta_scheduler,
+    make_replay_buffer,
+    require_segment_tree,
+    update_priorities,
+)
 from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
 from saccl.config import ConfigError, to_dict, write_json
 from saccl.evaluation.policy_file import read_policy
@@ -92,7 +98,6 @@ def build(cfg: TrainConfig, run: OpenRun, scenario: Scenario) -> tuple[Parts, Tr
         device=device,
     )
     beta_scheduler = make_beta_scheduler(cfg.replay, rb)
-    learner.bind_replay(rb, beta_scheduler)  # each update also writes the PER priorities and steps beta
     store_keys: list[Any] = ["observation", "action", "is_init", EPISODE_KEY]
     store_keys += [("next", k) for k in ("observation", "reward", "done", "terminated", "truncated")]
     if lstm is not None:
@@ -267,11 +272,16 @@ class _Loop:
 
     # ------------------------------------------------------------------------------------------ steps
     def update(self) -> None:
-        values = self.p.learner.update(self.p.rb.sample())  # also writes the PER priorities, steps beta
-        c = self.s.counters
+        """Sample, take one gradient step, write the batch's TD errors back as priorities, step PER's beta."""
+        rb, beta_scheduler, c = self.p.rb, self.s.beta_scheduler, self.s.counters
+        batch = rb.sample()
+        values = self.p.learner.update(batch)
+        c.nonfinite_td += update_priorities(rb, batch)  # (PER only)
+        beta = None
+        if beta_scheduler is not None:
+            beta_scheduler.step()
+            beta = float(rb.sampler.beta)
         c.skipped_updates += int(values.pop("skipped"))
-        c.nonfinite_td += int(values.pop("nonfinite_td"))
-        beta = values.pop("beta", None)
         c.updates += 1
         row = self.progress.add_update(values, beta)
         if row is not None:

@@ -3,7 +3,8 @@
 Importing the package registers the Gymnasium environments:
 
 - ``saccl/RadSearch-v0`` (pass ``scenario=`` a built-in name, a file path or a Scenario),
-- ``saccl/RadSearch-free-v0``, ``saccl/RadSearch-fixed-v0``, ``saccl/RadSearch-unknown-v0``, ``saccl/RadSearch-sites-v0``.
+- ``saccl/RadSearch-free-v0``, ``saccl/RadSearch-fixed-v0``, ``saccl/RadSearch-unknown-v0``, ``saccl/RadSearch-sites-v0``,
+  ``saccl/RadSearch-world-v0`` (a site family: the site is drawn per episode).
 
 The episode length comes from the scenario (or the replayed case), so no TimeLimit wrapper is added.
 """
@@ -18,7 +19,7 @@ pop_invalid_gl_backend()  # a MUJOCO_GL that mujoco rejects at import would stop
 
 __version__ = "0.1.0"
 
-BUILTIN_SCENARIOS = ("free", "fixed", "unknown", "sites")
+BUILTIN_SCENARIOS = ("free", "fixed", "unknown", "sites", "world")
 _ENTRY = "saccl.task.env:RadSearchEnv"
 
 

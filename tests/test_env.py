@@ -32,7 +32,7 @@ def free_case(source=(10.0, 18.0), start=(10.0, 2.0), yaw=math.pi / 2, **kw):
     return Case(**d)
 
 
-@pytest.mark.parametrize("name", ["free", "fixed", "unknown"])
+@pytest.mark.parametrize("name", ["free", "fixed", "unknown", "world"])
 def test_check_env_passes(name):
     env = gym.make(f"saccl/RadSearch-{name}-v0")
     check_env(env.unwrapped, skip_render_check=True)

@@ -205,7 +205,8 @@ class TrainConfig:
     """Everything one training run needs; saved as ``config.yaml`` in the run directory."""
 
     scenario: str = "fixed"
-    """Built-in scenario name (free, fixed, unknown) or a path to a scenario file."""
+    """Built-in scenario or site-family name (free, fixed, unknown, sites, sites_mix, world) or a path to a
+    scenario or family file."""
     variant: Variant = "saccl_belief"
     """Which method: sac, sac_cl, sac_lstm, saccl (the paper's), saccl_belief (the default: saccl with the
     belief observation; see ``VARIANTS``), or custom (flags set freely)."""

@@ -178,6 +178,10 @@ def test_missing_gl_driver_raises_render_error_naming_the_packages():
         assert pkg in out.stdout
 
 
+VIDEO = [str(ROOT / "eval/evaluate.py"), "gradient", "free", "--limit", "1", "--out", "out", "--video", "v"]
+VIDEO += ["--video-cases", "0"]
+
+
 def _script(args: list[str], gl: str, cwd: Path) -> subprocess.CompletedProcess:
     env = dict(os.environ, MUJOCO_GL=gl, PYTHONPATH=str(ROOT))
     return subprocess.run(
@@ -195,18 +199,7 @@ def test_a_bad_mujoco_gl_stops_only_what_renders(tmp_path):
         tmp_path,
     )
     assert done.returncode == 0 and (tmp_path / "x.json").is_file(), done.stderr[-500:]
-    video = [
-        str(ROOT / "eval/evaluate.py"),
-        "gradient",
-        "free",
-        "--limit",
-        "1",
-        "--out",
-        "out",
-        "--video",
-        "v",
-    ]
-    done = _script([*video, "--video-cases", "0"], "bogus", tmp_path)
+    done = _script(VIDEO, "bogus", tmp_path)
     assert done.returncode == 2 and done.stderr.strip().splitlines()[-1].startswith(
         "error: --video: MUJOCO_GL=bogus"
     )
@@ -218,18 +211,7 @@ def test_no_gl_context_is_one_line_before_any_folder_exists(tmp_path):
 
     if ctypes.util.find_library("OSMesa"):
         pytest.skip("OSMesa is installed here")
-    video = [
-        str(ROOT / "eval/evaluate.py"),
-        "gradient",
-        "free",
-        "--limit",
-        "1",
-        "--out",
-        "out",
-        "--video",
-        "v",
-    ]
-    done = _script([*video, "--video-cases", "0"], "osmesa", tmp_path)
+    done = _script(VIDEO, "osmesa", tmp_path)
     assert done.returncode == 2 and "Traceback" not in done.stderr, done.stderr[-1000:]
     assert (
         done.stderr.strip()

@@ -168,6 +168,7 @@ class _Loop:
     ) -> None:
         self.cfg, self.run_dir, self.p, self.s = cfg, run_dir, parts, state
         self.writer = new_writer()  # this session's checkpoints (see save_checkpoint)
+        self.code_commit = source_commit()  # the code this session runs (the tree may move on meanwhile)
         c = state.counters
         self.logger = MetricLogger(
             run_dir,
@@ -450,7 +451,7 @@ class _Loop:
             "scenario": cfg.scenario,
             "variant": cfg.variant,
             "seed": cfg.seed,
-            "code_commit": source_commit(),
+            "code_commit": self.code_commit,
             "machine": machine_description(),
             "stop_reason": stop_reason,
             "early_stopped": stop_reason in ("target_success", "wall_clock"),

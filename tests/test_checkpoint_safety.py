@@ -360,3 +360,27 @@ def test_a_full_disk_during_evaluation_outputs_is_one_line_and_leaves_no_partial
     assert "Traceback" not in done.stderr
     written = [p for d in (out, video, record) if d.exists() for p in d.iterdir()]
     assert all(p.stat().st_size > 0 and ".tmp" not in p.name for p in written), written
+
+
+def test_a_full_disk_for_the_metrics_is_one_line_naming_the_file(tiny, tmp_path):
+    """The metrics CSVs and TensorBoard events fill up first (RLIMIT_FSIZE 4 kB, no checkpoints): one line
+    that names the file, and no traceback from TensorBoard's writer thread."""
+    out = tmp_path / "runs"
+    cmd = [PY, str(ROOT / "train" / "sac.py"), "--scenario", str(tiny), "--episodes", "30", "--out", str(out)]
+    cmd += [
+        "--set",
+        "checkpoint.every_episodes=0",
+        "--set",
+        "log.update_every=1",
+        "--set",
+        "log.progress=false",
+    ]
+    cmd += ["--set", "agent.hidden_sizes=[16,16]", "--set", "sac.batch_size=32", "--set", "eval.n_cases=2"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    done = subprocess.run(
+        cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300, preexec_fn=_file_size_limit(4096)
+    )
+    assert done.returncode == 2, done.stderr[-2000:]
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: ") and "too large" in last and str(out) in last, last
+    assert "Traceback" not in done.stderr, done.stderr[-2000:]

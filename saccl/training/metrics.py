@@ -11,6 +11,7 @@ purges events past the checkpoint's step, so a resumed run leaves one consistent
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import time
@@ -115,25 +116,35 @@ class MetricLogger:
             except OSError as err:  # a write to an open file names none: name it (a full disk mid-run)
                 raise OSError(err.errno, err.strerror or str(err), str(self.dir / f"{table}.csv")) from None
         if self.tb is not None:
+            scalars = {}
             for name, value in row.items():
                 if isinstance(value, bool):
                     value = float(value)
-                if isinstance(value, (int, float)) and math.isfinite(value):
-                    tag = name if "/" in name or prefix is None else f"{prefix}/{name}"
-                    self.tb.add_scalar(tag, value, step)
+                scalars[name if "/" in name or prefix is None else f"{prefix}/{name}"] = value
+            self.scalars(scalars, step)
 
     def scalars(self, values: Mapping[str, float], step: int) -> None:
         """TensorBoard only (e.g. ``time/*``)."""
         if self.tb is not None:
-            for tag, value in values.items():
-                if isinstance(value, (int, float)) and math.isfinite(value):
-                    self.tb.add_scalar(tag, value, step)
+            with self._tb_errors():
+                for tag, value in values.items():
+                    if isinstance(value, (int, float)) and math.isfinite(value):
+                        self.tb.add_scalar(tag, value, step)
+
+    @contextlib.contextmanager
+    def _tb_errors(self):
+        """TensorBoard's writer thread fails on a full disk, and the next call re-raises it naming no file."""
+        try:
+            yield
+        except OSError as err:
+            raise OSError(err.errno, err.strerror or str(err), self.tb.log_dir) from None
 
     def flush(self) -> None:
         for f in self._files.values():
             f.flush()
         if self.tb is not None:
-            self.tb.flush()
+            with self._tb_errors():
+                self.tb.flush()
 
     def close(self) -> None:
         for f in self._files.values():
@@ -141,7 +152,8 @@ class MetricLogger:
         self._files.clear()
         self._writers.clear()
         if self.tb is not None:
-            self.tb.close()
+            with self._tb_errors():
+                self.tb.close()
             self.tb = None
 
 

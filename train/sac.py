@@ -172,7 +172,15 @@ def main(argv: list[str] | None = None) -> int:
     thread_errors: list[BaseException] = []
     # TensorBoard writes from a thread of its own: on a full disk it would print a traceback there; the
     # main thread's next write fails too and names its file, so keep the thread's error for the end.
-    threading.excepthook = lambda hook: thread_errors.append(hook.exc_value)
+    default_hook = threading.excepthook
+
+    def keep_os_errors(hook: threading.ExceptHookArgs) -> None:
+        if isinstance(hook.exc_value, OSError):
+            thread_errors.append(hook.exc_value)
+        else:  # a bug in a thread is still reported in full
+            default_hook(hook)
+
+    threading.excepthook = keep_os_errors
 
     try:
         cfg = build_config(args)

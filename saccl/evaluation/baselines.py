@@ -493,9 +493,8 @@ class PFGreedyPolicy(GradientPolicy):
 
     def set_site(self, site: SiteMap) -> None:
         """The map of the next episodes (call before ``reset``)."""
-        super().set_site(site)
+        super().set_site(site)  # (the arena too)
         self.site = site
-        self.decode.arena_m = site.arena_m
 
     def reset(self, seed: int | None) -> None:
         super().reset(seed)

@@ -239,8 +239,7 @@ def read_policy(path: Path | str, device: str = "cpu") -> PolicyFile:
     folder = file.parent
     in_checkpoint = (folder / MANIFEST).is_file()
     if in_checkpoint:  # a checkpoint's policy: its manifest holds the checksum, as on resume
-        verify_checkpoint(folder)
-        if file.name not in json.loads((folder / MANIFEST).read_text(encoding="utf-8"))["files"]:
+        if file.name not in verify_checkpoint(folder)["files"]:
             raise CheckpointError(f"{file}: not listed in {folder / MANIFEST}")
     state = read_pt(file, POLICY_FORMAT, verified=in_checkpoint)
     config = drop_removed(state["config"])

@@ -44,6 +44,7 @@ from saccl.config import (
 from saccl.task.scenario import (
     MAX_ARENA_M,
     MAX_STEPS,
+    PROBE_CASES,
     ROBOT_RADIUS_M,
     Case,
     DwellS,
@@ -64,6 +65,13 @@ DIFFICULTY = Region((0.0, 1.0), (0.0, 1.0))
 PLACE_TRIES = 50  # positions tried per obstacle before it is left out (a full small site)
 PAIR_TRIES = 2000  # source/start draws per case
 DOOR_END_M = 0.3  # least length of wall between a doorway and the wall's end, m
+
+
+def _check_count(obj: Any) -> None:
+    """``check_fields``, then ``count`` as an ordered (min, max) pair."""
+    check_fields(obj)
+    if obj.count[0] > obj.count[1]:
+        raise ConfigError(f"needs 0 <= min <= max, got {obj.count}", "count")
 
 
 @dataclass(frozen=True)
@@ -92,10 +100,7 @@ class ObstacleGroup:
     max_side_fraction: Annotated[float, Gt(0), Le(1)] = 0.4
     """Cap on each side as a fraction of the arena's shorter side."""
 
-    def __post_init__(self) -> None:
-        check_fields(self)
-        if self.count[0] > self.count[1]:
-            raise ConfigError(f"needs 0 <= min <= max, got {self.count}", "count")
+    __post_init__ = _check_count
 
 
 @dataclass(frozen=True)
@@ -116,10 +121,7 @@ class InteriorWalls:
     min_room_m: Annotated[float, Gt(0)] = 3.0
     """Least depth of a room along the long axis, m."""
 
-    def __post_init__(self) -> None:
-        check_fields(self)
-        if self.count[0] > self.count[1]:
-            raise ConfigError(f"needs 0 <= min <= max, got {self.count}", "count")
+    __post_init__ = _check_count
 
 
 @dataclass(frozen=True)
@@ -360,7 +362,7 @@ class SiteFamily:
         """Draw a few cases from each difficulty region; a family that cannot produce one fails here."""
         rng = np.random.default_rng(seed)
         for region in source_regions:
-            for _ in range(3):
+            for _ in range(PROBE_CASES):
                 try:
                     self.sample_case(rng, region)
                 except SamplingError as err:

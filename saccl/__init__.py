@@ -11,8 +11,6 @@ The episode length comes from the scenario (or the replayed case), so no TimeLim
 
 from __future__ import annotations
 
-import gymnasium as gym
-
 from saccl.safeio import pop_invalid_gl_backend
 
 pop_invalid_gl_backend()  # a MUJOCO_GL that mujoco rejects at import would stop even --help; rendering reports it
@@ -24,6 +22,10 @@ _ENTRY = "saccl.task.env:RadSearchEnv"
 
 
 def _register() -> None:
+    try:
+        import gymnasium as gym
+    except ImportError:  # the light deploy install (saccl.deploy: numpy and onnxruntime only) has no env
+        return
     if "saccl/RadSearch-v0" in gym.registry:
         return
     gym.register(id="saccl/RadSearch-v0", entry_point=_ENTRY)

@@ -48,14 +48,12 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
 import numpy as np
-import yaml
 
 from saccl.errors import ConfigError, UserError, join_path
 from saccl.safeio import (
     MAX_FILE_BYTES,
     atomic_write_text,
     parse_json_bounded,
-    parse_yaml_bounded,
     read_text_bounded,
     short,
 )
@@ -528,46 +526,6 @@ def to_plain(value: Any) -> Any:
 
 
 # ---------------------------------------------------------------------------------------------- files
-_FLOAT_RE = re.compile(
-    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-    re.X,
-)
-
-
-class _Loader(
-    getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-):  # libyaml's parser where there is one: ~20x faster
-    """SafeLoader that rejects duplicate keys and reads ``1e-3`` as a float (YAML 1.2), not a string."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
-        seen: dict[Any, Any] = {}
-        for key_node, _ in node.value:
-            key = self.construct_object(key_node, deep=True)
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    "while constructing a mapping",
-                    node.start_mark,
-                    f"duplicate key {key!r}",
-                    key_node.start_mark,
-                )
-            seen[key] = True
-        return super().construct_mapping(node, deep=deep)
-
-
-_Loader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
-for _ch in "-+0123456789.":
-    _Loader.yaml_implicit_resolvers[_ch] = [
-        (tag, rx)
-        for tag, rx in _Loader.yaml_implicit_resolvers.get(_ch, [])
-        if tag != "tag:yaml.org,2002:float"
-    ]
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_RE, list("-+0123456789."))
-
-
 def _json_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in pairs:
@@ -585,7 +543,9 @@ def _parse_text(text: str, suffix: str, source: str) -> Any:
             raise
         except ValueError as err:  # pragma: no cover - parse_json_bounded maps these
             raise ConfigError(f"invalid JSON: {_short_repr(str(err), 200)}", source=source) from None
-    return parse_yaml_bounded(text, _Loader, source)
+    from saccl import yamlio
+
+    return yamlio.parse_bounded(text, source)
 
 
 def load_file(path: str | Path, max_bytes: int | None = None) -> dict[str, Any]:
@@ -621,7 +581,9 @@ def save_file(obj: Any, path: str | Path) -> Path:
     if suffix == ".json":
         text = to_json(data) + "\n"
     elif suffix in (".yaml", ".yml"):
-        text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, allow_unicode=True)
+        from saccl import yamlio
+
+        text = yamlio.dump(data)
     else:
         raise ConfigError(
             f"unsupported file type {path.suffix!r}; use one of {', '.join(_SUFFIXES)}", source=str(path)
@@ -710,8 +672,10 @@ def _holds_nan(value: Any) -> bool:
 
 
 def _parse_override_value(text: str) -> Any:
+    from saccl import yamlio
+
     try:
-        return parse_yaml_bounded(text, _Loader, "--set")
+        return yamlio.parse_bounded(text, "--set")
     except ConfigError as err:
         if "invalid YAML" in err.message:
             return text  # not YAML: the value is the string itself
@@ -729,10 +693,7 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"expected KEY=VALUE, got {item!r}")
-        try:
-            value = _parse_override_value(text) if text.strip() else ""
-        except yaml.YAMLError:
-            value = text
+        value = _parse_override_value(text) if text.strip() else ""
         if isinstance(value, str):
             key_l = value.strip().lower()
             if key_l in _INF_STRINGS:

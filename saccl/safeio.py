@@ -1,10 +1,10 @@
 """Bounded input and checked output: what every user-supplied file and path goes through.
 
 - ``read_text_bounded``: a size limit before anything is parsed.
-- ``parse_yaml_bounded`` / ``parse_json_bounded``: nesting depth and (for YAML) the size of the alias-
-  expanded document are checked on the event stream / node graph *before* Python objects are built,
-  so a "billion laughs" file or ``[[[[...]]]]`` fails in milliseconds with a one-line ``ConfigError``
-  instead of a RecursionError or gigabytes of memory.
+- ``parse_json_bounded`` (and ``saccl.yamlio.parse_bounded`` for YAML): nesting depth and (for YAML) the
+  size of the alias-expanded document are checked on the token / event stream *before* Python objects
+  are built, so a "billion laughs" file or ``[[[[...]]]]`` fails in milliseconds with a one-line
+  ``ConfigError`` instead of a RecursionError or gigabytes of memory.
 - ``short``: a bounded ``repr`` (``reprlib``) for error messages, which never renders a whole value.
 - ``safe_name``: names and ids that become file names: ``[A-Za-z0-9._-]``, no leading dot, <= 100 chars.
 - ``inside``: the resolved path of a child, refused if it leaves its folder.
@@ -31,8 +31,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from saccl.errors import ConfigError, UserError
 
 __all__ = [
@@ -46,7 +44,6 @@ __all__ = [
     "check_writable_dir",
     "inside",
     "parse_json_bounded",
-    "parse_yaml_bounded",
     "read_text_bounded",
     "safe_name",
     "short",
@@ -95,75 +92,6 @@ def read_text_bounded(path: Path, limit: int = MAX_FILE_BYTES) -> str:
         return raw.decode("utf-8")
     except UnicodeDecodeError as err:
         raise ConfigError(f"not UTF-8 text (byte {err.start})", source=str(path)) from None
-
-
-def parse_yaml_bounded(text: str, loader: type, source: str = "") -> Any:
-    """``yaml.load(text, loader)`` within ``MAX_DEPTH`` and ``MAX_NODES``: both are counted on the event
-    stream and the parse stops at the first excess, before any node is built; aliases are then counted
-    expanded on the node graph (shared nodes there, so that check is linear in the file too)."""
-    depth = nodes = 0
-    try:
-        for event in yaml.parse(text, Loader=loader):
-            if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
-                depth += 1
-                if depth > MAX_DEPTH:
-                    raise ConfigError(f"nested deeper than {MAX_DEPTH} levels", source=source)
-            elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
-                depth -= 1
-                continue
-            elif not isinstance(event, (yaml.ScalarEvent, yaml.AliasEvent)):
-                continue
-            nodes += 1
-            if nodes > MAX_NODES:
-                raise ConfigError(f"more than {MAX_NODES} values", source=source)
-        load = loader(text)
-        try:
-            node = load.get_single_node()
-            if node is None:
-                return None
-            _check_expanded_size(node, source)
-            return load.construct_document(node)
-        finally:
-            load.dispose()
-    except yaml.YAMLError as err:
-        raise _yaml_error(err, source) from None
-
-
-def _yaml_error(err: yaml.YAMLError, source: str) -> ConfigError:
-    if isinstance(err, yaml.MarkedYAMLError):
-        mark = err.problem_mark or err.context_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-        problem = " ".join(p for p in (err.context, err.problem) if p)
-        return ConfigError(f"{where}invalid YAML: {short(problem, 200)[1:-1]}", source=source)
-    return ConfigError(f"invalid YAML: {short(str(err), 200)}", source=source)
-
-
-def _check_expanded_size(root: yaml.Node, source: str) -> None:
-    sizes: dict[int, int] = {}
-    order: list[yaml.Node] = []
-    stack = [root]
-    while stack:  # iterative post-order, memoised by node identity (aliases = shared nodes)
-        node = stack.pop()
-        if id(node) in sizes:
-            continue
-        sizes[id(node)] = -1
-        order.append(node)
-        if isinstance(node, yaml.MappingNode):
-            stack.extend(x for kv in node.value for x in kv)
-        elif isinstance(node, yaml.SequenceNode):
-            stack.extend(node.value)
-    for node in reversed(order):
-        if isinstance(node, yaml.MappingNode):
-            total = 1 + sum(sizes[id(k)] + sizes[id(v)] for k, v in node.value)
-        elif isinstance(node, yaml.SequenceNode):
-            total = 1 + sum(sizes[id(v)] for v in node.value)
-        else:
-            total = 1
-        if total > MAX_NODES:
-            raise ConfigError(
-                f"the document expands (through YAML aliases) to more than {MAX_NODES} values", source=source
-            )
-        sizes[id(node)] = total
 
 
 _JSON_MARK = re.compile(r'["\[\]{},]')

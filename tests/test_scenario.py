@@ -16,7 +16,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from saccl.config import ConfigError, _Loader, convert, override, to_dict
+from saccl.config import ConfigError, convert, override, to_dict
 from saccl.task.catalog import builtin_scenarios, load_scenario, save_scenario
 from saccl.task.family import InteriorWalls, ObstacleGroup, SiteFamily
 from saccl.task.scenario import (
@@ -31,6 +31,7 @@ from saccl.task.scenario import (
     UnknownObstacles,
     point_box_distance,
 )
+from saccl.yamlio import Loader
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 
@@ -626,7 +627,7 @@ def test_docs_table_lists_every_field_with_its_default(cls):
             continue
         m = re.match(r"^`([^`]*)`", cell)
         assert m, (cls.__name__, name, cell)
-        documented = convert(hints[name], yaml.load(m.group(1), Loader=_Loader), name)
+        documented = convert(hints[name], yaml.load(m.group(1), Loader=Loader), name)
         actual = f.default
         if documented is None or actual is None:
             assert documented is actual, (cls.__name__, name, cell)

@@ -322,7 +322,7 @@ def test_background_relative_speed_rule_keys_the_tiers_on_the_source_not_the_bac
 def test_reading_scale_neither_saturates_nor_vanishes_over_the_sites_range():
     """log10(1 + cpm) / log10(1 + 1e6): 20 CPM -> 0.22, 3000 -> 0.58, 60,000 at 0.1 m -> 1.13 (cap 1.5)."""
     env = RadSearchEnv("free")
-    scale = env._scaled_reading
+    scale = env.observer.scaled_reading
     values = [scale(c) for c in (20.0, 600.0, 3000.0, 63000.0, 6.0e6 + 3000.0)]
     assert values == sorted(values) and 0.2 < values[0] and values[-1] < 1.2 < 1.5
     assert scale(3000.0) - scale(600.0) > 0.1  # backgrounds stay apart
@@ -354,8 +354,10 @@ def test_metric_belief_block_depends_on_the_estimate_relative_to_the_robot_not_o
     small, large = _metric_env(True), _metric_env(True)
     small.reset(seed=0, options={"case": free_case(arena=(6.0, 6.0), source=(4.0, 1.5), start=(1.5, 1.5))})
     large.reset(seed=0, options={"case": free_case(arena=(40.0, 40.0), source=(4.0, 1.5), start=(1.5, 1.5))})
-    large._estimate = small._estimate  # the same posterior: the block must read the same
-    np.testing.assert_array_equal(small._belief(1.5, 1.5, None), large._belief(1.5, 1.5, None))
+    large.observer.estimate = small.observer.estimate  # the same posterior: the block must read the same
+    np.testing.assert_array_equal(
+        small.observer._belief(1.5, 1.5, None), large.observer._belief(1.5, 1.5, None)
+    )
     # Distances are metres on one log scale: 1 m reads 0.15, 100 m reads 1.
     from saccl.task.env import metric_distance
 

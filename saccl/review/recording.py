@@ -47,6 +47,7 @@ from saccl.review.recorder import EpisodeRecorder, check_name
 from saccl.safeio import atomic_path
 from saccl.sim.rendering import WorldRenderer
 from saccl.sim.world import GROUP_WALLS, obstacle_rgba
+from saccl.task.motion import direction_of
 
 __all__ = [
     "EpisodeLogger",
@@ -59,7 +60,6 @@ __all__ = [
     "read_recording",
 ]
 
-_NEAR_ZERO_ACTION = 1e-6  # as in RadSearchEnv: a shorter action means "hold still"
 _PATH_Z_M = 0.02  # path and region outlines lie just above the floor
 _ACTION_Z_M = 0.35  # action arrows float above the robot so they are not hidden by it
 _TIERS = ("low", "medium", "high")
@@ -252,7 +252,7 @@ class EpisodeLogger:
         self.root = root.rstrip("/")
         obs_cfg = self.env.config.observation
         self._n_ranges, self._range_max_m = obs_cfg.n_ranges, obs_cfg.range_max_m
-        self._range_angles_rad = 2.0 * np.pi * np.arange(self._n_ranges) / max(self._n_ranges, 1)
+        self._range_angles_rad = obs_cfg.range_angles_rad()
         self._path: list[tuple[float, float, float]] = []
         self._pose: tuple[float, float, float] | None = None
         self._region = None
@@ -295,9 +295,7 @@ class EpisodeLogger:
         """Log one transition (the action from the previous pose, speed, rewards) and the new state."""
         step = int(info.get("steps", self._step + 1))
         self._set_time(step)
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        norm = float(np.hypot(a[0], a[1])) if a.size >= 2 else 0.0
-        direction = a[:2] / norm if norm > _NEAR_ZERO_ACTION else np.zeros(2)
+        direction, _ = direction_of(action)
         x0, y0, _ = self._pose
         speed = float(info["speed_m_s"])
         tier = int(info["speed_tier"])

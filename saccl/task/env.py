@@ -4,84 +4,37 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from saccl.config import (
-    ConfigError,
-    Finite,
-    Ge,
-    Gt,
-    Le,
-    NonNegativeFloat,
-    PositiveFloat,
-    check_fields,
-    from_dict,
-)
-from saccl.estimation.background import background_cpm
-from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
-from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
+from saccl.config import Ge, NonNegativeFloat, PositiveFloat, check_fields, from_dict
+from saccl.estimation.filter import SiteMap
 from saccl.sim.drive import DiffDriveController, DriveConfig
 from saccl.sim.radiation import ChordTracer, PointSource, measure
 from saccl.sim.world import GROUP_OBSTACLES, World
 from saccl.task.catalog import Site, load_scenario
 from saccl.task.family import SiteFamily
 from saccl.task.fields import FieldBuilder
+from saccl.task.motion import SpeedConfig, direction_of
+from saccl.task.observation import BELIEF_SIZE, METRIC_SCALE_M, ObservationConfig, Observer, metric_distance
 from saccl.task.scenario import Case, Region, Scenario
 
-_NEAR_ZERO_ACTION = 1e-6  # |a| below this means "hold still for this period"
-BELIEF_SIZE = 10  # entries of the belief block (ObservationConfig.belief)
-_NEAR_FIELD_M = 3.0  # scale of the belief block's near-field distance, m
-METRIC_SCALE_M = 100.0
-"""The metric frame's distance scale: a distance d enters as log(1 + d / 1 m) / log(1 + 100), so 1 m reads
-0.15, 10 m 0.52, 50 m 0.85 and 100 m 1.0 in every site (``ObservationConfig.frame``)."""
+__all__ = [
+    "BELIEF_SIZE",
+    "METRIC_SCALE_M",
+    "EnvConfig",
+    "ObservationConfig",
+    "RadSearchEnv",
+    "RewardConfig",
+    "SpeedConfig",
+    "metric_distance",
+]
 
 
 # ---------------------------------------------------------------------------------------------- config
-@dataclass(frozen=True)
-class SpeedConfig:
-    """The paper's radiation-aware speed rule (section IV): slower where the reading is high."""
-
-    adaptive: bool = True
-    """Use the tiered rule; if False the robot always drives at ``constant_speed_m_s``."""
-    thresholds_cpm: tuple[float, float] = (1000.0, 5000.0)
-    """Tier boundaries, CPM: below the first is 'low', up to and including the second is 'medium'."""
-    speeds_m_s: Annotated[tuple[float, float, float], Gt(0), Le(2.0)] = (1.0, 0.8, 0.6)
-    """Speed in the low, medium and high tiers, m/s."""
-    constant_speed_m_s: Annotated[float, Gt(0), Le(2.0)] = 1.0
-    """Speed when ``adaptive`` is False, m/s."""
-    reference: Literal["absolute", "case", "estimate"] = "absolute"
-    """What the tiers compare with ``thresholds_cpm``: ``absolute`` (the paper) the reading itself;
-    ``case`` the reading less the case's background (a surveyed site); ``estimate`` the reading less a
-    background estimated on line from the episode's readings so far (``saccl.estimation.background``: their
-    25% quantile, corrected for Poisson noise). The relative forms keep the tiers about the source where
-    the background alone exceeds 1000 CPM."""
-
-    def __post_init__(self) -> None:
-        check_fields(self)  # speeds in (0, 2] m/s: the wheels top out near 1.6 m/s
-        lo, hi = self.thresholds_cpm
-        if not 0 <= lo <= hi:
-            raise ConfigError(f"need 0 <= low <= high, got {self.thresholds_cpm}", path="thresholds_cpm")
-
-    def tier(self, reading_cpm: float, background_cpm: float = 0.0) -> int:
-        """0 = low, 1 = medium, 2 = high radiation tier, of ``reading_cpm - background_cpm`` (pass the
-        background that ``reference`` names; 0 for ``absolute``)."""
-        if not self.adaptive:
-            return 0
-        lo, hi = self.thresholds_cpm
-        value = reading_cpm - background_cpm
-        return 0 if value < lo else (1 if value <= hi else 2)
-
-    def speed(self, reading_cpm: float, background_cpm: float = 0.0) -> float:
-        """Commanded speed for the next control period, m/s."""
-        if not self.adaptive:
-            return self.constant_speed_m_s
-        return self.speeds_m_s[self.tier(reading_cpm, background_cpm)]
-
-
 @dataclass(frozen=True)
 class RewardConfig:
     """Weights of the paper's reward terms. Each term is reported in ``info["reward_terms"]``."""
@@ -101,60 +54,6 @@ class RewardConfig:
     """R_t: cost of every step."""
 
     __post_init__ = check_fields  # weights >= 0: each term's sign is fixed
-
-
-@dataclass(frozen=True)
-class ObservationConfig:
-    """What the agent sees. See the table in ``RadSearchEnv``'s docstring."""
-
-    history_steps: Annotated[int, Ge(0)] = 3
-    """Past readings and actions to include: 3 is the paper's selective history, 0 switches it off, and
-    up to ``max_steps`` exposes the full history (zero-padded)."""
-    n_ranges: Annotated[int, Ge(0)] = 8
-    """Range rays, evenly spaced around the robot starting straight ahead, counter-clockwise."""
-    range_max_m: Annotated[float, Ge(1.2), Finite] = 3.0
-    """Range cap, m (at least R_o's 1.2 m)."""
-    reading_scale_cpm: Annotated[float, Gt(1), Finite] = 1.0e6
-    """Readings enter as log10(1 + cpm) / log10(1 + reading_scale_cpm)."""
-    belief: bool = False
-    """Append the source estimate of a particle filter over all readings so far (``saccl.estimation.filter``,
-    not in the paper): 10 values, see the table in ``RadSearchEnv``. The filter knows the arena, the dwell,
-    the background and the *known* obstacles, never the source or the unknown obstacles."""
-    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
-    """The filter behind ``belief`` (unused when it is off)."""
-    frame: Literal["arena", "metric"] = "arena"
-    """How geometry is scaled. ``arena`` (the paper's, and every policy trained before 2026-12-20): the
-    position as fractions of the arena, the belief's distances over max(W, H). ``metric``: no absolute
-    position, every distance in metres on one fixed log scale (``METRIC_SCALE_M``), so that the same
-    situation around the robot reads the same in a 6 m and a 40 m site (docs/env.md, "Frames")."""
-
-    def size(self) -> int:
-        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief, less the 2
-        position entries in the ``metric`` frame."""
-        position = 2 if self.frame == "arena" else 0
-        return 3 + position + self.n_ranges + 3 * self.history_steps + BELIEF_SIZE * int(self.belief)
-
-    def layout(self) -> dict[str, slice]:
-        """Where the parts of the observation vector lie: ``reading``, ``heading`` (cos, sin), ``position``
-        (x, y; ``arena`` frame only), ``ranges``, ``history_readings``, ``history_actions`` (newest first,
-        (x, y) each) from the front, ``belief`` at the end (empty slices for parts that are off)."""
-        lengths = {
-            "reading": 1,
-            "heading": 2,
-            "position": 2 if self.frame == "arena" else 0,
-            "ranges": self.n_ranges,
-            "history_readings": self.history_steps,
-            "history_actions": 2 * self.history_steps,
-        }
-        out, start = {}, 0
-        for name, n in lengths.items():
-            out[name] = slice(start, start + n)
-            start += n
-        end = self.size()
-        out["belief"] = slice(end - BELIEF_SIZE * int(self.belief), end)
-        return out
-
-    __post_init__ = check_fields
 
 
 @dataclass(frozen=True)
@@ -246,30 +145,19 @@ class RadSearchEnv(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
 
-        obs_cfg = config.observation
-        k, r = obs_cfg.history_steps, obs_cfg.n_ranges
-        spread_hi = 1.0 if obs_cfg.frame == "arena" else 1.5
-        b_low, b_high = (
-            ([-1.0] * 4 + [0.0] * 6, [1.0] * 4 + [1.5, 1, spread_hi, spread_hi, 1, 1])
-            if obs_cfg.belief
-            else ([], [])
-        )
-        pose = 4 if obs_cfg.frame == "arena" else 2  # heading (cos, sin), then x, y in the arena frame
-        low = np.concatenate([[0.0], -np.ones(pose), np.zeros(r), np.zeros(k), -np.ones(2 * k), b_low])
-        high = np.concatenate([[1.5], np.ones(pose), np.ones(r), np.full(k, 1.5), np.ones(2 * k), b_high])
+        self.observer = Observer(config.observation)
+        """Builds the observation from the pose, ranges and readings (the same code as ``saccl.deploy``)."""
+        low, high = self.observer.low, self.observer.high
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self._obs_low, self._obs_high = low, high
-        angles = 2.0 * np.pi * np.arange(r) / max(r, 1)
-        self._range_angles_rad = angles
-        self._log_scale = 1.0 / math.log10(1.0 + obs_cfg.reading_scale_cpm)
-        self._log_intensity_prior = tuple(math.log(v) for v in obs_cfg.estimator.intensity_prior_cpm)
 
         self._field_builder = FieldBuilder(self.scenario.field)
         """Makes ``self.field`` per case from the scenario's ``field:`` section (analytic by default)."""
         self._source_region: Region | None = None
-        self.estimator: ParticleFilter | None = None
-        """The belief's particle filter in this episode (``observation.belief`` only)."""
+        self.estimator_seed: list[int] | None = None
+        """The seed words of this episode's belief filter (``np.random.default_rng(words)``), which a deployed
+        searcher replaying the episode needs (``saccl.deploy``); None without the belief."""
+        self._ranges_m = np.zeros(0)
         self.world: World | None = None
         self._renderer = None
         self.case: Case | None = None
@@ -278,6 +166,11 @@ class RadSearchEnv(gym.Env):
     def set_source_region(self, region: Region | tuple | None) -> None:
         """Sample sources from ``region`` in every following reset (None: the scenario's region)."""
         self._source_region = _as_region(region)
+
+    @property
+    def estimator(self):
+        """The belief's particle filter in this episode (``observation.belief`` only; else None)."""
+        return self.observer.estimator
 
     @property
     def source_region(self) -> Region:
@@ -305,6 +198,7 @@ class RadSearchEnv(gym.Env):
         # advancing it: switching the belief on leaves cases and readings unchanged, and a checkpoint that
         # restores np_random restores the filter's draws too.
         estimator_seed = _state_seed(self.np_random) if self.config.observation.belief else None
+        self.estimator_seed = estimator_seed
         if options.get("case") is not None:
             case = options["case"]
             case = case if isinstance(case, Case) else Case.from_dict(case)
@@ -313,11 +207,9 @@ class RadSearchEnv(gym.Env):
             case = self.scenario.sample_case(self.np_random, source_region=region)
         self._load_case(case)
         if estimator_seed is not None:
-            self.estimator = ParticleFilter(
-                SiteMap.from_case(case),
-                self.config.observation.estimator,
-                np.random.default_rng(estimator_seed),
-            )
+            self.observer.reset(SiteMap.from_case(case), np.random.default_rng(estimator_seed))
+        else:
+            self.observer.reset()
 
         reading = self._measure()
         self._reading_cpm = reading.cpm
@@ -326,8 +218,6 @@ class RadSearchEnv(gym.Env):
         self._steps = 0
         self._path_length_m = 0.0
         self._collisions = 0
-        self._history_readings.fill(0.0)
-        self._history_actions.fill(0.0)
         obs = self._observation()
         info = self._info(
             reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0
@@ -343,13 +233,11 @@ class RadSearchEnv(gym.Env):
             raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()} (NaN/inf from the policy?)")
-        norm = float(np.hypot(a[0], a[1]))
-        direction = a / norm if norm > _NEAR_ZERO_ACTION else np.zeros(2)
-        heading = math.atan2(direction[1], direction[0]) if norm > _NEAR_ZERO_ACTION else None
+        direction, heading = direction_of(a)
 
         cfg = self.config
         w = self.world
-        background = self._speed_background_cpm()
+        background = cfg.speed.reference_cpm(self._readings_cpm, self.case.dwell_s, self.case.background_cpm)
         speed = cfg.speed.speed(self._reading_cpm, background)
         tier = cfg.speed.tier(self._reading_cpm, background)
         # R_o looks along the intended path from where the robot is now.
@@ -392,11 +280,7 @@ class RadSearchEnv(gym.Env):
         self._max_reading_cpm = max(self._max_reading_cpm, reading.cpm)
         reward = float(sum(terms.values()))
 
-        if self._history_readings.size:
-            self._history_readings[1:] = self._history_readings[:-1]
-            self._history_readings[0] = self._scaled_reading(previous)
-            self._history_actions[1:] = self._history_actions[:-1]
-            self._history_actions[0] = direction
+        self.observer.advance(previous, direction)
         terminated = bool(success)
         truncated = bool(not success and self._steps >= self.case.max_steps)
         obs = self._observation()
@@ -459,9 +343,6 @@ class RadSearchEnv(gym.Env):
         dt = w.model.opt.timestep
         self._substeps_per_tick = max(1, round(1.0 / (cfg.drive.control_hz * dt)))
         self._ticks_per_period = max(1, round(cfg.control_period_s / (self._substeps_per_tick * dt)))
-        k = cfg.observation.history_steps
-        self._history_readings = np.zeros(k)
-        self._history_actions = np.zeros((k, 2))
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -471,69 +352,20 @@ class RadSearchEnv(gym.Env):
         expected = self.field.expected_cpm(detector)
         self._last_expected = expected
         reading = measure(expected, self.case.dwell_s, self.np_random)
-        if self.estimator is not None:
-            self.estimator.update(detector[:2], reading.counts, self.case.dwell_s)
-            self._estimate = self.estimator.estimate()
+        self.observer.absorb(detector[:2], reading.counts, self.case.dwell_s)
         return reading
-
-    def _speed_background_cpm(self) -> float:
-        """The background the speed rule subtracts (``SpeedConfig.reference``), CPM."""
-        ref = self.config.speed.reference
-        if ref == "case":
-            return self.case.background_cpm
-        if ref == "estimate":
-            return background_cpm(self._readings_cpm, self.case.dwell_s)
-        return 0.0
-
-    def _scaled_reading(self, cpm: float) -> float:
-        return min(1.5, math.log10(1.0 + cpm) * self._log_scale)
 
     def _observation(self) -> np.ndarray:
         w = self.world
-        x, y, yaw = w.robot_pose()
-        width, height = w.arena_size_m
+        pose = w.robot_pose()
         cfg = self.config.observation
-        head = [self._scaled_reading(self._reading_cpm), math.cos(yaw), math.sin(yaw)]
-        if cfg.frame == "arena":
-            head += [2 * x / width - 1, 2 * y / height - 1]
-        parts = [head]
+        ranges = None
         if cfg.n_ranges:
-            ang = self._range_angles_rad + yaw
+            ang = self.observer.range_angles_rad + pose[2]
             dirs = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1)
-            parts.append(w.ranges(dirs, cfg.range_max_m) / cfg.range_max_m)
-        if cfg.history_steps:
-            parts.append(self._history_readings)
-            parts.append(self._history_actions.reshape(-1))
-        if cfg.belief:
-            parts.append(self._belief(x, y, max(width, height) if cfg.frame == "arena" else None))
-        obs = np.concatenate(parts)
-        # Clip only guards the declared bounds (e.g. a robot pushed onto a wall edge); values are already scaled.
-        return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
-
-    def _belief(self, x: float, y: float, side_m: float | None) -> list[float]:
-        """The belief block; distances over ``side_m`` (the arena frame) or on the metric log scale (None)."""
-        est = self._estimate
-        dx, dy = est.mean_xy[0] - x, est.mean_xy[1] - y
-        d = math.hypot(dx, dy)
-        ux, uy = (dx / d, dy / d) if d > 1e-6 else (0.0, 0.0)
-        site = self.estimator.site
-        leg, _ = first_leg((x, y), est.mean_xy, site.boxes, PATH_CLEARANCE_M, site.arena_m)
-        lo, hi = self._log_intensity_prior
-        log_i = (math.log(est.intensity_cpm) - lo) / (hi - lo) if hi > lo else 0.5
-        sx, sy = (math.sqrt(max(float(v), 0.0)) for v in np.diag(est.cov_xy))
-        scale = (lambda m: m / side_m) if side_m is not None else metric_distance
-        return [
-            ux,
-            uy,
-            float(leg[0]),
-            float(leg[1]),
-            scale(d),
-            min(d, _NEAR_FIELD_M) / _NEAR_FIELD_M,
-            scale(sx),
-            scale(sy),
-            log_i,
-            est.mass_within_1m,
-        ]
+            ranges = w.ranges(dirs, cfg.range_max_m)
+            self._ranges_m = ranges
+        return self.observer.observe(self._reading_cpm, pose, ranges, w.arena_size_m)
 
     def _info(self, reading, expected: float, collision: bool, terms: dict, speed: float, tier: int) -> dict:
         x, y, yaw = self.world.robot_pose()
@@ -555,15 +387,11 @@ class RadSearchEnv(gym.Env):
             "region": (tuple(region.x), tuple(region.y)),
             "reward_terms": terms,
             "detector_xy": tuple(float(v) for v in self.world.detector_position()[:2]),
+            "ranges_m": self._ranges_m.copy(),
         }
         if self.estimator is not None:
-            info["estimate"] = self._estimate
+            info["estimate"] = self.observer.estimate
         return info
-
-
-def metric_distance(d_m: float) -> float:
-    """A distance (m) on the metric frame's log scale: log(1 + d / 1 m) / log(1 + ``METRIC_SCALE_M``)."""
-    return math.log1p(max(d_m, 0.0)) / math.log1p(METRIC_SCALE_M)
 
 
 def _state_seed(rng: np.random.Generator) -> list[int]:

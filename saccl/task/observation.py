@@ -1,0 +1,209 @@
+"""What the agent sees: ``ObservationConfig`` and ``Observer``, which builds the vector from measurements.
+
+The env (``saccl.task.env``) feeds an ``Observer`` with MuJoCo's pose, ranges and readings; the deployed
+searcher (``saccl.deploy``) feeds one with a robot's. Both therefore give the policy the same numbers for
+the same measurements. The layout is the table in ``RadSearchEnv``'s docstring. This module imports numpy,
+the config helpers and the estimation package only: no MuJoCo, gym or torch.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Annotated, Literal
+
+import numpy as np
+
+from saccl.config import Finite, Ge, Gt, check_fields
+from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap, SourceEstimate
+from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
+
+__all__ = ["BELIEF_SIZE", "METRIC_SCALE_M", "ObservationConfig", "Observer", "metric_distance"]
+
+BELIEF_SIZE = 10  # entries of the belief block (ObservationConfig.belief)
+_NEAR_FIELD_M = 3.0  # scale of the belief block's near-field distance, m
+METRIC_SCALE_M = 100.0
+"""The metric frame's distance scale: a distance d enters as log(1 + d / 1 m) / log(1 + 100), so 1 m reads
+0.15, 10 m 0.52, 50 m 0.85 and 100 m 1.0 in every site (``ObservationConfig.frame``)."""
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What the agent sees. See the table in ``RadSearchEnv``'s docstring."""
+
+    history_steps: Annotated[int, Ge(0)] = 3
+    """Past readings and actions to include: 3 is the paper's selective history, 0 switches it off, and
+    up to ``max_steps`` exposes the full history (zero-padded)."""
+    n_ranges: Annotated[int, Ge(0)] = 8
+    """Range rays, evenly spaced around the robot starting straight ahead, counter-clockwise."""
+    range_max_m: Annotated[float, Ge(1.2), Finite] = 3.0
+    """Range cap, m (at least R_o's 1.2 m)."""
+    reading_scale_cpm: Annotated[float, Gt(1), Finite] = 1.0e6
+    """Readings enter as log10(1 + cpm) / log10(1 + reading_scale_cpm)."""
+    belief: bool = False
+    """Append the source estimate of a particle filter over all readings so far (``saccl.estimation.filter``,
+    not in the paper): 10 values, see the table in ``RadSearchEnv``. The filter knows the arena, the dwell,
+    the background and the *known* obstacles, never the source or the unknown obstacles."""
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    """The filter behind ``belief`` (unused when it is off)."""
+    frame: Literal["arena", "metric"] = "arena"
+    """How geometry is scaled. ``arena`` (the paper's, and every policy trained before 2026-12-20): the
+    position as fractions of the arena, the belief's distances over max(W, H). ``metric``: no absolute
+    position, every distance in metres on one fixed log scale (``METRIC_SCALE_M``), so that the same
+    situation around the robot reads the same in a 6 m and a 40 m site (docs/env.md, "Frames")."""
+
+    def size(self) -> int:
+        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief, less the 2
+        position entries in the ``metric`` frame."""
+        position = 2 if self.frame == "arena" else 0
+        return 3 + position + self.n_ranges + 3 * self.history_steps + BELIEF_SIZE * int(self.belief)
+
+    def layout(self) -> dict[str, slice]:
+        """Where the parts of the observation vector lie: ``reading``, ``heading`` (cos, sin), ``position``
+        (x, y; ``arena`` frame only), ``ranges``, ``history_readings``, ``history_actions`` (newest first,
+        (x, y) each) from the front, ``belief`` at the end (empty slices for parts that are off)."""
+        lengths = {
+            "reading": 1,
+            "heading": 2,
+            "position": 2 if self.frame == "arena" else 0,
+            "ranges": self.n_ranges,
+            "history_readings": self.history_steps,
+            "history_actions": 2 * self.history_steps,
+        }
+        out, start = {}, 0
+        for name, n in lengths.items():
+            out[name] = slice(start, start + n)
+            start += n
+        end = self.size()
+        out["belief"] = slice(end - BELIEF_SIZE * int(self.belief), end)
+        return out
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) of every entry (float64), the env's ``observation_space``."""
+        k, r = self.history_steps, self.n_ranges
+        spread_hi = 1.0 if self.frame == "arena" else 1.5
+        b_low, b_high = (
+            ([-1.0] * 4 + [0.0] * 6, [1.0] * 4 + [1.5, 1, spread_hi, spread_hi, 1, 1])
+            if self.belief
+            else ([], [])
+        )
+        pose = 4 if self.frame == "arena" else 2  # heading (cos, sin), then x, y in the arena frame
+        low = np.concatenate([[0.0], -np.ones(pose), np.zeros(r), np.zeros(k), -np.ones(2 * k), b_low])
+        high = np.concatenate([[1.5], np.ones(pose), np.ones(r), np.full(k, 1.5), np.ones(2 * k), b_high])
+        return low, high
+
+    def range_angles_rad(self) -> np.ndarray:
+        """The range rays' angles from the heading, rad: 2 pi k / n_ranges, counter-clockwise."""
+        return 2.0 * np.pi * np.arange(self.n_ranges) / max(self.n_ranges, 1)
+
+    __post_init__ = check_fields
+
+
+def metric_distance(d_m: float) -> float:
+    """A distance (m) on the metric frame's log scale: log(1 + d / 1 m) / log(1 + ``METRIC_SCALE_M``)."""
+    return math.log1p(max(d_m, 0.0)) / math.log1p(METRIC_SCALE_M)
+
+
+class Observer:
+    """The observation vector of one episode, from what the robot measures.
+
+    Per control period: ``absorb`` the new reading's counts (the belief's filter), ``observe`` to get the
+    vector the policy acts on, then ``advance`` with the reading acted on and the direction taken (the
+    history). ``reset`` starts an episode in a site.
+    """
+
+    def __init__(self, config: ObservationConfig) -> None:
+        self.config = config
+        self.low, self.high = config.bounds()
+        self.range_angles_rad = config.range_angles_rad()
+        self._log_scale = 1.0 / math.log10(1.0 + config.reading_scale_cpm)
+        self._log_intensity_prior = tuple(math.log(v) for v in config.estimator.intensity_prior_cpm)
+        k = config.history_steps
+        self._history_readings = np.zeros(k)
+        self._history_actions = np.zeros((k, 2))
+        self.estimator: ParticleFilter | None = None
+        """The belief's particle filter in this episode (``belief`` only)."""
+        self.estimate: SourceEstimate | None = None
+        """Its estimate after the last ``absorb``."""
+
+    def reset(self, site: SiteMap | None = None, rng: np.random.Generator | None = None) -> None:
+        """A new episode: empty history, and with ``belief`` a fresh filter over ``site`` drawing from ``rng``."""
+        self._history_readings.fill(0.0)
+        self._history_actions.fill(0.0)
+        self.estimate = None
+        self.estimator = None
+        if self.config.belief:
+            if site is None:
+                raise ValueError("an observation with the belief needs the site map")
+            self.estimator = ParticleFilter(site, self.config.estimator, rng)
+
+    def absorb(self, detector_xy: Sequence[float], counts: int, dwell_s: float) -> None:
+        """One reading of ``counts`` over ``dwell_s`` at ``detector_xy`` (m) into the belief (a no-op without)."""
+        if self.estimator is not None:
+            self.estimator.update(detector_xy, counts, dwell_s)
+            self.estimate = self.estimator.estimate()
+
+    def scaled_reading(self, cpm: float) -> float:
+        return min(1.5, math.log10(1.0 + cpm) * self._log_scale)
+
+    def observe(
+        self,
+        reading_cpm: float,
+        pose: tuple[float, float, float],
+        ranges_m: np.ndarray | None,
+        arena_m: tuple[float, float],
+    ) -> np.ndarray:
+        """The vector (float32): the reading (CPM), the pose (x m, y m, yaw rad) in the arena frame, the
+        ``n_ranges`` range readings (m, capped at ``range_max_m``, ahead first, counter-clockwise) and the
+        arena's (W, H) in m."""
+        x, y, yaw = pose
+        cfg = self.config
+        width, height = arena_m
+        head = [self.scaled_reading(reading_cpm), math.cos(yaw), math.sin(yaw)]
+        if cfg.frame == "arena":
+            head += [2 * x / width - 1, 2 * y / height - 1]
+        parts = [head]
+        if cfg.n_ranges:
+            parts.append(np.asarray(ranges_m, dtype=np.float64) / cfg.range_max_m)
+        if cfg.history_steps:
+            parts.append(self._history_readings)
+            parts.append(self._history_actions.reshape(-1))
+        if cfg.belief:
+            parts.append(self._belief(x, y, max(width, height) if cfg.frame == "arena" else None))
+        obs = np.concatenate(parts)
+        # Clip only guards the declared bounds (e.g. a robot pushed onto a wall edge); values are already scaled.
+        return np.clip(obs, self.low, self.high).astype(np.float32)
+
+    def advance(self, reading_cpm: float, direction: np.ndarray) -> None:
+        """Shift the history: the reading the last action was chosen on (CPM) and its unit direction."""
+        if self._history_readings.size:
+            self._history_readings[1:] = self._history_readings[:-1]
+            self._history_readings[0] = self.scaled_reading(reading_cpm)
+            self._history_actions[1:] = self._history_actions[:-1]
+            self._history_actions[0] = direction
+
+    def _belief(self, x: float, y: float, side_m: float | None) -> list[float]:
+        """The belief block; distances over ``side_m`` (the arena frame) or on the metric log scale (None)."""
+        est = self.estimate
+        dx, dy = est.mean_xy[0] - x, est.mean_xy[1] - y
+        d = math.hypot(dx, dy)
+        ux, uy = (dx / d, dy / d) if d > 1e-6 else (0.0, 0.0)
+        site = self.estimator.site
+        leg, _ = first_leg((x, y), est.mean_xy, site.boxes, PATH_CLEARANCE_M, site.arena_m)
+        lo, hi = self._log_intensity_prior
+        log_i = (math.log(est.intensity_cpm) - lo) / (hi - lo) if hi > lo else 0.5
+        sx, sy = (math.sqrt(max(float(v), 0.0)) for v in np.diag(est.cov_xy))
+        scale = (lambda m: m / side_m) if side_m is not None else metric_distance
+        return [
+            ux,
+            uy,
+            float(leg[0]),
+            float(leg[1]),
+            scale(d),
+            min(d, _NEAR_FIELD_M) / _NEAR_FIELD_M,
+            scale(sx),
+            scale(sy),
+            log_i,
+            est.mass_within_1m,
+        ]

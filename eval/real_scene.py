@@ -5,6 +5,7 @@
     python eval/real_scene.py --field fitted --n 20            # search in the fitted model instead
     python eval/real_scene.py --make-survey                    # rewrite the SYNTHETIC survey (seeded)
     python eval/real_scene.py --make-testset                   # rewrite eval/testsets/real_scene.json
+    python eval/real_scene.py --make-log                       # rewrite assets/logs/real_scene_drive.* (SYNTHETIC)
 
 It prints the Eq. 18 fit (K, H_b with standard errors, each obstacle's mu * thickness), writes the
 residual plot, runs the paper's single search (start (3.0, 0.5) m, facing into the room) with each
@@ -55,6 +56,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--out", type=Path, default=Path("runs/real_scene"), help="output folder")
     p.add_argument("--make-survey", action="store_true", help="rewrite assets/scenes/real_scene_survey.csv")
     p.add_argument("--make-testset", action="store_true", help="rewrite eval/testsets/real_scene.json")
+    p.add_argument(
+        "--make-log",
+        action="store_true",
+        help="rewrite the SYNTHETIC drive log assets/logs/real_scene_drive.csv",
+    )
     return p.parse_args(argv)
 
 
@@ -77,7 +83,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.make_testset:
         path = save_testset(rs.scene_testset(), paths.testsets_dir() / "real_scene.json")
         print(f"wrote {path}")
-    if args.make_survey or args.make_testset:
+    if args.make_log:
+        from saccl.config import write_json
+        from saccl.safeio import atomic_write_text
+
+        text, site = rs.drive_log()
+        log = paths.logs_dir() / rs.LOG_FILE
+        log.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(log, text)
+        write_json(site, log.with_suffix(".site.json"))
+        print(f"wrote {log} and {log.with_suffix('.site.json')} (SYNTHETIC)")
+    if args.make_survey or args.make_testset or args.make_log:
         return 0
 
     survey_path = args.survey or rs.scene_path(rs.SURVEY_FILE)

@@ -59,6 +59,11 @@ def scenes_dir() -> Path:
     return assets_dir() / "scenes"
 
 
+def logs_dir() -> Path:
+    """Shipped example robot logs with their site files (``assets/logs/``; docs/deploy.md)."""
+    return assets_dir() / "logs"
+
+
 def testsets_dir() -> Path:
     """``eval/testsets/`` of the source checkout (the shipped test sets are not in a wheel)."""
     return _PKG.parent / "eval" / "testsets"

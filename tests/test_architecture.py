@@ -18,6 +18,7 @@ LAYERS = (
     ("agents", {"saccl.agents"}),
     ("evaluation", {"saccl.evaluation"}),
     ("training", {"saccl.training"}),
+    ("deploy", {"saccl.deploy"}),
     ("experiments", {"saccl.experiments"}),
 )
 #: Layers that do not depend on each other although one sits above the other in LAYERS.
@@ -142,3 +143,71 @@ def test_no_import_cycles_between_modules_lazy_imports_included():
 
 def test_the_cycle_finder_finds_a_cycle():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+# ---------------------------------------------------------------------------------------------- dependencies
+#: Where a distribution's import name differs from its name in pyproject.toml.
+IMPORT_NAMES = {"rerun-sdk": "rerun", "pyyaml": "yaml"}
+#: Modules that come with a base dependency, by its name in pyproject.toml.
+INDIRECT = {"pyarrow": "rerun-sdk"}
+#: Modules of an extra: imported lazily, behind an ImportError that names the extra.
+EXTRAS = {"ray": "ray", "onnxruntime": "deploy", "onnx": "export", "onnxscript": "export"}
+
+
+def _base_dependencies() -> set[str]:
+    import re
+    import tomllib
+
+    project = tomllib.loads((PKG.parent / "pyproject.toml").read_text())["project"]
+    names = {re.split(r"[\[<>=!~ ;]", d, maxsplit=1)[0].lower() for d in project["dependencies"]}
+    return {IMPORT_NAMES.get(n, n.replace("-", "_")) for n in names}
+
+
+def third_party_imports(path: Path) -> dict[str, bool]:
+    """Top-level third-party module -> whether every import of it is lazy (inside a function)."""
+    import sys
+
+    tree = ast.parse(path.read_text())
+    lazy_nodes = {
+        id(n)
+        for f in ast.walk(tree)
+        if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+        for n in ast.walk(f)
+    }
+    out: dict[str, bool] = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            mods = [a.name.split(".")[0] for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            mods = [node.module.split(".")[0]]
+        else:
+            continue
+        for m in mods:
+            if m in sys.stdlib_module_names or m == "saccl":
+                continue
+            out[m] = out.get(m, True) and id(node) in lazy_nodes
+    return out
+
+
+def test_every_third_party_import_is_a_base_dependency_or_a_guarded_extra():
+    base = _base_dependencies()
+    bad = []
+    for path in MODULES:
+        for module, lazy in third_party_imports(path).items():
+            if module in base or IMPORT_NAMES.get(INDIRECT.get(module, ""), "") in base:
+                continue
+            extra = EXTRAS.get(module)
+            if extra is None:
+                bad.append(f"{path.relative_to(PKG)}: {module} is neither a base dependency nor an extra's")
+            elif not lazy or f"[{extra}]" not in path.read_text():
+                bad.append(
+                    f"{path.relative_to(PKG)}: {module} ({extra}) must be imported lazily, with an error naming [{extra}]"
+                )
+    assert not bad, "\n".join(bad)
+
+
+def test_the_dependency_check_sees_a_missing_one(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text("import numpy\nimport leftpad.core\n\ndef g():\n    import ray\n")
+    assert third_party_imports(f) == {"numpy": False, "leftpad": False, "ray": True}
+    assert "numpy" in _base_dependencies() and "leftpad" not in _base_dependencies()

@@ -47,6 +47,7 @@ __all__ = [
     "AgentConfig",
     "Optimizers",
     "SACConfig",
+    "deterministic_module",
     "embed_batch",
     "make_actor",
     "make_critic",
@@ -249,6 +250,36 @@ def _find_lstm(module: nn.Module) -> LSTMModule | None:
 def find_lstm(actor: ProbabilisticActor) -> LSTMModule | None:
     """The actor's ``LSTMModule`` (None for the feed-forward variants)."""
     return _find_lstm(actor)
+
+
+class _DeterministicAction(nn.Module):
+    """observation -> tanh(loc): the TanhNormal's deterministic action on [-1, 1]^d, as one plain module."""
+
+    def __init__(self, mlp: nn.Module, act_dim: int) -> None:
+        super().__init__()
+        self.mlp = mlp
+        self.act_dim = act_dim
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.mlp(observation)[..., : self.act_dim])
+
+
+def deterministic_module(actor: ProbabilisticActor) -> nn.Module:
+    """The feed-forward actor's deterministic action (evaluation's) as a plain ``nn.Module`` of the
+    observation, sharing the actor's weights: what ``saccl.deploy.export`` writes as ONNX.
+
+    Raises:
+        ValueError: a recurrent actor (its state would have to travel with every call), or an action box
+            other than [-1, 1]^d.
+    """
+    if find_lstm(actor) is not None:
+        raise ValueError("recurrent (LSTM) actors cannot be exported yet: only the feed-forward variants")
+    head = next(m for m in actor.modules() if isinstance(m, _GaussianHead))
+    prob = next(m for m in actor.modules() if hasattr(m, "distribution_kwargs"))
+    low, high = prob.distribution_kwargs["low"], prob.distribution_kwargs["high"]
+    if not (torch.all(low == -1) and torch.all(high == 1)):
+        raise ValueError(f"the action box must be [-1, 1]^d, got [{low.tolist()}, {high.tolist()}]")
+    return _DeterministicAction(head.mlp, int(low.numel())).eval()
 
 
 # ---------------------------------------------------------------------------------------------- loss

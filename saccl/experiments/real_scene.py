@@ -257,6 +257,51 @@ def evaluate_in_scene(
         env.close()
 
 
+LOG_FILE = "real_scene_drive.csv"
+LOG_COMMENTS = (
+    "SYNTHETIC: not a measurement. The paper's single search (start (3.0, 0.5) m) driven by the gradient",
+    "baseline in saccl's real scene, its readings drawn from the SYNTHETIC survey's field with noise seed 0.",
+    'Written by: python eval/real_scene.py --make-log. Format: docs/deploy.md, "Logs".',
+)
+
+
+def drive_log(policy_name: str = "gradient") -> tuple[str, dict]:
+    """The paper's single search driven by ``policy_name`` in the scene (measured field), as a robot logs
+    it: (CSV text with ``LOG_COMMENTS``, the site-file data of what the robot knew). SYNTHETIC."""
+    from saccl.deploy.site import site_to_dict
+    from saccl.estimation.filter import SiteMap
+    from saccl.evaluation.protocol import load_policy
+    from saccl.task.env import RadSearchEnv
+
+    scenario = load_scene()
+    loaded = load_policy(policy_name, arena_m=scenario.arena)
+    env = RadSearchEnv(scenario, config=loaded.env_config)
+    entry = check_case(scenario)
+    loaded.policy.reset(entry.seed)
+    obs, info = env.reset(seed=entry.seed, options={"case": entry.case})
+    period = env.config.control_period_s
+    n = len(info["ranges_m"])
+    lines = [f"# {c}" for c in LOG_COMMENTS]
+    lines.append(
+        ",".join(["time_s", "x_m", "y_m", "heading_rad", "cpm", *(f"range_{k}_m" for k in range(n))])
+    )
+    done = False
+    while True:
+        x, y, yaw = info["pose"]
+        lines.append(
+            ",".join(
+                f"{v:.4f}"
+                for v in (info["steps"] * period, x, y, yaw, info["reading_cpm"], *info["ranges_m"])
+            )
+        )
+        if done:
+            break
+        obs, _, terminated, truncated, info = env.step(np.asarray(loaded.policy.act(obs), dtype=np.float32))
+        done = terminated or truncated
+    env.close()
+    return "\n".join(lines) + "\n", site_to_dict(SiteMap.from_case(entry.case))
+
+
 def found_position(result, case_id: str) -> tuple[float, float]:
     ep = next(e for e in result.episodes if e.case_id == case_id)
     return ep.end_xy

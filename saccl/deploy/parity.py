@@ -1,0 +1,110 @@
+"""Parity: the exported searcher must act as the env-driven policy did, step by step.
+
+``saccl.deploy.export`` records evaluation episodes of the policy in the env (the torch actor, MuJoCo's
+poses, ranges and readings) into the bundle's ``parity.json``; ``check_parity`` feeds the same measurements
+through ``Searcher`` and compares its actions (at most ``ACTION_TOLERANCE`` apart, per component), its
+observations (``OBSERVATION_TOLERANCE``) and its source estimates (``ESTIMATE_TOLERANCE_M``). Runs with numpy and onnxruntime alone.
+
+``parity.json`` (format ``saccl-parity-v1``): ``episodes``, each with its ``case_id``, its ``site``
+(``saccl.deploy.site``), the filter's ``estimator_seed``, and per step ``pose`` (x m, y m, yaw rad),
+``detector_xy`` (m), ``reading_cpm``, ``ranges_m``, and the env's ``observation``, the torch policy's
+``action`` and the env's ``estimate_xy_m``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from saccl.deploy.bundle import Bundle, read_bundle
+from saccl.deploy.searcher import Searcher
+from saccl.deploy.site import as_site
+from saccl.errors import ConfigError
+
+__all__ = [
+    "ACTION_TOLERANCE",
+    "ESTIMATE_TOLERANCE_M",
+    "OBSERVATION_TOLERANCE",
+    "PARITY_FORMAT",
+    "ParityReport",
+    "check_parity",
+]
+
+PARITY_FORMAT = "saccl-parity-v1"
+ACTION_TOLERANCE = 1e-5
+"""Largest difference of an action component between the searcher and the env-driven policy."""
+OBSERVATION_TOLERANCE = 1e-4
+"""Largest difference of an observation entry. The history holds unit directions a / |a|, which magnify
+the float32 difference of onnxruntime and torch (about 1e-6) by 1 / |a| for a short action."""
+ESTIMATE_TOLERANCE_M = 1e-6
+"""Largest distance between their source estimates, m (the same filter on the same inputs and seed)."""
+
+
+@dataclass(frozen=True)
+class ParityReport:
+    episodes: int
+    steps: int
+    max_observation_diff: float
+    """Largest difference of an observation entry (the env's and the searcher's own)."""
+    max_action_diff: float
+    max_estimate_diff_m: float
+    step_ms: float
+    """Mean wall time of one ``Searcher.step``, ms (filter and actor included)."""
+
+    @property
+    def passed(self) -> bool:
+        return (
+            self.max_observation_diff <= OBSERVATION_TOLERANCE
+            and self.max_action_diff <= ACTION_TOLERANCE
+            and self.max_estimate_diff_m <= ESTIMATE_TOLERANCE_M
+        )
+
+    def line(self) -> str:
+        verdict = "ok" if self.passed else "FAILED"
+        return (
+            f"parity {verdict}: {self.episodes} episodes, {self.steps} steps; max |difference| of an "
+            f"observation entry {self.max_observation_diff:.2e}, of an action component "
+            f"{self.max_action_diff:.2e} (tolerances {OBSERVATION_TOLERANCE:.0e}, {ACTION_TOLERANCE:.0e}), of the estimate "
+            f"{self.max_estimate_diff_m:.2e} m (tolerance {ESTIMATE_TOLERANCE_M:.0e} m); "
+            f"{self.step_ms:.2f} ms per step"
+        )
+
+
+def check_parity(folder: str | Path | Bundle) -> ParityReport:
+    """Replay the bundle's recorded episodes through a ``Searcher`` built from it (module docstring)."""
+    bundle = folder if isinstance(folder, Bundle) else read_bundle(folder)
+    source = str(bundle.folder / "parity.json")
+    if bundle.parity_json is None:
+        raise ConfigError("the export holds no recorded episodes (parity.json)", source=source)
+    data = json.loads(bundle.parity_json)  # its checksum was checked: the export wrote it
+    if data.get("format") != PARITY_FORMAT:
+        raise ConfigError(f"not a {PARITY_FORMAT} file", source=source)
+    episodes = data["episodes"]
+    searcher = Searcher(bundle, as_site(episodes[0]["site"]))
+    max_obs = max_action = max_est = 0.0
+    steps = 0
+    elapsed = 0.0
+    for ep in episodes:
+        searcher.reset(seed=ep["estimator_seed"], site=ep["site"])
+        s = ep["steps"]
+        for i in range(len(s["action"])):
+            pose = s["pose"][i]
+            t0 = time.perf_counter()
+            cmd = searcher.step(
+                pose[:2], pose[2], s["reading_cpm"][i], s["ranges_m"][i], detector_xy_m=s["detector_xy"][i]
+            )
+            elapsed += time.perf_counter() - t0
+            steps += 1
+            max_obs = max(max_obs, float(np.max(np.abs(cmd.observation - np.asarray(s["observation"][i])))))
+            max_action = max(max_action, float(np.max(np.abs(np.subtract(cmd.action, s["action"][i])))))
+            want = s["estimate_xy_m"][i]
+            if want is not None or cmd.estimate_xy_m is not None:
+                if want is None or cmd.estimate_xy_m is None:
+                    max_est = float("inf")
+                else:
+                    max_est = max(max_est, float(np.hypot(*np.subtract(cmd.estimate_xy_m, want))))
+    return ParityReport(len(episodes), steps, max_obs, max_action, max_est, 1000.0 * elapsed / max(steps, 1))

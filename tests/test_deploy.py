@@ -1,0 +1,204 @@
+"""saccl.deploy: every shipped policy exported, replayed through the torch-free Searcher, and refused when
+changed; robot logs checked row by row; the light install imports neither torch nor MuJoCo."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+pytest.importorskip("onnxscript")
+
+from saccl import paths  # noqa: E402
+from saccl.config import ConfigError  # noqa: E402
+from saccl.deploy import drivelog  # noqa: E402
+from saccl.deploy.bundle import SPEC, file_entry, read_bundle, sha256_bytes  # noqa: E402
+from saccl.deploy.parity import check_parity  # noqa: E402
+from saccl.deploy.searcher import Searcher  # noqa: E402
+from saccl.deploy.site import load_site  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+LOG = paths.logs_dir() / "real_scene_drive.csv"
+SITE = LOG.with_suffix(".site.json")
+PARITY_SETS = {"saccl-sites": "sites_obstacles"}
+HEAVY = (
+    "torch",
+    "torchrl",
+    "tensordict",
+    "mujoco",
+    "gymnasium",
+    "yaml",
+    "scipy",
+    "matplotlib",
+    "rerun",
+    "ray",
+)
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """Every shipped policy exported once (2 recorded episodes each)."""
+    from saccl.deploy.export import export
+
+    root = tmp_path_factory.mktemp("exported")
+    out = {}
+    for name in paths.shipped_names():
+        folder = root / name
+        report = export(name, folder, testset=PARITY_SETS.get(name, name.removeprefix("saccl-")), episodes=2)
+        out[name] = (folder, report)
+    return out
+
+
+def test_every_shipped_policy_exports_and_the_searcher_acts_as_the_env_policy_did(exported):
+    assert set(exported) == set(paths.shipped_names()) and len(exported) >= 4
+    for name, (folder, report) in exported.items():
+        assert report.passed, f"{name}: {report.line()}"
+        assert report.steps > 2 and report.max_action_diff < 1e-5 and report.max_estimate_diff_m == 0.0
+        spec = read_bundle(folder).spec
+        assert spec["source"]["sha256"] == sha256_bytes(paths.shipped_policy(name).read_bytes())
+
+
+def _rewrite(folder: Path, name: str, blob: bytes) -> None:
+    """Replace a file and re-sign the spec: an export that is consistent but wrong."""
+    (folder / name).write_bytes(blob)
+    spec = json.loads((folder / SPEC).read_text())
+    spec["files"][name] = file_entry(blob)
+    text = json.dumps(spec, indent=2) + "\n"
+    (folder / SPEC).write_text(text)
+    (folder / (SPEC + ".sha256")).write_text(sha256_bytes(text.encode()) + f"  {SPEC}\n")
+
+
+def test_parity_fails_when_the_exported_weights_are_perturbed(exported, tmp_path):
+    import onnx
+    from onnx import numpy_helper
+
+    folder = tmp_path / "perturbed"
+    shutil.copytree(exported["saccl-fixed"][0], folder)
+    model = onnx.load_from_string((folder / "actor.onnx").read_bytes())
+    last = next(t for t in model.graph.initializer if t.name.endswith("4.bias"))  # the output layer's bias
+    perturbed = numpy_helper.to_array(last) + np.float32(1e-3)
+    last.CopyFrom(numpy_helper.from_array(perturbed.astype(np.float32), last.name))
+    _rewrite(folder, "actor.onnx", model.SerializeToString())
+    report = check_parity(folder)
+    assert not report.passed and report.max_action_diff > 1e-5, report.line()
+
+
+def test_a_changed_file_is_refused_by_its_checksum(exported, tmp_path):
+    for name in ("actor.onnx", SPEC, "parity.json"):
+        folder = tmp_path / name
+        shutil.copytree(exported["saccl-fixed"][0], folder)
+        blob = bytearray((folder / name).read_bytes())
+        blob[len(blob) // 2] ^= 0x01
+        (folder / name).write_bytes(bytes(blob))
+        with pytest.raises(ConfigError, match="checksum mismatch"):
+            read_bundle(folder)
+    (folder / (SPEC + ".sha256")).unlink()
+    with pytest.raises(ConfigError, match="missing"):
+        read_bundle(folder)
+    out = subprocess.run(
+        [sys.executable, "eval/check_export.py", str(folder)], cwd=ROOT, capture_output=True, text=True
+    )
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and out.stderr.startswith("error: "), (
+        out.stderr
+    )
+
+
+_LIGHT = """
+import importlib.abc, runpy, sys
+HEAVY = set({heavy!r})
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name.split(".")[0] in HEAVY:
+            raise ImportError("blocked for the light-install test: " + name)
+sys.meta_path.insert(0, Block())
+sys.argv = {argv!r}
+try:
+    runpy.run_path(sys.argv[0], run_name="__main__")
+except SystemExit as done:
+    loaded = sorted({{m.split(".")[0] for m in sys.modules}} & HEAVY)
+    assert not loaded, loaded
+    raise
+"""
+
+
+def _light(argv: list[str]) -> subprocess.CompletedProcess:
+    code = _LIGHT.format(heavy=HEAVY, argv=argv)
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+
+
+def test_the_searcher_and_the_log_replay_run_without_torch_mujoco_gym_or_yaml(exported, tmp_path):
+    folder = exported["saccl-sites"][0]
+    out = _light(["eval/check_export.py", str(folder)])
+    assert out.returncode == 0 and "parity ok" in out.stdout, out.stdout + out.stderr
+    out = _light(["eval/replay_log.py", str(LOG), "--searcher", str(folder), "--out", str(tmp_path)])
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert (tmp_path / "estimates.csv").is_file() and not (tmp_path / "estimates.png").exists()
+    assert "matplotlib is not installed" in out.stderr
+
+
+def test_the_example_log_localises_the_real_scene_source(tmp_path):
+    site = load_site(SITE)
+    log = drivelog.read_log(LOG, site)
+    track = drivelog.replay_estimates(log, site)
+    assert np.hypot(track[-1, 4] - 1.5, track[-1, 5] - 5.0) < 0.3  # the scene's source, (1.5, 5.0) m
+    assert "SYNTHETIC" in LOG.read_text().splitlines()[0]
+
+
+def _edit(row: int, old: str, new: str):
+    def edit(rows: list[str]) -> list[str]:
+        assert old in rows[row]
+        return rows[:row] + [rows[row].replace(old, new, 1)] + rows[row + 1 :]
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (_edit(0, ",cpm", ",counts"), "missing column 'cpm'"),
+        (_edit(3, ",420.0000,", ",-420.0000,"), "line 4: cpm: a count rate is >= 0"),
+        (_edit(3, "2.0000,", "0.5000,"), "line 4: time_s 0.5 s does not increase"),
+        (_edit(3, "1.6361,", "9.6361,"), "line 4: position (9.6361, 1.4999) m lies outside"),
+        (_edit(3, "1.6361,", "abc,"), "line 4: x_m: not a number"),
+        (_edit(3, "1.6361,", "nan,"), "line 4: x_m: must be finite"),
+        (lambda rows: rows[:1], "no readings"),
+    ],
+)
+def test_a_bad_log_gets_one_error_line_naming_the_row(tmp_path, capsys, edit, message):
+    rows = [r for r in LOG.read_text().splitlines() if not r.startswith("#")]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(edit(rows)) + "\n")
+    sys.path.insert(0, str(ROOT / "eval"))
+    try:
+        import replay_log
+    finally:
+        sys.path.pop(0)
+    assert (
+        replay_log.run_cli(replay_log.main, [str(bad), "--site", str(SITE), "--out", str(tmp_path / "o")])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"error: {bad}: ") and message in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_searcher_refuses_bad_measurements(exported):
+    searcher = Searcher.load(exported["saccl-fixed"][0], site=SITE)
+    ranges = [3.0] * 8
+    cmd = searcher.step((3.0, 0.5), 1.57, 120.0, ranges)
+    assert cmd.speed_m_s == 1.0 and abs(np.hypot(*cmd.direction_xy) - 1) < 1e-9 and cmd.region_95[0] > 0
+    for args, match in (
+        (((float("nan"), 0.5), 0.0, 10.0, ranges), "finite"),
+        (((3.0, 0.5), 0.0, -1.0, ranges), "reading"),
+        (((3.0, 0.5), 0.0, 10.0, ranges[:7]), "ranges_m"),
+        (((3.0, 0.5), 0.0, 10.0, None), "ranges_m"),
+        (((3.0, 7.0), 0.0, 10.0, ranges), "outside the site"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            searcher.step(*args)

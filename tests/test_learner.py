@@ -9,7 +9,7 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Unbounded
 
 from saccl.agents import AgentConfig, SACConfig, make_actor, make_critic, make_loss, make_optimizers
-from saccl.agents.learner import Learner, SACLossLearner, make_learner
+from saccl.agents.learner import LEARNER_FORMAT, Learner, SACLossLearner, make_learner
 
 OBS, ACT = Unbounded((7,)), Bounded(-1.0, 1.0, (2,))
 SMALL = AgentConfig(hidden_sizes=(32, 32))
@@ -35,6 +35,30 @@ def batch(n=48, weights=True, seed=3):
     return td
 
 
+def sacloss_to_learner_state(state: dict) -> dict:
+    """``{"loss": SACLoss.state_dict(), "optimizers": Optimizers.state_dict()}`` in ``Learner.state_dict()``'s
+    layout (the parameter orders of actor, critics and Adams are the same): the same network in both."""
+    loss = state["loss"]
+
+    def twin(prefix: str) -> dict:
+        layers = sorted({int(k[len(prefix) :].split(".")[0]) for k in loss if k.startswith(prefix)})
+        out = {}
+        for i, layer in enumerate(layers):
+            out[f"weights.{i}"] = loss[f"{prefix}{layer}.weight"]
+            out[f"biases.{i}"] = loss[f"{prefix}{layer}.bias"]
+        return out
+
+    actor_prefix = "actor_network_params."
+    return {
+        "format": LEARNER_FORMAT,
+        "actor": {k[len(actor_prefix) :]: v for k, v in loss.items() if k.startswith(actor_prefix)},
+        "critic": twin("qvalue_network_params.module."),
+        "target_critic": twin("target_qvalue_network_params.module."),
+        "log_alpha": loss["log_alpha"],
+        "optimizers": state["optimizers"],
+    }
+
+
 def pair(cfg: SACConfig, seed=0):
     """A SACLoss (+ optimisers, updater) and a Learner on the same actor, with the critics copied over."""
     torch.manual_seed(seed)
@@ -42,7 +66,9 @@ def pair(cfg: SACConfig, seed=0):
     loss, updater = make_loss(cfg, actor, make_critic(SMALL, OBS, ACT), ACT)
     optim = make_optimizers(cfg, loss)
     learner = Learner(SMALL, cfg, actor, OBS, ACT)
-    learner.load_state_dict({"loss": loss.state_dict(), "optimizers": optim.state_dict()})  # the legacy map
+    learner.load_state_dict(
+        sacloss_to_learner_state({"loss": loss.state_dict(), "optimizers": optim.state_dict()})
+    )
     return actor, loss, updater, optim, learner
 
 
@@ -120,7 +146,9 @@ def test_three_updates_match_sacloss_with_adam_and_soft_targets():
         assert metrics["loss_qvalue"] == pytest.approx(float(out["loss_qvalue"].detach()), rel=1e-4)
     mine = learner.state_dict()
     ref = Learner(SMALL, cfg, ref_actor, OBS, ACT)
-    ref.load_state_dict({"loss": loss2.state_dict(), "optimizers": optim2.state_dict()})
+    ref.load_state_dict(
+        sacloss_to_learner_state({"loss": loss2.state_dict(), "optimizers": optim2.state_dict()})
+    )
     ref = ref.state_dict()
     for part in ("actor", "critic", "target_critic"):
         for k in mine[part]:

@@ -359,10 +359,10 @@ def test_shipped_configs_resolve_with_nothing_dropped(name):
     """train/configs/*.yaml load as they stand: no removed option silently dropped, and paper.yaml is the
     paper's method (no belief), not the default variant."""
     from saccl.config import load_file
-    from saccl.training.config import drop_removed
+    from saccl.training.config import refuse_removed
 
     data = load_file(ROOT / "train" / "configs" / f"{name}.yaml")
-    assert drop_removed(data) == data
+    assert refuse_removed(data) is data
     cfg = make_config(data)
     if name == "paper":
         assert cfg.variant == "saccl" and not cfg.env.observation.belief
@@ -523,39 +523,27 @@ def test_sigterm_stops_cleanly_with_a_checkpoint_and_the_run_resumes(tiny, tmp_p
     assert resumed["episodes"] == summary["episodes"] + 2
 
 
-def test_a_checkpoint_from_before_the_removed_options_resumes_and_one_that_used_them_is_refused(
-    tiny, tmp_path
-):
-    """Options deleted for measuring no gain (REMOVED_OPTIONS) load at their off value from an old run's
-    config.yaml and checkpoint; a run that had one on is refused with a line naming it."""
+def test_a_run_from_before_the_removed_options_is_refused_naming_the_commit_that_reads_it(tiny, tmp_path):
+    """Options deleted for measuring no gain: an old run's config.yaml, checkpoint or policy that holds one,
+    at any value, gets one line naming the option and the last commit that reads it."""
     import yaml
 
-    from saccl.training.config import REMOVED_OPTIONS
+    from saccl.evaluation.policy_file import READS_OLD_FILES
 
     base = small(tiny, tmp_path)
     train(make_config(overrides={**base, "episodes": 4, "run_name": "old"}))
-    ckpt = latest_checkpoint(tmp_path / "old")
-    state = load_state(ckpt)
-    old = {"guide": {"policy": "none", "start_prob": 0.5, "bc_weight": 0.0}}
-    old["env"] = {"reward": {"approach": 0.0, "explore": 0.0}, "observation": {"time_feature": False}}
-    old["replay"], old["sac"] = {"n_step": 1}, {"min_alpha": None}
-
-    def merge(d, extra):
-        for k, v in extra.items():
-            merge(d[k], v) if isinstance(v, dict) and k in d else d.__setitem__(k, v)
-        return d
-
-    merge(state["config"], old)
-    state["guide"] = {"rng": None}  # older checkpoints also carried the guide's state
-    torch.save(state, ckpt / "state.pt")
-    reseal(ckpt)
     config_file = tmp_path / "old" / "config.yaml"
-    config_file.write_text(yaml.safe_dump(merge(yaml.safe_load(config_file.read_text()), old)))
-    resumed = train(load_run_config(tmp_path / "old", {"episodes": 6}), resume=tmp_path / "old")
-    assert resumed["episodes"] == 6
-    assert set(REMOVED_OPTIONS) >= {"env.reward.approach", "replay.n_step", "guide.policy"}
-    used = yaml.safe_load(config_file.read_text())
-    used["env"]["reward"]["approach"] = 0.3
-    config_file.write_text(yaml.safe_dump(used))
-    with pytest.raises(ConfigError, match=r"env\.reward\.approach: option removed"):
-        load_run_config(tmp_path / "old")
+    for dotted, value in (("env.reward.approach", 0.0), ("replay.n_step", 1), ("guide", {"policy": "none"})):
+        old = yaml.safe_load(config_file.read_text())
+        *parents, last = dotted.split(".")
+        node = old
+        for part in parents:
+            node = node[part]
+        node[last] = value
+        bad = tmp_path / dotted / "config.yaml"
+        bad.parent.mkdir()
+        bad.write_text(yaml.safe_dump(old))
+        with pytest.raises(
+            ConfigError, match=rf"{dotted}: option removed.*commit {READS_OLD_FILES} still reads it"
+        ):
+            make_config(yaml.safe_load(bad.read_text()))

@@ -27,10 +27,7 @@ replay as PER priorities (``saccl.agents.replay.update_priorities``) and steps t
   before (``make_loss``, ``make_optimizers``, ``embed_batch``). A lean recurrent update would have to
   re-implement the LSTM's sequence handling (``is_init`` resets, stored states); it stays on TorchRL.
 
-Checkpoints: ``state_dict()`` is a ``weights_only``-loadable dict. ``Learner.load_state_dict`` also accepts
-the state of a checkpoint written before the Learner existed (``{"loss": SACLoss state, "optimizers":
-Optimizers state}``) and maps it: same actor, the stacked twin critics and targets, log-alpha and the
-three Adam states (their parameter order is the same).
+Checkpoints: ``state_dict()`` is a ``weights_only``-loadable dict.
 """
 
 from __future__ import annotations
@@ -271,13 +268,17 @@ class Learner(_UpdateStep):
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Load ``state_dict()``'s output, or map a pre-Learner checkpoint's ``{"loss", "optimizers"}``.
+        """Load ``state_dict()``'s output.
 
         Raises:
-            ValueError: neither layout (or mismatching shapes).
+            ValueError: another layout (a checkpoint from before the Learner: commit 14b4eb3 reads those),
+                or mismatching shapes.
         """
         if state.get("format") != LEARNER_FORMAT:
-            state = _from_sacloss_state(state)
+            raise ValueError(
+                f"not a Learner state ({LEARNER_FORMAT}); a checkpoint from before the Learner is read by "
+                "commit 14b4eb3 (git checkout 14b4eb3)"
+            )
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.target_critic.load_state_dict(state["target_critic"])
@@ -285,34 +286,6 @@ class Learner(_UpdateStep):
             self.log_alpha.copy_(state["log_alpha"])
         for k, opt in self.optimizers.items():
             opt.load_state_dict(state["optimizers"][k])
-
-
-def _from_sacloss_state(state: dict[str, Any]) -> dict[str, Any]:
-    """A pre-Learner checkpoint's ``{"loss": SACLoss.state_dict(), "optimizers": Optimizers.state_dict()}``
-    in ``Learner.state_dict()``'s layout (the parameter orders of actor, critics and Adams are the same)."""
-    if not ({"loss", "optimizers"} <= set(state)):
-        raise ValueError(
-            f"not a Learner state ({LEARNER_FORMAT}) nor a SACLoss checkpoint state; keys: {sorted(state)[:8]}"
-        )
-    loss = state["loss"]
-
-    def twin(prefix: str) -> dict[str, torch.Tensor]:
-        layers = sorted({int(k[len(prefix) :].split(".")[0]) for k in loss if k.startswith(prefix)})
-        out = {}
-        for i, layer in enumerate(layers):
-            out[f"weights.{i}"] = loss[f"{prefix}{layer}.weight"]
-            out[f"biases.{i}"] = loss[f"{prefix}{layer}.bias"]
-        return out
-
-    actor_prefix = "actor_network_params."
-    return {
-        "format": LEARNER_FORMAT,
-        "actor": {k[len(actor_prefix) :]: v for k, v in loss.items() if k.startswith(actor_prefix)},
-        "critic": twin("qvalue_network_params.module."),
-        "target_critic": twin("target_qvalue_network_params.module."),
-        "log_alpha": loss["log_alpha"],
-        "optimizers": state["optimizers"],
-    }
 
 
 class SACLossLearner(_UpdateStep):

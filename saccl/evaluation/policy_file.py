@@ -11,7 +11,6 @@ reads it here, without the training package.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 import pickle
@@ -27,7 +26,16 @@ from saccl.agents.sac import AgentConfig, make_actor
 from saccl.config import ConfigError, UserError, from_dict
 from saccl.task.env import EnvConfig
 
-__all__ = ["POLICY_FORMAT", "CheckpointError", "PolicyFile", "read_policy", "read_pt", "verify_checkpoint"]
+__all__ = [
+    "POLICY_FORMAT",
+    "READS_OLD_FILES",
+    "CheckpointError",
+    "PolicyFile",
+    "read_policy",
+    "read_pt",
+    "refuse_removed",
+    "verify_checkpoint",
+]
 
 POLICY_FORMAT = "saccl-policy-v1"
 LAYOUT_FORMAT = "saccl-checkpoint-v2"
@@ -242,7 +250,7 @@ def read_policy(path: Path | str, device: str = "cpu") -> PolicyFile:
         if file.name not in verify_checkpoint(folder)["files"]:
             raise CheckpointError(f"{file}: not listed in {folder / MANIFEST}")
     state = read_pt(file, POLICY_FORMAT, verified=in_checkpoint)
-    config = drop_removed(state["config"])
+    config = refuse_removed(state["config"])
     env = from_dict(EnvConfig, config.get("env", {}), "env")
     if int(state["observation_dim"]) != env.observation.size():
         raise CheckpointError(
@@ -258,41 +266,34 @@ def read_policy(path: Path | str, device: str = "cpu") -> PolicyFile:
     return PolicyFile(actor.to(device).eval(), config, env)
 
 
-#: Options deleted because they measured no gain (docs/performance.md, "What changed and what it did", rows
-#: A-M; removed in the "one house" change), with the value that meant "off". A saved config (an old run's
-#: config.yaml, checkpoint or policy) that holds them at that value still loads; one that used them does not.
-REMOVED_OPTIONS: dict[str, Any] = {
-    "guide.policy": "none",
-    "guide.bc_weight": 0.0,
-    "env.reward.approach": 0.0,
-    "env.reward.explore": 0.0,
-    "env.observation.time_feature": False,
-    "env.observation.visit_grid": 0,
-    "replay.n_step": 1,
-    "sac.min_alpha": None,
-}
-_REMOVED_SECTIONS = ("guide",)
+READS_OLD_FILES = "14b4eb3"
+"""The last commit that reads files of the older formats refused here (removed options, pre-Learner checkpoints)."""
+_REMOVED_OPTIONS = (
+    "guide",
+    "env.reward.approach",
+    "env.reward.explore",
+    "env.observation.time_feature",
+    "env.observation.visit_grid",
+    "replay.n_step",
+    "sac.min_alpha",
+)
+"""Options deleted because they measured no gain (docs/notes.md, the speed and "one house" entries)."""
 
 
-def drop_removed(data: Mapping[str, Any]) -> dict[str, Any]:
-    """A copy of the nested mapping ``data`` without the removed options, which must hold their off value.
+def refuse_removed(data: Mapping[str, Any]) -> Mapping[str, Any]:
+    """``data`` (a saved config) itself, or ``ConfigError`` naming the first removed option it holds and the
+    commit that still reads such a file."""
+    for dotted in _REMOVED_OPTIONS:
+        node: Any = data
+        for part in dotted.split("."):
+            node = node.get(part, _MISSING) if isinstance(node, Mapping) else _MISSING
+        if node is not _MISSING:
+            raise ConfigError(
+                f"option removed (it measured no gain); this file comes from an older saccl: commit "
+                f"{READS_OLD_FILES} still reads it (git checkout {READS_OLD_FILES})",
+                dotted,
+            )
+    return data
 
-    Raises:
-        ConfigError: a removed option set to anything but off (the run used it; this version cannot).
-    """
-    out = copy.deepcopy(dict(data))
-    for dotted, off in REMOVED_OPTIONS.items():
-        *parents, last = dotted.split(".")
-        node = out
-        for part in parents:
-            node = node.get(part) if isinstance(node, dict) else None
-        if isinstance(node, dict) and last in node:
-            if node.pop(last) != off:
-                raise ConfigError(
-                    f"option removed (it measured no gain, docs/performance.md rows A-M); a config that sets "
-                    f"it to anything but {off!r} is from an older saccl",
-                    dotted,
-                )
-    for section in _REMOVED_SECTIONS:
-        out.pop(section, None)  # the rest of the section (probabilities, noise) meant nothing when off
-    return out
+
+_MISSING = object()

@@ -35,7 +35,7 @@ from typing import Annotated, Any, Literal
 from saccl.agents.replay import ReplayConfig
 from saccl.agents.sac import AgentConfig, SACConfig
 from saccl.config import ConfigError, Ge, Gt, In, Le, check_fields, from_dict, override, to_dict
-from saccl.evaluation.policy_file import REMOVED_OPTIONS, drop_removed
+from saccl.evaluation.policy_file import refuse_removed
 from saccl.safeio import safe_name, short
 from saccl.task.env import EnvConfig, ObservationConfig
 from saccl.training.curriculum import CurriculumConfig
@@ -47,8 +47,7 @@ __all__ = [
     "EvalConfig",
     "LogConfig",
     "TrainConfig",
-    "REMOVED_OPTIONS",
-    "drop_removed",
+    "refuse_removed",
     "get_field",
     "make_config",
     "saved_config",
@@ -305,7 +304,7 @@ def make_config(
     Raises:
         ConfigError: an unknown key, a bad value, or a flag contradicting the variant.
     """
-    base = drop_removed(base or {})
+    base = dict(refuse_removed(base or {}))
     overrides = dict(overrides or {})
     chosen = variant or overrides.pop("variant", None) or base.pop("variant", None) or TrainConfig.variant
     flags = variant_flags(chosen)  # validates the name
@@ -323,4 +322,4 @@ def replace(cfg: TrainConfig, **changes: Any) -> TrainConfig:
 
 def saved_config(data: Mapping[str, Any]) -> TrainConfig:
     """The ``TrainConfig`` of a saved run (config.yaml, a checkpoint's or a policy file's copy)."""
-    return from_dict(TrainConfig, drop_removed(data))
+    return from_dict(TrainConfig, refuse_removed(data))

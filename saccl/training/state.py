@@ -109,10 +109,11 @@ class TrainState:
             CheckpointError: a part of the state is missing or does not fit the built parts.
         """
         try:
-            if "learner" in state:
-                self.learner.load_state_dict(state["learner"])
-            else:  # written before the Learner: SACLoss's state, which the learners map
-                self.learner.load_state_dict({"loss": state["loss"], "optimizers": state["optimizers"]})
+            if "learner" not in state:
+                raise CheckpointError(
+                    "a checkpoint from before the Learner (no 'learner' state); commit 14b4eb3 reads it"
+                )
+            self.learner.load_state_dict(state["learner"])
             self.curriculum.load_state_dict(state["curriculum"])
             if state["replay"]["saved"]:
                 load_replay_state(self.rb, replay)

@@ -1,12 +1,13 @@
 #!/usr/bin/env python
 """Time of one ``Searcher.step`` (filter, observation, actor, speed rule) on one core (docs/deploy.md).
 
-    python bench/bench_searcher.py                           # exports saccl-sites to a temporary folder
-    python bench/bench_searcher.py --bundle exported/saccl-sites --rounds 5
+    taskset -c 0 python bench/bench_searcher.py              # exports saccl-sites to a temporary folder
+    taskset -c 0 python bench/bench_searcher.py --bundle exported/saccl-sites --rounds 5
 
 Replays the bundle's recorded parity episodes through the searcher ``--rounds`` times (one onnxruntime
 thread, numpy as installed) and prints the mean, median and 95th percentile of the step time in ms, and
-the share spent in the belief's particle filter.
+the share spent in the belief's particle filter (its update and estimate). ``taskset -c 0`` holds it to one
+core; the script also sets one thread for onnxruntime and the BLAS.
 """
 
 from __future__ import annotations
@@ -46,20 +47,20 @@ def main() -> int:
     bundle = read_bundle(folder)
     episodes = json.loads(bundle.parity_json)["episodes"]
     searcher = Searcher(bundle, as_site(episodes[0]["site"]))
+    observer = searcher._observer
+    absorb = observer.absorb
     pf_time = [0.0]
+
+    def timed_absorb(*a, **k):  # the filter's update and its estimate
+        t0 = time.perf_counter()
+        absorb(*a, **k)
+        pf_time[0] += time.perf_counter() - t0
+
+    observer.absorb = timed_absorb
     times = []
     for _ in range(args.rounds):
         for ep in episodes:
             searcher.reset(seed=ep["estimator_seed"], site=ep["site"])
-            pf = searcher.estimator
-            update = pf.update
-
-            def timed(*a, _update=update, **k):
-                t0 = time.perf_counter()
-                _update(*a, **k)
-                pf_time[0] += time.perf_counter() - t0
-
-            pf.update = timed
             s = ep["steps"]
             for i in range(len(s["action"])):
                 pose = s["pose"][i]
@@ -76,7 +77,7 @@ def main() -> int:
     print(
         f"{len(ms)} steps ({bundle.spec['source']['policy']}, {bundle.observation.estimator.n_particles} particles): "
         f"mean {ms.mean():.2f} ms, median {np.median(ms):.2f} ms, p95 {np.percentile(ms, 95):.2f} ms per step; "
-        f"particle filter {100 * pf_time[0] / sum(times):.0f}% of it"
+        f"the particle filter's update and estimate {100 * pf_time[0] / sum(times):.0f}% of it"
     )
     return 0
 

@@ -4,8 +4,9 @@
     python eval/export.py runs/fixed/my_run --out exported/my_run --testset unknown --episodes 5
 
 Writes DIR/actor.onnx, DIR/parity.json (episodes of the test set, recorded with the torch actor in the
-env) and DIR/searcher.json with its checksum, then replays the episodes through the ONNX searcher and
-prints the parity line; exit status 1 if parity fails. Needs the export extra: pip install -e ".[export]".
+env) and DIR/searcher.json with its checksum, after replaying the episodes through the ONNX searcher; it
+prints the parity line. If parity fails nothing is written (an earlier export in DIR stays) and the exit
+status is 2. Needs the export extra: pip install -e ".[export]".
 """
 
 from __future__ import annotations
@@ -49,9 +50,9 @@ def main(argv: list[str] | None = None) -> int:
             f'error: export needs the export extra (pip install -e ".[export]"): {err}'
         ) from None
     report = export(args.policy, args.out, testset=args.testset, episodes=args.episodes)
-    print(f"wrote {args.out}/actor.onnx, parity.json, searcher.json")
     print(report.line())
-    return 0 if report.passed else 1
+    print(f"wrote {args.out}/actor.onnx, parity.json, searcher.json")
+    return 0
 
 
 if __name__ == "__main__":

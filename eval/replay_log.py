@@ -40,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
     from saccl.deploy.site import load_site
     from saccl.safeio import check_writable_dir
 
+    if not args.log.is_file():
+        raise ConfigError("no such file", source=str(args.log))
     site_path = args.site or args.log.with_suffix(".site.json")
     if args.site is None and not site_path.is_file():
         raise ConfigError(f"no site file {site_path.name} beside the log; pass --site", source=str(args.log))
@@ -62,10 +64,13 @@ def main(argv: list[str] | None = None) -> int:
         try:
             written.append(fn(track, site, out / name))
         except ImportError:
-            print(f"note: no {what}: {extra} is not installed (pip install {extra})", file=sys.stderr)
-    t, x, y, a, b = track[-1, 0], track[-1, 4], track[-1, 5], track[-1, 6], track[-1, 7]
+            stale = " (the one in OUT is from an earlier replay)" if (out / name).exists() else ""
+            print(f"note: no {what}: {extra} is not installed (pip install {extra}){stale}", file=sys.stderr)
+    duration = track[-1, 0] - track[0, 0]
+    x, y, a, b = track[-1, 4], track[-1, 5], track[-1, 6], track[-1, 7]
     print(
-        f"{len(log)} readings over {t:g} s; final estimate ({x:.2f}, {y:.2f}) m, 95% ellipse {a:.2f} x {b:.2f} m"
+        f"{len(log)} readings over {duration:g} s; final estimate ({x:.2f}, {y:.2f}) m, 95% ellipse "
+        f"{a:.2f} x {b:.2f} m (semi-axes)"
     )
     print("wrote " + ", ".join(str(p) for p in written))
     return 0

@@ -10,18 +10,17 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import onnxruntime  # noqa: F401 - in the dev extra: a missing one fails here rather than skipping
+import onnxscript  # noqa: F401
 import pytest
 
-pytest.importorskip("onnxruntime")
-pytest.importorskip("onnxscript")
-
-from saccl import paths  # noqa: E402
-from saccl.config import ConfigError  # noqa: E402
-from saccl.deploy import drivelog  # noqa: E402
-from saccl.deploy.bundle import SPEC, file_entry, read_bundle, sha256_bytes  # noqa: E402
-from saccl.deploy.parity import check_parity  # noqa: E402
-from saccl.deploy.searcher import Searcher  # noqa: E402
-from saccl.deploy.site import load_site  # noqa: E402
+from saccl import paths
+from saccl.config import ConfigError
+from saccl.deploy import drivelog
+from saccl.deploy.bundle import SPEC, file_entry, read_bundle, sha256_bytes
+from saccl.deploy.parity import check_parity
+from saccl.deploy.searcher import Searcher
+from saccl.deploy.site import load_site
 
 ROOT = Path(__file__).resolve().parents[1]
 LOG = paths.logs_dir() / "real_scene_drive.csv"
@@ -60,8 +59,10 @@ def test_every_shipped_policy_exports_and_the_searcher_acts_as_the_env_policy_di
     for name, (folder, report) in exported.items():
         assert report.passed, f"{name}: {report.line()}"
         assert report.steps > 2 and report.max_action_diff < 1e-5 and report.max_estimate_diff_m == 0.0
+        assert report.speed_mismatches == 0
         spec = read_bundle(folder).spec
         assert spec["source"]["sha256"] == sha256_bytes(paths.shipped_policy(name).read_bytes())
+        assert spec["parity"]["passed"] is True and spec["parity"]["steps"] == report.steps
 
 
 def _rewrite(folder: Path, name: str, blob: bytes) -> None:
@@ -69,6 +70,10 @@ def _rewrite(folder: Path, name: str, blob: bytes) -> None:
     (folder / name).write_bytes(blob)
     spec = json.loads((folder / SPEC).read_text())
     spec["files"][name] = file_entry(blob)
+    _rewrite_spec(folder, spec)
+
+
+def _rewrite_spec(folder: Path, spec: dict) -> None:
     text = json.dumps(spec, indent=2) + "\n"
     (folder / SPEC).write_text(text)
     (folder / (SPEC + ".sha256")).write_text(sha256_bytes(text.encode()) + f"  {SPEC}\n")
@@ -87,6 +92,28 @@ def test_parity_fails_when_the_exported_weights_are_perturbed(exported, tmp_path
     _rewrite(folder, "actor.onnx", model.SerializeToString())
     report = check_parity(folder)
     assert not report.passed and report.max_action_diff > 1e-5, report.line()
+    spec = json.loads((folder / SPEC).read_text())
+    del spec["parity"]  # a bundle that never passed its check is not driven
+    _rewrite_spec(folder, spec)
+    with pytest.raises(ConfigError, match="has not passed its parity check"):
+        Searcher.load(folder, site=SITE)
+
+
+def test_export_refuses_a_file_or_a_foreign_folder_and_keeps_it(tmp_path):
+    from saccl.deploy.export import export
+
+    (tmp_path / "file").write_text("keep")
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "folder" / "notes.txt").write_text("keep")
+    for out, match in ((tmp_path / "file", "not a folder"), (tmp_path / "folder", "not an earlier export")):
+        with pytest.raises(ConfigError, match=match):
+            export("saccl-fixed", out, episodes=1)
+    with pytest.raises(ConfigError):
+        export("saccl-fixed", tmp_path / "new", testset="no_such_set", episodes=1)
+    assert (tmp_path / "file").read_text() == "keep" and (
+        tmp_path / "folder" / "notes.txt"
+    ).read_text() == "keep"
+    assert not (tmp_path / "new").exists()
 
 
 def test_a_changed_file_is_refused_by_its_checksum(exported, tmp_path):
@@ -145,6 +172,9 @@ def test_the_searcher_and_the_log_replay_run_without_torch_mujoco_gym_or_yaml(ex
 def test_the_example_log_localises_the_real_scene_source(tmp_path):
     site = load_site(SITE)
     log = drivelog.read_log(LOG, site)
+    bom = tmp_path / "bom.csv"  # as a spreadsheet saves it: a byte-order mark and CRLF line ends
+    bom.write_bytes(b"\xef\xbb\xbf" + LOG.read_text().replace("\n", "\r\n").encode())
+    np.testing.assert_array_equal(drivelog.read_log(bom, site).cpm, log.cpm)
     track = drivelog.replay_estimates(log, site)
     assert np.hypot(track[-1, 4] - 1.5, track[-1, 5] - 5.0) < 0.3  # the scene's source, (1.5, 5.0) m
     assert "SYNTHETIC" in LOG.read_text().splitlines()[0]
@@ -168,6 +198,9 @@ def _edit(row: int, old: str, new: str):
         (_edit(3, "1.6361,", "abc,"), "line 4: x_m: not a number"),
         (_edit(3, "1.6361,", "nan,"), "line 4: x_m: must be finite"),
         (lambda rows: rows[:1], "no readings"),
+        (_edit(0, ",cpm", ",cpm,dwell"), "unknown column 'dwell'"),
+        (_edit(0, ",x_m", ",y_m"), "column 'y_m' appears twice"),
+        (_edit(0, "range_0_m,", "range_9_m,"), "none left out"),
     ],
 )
 def test_a_bad_log_gets_one_error_line_naming_the_row(tmp_path, capsys, edit, message):

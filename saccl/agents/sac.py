@@ -270,7 +270,7 @@ def deterministic_module(actor: ProbabilisticActor) -> nn.Module:
 
     Raises:
         ValueError: a recurrent actor (its state would have to travel with every call), or an action box
-            other than [-1, 1]^d.
+            other than [-1, 1]^d (``saccl.deploy.export`` reports it as an ``error:`` line).
     """
     if find_lstm(actor) is not None:
         raise ValueError("recurrent (LSTM) actors cannot be exported yet: only the feed-forward variants")

@@ -11,7 +11,8 @@ The log is CSV with a header (docs/deploy.md, "Logs"). Columns, in any order:
 | ``dwell_s`` | s | no | the reading's dwell (default: the site's ``dwell_s``) |
 | ``range_<k>_m`` | m | no | range ray k (ahead first, counter-clockwise), >= 0 or ``inf`` |
 
-Other columns are ignored, and so are blank lines and lines that start with ``#``. A reading of ``cpm`` over ``dwell_s`` is ``round(cpm * dwell_s / 60)`` counts.
+Other columns are refused (a typo such as ``dwell`` would otherwise fall back to the site's dwell); blank
+lines, lines that start with ``#`` and a leading byte-order mark are skipped. A reading of ``cpm`` over ``dwell_s`` is ``round(cpm * dwell_s / 60)`` counts.
 Each bad row is refused with its line: a missing column, a value that is not a finite number, a negative
 CPM, time that does not increase, a position more than ``POSE_TOLERANCE_M`` outside the site. Reading is
 one pass over the file, bounded in size (``MAX_LOG_BYTES``).
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -82,7 +84,9 @@ def _number(text: str, column: str, where: str) -> float:
 def read_log(path: str | Path, site: SiteMap) -> DriveLog:
     """Read and check a log against ``site`` (module docstring); ``ConfigError`` naming the file and line."""
     path = Path(path)
-    text = read_text_bounded(path, MAX_LOG_BYTES)
+    text = read_text_bounded(path, MAX_LOG_BYTES).removeprefix(
+        "\ufeff"
+    )  # the byte-order mark some editors write
     try:
         return _parse(text, site)
     except ConfigError as err:
@@ -100,19 +104,32 @@ def _lines(text: str):
 
 def _parse(text: str, site: SiteMap) -> DriveLog:
     lines = _lines(text)
-    _, header = next(lines, (0, None))
+    first, header = next(lines, (0, None))
     if not header:
         raise ConfigError("empty log: the first line must be the header " + ", ".join(REQUIRED))
     header = [h.strip() for h in header]
+    dupes = sorted({h for h in header if header.count(h) > 1})
+    if dupes:
+        raise ConfigError(f"line {first}: column {', '.join(repr(d) for d in dupes)} appears twice")
     missing = [c for c in REQUIRED if c not in header]
     if missing:
         raise ConfigError(
             f"missing column {', '.join(repr(c) for c in missing)} (need {', '.join(REQUIRED)})"
         )
+    known = {*REQUIRED, "dwell_s"}
+    unknown = [h for h in header if h not in known and not re.fullmatch(r"range_\d+_m", h)]
+    if unknown:
+        raise ConfigError(
+            f"line {first}: unknown column {', '.join(repr(u) for u in unknown[:5])} (known: "
+            f"{', '.join(REQUIRED)}, dwell_s, range_0_m, range_1_m, ...)"
+        )
     col = {name: i for i, name in enumerate(header)}
     ranges = []
     while f"range_{len(ranges)}_m" in col:
         ranges.append(col[f"range_{len(ranges)}_m"])
+    n_range_columns = sum(1 for h in header if h.startswith("range_"))
+    if n_range_columns != len(ranges):
+        raise ConfigError(f"line {first}: range columns must be range_0_m, range_1_m, ... with none left out")
     dwell_col = col.get("dwell_s")
     w, h = site.arena_m
     rows: list[list[float]] = []
@@ -125,7 +142,7 @@ def _parse(text: str, site: SiteMap) -> DriveLog:
         if cpm < 0:
             raise ConfigError(f"{where}: cpm: a count rate is >= 0 CPM, got {cpm:g}")
         if t <= last_t:
-            raise ConfigError(f"{where}: time_s {t:g} s does not increase (the row before: {last_t:g} s)")
+            raise ConfigError(f"{where}: time_s {t!r} s does not increase (the row before: {last_t!r} s)")
         if not (
             -POSE_TOLERANCE_M <= x <= w + POSE_TOLERANCE_M and -POSE_TOLERANCE_M <= y <= h + POSE_TOLERANCE_M
         ):
@@ -174,7 +191,7 @@ def write_estimates(track: np.ndarray, path: Path) -> Path:
     from saccl.safeio import atomic_write_text
 
     lines = [",".join(ESTIMATE_COLUMNS)]
-    lines += [",".join(f"{v:.6g}" for v in row) for row in track]
+    lines += [",".join(repr(float(v)) for v in row) for row in track]  # exact: epoch times keep their digits
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path
 
@@ -218,7 +235,8 @@ def plot_estimates(track: np.ndarray, site: SiteMap, path: Path) -> Path:
 
 
 def record_estimates(track: np.ndarray, site: SiteMap, path: Path) -> Path:
-    """A rerun recording: the readings, the estimate and its 95% ellipse over time, and the CPM series."""
+    """A rerun recording: the path (static), and over time the reading's position, the estimate with its 95%
+    ellipse and the CPM series (time from the first reading). Linear in the log's length."""
     import rerun as rr
 
     from saccl.safeio import atomic_path
@@ -227,10 +245,11 @@ def record_estimates(track: np.ndarray, site: SiteMap, path: Path) -> Path:
     memory = rec.memory_recording()  # written below in one atomic step (as saccl.review.recording does)
     w, h = site.arena_m
     rec.log("site/walls", rr.LineStrips2D([[(0, 0), (w, 0), (w, h), (0, h), (0, 0)]]), static=True)
+    rec.log("site/path", rr.LineStrips2D([track[:, 1:3]], colors=[(150, 150, 150)]), static=True)
     angles = np.linspace(0, 2 * np.pi, 49)
-    for i, row in enumerate(track):
-        rec.set_time("time", duration=float(row[0]))
-        rec.log("site/path", rr.LineStrips2D([track[: i + 1, 1:3]]))
+    for row in track:
+        rec.set_time("time", duration=float(row[0] - track[0, 0]))
+        rec.log("site/reading", rr.Points2D([row[1:3]], radii=0.05))
         rec.log("site/estimate", rr.Points2D([row[4:6]], radii=0.08, colors=[(220, 40, 40)]))
         a, b, ang = row[6], row[7], row[8]
         c, s = math.cos(ang), math.sin(ang)

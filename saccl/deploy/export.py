@@ -8,7 +8,8 @@
 3. records ``episodes`` cases of a test set with the torch actor in the env (``saccl.deploy.parity``);
 4. writes ``searcher.json``: the observation, speed rule and belief settings from the policy's own saved
    config, the units, the source policy with its sha256, the date, the commit and the files' checksums;
-5. checks parity through onnxruntime. It overwrites only an earlier export.
+5. checks parity through onnxruntime, records the verdict in the spec, and only then moves the bundle to
+   ``out`` (which may hold an earlier export, replaced whole).
 
 Needs the ``export`` extra (onnx, onnxscript, onnxruntime) beside the base install.
 """
@@ -20,6 +21,7 @@ import datetime
 import io
 import json
 import logging
+import shutil
 import warnings
 from pathlib import Path
 from typing import Any
@@ -103,7 +105,9 @@ def record_parity(policy_file: Path, testset: str, episodes: int) -> dict[str, A
                 "ranges_m",
                 "observation",
                 "action",
-                "estimate_xy_m",
+                "speed_m_s",
+                "speed_tier",
+                "estimate",
             )
         }
         done = False
@@ -116,8 +120,18 @@ def record_parity(policy_file: Path, testset: str, episodes: int) -> dict[str, A
             steps["ranges_m"].append([float(v) for v in info["ranges_m"]])
             steps["observation"].append([float(v) for v in obs])
             steps["action"].append([float(v) for v in action])
-            steps["estimate_xy_m"].append(None if est is None else [float(v) for v in est.mean_xy])
+            steps["estimate"].append(
+                None
+                if est is None
+                else {
+                    "mean_xy_m": [float(v) for v in est.mean_xy],
+                    "region_95": [float(v) for v in est.region_axes()],
+                    "intensity_cpm": float(est.intensity_cpm),
+                }
+            )
             obs, _, terminated, truncated, info = env.step(action)
+            steps["speed_m_s"].append(float(info["speed_m_s"]))  # the rule's speed for this action
+            steps["speed_tier"].append(int(info["speed_tier"]))
             done = terminated or truncated
         out.append(
             {
@@ -135,33 +149,38 @@ def record_parity(policy_file: Path, testset: str, episodes: int) -> dict[str, A
 def export(policy: str, out: str | Path, *, testset: str = "fixed", episodes: int = 3) -> ParityReport:
     """Write the bundle of ``policy`` to ``out`` (module docstring); the parity report of the result.
 
+    The bundle is built in a hidden sibling folder and moved to ``out`` only once its parity check has
+    passed, so a failed export leaves an earlier one at ``out`` as it was.
+
     Raises:
-        ConfigError / CheckpointError: the policy cannot be read, or ``out`` exists and is not an empty
-            folder or an earlier export (nothing else is overwritten).
+        ConfigError / CheckpointError: the policy or the test set cannot be read; ``out`` is a file, or a
+            folder that holds something other than an earlier export; parity fails.
     """
     from saccl.agents.sac import deterministic_module
     from saccl.evaluation.policy_file import read_policy
     from saccl.provenance import machine_description, source_commit
     from saccl.safeio import check_writable_dir
+    from saccl.task.testset import load_testset
 
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not (out / "searcher.json").exists():
+    if out.exists() and not out.is_dir():
+        raise ConfigError("exists and is not a folder", source=str(out))
+    if out.is_dir() and any(out.iterdir()) and not (out / "searcher.json").exists():
         raise ConfigError(
             "exists and is not an earlier export; choose an empty or new folder", source=str(out)
         )
     check_writable_dir(out, "export folder")
+    load_testset(testset)  # before the slow part: a wrong name fails here
     path = _policy_file(policy)
     trained = read_policy(path)  # checks the checksum
     env_cfg = trained.env
     obs_dim = env_cfg.observation.size()
-    module = deterministic_module(trained.actor)
+    try:
+        module = deterministic_module(trained.actor)
+    except ValueError as err:
+        raise ConfigError(str(err), source=str(path)) from None
     actor_onnx = _onnx_bytes(module, obs_dim)
     parity = json.dumps(record_parity(path, testset, episodes), allow_nan=False).encode()
-    out.mkdir(parents=True, exist_ok=True)
-    for name, blob in (("actor.onnx", actor_onnx), ("parity.json", parity)):
-        tmp = out / f".{name}.tmp"
-        tmp.write_bytes(blob)
-        tmp.replace(out / name)
     spec = {
         "format": BUNDLE_FORMAT,
         "observation": to_dict(env_cfg.observation),
@@ -187,9 +206,25 @@ def export(policy: str, out: str | Path, *, testset: str = "fixed", episodes: in
             "date": datetime.date.today().isoformat(),
             "commit": source_commit(),
             "machine": machine_description(),
-            "parity_testset": testset,
         },
         "files": {"actor.onnx": file_entry(actor_onnx), "parity.json": file_entry(parity)},
     }
-    write_spec(out, spec)
-    return check_parity(out)
+    stage = out.parent / f".{out.name}.export-tmp"
+    shutil.rmtree(stage, ignore_errors=True)  # left by a killed export
+    stage.mkdir(parents=True)
+    try:
+        (stage / "actor.onnx").write_bytes(actor_onnx)
+        (stage / "parity.json").write_bytes(parity)
+        write_spec(stage, spec)
+        report = check_parity(stage)
+        if not report.passed:
+            raise ConfigError(f"{report.line()}; nothing was written", source=str(out))
+        write_spec(stage, {**spec, "parity": {"testset": testset, **report.summary()}})
+        old = out.parent / f".{out.name}.export-old"
+        if out.exists():
+            out.rename(old)
+        stage.rename(out)
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return report

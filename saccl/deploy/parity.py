@@ -3,12 +3,14 @@
 ``saccl.deploy.export`` records evaluation episodes of the policy in the env (the torch actor, MuJoCo's
 poses, ranges and readings) into the bundle's ``parity.json``; ``check_parity`` feeds the same measurements
 through ``Searcher`` and compares its actions (at most ``ACTION_TOLERANCE`` apart, per component), its
-observations (``OBSERVATION_TOLERANCE``) and its source estimates (``ESTIMATE_TOLERANCE_M``). Runs with numpy and onnxruntime alone.
+observations (``OBSERVATION_TOLERANCE``), its speeds and tiers (exactly) and its source estimates: mean,
+95% region and intensity (``ESTIMATE_TOLERANCE_M``). Runs with numpy and onnxruntime alone.
 
 ``parity.json`` (format ``saccl-parity-v1``): ``episodes``, each with its ``case_id``, its ``site``
 (``saccl.deploy.site``), the filter's ``estimator_seed``, and per step ``pose`` (x m, y m, yaw rad),
 ``detector_xy`` (m), ``reading_cpm``, ``ranges_m``, and the env's ``observation``, the torch policy's
-``action`` and the env's ``estimate_xy_m``.
+``action``, the env's ``speed_m_s`` and ``speed_tier`` for it, and the env's ``estimate`` (mean m, 95%
+axes m, intensity CPM).
 """
 
 from __future__ import annotations
@@ -54,6 +56,19 @@ class ParityReport:
     max_estimate_diff_m: float
     step_ms: float
     """Mean wall time of one ``Searcher.step``, ms (filter and actor included)."""
+    speed_mismatches: int = 0
+    """Steps whose speed or speed tier differ from the env's (the rule must agree exactly)."""
+
+    def summary(self) -> dict:
+        return {
+            "passed": self.passed,
+            "episodes": self.episodes,
+            "steps": self.steps,
+            "max_observation_diff": self.max_observation_diff,
+            "max_action_diff": self.max_action_diff,
+            "max_estimate_diff_m": self.max_estimate_diff_m,
+            "speed_mismatches": self.speed_mismatches,
+        }
 
     @property
     def passed(self) -> bool:
@@ -61,6 +76,7 @@ class ParityReport:
             self.max_observation_diff <= OBSERVATION_TOLERANCE
             and self.max_action_diff <= ACTION_TOLERANCE
             and self.max_estimate_diff_m <= ESTIMATE_TOLERANCE_M
+            and self.speed_mismatches == 0
         )
 
     def line(self) -> str:
@@ -70,6 +86,7 @@ class ParityReport:
             f"observation entry {self.max_observation_diff:.2e}, of an action component "
             f"{self.max_action_diff:.2e} (tolerances {OBSERVATION_TOLERANCE:.0e}, {ACTION_TOLERANCE:.0e}), of the estimate "
             f"{self.max_estimate_diff_m:.2e} m (tolerance {ESTIMATE_TOLERANCE_M:.0e} m); "
+            f"{self.speed_mismatches} speed mismatches; "
             f"{self.step_ms:.2f} ms per step"
         )
 
@@ -86,6 +103,7 @@ def check_parity(folder: str | Path | Bundle) -> ParityReport:
     episodes = data["episodes"]
     searcher = Searcher(bundle, as_site(episodes[0]["site"]))
     max_obs = max_action = max_est = 0.0
+    speed_mismatches = 0
     steps = 0
     elapsed = 0.0
     for ep in episodes:
@@ -101,10 +119,18 @@ def check_parity(folder: str | Path | Bundle) -> ParityReport:
             steps += 1
             max_obs = max(max_obs, float(np.max(np.abs(cmd.observation - np.asarray(s["observation"][i])))))
             max_action = max(max_action, float(np.max(np.abs(np.subtract(cmd.action, s["action"][i])))))
-            want = s["estimate_xy_m"][i]
-            if want is not None or cmd.estimate_xy_m is not None:
-                if want is None or cmd.estimate_xy_m is None:
-                    max_est = float("inf")
-                else:
-                    max_est = max(max_est, float(np.hypot(*np.subtract(cmd.estimate_xy_m, want))))
-    return ParityReport(len(episodes), steps, max_obs, max_action, max_est, 1000.0 * elapsed / max(steps, 1))
+            speed_mismatches += (cmd.speed_m_s, cmd.speed_tier) != (s["speed_m_s"][i], s["speed_tier"][i])
+            max_est = max(max_est, _estimate_diff(cmd, s["estimate"][i]))
+    step_ms = 1000.0 * elapsed / max(steps, 1)
+    return ParityReport(len(episodes), steps, max_obs, max_action, max_est, step_ms, speed_mismatches)
+
+
+def _estimate_diff(cmd, want: dict | None) -> float:
+    """Largest difference of the estimate's mean and 95% axes (m), and of its intensity relative to it (so
+    1e-6 of it counts as 1e-6 m); inf when only one side has an estimate."""
+    if want is None or cmd.estimate_xy_m is None:
+        return 0.0 if want is None and cmd.estimate_xy_m is None else float("inf")
+    mean = float(np.hypot(*np.subtract(cmd.estimate_xy_m, want["mean_xy_m"])))
+    axes = float(np.max(np.abs(np.subtract(cmd.region_95[:2], want["region_95"][:2]))))
+    intensity = abs(cmd.intensity_cpm / want["intensity_cpm"] - 1.0)
+    return max(mean, axes, intensity)

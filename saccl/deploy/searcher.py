@@ -24,6 +24,7 @@ import numpy as np
 
 from saccl.deploy.bundle import Bundle, read_bundle
 from saccl.deploy.site import as_site
+from saccl.errors import ConfigError
 from saccl.estimation.filter import SiteMap
 from saccl.task.motion import direction_of
 from saccl.task.observation import Observer
@@ -64,6 +65,8 @@ class Command:
     """The 95% credible ellipse: (semi-major m, semi-minor m, angle of the major axis rad)."""
     intensity_cpm: float | None
     """Posterior intensity at 1 m, CPM."""
+    mass_within_1m: float | None
+    """Posterior probability that the source lies within 1 m of ``estimate_xy_m``: a concentration in [0, 1]."""
     observation: np.ndarray = field(repr=False)
     """The vector the policy acted on (float32), for logs and parity checks."""
 
@@ -90,7 +93,14 @@ class Searcher:
     def load(cls, folder: str | Path, site: Any, *, threads: int = 1) -> Searcher:
         """An exported folder (checked by checksum, ``saccl.deploy.bundle``) in ``site``: a site file, its
         data, a ``SiteMap`` or a ``Case`` (``saccl.deploy.site.as_site``)."""
-        return cls(read_bundle(folder, parity=False), as_site(site), threads)
+        bundle = read_bundle(folder, parity=False)
+        verdict = bundle.spec.get("parity", {})
+        if verdict.get("passed") is not True:
+            raise ConfigError(
+                "this export has not passed its parity check (python eval/export.py writes only bundles that do)",
+                source=str(Path(folder) / "searcher.json"),
+            )
+        return cls(bundle, as_site(site), threads)
 
     @property
     def estimator(self):
@@ -130,6 +140,10 @@ class Searcher:
             ValueError: a non-finite pose or heading, a negative or non-finite reading, ranges of the wrong
                 length or NaN, or a pose more than ``POSE_TOLERANCE_M`` outside the site.
         """
+        if len(pose_xy_m) != 2:
+            raise ValueError(
+                f"pose_xy_m must be (x_m, y_m), got {len(pose_xy_m)} values (the heading is its own argument)"
+            )
         x, y = (float(v) for v in pose_xy_m)
         yaw = float(heading_rad)
         cpm = float(reading_cpm)
@@ -137,12 +151,13 @@ class Searcher:
             raise ValueError(f"pose and heading must be finite, got ({x}, {y}) m, {yaw} rad")
         if not (math.isfinite(cpm) and cpm >= 0):
             raise ValueError(f"reading must be finite and >= 0 CPM, got {cpm}")
-        w, h = self.site.arena_m
-        tol = POSE_TOLERANCE_M
-        if not (-tol <= x <= w + tol and -tol <= y <= h + tol):
-            raise ValueError(f"pose ({x:.2f}, {y:.2f}) m lies outside the site [0, {w}] x [0, {h}] m")
+        self._check_inside("pose", x, y)
         ranges = self._ranges(ranges_m)
         detector = (x, y) if detector_xy_m is None else tuple(float(v) for v in detector_xy_m)
+        if detector_xy_m is not None:
+            if len(detector) != 2 or not all(math.isfinite(v) for v in detector):
+                raise ValueError(f"detector_xy_m must be two finite numbers, got {detector_xy_m!r}")
+            self._check_inside("detector position", *detector)
         dwell = self.site.dwell_s
         counts = round(cpm * dwell / 60.0)  # the env's readings are counts * 60 / dwell exactly
         self._observer.absorb(detector, counts, dwell)
@@ -163,8 +178,15 @@ class Searcher:
             estimate_xy_m=None if est is None else (float(est.mean_xy[0]), float(est.mean_xy[1])),
             region_95=None if est is None else tuple(float(v) for v in est.region_axes()),
             intensity_cpm=None if est is None else float(est.intensity_cpm),
+            mass_within_1m=None if est is None else float(est.mass_within_1m),
             observation=obs,
         )
+
+    def _check_inside(self, what: str, x: float, y: float) -> None:
+        w, h = self.site.arena_m
+        tol = POSE_TOLERANCE_M
+        if not (-tol <= x <= w + tol and -tol <= y <= h + tol):
+            raise ValueError(f"{what} ({x:.2f}, {y:.2f}) m lies outside the site [0, {w}] x [0, {h}] m")
 
     def _ranges(self, ranges_m: Sequence[float] | None) -> np.ndarray | None:
         cfg = self.observation_config

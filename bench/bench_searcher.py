@@ -13,7 +13,6 @@ core; the script also sets one thread for onnxruntime and the BLAS.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -35,6 +34,7 @@ def main() -> int:
     p.add_argument("--rounds", type=int, default=3)
     args = p.parse_args()
     from saccl.deploy.bundle import read_bundle
+    from saccl.deploy.parity import recorded_episodes, replay
     from saccl.deploy.searcher import Searcher
     from saccl.deploy.site import as_site
 
@@ -45,7 +45,7 @@ def main() -> int:
         folder = Path(tempfile.mkdtemp()) / "saccl-sites"
         export("saccl-sites", folder, testset="sites_obstacles", episodes=10)
     bundle = read_bundle(folder)
-    episodes = json.loads(bundle.parity_json)["episodes"]
+    episodes = recorded_episodes(bundle)
     searcher = Searcher(bundle, as_site(episodes[0]["site"]))
     observer = searcher._observer
     absorb = observer.absorb
@@ -57,22 +57,7 @@ def main() -> int:
         pf_time[0] += time.perf_counter() - t0
 
     observer.absorb = timed_absorb
-    times = []
-    for _ in range(args.rounds):
-        for ep in episodes:
-            searcher.reset(seed=ep["estimator_seed"], site=ep["site"])
-            s = ep["steps"]
-            for i in range(len(s["action"])):
-                pose = s["pose"][i]
-                t0 = time.perf_counter()
-                searcher.step(
-                    pose[:2],
-                    pose[2],
-                    s["reading_cpm"][i],
-                    s["ranges_m"][i],
-                    detector_xy_m=s["detector_xy"][i],
-                )
-                times.append(time.perf_counter() - t0)
+    times = [seconds for _ in range(args.rounds) for *_, seconds in replay(searcher, episodes)]
     ms = 1000.0 * np.asarray(times)
     print(
         f"{len(ms)} steps ({bundle.spec['source']['policy']}, {bundle.observation.estimator.n_particles} particles): "

@@ -17,13 +17,14 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from saccl.deploy.bundle import Bundle, read_bundle
-from saccl.deploy.searcher import Searcher
+from saccl.deploy.searcher import Command, Searcher
 from saccl.deploy.site import as_site
 from saccl.errors import ConfigError
 
@@ -91,21 +92,19 @@ class ParityReport:
         )
 
 
-def check_parity(folder: str | Path | Bundle) -> ParityReport:
-    """Replay the bundle's recorded episodes through a ``Searcher`` built from it (module docstring)."""
-    bundle = folder if isinstance(folder, Bundle) else read_bundle(folder)
+def recorded_episodes(bundle: Bundle) -> list[dict]:
+    """The episodes of the bundle's ``parity.json`` (module docstring)."""
     source = str(bundle.folder / "parity.json")
     if bundle.parity_json is None:
         raise ConfigError("the export holds no recorded episodes (parity.json)", source=source)
     data = json.loads(bundle.parity_json)  # its checksum was checked: the export wrote it
     if data.get("format") != PARITY_FORMAT:
         raise ConfigError(f"not a {PARITY_FORMAT} file", source=source)
-    episodes = data["episodes"]
-    searcher = Searcher(bundle, as_site(episodes[0]["site"]))
-    max_obs = max_action = max_est = 0.0
-    speed_mismatches = 0
-    steps = 0
-    elapsed = 0.0
+    return data["episodes"]
+
+
+def replay(searcher: Searcher, episodes: list[dict]) -> Iterator[tuple[dict, int, Command, float]]:
+    """Each recorded step through ``searcher``: (its episode's steps, the index, the command, seconds)."""
     for ep in episodes:
         searcher.reset(seed=ep["estimator_seed"], site=ep["site"])
         s = ep["steps"]
@@ -115,12 +114,24 @@ def check_parity(folder: str | Path | Bundle) -> ParityReport:
             cmd = searcher.step(
                 pose[:2], pose[2], s["reading_cpm"][i], s["ranges_m"][i], detector_xy_m=s["detector_xy"][i]
             )
-            elapsed += time.perf_counter() - t0
-            steps += 1
-            max_obs = max(max_obs, float(np.max(np.abs(cmd.observation - np.asarray(s["observation"][i])))))
-            max_action = max(max_action, float(np.max(np.abs(np.subtract(cmd.action, s["action"][i])))))
-            speed_mismatches += (cmd.speed_m_s, cmd.speed_tier) != (s["speed_m_s"][i], s["speed_tier"][i])
-            max_est = max(max_est, _estimate_diff(cmd, s["estimate"][i]))
+            yield s, i, cmd, time.perf_counter() - t0
+
+
+def check_parity(folder: str | Path | Bundle) -> ParityReport:
+    """Replay the bundle's recorded episodes through a ``Searcher`` built from it (module docstring)."""
+    bundle = folder if isinstance(folder, Bundle) else read_bundle(folder)
+    episodes = recorded_episodes(bundle)
+    searcher = Searcher(bundle, as_site(episodes[0]["site"]))
+    max_obs = max_action = max_est = 0.0
+    speed_mismatches = steps = 0
+    elapsed = 0.0
+    for s, i, cmd, seconds in replay(searcher, episodes):
+        elapsed += seconds
+        steps += 1
+        max_obs = max(max_obs, float(np.max(np.abs(cmd.observation - np.asarray(s["observation"][i])))))
+        max_action = max(max_action, float(np.max(np.abs(np.subtract(cmd.action, s["action"][i])))))
+        speed_mismatches += (cmd.speed_m_s, cmd.speed_tier) != (s["speed_m_s"][i], s["speed_tier"][i])
+        max_est = max(max_est, _estimate_diff(cmd, s["estimate"][i]))
     step_ms = 1000.0 * elapsed / max(steps, 1)
     return ParityReport(len(episodes), steps, max_obs, max_action, max_est, step_ms, speed_mismatches)
 

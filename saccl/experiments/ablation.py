@@ -256,7 +256,7 @@ def setup_markdown(cfg: SweepConfig, grids: Sequence[GridScores]) -> list[str]:
         "(the 'trained' column; it is wall clock on a shared machine, so how many episodes fit in it varies "
         "with the load); the obstacles' positions and sizes and everything Table 4 holds are this "
         "project's choices. The paper's method trained on to 7200 and 8000 episodes at an earlier commit "
-        "scored 89% and 83% on `fixed` (two seeds; docs/training.md, 'Measured runs', 2026-12-13).",
+        "scored 89% and 83% on `fixed` (two seeds; docs/notes.md, 'From docs/training.md: Measured runs (2026-12-13)').",
         "",
     ]
     return lines

@@ -18,7 +18,7 @@ reward, region sizes, budgets and network sizes stay identical:
 
 All but ``saccl_belief`` set ``env.observation.belief`` False; ``saccl_belief`` is ``saccl`` plus the belief
 block (a particle filter's source estimate and the first leg of the path to it, ``saccl.estimation.filter``), which
-is what makes learning fast (docs/performance.md, "Fast learning").
+is what makes learning fast (docs/notes.md, "From docs/performance.md: Fast learning (2026-12-15)").
 
 ``variant="custom"`` lifts the check, for other combinations.
 """
@@ -223,8 +223,8 @@ class TrainConfig:
     threads: Count = 1
     """``torch.set_num_threads``. 1 by default: on the 2-core reference machine 2 threads make an update
     ~1.4x faster when the machine is otherwise idle, but up to 50x slower when anything else keeps a core
-    busy (OpenMP threads wait for each other; `bench/bench_train.py`, 2026-12-13, docs/training.md
-    "Speed"). Use 2 on an idle machine."""
+    busy (OpenMP threads wait for each other; `bench/bench_train.py`, 2026-12-13, docs/notes.md
+    "From docs/training.md: Speed (2026-12-13)"). Use 2 on an idle machine."""
     out_dir: Path = Path("runs")
     """Parent of the run directories ``{scenario}__{variant}__{seed}__{timestamp}``."""
     run_name: str | None = None

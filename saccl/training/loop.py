@@ -264,7 +264,7 @@ class _Loop:
             stop_reason = "target_success"
         due = c.episodes % cfg.eval.every_episodes == 0 and stop_reason != "target_success"
         if due and self.worth_validating():
-            if self.validate():
+            if self.validate(self.snapshot()):
                 stop_reason = "target_success"
         every = cfg.checkpoint.every_episodes
         if stop_reason is None and every and c.episodes % every == 0:
@@ -334,17 +334,21 @@ class _Loop:
         )
         return False
 
-    def validate(self, *, foreground: bool = False) -> bool:
-        """Validate the deterministic actor as it is now: here, or (``eval.background``, unless
-        ``foreground``) on a snapshot in the validator process, read later by ``read_validations``. Every
-        validated policy is kept as ``snapshots/policy_ep<N>.pt`` (small: the actor only), so a later
-        test-set evaluation can pick the policy of any moment of the run (``bench/time_to_success.py``).
-        Returns whether a validation done here reached ``eval.target_success``."""
+    def snapshot(self) -> dict[str, Any]:
+        """Keep the actor as it is now as ``snapshots/policy_ep<N>.pt`` (small: the actor only), so a later
+        test-set evaluation can pick the policy of any validated moment of the run
+        (``bench/time_to_success.py``); the snapshot to validate."""
         c = self.s.counters
         snapshots = self.run_dir / "snapshots"
         snapshots.mkdir(exist_ok=True)
         write_policy_file(self.policy_state(), snapshots / f"policy_ep{c.episodes:06d}.pt")  # (+ .sha256)
-        snap = {"episode": c.episodes, "env_steps": c.env_steps, "actor": _copy(self.p.actor.state_dict())}
+        return {"episode": c.episodes, "env_steps": c.env_steps, "actor": _copy(self.p.actor.state_dict())}
+
+    def validate(self, snap: dict[str, Any], *, foreground: bool = False) -> bool:
+        """Validate a ``snapshot``: here, or (``eval.background``, unless ``foreground``) in the validator
+        process, read later by ``read_validations``. Returns whether a validation done here reached
+        ``eval.target_success``."""
+        c = self.s.counters
         if self.validator is not None and not foreground:
             self.validator.submit(snap)
             self.s.pending_evals.append(snap)
@@ -440,7 +444,7 @@ class _Loop:
         else:
             final = s.evals[-1] if s.evals and self.last_eval_episode == c.episodes else None
             if final is None and not self.stop_signal.received:
-                self.validate(foreground=True)
+                self.validate(self.snapshot(), foreground=True)
                 final = s.evals[-1]
             elif final is None:  # asked to stop: no final validation, report the last one (if any)
                 final = s.evals[-1] if s.evals else None

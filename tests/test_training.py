@@ -547,3 +547,16 @@ def test_a_run_from_before_the_removed_options_is_refused_naming_the_commit_that
             ConfigError, match=rf"{dotted}: option removed.*commit {READS_OLD_FILES} still reads it"
         ):
             make_config(yaml.safe_load(bad.read_text()))
+
+
+def test_the_config_reference_tables_are_made_from_the_fields():
+    """docs/training.md's field tables are regenerated from TrainConfig (docs/tools/config_tables.py): a
+    page that has drifted from the fields is rewritten to them, and the committed page already is."""
+    import runpy
+
+    tool = runpy.run_path(str(ROOT / "docs" / "tools" / "config_tables.py"))
+    page = (ROOT / "docs" / "training.md").read_text()
+    assert tool["render"](page) == page, "python docs/tools/config_tables.py"
+    stale = page.replace("| `sac.gamma` | `0.99` |", "| `sac.gamma` | `0.9` |")
+    assert stale != page and tool["render"](stale) == page
+    assert "collector.kind" in page and "curriculum.regions" in page

@@ -72,6 +72,8 @@ __all__ = [
     "NonNegativeFloat",
     "PositiveFloat",
     "check_fields",
+    "field_doc",
+    "field_docs",
     "UserError",
     "convert",
     "from_dict",
@@ -440,6 +442,30 @@ def _build(cls: type, data: Mapping, where: str) -> Any:
         raise err.at(where) from None
     except ValueError as err:
         raise ConfigError(str(err), where) from err
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of a dataclass (the string literal on the line after it), one line."""
+    import ast
+    import inspect
+    import textwrap
+
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    out = {}
+    for node, after in zip(body, body[1:], strict=False):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            if isinstance(after, ast.Expr) and isinstance(getattr(after, "value", None), ast.Constant):
+                if isinstance(after.value.value, str):
+                    out[node.target.id] = " ".join(after.value.value.split())
+    return out
+
+
+def field_doc(cls: type, dotted: str) -> str:
+    """The docstring of the field ``dotted`` (``"eval.target_success"``) of the nested dataclass ``cls``."""
+    *parents, last = dotted.split(".")
+    for part in parents:
+        cls = type(getattr(cls(), part))
+    return field_docs(cls).get(last, "")
 
 
 def required_in_files(cls: type) -> tuple[str, ...]:

@@ -23,33 +23,37 @@ import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
-from saccl.config import ConfigError, load_file, parse_overrides, to_dict  # noqa: E402
-from saccl.safeio import (  # noqa: E402
-    CliParser,
-    check_writable_dir,
-    float_in,
-    int_in,
-    pop_invalid_gl_backend,
-    user_errors,
-)
+from saccl.config import ConfigError, field_doc, load_file, parse_overrides, to_dict  # noqa: E402
+from saccl.safeio import CliParser, check_writable_dir, pop_invalid_gl_backend, user_errors  # noqa: E402
 
-FLAG_FIELDS = {  # CLI flag -> config field
+FLAGS = {  # the shortcut flags, each one config field: its type, range and help come from the field
     "scenario": "scenario",
     "variant": "variant",
     "seed": "seed",
     "episodes": "episodes",
     "out": "out_dir",
-    "run_name": "run_name",
+    "run-name": "run_name",
     "device": "device",
     "threads": "threads",
-    "wall_clock_s": "max_wall_clock_s",
-    "target_success": "eval.target_success",
-    "record_every": "log.record_every",
+    "wall-clock-s": "max_wall_clock_s",
+    "target-success": "eval.target_success",
+    "record-every": "log.record_every",
     "collector": "collector.kind",
-    "num_workers": "collector.num_workers",
-    "ray_address": "collector.address",
+    "num-workers": "collector.num_workers",
+    "ray-address": "collector.address",
 }
-NOT_WITH_RESUME = ("scenario", "variant", "seed", "out", "run_name", "config")
+NOT_WITH_RESUME = ("scenario", "variant", "seed", "out", "run-name")
+
+
+def _help(field: str) -> str:
+    """The field's first sentence and its default: the flag says no more than the config does."""
+    from saccl.training.config import TrainConfig
+
+    value = TrainConfig()
+    for part in field.split("."):
+        value = getattr(value, part)
+    first = field_doc(TrainConfig, field).split(". ")[0].rstrip(".")
+    return f"{first} (default {value}; --set {field}=...)".replace("%", "%%")
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -59,40 +63,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         epilog="Config reference: docs/training.md",
     )
     p.add_argument("--config", type=Path, help="YAML/JSON file with (nested) TrainConfig overrides")
-    p.add_argument("--scenario", help="built-in scenario (free, fixed, unknown) or a scenario file")
-    p.add_argument("--variant", help="sac | sac_cl | sac_lstm | saccl | saccl_belief (default) | custom")
-    p.add_argument("--seed", type=int_in(0, 2**63 - 1))
-    p.add_argument("--episodes", type=int_in(1), help="episode budget (default 3000)")
-    p.add_argument("--out", help="parent directory of run directories (default runs/)")
-    p.add_argument("--run-name", dest="run_name", help="run directory name instead of the generated one")
-    p.add_argument("--device", help="cpu (default) or cuda[:N]")
-    p.add_argument(
-        "--threads", type=int_in(1, 1024), help="torch.set_num_threads (default 1; 2 only on an idle machine)"
-    )
-    p.add_argument(
-        "--wall-clock-s", dest="wall_clock_s", type=float_in(1e-3, 1e9), help="stop after this many seconds"
-    )
-    p.add_argument(
-        "--target-success",
-        dest="target_success",
-        help="early-stop at this validation success rate (default 1.0: a perfect validation; 'none' to disable)",
-    )
-    p.add_argument(
-        "--record-every",
-        dest="record_every",
-        type=int_in(0),
-        metavar="N",
-        help="record every N-th training episode to RUN_DIR/recordings/*.rrd (default 0 = off)",
-    )
-    p.add_argument(
-        "--collector",
-        choices=("process", "local", "ray"),
-        help="who steps the env: a collector process (default), this process (local) or Ray workers",
-    )
-    p.add_argument(
-        "--num-workers", dest="num_workers", type=int_in(1, 1024), help="Ray env workers (default 2)"
-    )
-    p.add_argument("--ray-address", dest="ray_address", help="Ray cluster to join (default: a local Ray)")
+    for flag, field in FLAGS.items():
+        p.add_argument(f"--{flag}", dest=field, metavar=field.split(".")[-1].upper(), help=_help(field))
     p.add_argument(
         "--set",
         dest="overrides",
@@ -107,21 +79,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def build_config(args: argparse.Namespace):
+    """The run's config: the file, then the flags and ``--set`` overrides, each checked by the field it sets."""
     from saccl.training import load_run_config, make_config
 
-    overrides = parse_overrides(args.overrides)
-    for flag, field in FLAG_FIELDS.items():
-        value = getattr(args, flag)
-        if value is None:
-            continue
-        if flag == "target_success":
-            try:
-                value = None if str(value).lower() in ("none", "null") else float(value)
-            except ValueError:
-                raise ConfigError(f"--target-success: expected a number or 'none', got {value!r}") from None
-        overrides[field] = value
+    flags = {f: getattr(args, f) for f in FLAGS.values() if getattr(args, f) is not None}
+    if flags.get("eval.target_success", "").lower() == "none":
+        flags["eval.target_success"] = "null"  # 'none' disables the early stop, as the help says
+    overrides = {**parse_overrides(f"{k}={v}" for k, v in flags.items()), **parse_overrides(args.overrides)}
     if args.resume is not None:
-        used = [f"--{f.replace('_', '-')}" for f in NOT_WITH_RESUME if getattr(args, f, None) is not None]
+        used = [f"--{f}" for f in NOT_WITH_RESUME if FLAGS[f] in flags] + (
+            ["--config"] if args.config else []
+        )
         if used:
             raise ConfigError(
                 f"{', '.join(used)} cannot be combined with --resume (the run keeps its own config)"

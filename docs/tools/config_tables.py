@@ -12,12 +12,9 @@ without the page being regenerated.
 from __future__ import annotations
 
 import argparse
-import ast
 import dataclasses
-import inspect
 import re
 import sys
-import textwrap
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -27,22 +24,6 @@ SECTIONS = ("agent", "sac", "replay", "curriculum", "eval", "collector", "log", 
 _DEFAULT_SUMMARIES = {"curriculum.regions": "4 y-bands"}  # a long default, summarised
 
 
-def field_docs(cls: type) -> dict[str, str]:
-    """The docstring under each field of a dataclass (the string literal on the line after it)."""
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body
-    out = {}
-    for node, after in zip(body, body[1:], strict=False):
-        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
-            if (
-                isinstance(after, ast.Expr)
-                and isinstance(after.value, ast.Constant)
-                and isinstance(after.value.value, str)
-            ):
-                out[node.target.id] = " ".join(after.value.value.split())
-    return out
-
-
 def _default(f: dataclasses.Field) -> object:
     if f.default is not dataclasses.MISSING:
         return f.default
@@ -50,6 +31,8 @@ def _default(f: dataclasses.Field) -> object:
 
 
 def table(cls: type, prefix: str) -> str:
+    from saccl.config import field_docs
+
     docs = field_docs(cls)
     rows = ["| field | default | meaning |", "|---|---|---|"]
     for f in dataclasses.fields(cls):

@@ -25,6 +25,7 @@ Units: metres, radians, CPM.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -413,7 +414,7 @@ class GradientPolicy:
 
     def _overdispersed(self) -> bool:
         """Whether the last ``dispersion_window`` readings spread more than Poisson noise allows (chi-square
-        with n - 1 degrees of freedom at ``dispersion_p``, Wilson-Hilferty approximation)."""
+        with n - 1 degrees of freedom at ``dispersion_p``)."""
         c = self.config
         n = c.dispersion_window
         if not c.adapt_to_background or n < 3 or len(self.state.cpm) < n:
@@ -423,10 +424,7 @@ class GradientPolicy:
         if mean <= 0.0:
             return False
         chi2 = float(((r - mean) ** 2).sum()) / (mean * 60.0 / c.dwell_s)
-        dof = n - 1
-        z = NormalDist().inv_cdf(c.dispersion_p)
-        limit = dof * (1.0 - 2.0 / (9.0 * dof) + z * math.sqrt(2.0 / (9.0 * dof))) ** 3
-        return chi2 > limit
+        return chi2 > _chi2_quantile(c.dispersion_p, n - 1)
 
     # ------------------------------------------------------------------ act
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -622,3 +620,10 @@ def make_baseline(
         cls = PFGreedyPolicy if name == "pf_greedy" else PFInfotaxisPolicy
         return cls(obs_cfg.estimator, obs_config=obs_cfg, arena_m=arena_m, speed=env_config.speed, seed=seed)
     raise ConfigError(f"unknown baseline {name!r}; valid: {', '.join(BASELINES)}")
+
+
+@functools.cache
+def _chi2_quantile(p: float, dof: int) -> float:
+    from scipy.stats import chi2
+
+    return float(chi2.ppf(p, dof))

@@ -30,6 +30,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import saccl  # noqa: E402, F401 - first: it drops a MUJOCO_GL that mujoco (imported by torchrl) rejects
+
+# isort: split
+
 import torch  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp  # noqa: E402
 

@@ -190,7 +190,9 @@ def _script(args: list[str], gl: str, cwd: Path) -> subprocess.CompletedProcess:
 
 
 def test_a_bad_mujoco_gl_stops_only_what_renders(tmp_path):
-    for script in ("eval/evaluate.py", "eval/make_testset.py", "train/sac.py"):
+    scripts = ["eval/evaluate.py", "eval/make_testset.py", "train/sac.py"]
+    scripts += ["bench/bench_train.py", "bench/bench_update.py", "bench/bench_validation.py"]  # torchrl first
+    for script in scripts:
         done = _script([str(ROOT / script), "--help"], "bogus", tmp_path)
         assert done.returncode == 0 and "Traceback" not in done.stderr, (script, done.stderr[-500:])
     done = _script(

@@ -99,6 +99,29 @@ def test_parity_fails_when_the_exported_weights_are_perturbed(exported, tmp_path
         Searcher.load(folder, site=SITE)
 
 
+def test_a_consistent_but_malformed_bundle_gets_one_line_not_a_traceback(exported, tmp_path):
+    """Checksums that match (a hand-made bundle) do not make its contents trustworthy: each is parsed with care."""
+    for name, blob, match in (
+        ("parity.json", b"[" * 100_000 + b"]" * 100_000, "not JSON"),
+        (
+            "parity.json",
+            b'{"format": "saccl-parity-v1", "episodes": [{"steps": {}}]}',
+            "malformed recorded episode",
+        ),
+        ("parity.json", b'{"format": "saccl-parity-v1", "episodes": []}', "holds no episodes"),
+    ):
+        folder = tmp_path / f"bad{len(blob)}"
+        shutil.copytree(exported["saccl-fixed"][0], folder)
+        _rewrite(folder, name, blob)
+        with pytest.raises(ConfigError, match=match):
+            check_parity(folder)
+    spec = json.loads((folder / SPEC).read_text())
+    spec["files"] = ["actor.onnx"]
+    _rewrite_spec(folder, spec)
+    with pytest.raises(ConfigError, match="files: expected a mapping"):
+        read_bundle(folder)
+
+
 def test_export_refuses_a_file_or_a_foreign_folder_and_keeps_it(tmp_path):
     from saccl.deploy.export import export
 

@@ -108,7 +108,10 @@ def read_bundle(folder: str | Path, *, parity: bool = True) -> Bundle:
         speed = from_dict(SpeedConfig, spec["speed"], "speed")
     except ConfigError as err:
         raise err.in_file(spec_path) from None
-    if int(spec["observation_dim"]) != observation.size() or int(spec["action_dim"]) != 2:
+    files = spec["files"]
+    if not isinstance(files, dict) or not all(isinstance(e, dict) for e in files.values()):
+        raise ConfigError("files: expected a mapping of file name to {sha256, bytes}", source=str(spec_path))
+    if spec["observation_dim"] != observation.size() or spec["action_dim"] != 2:
         raise ConfigError(
             f"observation_dim {spec['observation_dim']} / action_dim {spec['action_dim']} do not match the "
             f"observation ({observation.size()}) and the 2-D action",
@@ -116,7 +119,7 @@ def read_bundle(folder: str | Path, *, parity: bool = True) -> Bundle:
         )
     data: dict[str, bytes | None] = {}
     for name in FILES:
-        entry = spec["files"].get(name)
+        entry = files.get(name)
         path = folder / name
         if entry is None or (name == "parity.json" and not parity and not path.exists()):
             if name == "actor.onnx":

@@ -143,9 +143,7 @@ def _parse(text: str, site: SiteMap) -> DriveLog:
             raise ConfigError(f"{where}: cpm: a count rate is >= 0 CPM, got {cpm:g}")
         if t <= last_t:
             raise ConfigError(f"{where}: time_s {t!r} s does not increase (the row before: {last_t!r} s)")
-        if not (
-            -POSE_TOLERANCE_M <= x <= w + POSE_TOLERANCE_M and -POSE_TOLERANCE_M <= y <= h + POSE_TOLERANCE_M
-        ):
+        if not site.holds(x, y, POSE_TOLERANCE_M):
             raise ConfigError(
                 f"{where}: position ({x:g}, {y:g}) m lies outside the site [0, {w:g}] x [0, {h:g}] m"
             )

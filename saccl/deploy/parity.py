@@ -97,10 +97,16 @@ def recorded_episodes(bundle: Bundle) -> list[dict]:
     source = str(bundle.folder / "parity.json")
     if bundle.parity_json is None:
         raise ConfigError("the export holds no recorded episodes (parity.json)", source=source)
-    data = json.loads(bundle.parity_json)  # its checksum was checked: the export wrote it
-    if data.get("format") != PARITY_FORMAT:
+    try:  # the checksum matched the spec, but a hand-made bundle could match too: parse with care
+        data = json.loads(bundle.parity_json)
+    except (ValueError, RecursionError) as err:
+        raise ConfigError(f"not JSON: {str(err)[:120]}", source=source) from None
+    if not isinstance(data, dict) or data.get("format") != PARITY_FORMAT:
         raise ConfigError(f"not a {PARITY_FORMAT} file", source=source)
-    return data["episodes"]
+    episodes = data.get("episodes")
+    if not isinstance(episodes, list) or not episodes:
+        raise ConfigError("holds no episodes", source=source)
+    return episodes
 
 
 def replay(searcher: Searcher, episodes: list[dict]) -> Iterator[tuple[dict, int, Command, float]]:
@@ -121,17 +127,24 @@ def check_parity(folder: str | Path | Bundle) -> ParityReport:
     """Replay the bundle's recorded episodes through a ``Searcher`` built from it (module docstring)."""
     bundle = folder if isinstance(folder, Bundle) else read_bundle(folder)
     episodes = recorded_episodes(bundle)
-    searcher = Searcher(bundle, as_site(episodes[0]["site"]))
     max_obs = max_action = max_est = 0.0
     speed_mismatches = steps = 0
     elapsed = 0.0
-    for s, i, cmd, seconds in replay(searcher, episodes):
-        elapsed += seconds
-        steps += 1
-        max_obs = max(max_obs, float(np.max(np.abs(cmd.observation - np.asarray(s["observation"][i])))))
-        max_action = max(max_action, float(np.max(np.abs(np.subtract(cmd.action, s["action"][i])))))
-        speed_mismatches += (cmd.speed_m_s, cmd.speed_tier) != (s["speed_m_s"][i], s["speed_tier"][i])
-        max_est = max(max_est, _estimate_diff(cmd, s["estimate"][i]))
+    try:
+        searcher = Searcher(bundle, as_site(episodes[0]["site"]))
+        for s, i, cmd, seconds in replay(searcher, episodes):
+            elapsed += seconds
+            steps += 1
+            max_obs = max(max_obs, float(np.max(np.abs(cmd.observation - np.asarray(s["observation"][i])))))
+            max_action = max(max_action, float(np.max(np.abs(np.subtract(cmd.action, s["action"][i])))))
+            speed_mismatches += (cmd.speed_m_s, cmd.speed_tier) != (s["speed_m_s"][i], s["speed_tier"][i])
+            max_est = max(max_est, _estimate_diff(cmd, s["estimate"][i]))
+    except ConfigError:
+        raise
+    except (KeyError, IndexError, TypeError, ValueError) as err:  # a hand-made file, not an export's
+        raise ConfigError(
+            f"a malformed recorded episode: {err!r}"[:200], source=str(bundle.folder / "parity.json")
+        ) from None
     step_ms = 1000.0 * elapsed / max(steps, 1)
     return ParityReport(len(episodes), steps, max_obs, max_action, max_est, step_ms, speed_mismatches)
 

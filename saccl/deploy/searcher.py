@@ -112,7 +112,8 @@ class Searcher:
         (``np.random.default_rng(seed)``; the env's episodes use ``RadSearchEnv.estimator_seed``)."""
         if site is not None:
             self.site = as_site(site)
-        self.speed.reference_cpm([], self.site.dwell_s, self.site.background_cpm)  # 'case' needs a background
+        if self.speed.reference == "case" and self.site.background_cpm is None:
+            raise ConfigError("this policy's speed rule subtracts the site's background: give background_cpm")
         self._observer.reset(self.site, np.random.default_rng(seed))
         self._readings_cpm: list[float] = []
 
@@ -183,9 +184,8 @@ class Searcher:
         )
 
     def _check_inside(self, what: str, x: float, y: float) -> None:
-        w, h = self.site.arena_m
-        tol = POSE_TOLERANCE_M
-        if not (-tol <= x <= w + tol and -tol <= y <= h + tol):
+        if not self.site.holds(x, y, POSE_TOLERANCE_M):
+            w, h = self.site.arena_m
             raise ValueError(f"{what} ({x:.2f}, {y:.2f}) m lies outside the site [0, {w}] x [0, {h}] m")
 
     def _ranges(self, ranges_m: Sequence[float] | None) -> np.ndarray | None:

@@ -67,14 +67,7 @@ class SiteFile:
     known_obstacles: tuple[KnownObstacle, ...] = ()
 
     def site_map(self) -> SiteMap:
-        boxes = [(*ob.center, ob.size[0] / 2, ob.size[1] / 2, ob.yaw) for ob in self.known_obstacles]
-        return SiteMap(
-            arena_m=self.arena_m,
-            boxes=np.asarray(boxes, dtype=float).reshape(-1, 5),
-            mu_per_m=np.asarray([ob.mu_per_m for ob in self.known_obstacles], dtype=float),
-            dwell_s=self.dwell_s,
-            background_cpm=self.background_cpm,
-        )
+        return SiteMap.of_obstacles(self.arena_m, self.known_obstacles, self.dwell_s, self.background_cpm)
 
 
 def load_site(path: str | Path) -> SiteMap:

@@ -126,19 +126,29 @@ class SiteMap:
             raise ValueError(f"SiteMap.background_cpm must be finite and >= 0 CPM or None, got {b!r}")
 
     @classmethod
+    def of_obstacles(cls, arena_m, obstacles, dwell_s: float, background_cpm: float | None) -> SiteMap:
+        """The map of known ``obstacles``, each with ``center`` (m), full ``size`` (m), ``yaw`` (rad) and
+        ``mu_per_m`` (m^-1): a scenario's ``Obstacle`` or a site file's ``KnownObstacle``."""
+        boxes = [(*ob.center, ob.size[0] / 2, ob.size[1] / 2, ob.yaw) for ob in obstacles]
+        return cls(
+            arena_m=tuple(arena_m),
+            boxes=np.asarray(boxes, dtype=float).reshape(-1, 5),
+            mu_per_m=np.asarray([ob.mu_per_m for ob in obstacles], dtype=float),
+            dwell_s=float(dwell_s),
+            background_cpm=None if background_cpm is None else float(background_cpm),
+        )
+
+    @classmethod
     def from_case(cls, case) -> SiteMap:
         """The map of a ``saccl.task.scenario.Case``: its arena, dwell, background (the site's survey before the
         search) and *known* obstacles only. For an unknown background build ``SiteMap`` with
         ``background_cpm=None``."""
-        known = case.known_obstacles
-        boxes = [(*ob.center, ob.size[0] / 2, ob.size[1] / 2, ob.yaw) for ob in known]
-        return cls(
-            arena_m=tuple(case.arena),
-            boxes=np.asarray(boxes, dtype=float).reshape(-1, 5),
-            mu_per_m=np.asarray([ob.mu_per_m for ob in known], dtype=float),
-            dwell_s=float(case.dwell_s),
-            background_cpm=float(case.background_cpm),
-        )
+        return cls.of_obstacles(case.arena, case.known_obstacles, case.dwell_s, case.background_cpm)
+
+    def holds(self, x_m: float, y_m: float, margin_m: float = 0.0) -> bool:
+        """Whether (x, y) lies in the walled area, or at most ``margin_m`` outside it."""
+        w, h = self.arena_m
+        return -margin_m <= x_m <= w + margin_m and -margin_m <= y_m <= h + margin_m
 
 
 # ---------------------------------------------------------------------------------------------- config

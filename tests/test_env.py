@@ -367,6 +367,61 @@ def test_metric_belief_block_depends_on_the_estimate_relative_to_the_robot_not_o
     assert small.observation_space.contains(obs)
 
 
+def _sector_observer(arena, particles_xy, n_particles=20000):
+    """An observer whose filter holds the given particles (equal weights) in a free arena."""
+    from saccl.estimation.filter import EstimatorConfig, SiteMap
+    from saccl.task.observation import Observer
+
+    estimator = EstimatorConfig(n_particles=n_particles)
+    observer = Observer(ObservationConfig(frame="metric", belief=True, sectors=8, estimator=estimator))
+    observer.reset(SiteMap.of_obstacles(arena, [], 1.0, 20.0), np.random.default_rng(0))
+    if particles_xy is not None:
+        observer.estimator.particles[:, :2] = particles_xy
+    return observer
+
+
+def test_sectors_read_one_half_where_nothing_is_known_and_zero_where_it_is_ruled_out():
+    # The filter's prior is uniform over the arena: p = q in every sector, away from the walls.
+    observer = _sector_observer((40.0, 40.0), None)
+    np.testing.assert_allclose(observer._sectors(20.0, 20.0), 0.5, atol=0.06)
+    # Every particle 2 m east of the robot: the east sector holds it all, the others nothing.
+    observer = _sector_observer((40.0, 40.0), np.array([22.0, 20.0]))
+    np.testing.assert_allclose(observer._sectors(20.0, 20.0), [1.0] + [0.0] * 7, atol=0.01)
+    # ... and beyond the sectors' 6 m it is no sector's: all read 0.
+    np.testing.assert_array_equal(observer._sectors(10.0, 20.0), np.zeros(8))
+
+
+def test_sectors_read_a_ruled_out_neighbourhood_alike_in_a_6_m_and_a_40_m_arena():
+    # Uniform over the arena except a disc of 2 m round the robot that the readings have ruled out, 1.5 m
+    # from two walls: "nothing here, nothing known beyond" in both sites. The unexplored sectors read a
+    # little more in the small one, whose remaining area is a smaller share of the prior (p / q grows).
+    def sectors(side):
+        rng = np.random.default_rng(1)
+        xy = rng.uniform(0.0, side, (400000, 2))
+        xy = xy[np.hypot(*(xy - 1.5).T) > 2.0][:20000]
+        return _sector_observer((side, side), xy, len(xy))._sectors(1.5, 1.5)
+
+    small, large = sectors(6.0), sectors(40.0)
+    assert small[4] == large[4] == small[6] == large[6] == 0.0  # west, south: the wall within the disc
+    assert np.all((small[:3] > 0.45) & (small[:3] < 0.6)) and np.all((large[:3] > 0.4) & (large[:3] < 0.55))
+    np.testing.assert_allclose(small, large, atol=0.12)
+
+
+def test_sectors_need_the_belief_and_leave_every_earlier_observation_unchanged():
+    with pytest.raises(ConfigError, match="sectors"):
+        ObservationConfig(sectors=8)
+    plain = ObservationConfig(frame="metric", belief=True)
+    with_sectors = ObservationConfig(frame="metric", belief=True, sectors=8)
+    assert with_sectors.size() == plain.size() + 8
+    assert with_sectors.layout()["belief"] == plain.layout()["belief"]
+    assert plain.layout()["sectors"] == slice(plain.size(), plain.size())
+    env = RadSearchEnv("world", config={"observation": {"frame": "metric", "belief": True, "sectors": 8}})
+    obs, _ = env.reset(seed=2)
+    for _ in range(5):
+        assert env.observation_space.contains(obs)
+        obs = env.step(env.action_space.sample())[0]
+
+
 def test_baselines_refuse_the_metric_frame_they_cannot_decode():
     from saccl.evaluation.baselines import ObservationDecoder
 

@@ -15,13 +15,24 @@ from typing import Annotated, Literal
 
 import numpy as np
 
-from saccl.config import Finite, Ge, Gt, check_fields
+from saccl.config import ConfigError, Finite, Ge, Gt, check_fields
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap, SourceEstimate
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
 
-__all__ = ["BELIEF_SIZE", "METRIC_SCALE_M", "ObservationConfig", "Observer", "metric_distance"]
+__all__ = [
+    "BELIEF_SIZE",
+    "METRIC_SCALE_M",
+    "SECTOR_RADIUS_M",
+    "ObservationConfig",
+    "Observer",
+    "metric_distance",
+]
 
 BELIEF_SIZE = 10  # entries of the belief block (ObservationConfig.belief)
+SECTOR_RADIUS_M = 6.0
+"""How far around the robot the sectors of ``ObservationConfig.sectors`` reach, m: about twice the distance
+within which one 1 s reading of a 6,000 CPM source stands out of a bright background."""
+_SECTOR_RADII, _SECTOR_ANGLES = 12, 6  # the polar grid that measures each sector's area inside the arena
 _NEAR_FIELD_M = 3.0  # scale of the belief block's near-field distance, m
 METRIC_SCALE_M = 100.0
 """The metric frame's distance scale: a distance d enters as log(1 + d / 1 m) / log(1 + 100), so 1 m reads
@@ -53,16 +64,31 @@ class ObservationConfig:
     position, every distance in metres on one fixed log scale (``METRIC_SCALE_M``), so that the same
     situation around the robot reads the same in a 6 m and a 40 m site (docs/env.md, "Frames")."""
 
+    sectors: Annotated[int, Ge(0)] = 0
+    """With ``belief``: where the posterior's mass lies around the robot, in this many equal sectors of the
+    arena frame (the first centred on +x, then counter-clockwise) out to ``SECTOR_RADIUS_M``. Each reads
+    p / (p + q), p the posterior mass in the sector and q the mass a uniform posterior would put there
+    (its area inside the arena over the arena's): 0 where the readings have ruled the area out, 0.5 where
+    nothing is known yet, towards 1 where the source is likely, 0 for a sector wholly outside the arena.
+    So the policy sees which directions are still unexplored. 0: off (every policy before 2026-12-21)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+        if self.sectors and not self.belief:
+            raise ConfigError(f"needs belief: true, got {self.sectors} with the belief off", "sectors")
+
     def size(self) -> int:
-        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief, less the 2
-        position entries in the ``metric`` frame."""
+        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief + sectors, less
+        the 2 position entries in the ``metric`` frame."""
         position = 2 if self.frame == "arena" else 0
-        return 3 + position + self.n_ranges + 3 * self.history_steps + BELIEF_SIZE * int(self.belief)
+        belief = BELIEF_SIZE * int(self.belief) + self.sectors
+        return 3 + position + self.n_ranges + 3 * self.history_steps + belief
 
     def layout(self) -> dict[str, slice]:
         """Where the parts of the observation vector lie: ``reading``, ``heading`` (cos, sin), ``position``
         (x, y; ``arena`` frame only), ``ranges``, ``history_readings``, ``history_actions`` (newest first,
-        (x, y) each) from the front, ``belief`` at the end (empty slices for parts that are off)."""
+        (x, y) each) from the front, then ``belief`` and ``sectors`` at the end (empty slices for parts that
+        are off)."""
         lengths = {
             "reading": 1,
             "heading": 2,
@@ -76,7 +102,8 @@ class ObservationConfig:
             out[name] = slice(start, start + n)
             start += n
         end = self.size()
-        out["belief"] = slice(end - BELIEF_SIZE * int(self.belief), end)
+        out["sectors"] = slice(end - self.sectors, end)
+        out["belief"] = slice(end - self.sectors - BELIEF_SIZE * int(self.belief), end - self.sectors)
         return out
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -89,15 +116,18 @@ class ObservationConfig:
             else ([], [])
         )
         pose = 4 if self.frame == "arena" else 2  # heading (cos, sin), then x, y in the arena frame
-        low = np.concatenate([[0.0], -np.ones(pose), np.zeros(r), np.zeros(k), -np.ones(2 * k), b_low])
-        high = np.concatenate([[1.5], np.ones(pose), np.ones(r), np.full(k, 1.5), np.ones(2 * k), b_high])
+        n = self.sectors
+        low = np.concatenate(
+            [[0.0], -np.ones(pose), np.zeros(r), np.zeros(k), -np.ones(2 * k), b_low, np.zeros(n)]
+        )
+        high = np.concatenate(
+            [[1.5], np.ones(pose), np.ones(r), np.full(k, 1.5), np.ones(2 * k), b_high, np.ones(n)]
+        )
         return low, high
 
     def range_angles_rad(self) -> np.ndarray:
         """The range rays' angles from the heading, rad: 2 pi k / n_ranges, counter-clockwise."""
         return 2.0 * np.pi * np.arange(self.n_ranges) / max(self.n_ranges, 1)
-
-    __post_init__ = check_fields
 
 
 def metric_distance(d_m: float) -> float:
@@ -126,6 +156,7 @@ class Observer:
         """The belief's particle filter in this episode (``belief`` only)."""
         self.estimate: SourceEstimate | None = None
         """Its estimate after the last ``absorb``."""
+        self._sector_grid = _sector_grid(config.sectors)
 
     def reset(self, site: SiteMap | None = None, rng: np.random.Generator | None = None) -> None:
         """A new episode: empty history, and with ``belief`` a fresh filter over ``site`` drawing from ``rng``."""
@@ -171,6 +202,8 @@ class Observer:
             parts.append(self._history_actions.reshape(-1))
         if cfg.belief:
             parts.append(self._belief(x, y, max(width, height) if cfg.frame == "arena" else None))
+        if cfg.sectors:
+            parts.append(self._sectors(x, y))
         obs = np.concatenate(parts)
         # Clip only guards the declared bounds (e.g. a robot pushed onto a wall edge); values are already scaled.
         return np.clip(obs, self.low, self.high).astype(np.float32)
@@ -207,3 +240,36 @@ class Observer:
             log_i,
             est.mass_within_1m,
         ]
+
+    def _sectors(self, x: float, y: float) -> np.ndarray:
+        """The sector block (``ObservationConfig.sectors``) around the robot at (x, y), m."""
+        n = self.config.sectors
+        est = self.estimator
+        w, h = est.site.arena_m
+        # q: each sector's share of the arena, from a polar grid of area elements around the robot.
+        offsets, areas, grid_sector = self._sector_grid
+        gx, gy = x + offsets[:, 0], y + offsets[:, 1]
+        inside = (gx > 0.0) & (gx < w) & (gy > 0.0) & (gy < h)
+        q = np.bincount(grid_sector[inside], areas[inside], n) / (w * h)
+        # p: the posterior's mass there.
+        dx, dy = est.particles[:, 0] - x, est.particles[:, 1] - y
+        near = np.hypot(dx, dy) < SECTOR_RADIUS_M
+        angle = np.arctan2(dy[near], dx[near])
+        sector = np.floor((angle + np.pi / n) * (n / (2.0 * np.pi))).astype(np.int64) % n
+        p = np.bincount(sector, est.weights()[near], n)
+        total = p + q
+        return np.divide(p, total, out=np.zeros(n), where=total > 0.0)
+
+
+def _sector_grid(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Offsets (m), areas (m^2) and sectors of a polar grid of area elements covering the sectors' disc."""
+    if n == 0:
+        return np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64)
+    dr = SECTOR_RADIUS_M / _SECTOR_RADII
+    r = (np.arange(_SECTOR_RADII) + 0.5) * dr
+    da = 2.0 * np.pi / (n * _SECTOR_ANGLES)
+    a = -np.pi / n + (np.arange(n * _SECTOR_ANGLES) + 0.5) * da
+    rr, aa = np.meshgrid(r, a, indexing="ij")
+    offsets = np.stack([rr * np.cos(aa), rr * np.sin(aa)], axis=-1).reshape(-1, 2)
+    sector = np.broadcast_to(np.arange(n * _SECTOR_ANGLES) // _SECTOR_ANGLES, rr.shape).reshape(-1)
+    return offsets, (rr * dr * da).reshape(-1), sector.astype(np.int64)

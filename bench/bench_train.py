@@ -3,7 +3,6 @@
 
     python bench/bench_train.py                          # default config (saccl, fixed), 1 and 2 threads
     python bench/bench_train.py --hidden 128 --batch 128 --threads 1
-    python bench/bench_train.py --compile --updates 300  # torch.compile the learner's loss (first call ~20-40 s)
     python bench/bench_train.py --variant sac_lstm --train-steps 0
 
 Three measurements per thread count:
@@ -56,7 +55,6 @@ def parse_args() -> argparse.Namespace:
         "--utd", type=float_in(0.0, 1e12), default=None, help="updates per env step (default: config)"
     )
     p.add_argument("--threads", type=int_in(1), nargs="+", default=[1, 2])
-    p.add_argument("--compile", action="store_true", help="torch.compile the loss")
     p.add_argument("--updates", type=int_in(1), default=200, help="timed gradient steps")
     p.add_argument("--env-steps", type=int_in(1), default=500, help="timed env steps")
     p.add_argument(
@@ -75,7 +73,7 @@ def parse_args() -> argparse.Namespace:
 
 def build_cfg(args: argparse.Namespace, threads: int, **extra):
     over = parse_overrides(args.overrides)
-    over.update({"scenario": args.scenario, "threads": threads, "sac.compile": args.compile, **extra})
+    over.update({"scenario": args.scenario, "threads": threads, **extra})
     if args.hidden is not None:
         over["agent.hidden_sizes"] = [args.hidden, args.hidden]
     if args.batch is not None:
@@ -209,7 +207,6 @@ def main() -> int:
             "hidden": list(cfg.agent.hidden_sizes),
             "batch": cfg.sac.batch_size,
             "utd": cfg.sac.utd_ratio,
-            "compile": cfg.sac.compile,
         }
         row.update(bench_components(cfg, args.updates, args.env_steps))
         if args.train_steps:

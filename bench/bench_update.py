@@ -3,7 +3,6 @@
 
     python bench/bench_update.py                     # 128x128, batch 128, 1 thread, PER weights
     python bench/bench_update.py --hidden 256 --batch 256 --threads 2
-    python bench/bench_update.py --compile           # also (b) with torch.compile (first call ~20-40 s)
 
 All three do the same mathematics (twin Q with targets, auto temperature, PER importance weights as
 ``sum(w l) / sum(w)``, TD(0) targets masked on ``terminated``, one fused backward, three Adams, soft target
@@ -115,7 +114,6 @@ def parse_args() -> argparse.Namespace:
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--updates", type=int, default=100, help="timed updates per variant and round")
     p.add_argument("--rounds", type=int, default=5)
-    p.add_argument("--compile", action="store_true", help="also time the Learner with torch.compile")
     return p.parse_args()
 
 
@@ -200,14 +198,6 @@ def main() -> int:
         "b_learner": Learner(cfg.agent, cfg.sac, actor(), obs_spec, act_spec),
         "c_plain": PlainSAC(obs_dim, act_dim, args.hidden, cfg.sac),
     }
-    if args.compile:
-        from dataclasses import replace
-
-        t0 = time.perf_counter()
-        compiled = Learner(cfg.agent, replace(cfg.sac, compile=True), actor(), obs_spec, act_spec)
-        compiled.update(batches[0].clone())
-        print(f"compile: first update {time.perf_counter() - t0:.1f} s", flush=True)
-        variants["b_learner_compiled"] = compiled
 
     def step(name: str, i: int) -> None:
         obj = variants[name]

@@ -362,7 +362,7 @@ def test_shipped_configs_resolve_with_nothing_dropped(name):
     from saccl.training.config import refuse_removed
 
     data = load_file(ROOT / "train" / "configs" / f"{name}.yaml")
-    assert refuse_removed(data) is data
+    assert refuse_removed(data) == data
     cfg = make_config(data)
     if name == "paper":
         assert cfg.variant == "saccl" and not cfg.env.observation.belief
@@ -547,6 +547,34 @@ def test_a_run_from_before_the_removed_options_is_refused_naming_the_commit_that
             ConfigError, match=rf"{dotted}: option removed.*commit {READS_OLD_FILES} still reads it"
         ):
             make_config(yaml.safe_load(bad.read_text()))
+
+
+def test_retired_options_read_at_their_one_value_and_are_refused_at_any_other():
+    """``sac.compile``, ``drive.allow_reverse`` and ``reward.obstacle_range_m`` are gone: every committed run's
+    config holds them at the value saccl now always uses and still loads (the shipped policies too); any
+    other value is one line naming the option and the last commit that has it."""
+    import yaml
+
+    from saccl.evaluation.policy_file import READS_RETIRED, read_policy
+
+    path = ROOT / "eval" / "world" / "world_s0" / "config.yaml"
+    before = path.read_bytes()
+    committed = yaml.safe_load(before)
+    assert committed["sac"]["compile"] is False and committed["env"]["drive"]["allow_reverse"] is True
+    assert not hasattr(make_config(committed).sac, "compile")
+    assert path.read_bytes() == before  # read, not rewritten
+    shipped = read_policy(ROOT / "assets" / "policies" / "saccl-fixed.pt")  # its config holds all three
+    assert not hasattr(shipped.env.drive, "allow_reverse")
+    retired = (("sac.compile", True), ("env.drive.allow_reverse", False), ("env.reward.obstacle_range_m", 2.0))
+    for dotted, value in retired:
+        bad = yaml.safe_load(before)
+        *parents, last = dotted.split(".")
+        node = bad
+        for part in parents:
+            node = node[part]
+        node[last] = value
+        with pytest.raises(ConfigError, match=rf"{dotted}: option removed.*commit {READS_RETIRED} still reads"):
+            make_config(bad)
 
 
 def test_the_config_reference_tables_are_made_from_the_fields():

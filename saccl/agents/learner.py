@@ -128,7 +128,7 @@ class Learner(_UpdateStep):
 
     Args:
         agent_cfg: the architecture (hidden sizes and activation of the critics).
-        sac_cfg: gamma, tau, learning rates, temperature, loss function, gradient clipping, compile.
+        sac_cfg: gamma, tau, learning rates, temperature, loss function, gradient clipping.
         actor: the ``ProbabilisticActor`` of ``make_actor`` (trained in place; the loop acts with it).
         observation_spec: the flat observation spec.
         action_spec: the flat, bounded action spec ([-1, 1]^A: the TanhNormal has no affine part).
@@ -172,7 +172,6 @@ class Learner(_UpdateStep):
             "alpha": torch.optim.Adam([self.log_alpha], lr=sac_cfg.alpha_lr, fused=True),
         }
         self._all_params = [*self._actor_params, *self._critic_params, self.log_alpha]
-        self._loss_fn = torch.compile(self._losses) if sac_cfg.compile else self._losses
 
     # ------------------------------------------------------------------------------------------ the maths
     @property
@@ -235,7 +234,7 @@ class Learner(_UpdateStep):
 
     def _step(self, batch: TensorDictBase) -> dict[str, float]:
         """One gradient step on ``batch``; writes ``batch["td_error"]``."""
-        losses, entropy, alpha, td_error = self._loss_fn(*self._inputs(batch))
+        losses, entropy, alpha, td_error = self._losses(*self._inputs(batch))
         batch.set("td_error", td_error)
         total = losses.sum()
         skipped = not bool(torch.isfinite(total))
@@ -308,7 +307,6 @@ class SACLossLearner(_UpdateStep):
         self.loss, self.target_updater = make_loss(sac_cfg, actor, critic, action_spec)
         self.loss.to(device)
         self.optim = make_optimizers(sac_cfg, self.loss)
-        self._loss_fn = torch.compile(self.loss) if sac_cfg.compile else self.loss
         self._recurrent = find_lstm(actor) is not None
 
     @property
@@ -319,7 +317,7 @@ class SACLossLearner(_UpdateStep):
         """One gradient step with TorchRL's ``SACLoss`` (it writes ``batch["td_error"]``)."""
         with set_recurrent_mode(True) if self._recurrent else nullcontext():
             embed_batch(self.actor, batch)
-            out = self._loss_fn(batch)
+            out = self.loss(batch)
         total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
         skipped = not bool(torch.isfinite(total))
         if not skipped:

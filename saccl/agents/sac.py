@@ -118,8 +118,6 @@ class SACConfig:
     """Critic regression loss."""
     grad_clip_norm: Annotated[float, Gt(0)] | None = None
     """Clip each network's gradient to this global norm (None: no clipping)."""
-    compile: bool = False
-    """``torch.compile`` the learner's loss computation (default inductor mode; CPU). The first call takes 30-80 s; 8-12% faster per update at 128x128 on the development CPU (docs/performance.md)."""
 
     def __post_init__(self) -> None:
         check_fields(self)

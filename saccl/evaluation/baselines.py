@@ -52,6 +52,14 @@ __all__ = [
     "make_baseline",
 ]
 
+# The gradient baseline's background estimate: this quantile of the sweep's readings, corrected for Poisson
+# noise (saccl.estimation.background), readings taken while climbing left out (they hold the source).
+_BACKGROUND_QUANTILE = 0.25
+# Climb when the mean of the last detect_window readings reaches B + this many standard deviations of that
+# mean at the background rate B; back to the sweep below B + _LOSE_SIGMA of the lose_window's.
+_DETECT_SIGMA = 3.0
+_LOSE_SIGMA = 1.0
+
 
 # ---------------------------------------------------------------------------------------------- observation
 @dataclass(frozen=True)
@@ -175,15 +183,6 @@ class GradientConfig:
     """Where the background comes from: ``site`` = the site map's surveyed value when the evaluation gives
     one (``set_site``, as for the ``pf_*`` baselines), else the estimate; ``estimate`` = always the on-line
     estimate from the policy's own readings (the ``gradient_online`` baseline)."""
-    background_quantile: Annotated[float, Gt(0), Le(0.5)] = 0.25
-    """The background estimate is this quantile of the sweep's readings, corrected for Poisson noise
-    (``saccl.estimation.background``); readings taken while climbing are left out (they hold the source)."""
-    detect_sigma: Annotated[float, Ge(0)] = 3.0
-    """Climb when the mean of the last ``detect_window`` readings reaches max(``detect_cpm``, B + this many
-    standard deviations of that mean at the background rate B)."""
-    lose_sigma: Annotated[float, Ge(0)] = 1.0
-    """Back to the sweep when the mean of the last ``lose_window`` readings falls below max(``lose_cpm``,
-    B + this many standard deviations of that mean)."""
     dispersion_window: Annotated[int, Ge(0)] = 6
     """Also climb when the last this many readings vary far more than Poisson noise at their mean allows
     (a chi-square test at ``dispersion_p``): a field with a gradient, e.g. a start near a source, where
@@ -394,22 +393,22 @@ class GradientPolicy:
         # The sweep's readings once there are enough; before that (a climb started early) all of them, so
         # that a climb on background noise still ends when the estimate matures.
         readings = s.sweep_cpm if len(s.sweep_cpm) >= c.fit_window else s.cpm
-        b = background_cpm(readings, c.dwell_s, c.background_quantile)
-        q = c.background_quantile
+        b = background_cpm(readings, c.dwell_s, _BACKGROUND_QUANTILE)
+        q = _BACKGROUND_QUANTILE
         z = NormalDist().inv_cdf(q)
         se = math.sqrt(q * (1.0 - q) / max(len(readings), 1)) / NormalDist().pdf(z)
         return max(0.0, b - se * reading_sigma_cpm(b, c.dwell_s))
 
     def thresholds_cpm(self) -> tuple[float, float]:
         """(detect, lose) thresholds on the mean reading, CPM: the configured ones, raised to the background
-        estimate plus ``detect_sigma`` / ``lose_sigma`` standard deviations of the window's mean. At the
+        estimate plus 3 / 1 standard deviations of the window's mean. At the
         paper's 20 CPM the configured 180 / 60 CPM are the larger, so nothing changes there."""
         c = self.config
         if not c.adapt_to_background:
             return c.detect_cpm, c.lose_cpm
         b = self.background_cpm()
-        detect = b + c.detect_sigma * reading_sigma_cpm(b, c.dwell_s, c.detect_window)
-        lose = b + c.lose_sigma * reading_sigma_cpm(b, c.dwell_s, c.lose_window)
+        detect = b + _DETECT_SIGMA * reading_sigma_cpm(b, c.dwell_s, c.detect_window)
+        lose = b + _LOSE_SIGMA * reading_sigma_cpm(b, c.dwell_s, c.lose_window)
         return max(c.detect_cpm, detect), max(c.lose_cpm, lose)
 
     def _overdispersed(self) -> bool:

@@ -278,22 +278,52 @@ _REMOVED_OPTIONS = (
     "sac.min_alpha",
 )
 """Options deleted because they measured no gain (docs/notes.md, the speed and "one house" entries)."""
+READS_RETIRED = "51eb230"
+"""The last commit with the options of ``_RETIRED``."""
+_RETIRED = {"sac.compile": False, "env.drive.allow_reverse": True, "env.reward.obstacle_range_m": 1.2}
+"""Options that were never worth setting, with the one value saccl now always uses: every saved config holds
+them (at that value), so a file holding that value reads as before; any other value is refused."""
 
 
-def refuse_removed(data: Mapping[str, Any]) -> Mapping[str, Any]:
-    """``data`` (a saved config) itself, or ``ConfigError`` naming the first removed option it holds and the
-    commit that still reads such a file."""
-    for dotted in _REMOVED_OPTIONS:
+def refuse_removed(data: Mapping[str, Any]) -> dict[str, Any]:
+    """``data`` (a saved config) without the retired options at their fixed value, or ``ConfigError`` naming
+    the first removed option it holds, or a retired one set otherwise, and the commit that still reads it."""
+    for dotted in (*_REMOVED_OPTIONS, *_RETIRED):
         node: Any = data
         for part in dotted.split("."):
             node = node.get(part, _MISSING) if isinstance(node, Mapping) else _MISSING
-        if node is not _MISSING:
-            raise ConfigError(
-                f"option removed (it measured no gain); this file comes from an older saccl: commit "
-                f"{READS_OLD_FILES} still reads it (git checkout {READS_OLD_FILES})",
-                dotted,
-            )
-    return data
+        if node is _MISSING or (
+            dotted in _RETIRED and node == _RETIRED[dotted] and type(node) is type(_RETIRED[dotted])
+        ):
+            continue
+        commit = READS_OLD_FILES if dotted in _REMOVED_OPTIONS else READS_RETIRED
+        why = (
+            "it measured no gain"
+            if dotted in _REMOVED_OPTIONS
+            else f"saccl now always uses {_RETIRED[dotted]!r}"
+        )
+        raise ConfigError(
+            f"option removed ({why}); this file comes from an older saccl: commit {commit} still reads it "
+            f"(git checkout {commit})",
+            dotted,
+        )
+    return _without(data, _RETIRED)
+
+
+def _without(data: Mapping[str, Any], dotted: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of ``data`` with the ``dotted`` keys left out (the mappings on their paths copied)."""
+    out = dict(data)
+    for key in dotted:
+        *head, last = key.split(".")
+        node = out
+        for part in head:
+            child = node.get(part)
+            if not isinstance(child, Mapping):
+                break
+            node[part] = node = dict(child)
+        else:
+            node.pop(last, None)
+    return out
 
 
 _MISSING = object()

@@ -24,10 +24,8 @@ class DriveConfig:
     """Proportional turn-rate gain on the heading error, 1/s."""
     max_turn_rate_rad_s: PositiveFloat = 6.0
     """Clip on the commanded body turn rate, rad/s."""
-    allow_reverse: bool = True
-    """Drive backwards when the target direction is behind the robot."""
     reverse_enter_rad: float = math.radians(110.0)
-    """Switch to reverse when |heading error| exceeds this, rad (hysteresis against chatter)."""
+    """Drive backwards when |heading error| exceeds this, rad (the target direction is behind the robot)."""
     reverse_exit_rad: float = math.radians(70.0)
     """Switch back to forward when |heading error| falls below this, rad."""
     max_wheel_speed_rad_s: PositiveFloat = 20.0
@@ -73,12 +71,9 @@ class DiffDriveController:
             return 0.0, 0.0
         cfg = self.config
         error = wrap_angle(direction_rad - yaw_rad)
-        if cfg.allow_reverse:
-            if not self.reversing and abs(error) > cfg.reverse_enter_rad:
-                self.reversing = True
-            elif self.reversing and abs(error) < cfg.reverse_exit_rad:
-                self.reversing = False
-        else:
+        if not self.reversing and abs(error) > cfg.reverse_enter_rad:
+            self.reversing = True
+        elif self.reversing and abs(error) < cfg.reverse_exit_rad:  # hysteresis against chatter
             self.reversing = False
         sign = 1.0
         if self.reversing:

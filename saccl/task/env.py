@@ -33,6 +33,8 @@ __all__ = [
     "metric_distance",
 ]
 
+OBSTACLE_RANGE_M = 1.2  # R_o's activation distance along the intended direction, m (the paper's)
+
 
 # ---------------------------------------------------------------------------------------------- config
 @dataclass(frozen=True)
@@ -46,10 +48,8 @@ class RewardConfig:
     new_max: NonNegativeFloat = 0.2
     """R_i: paid when the reading exceeds every earlier reading of the episode."""
     obstacle: NonNegativeFloat = 0.5
-    """R_o magnitude: an obstacle or wall at distance d < ``obstacle_range_m`` along the intended
-    direction costs ``obstacle * (1 - d / obstacle_range_m)`` (0 at the threshold, the full weight at contact)."""
-    obstacle_range_m: PositiveFloat = 1.2
-    """R_o activation distance, m (the paper's 1.2 m)."""
+    """R_o magnitude: an obstacle or wall at distance d < ``OBSTACLE_RANGE_M`` (the paper's 1.2 m) along the
+    intended direction costs ``obstacle * (1 - d / 1.2 m)`` (0 at the threshold, the full weight at contact)."""
     time: NonNegativeFloat = 0.05
     """R_t: cost of every step."""
 
@@ -102,6 +102,7 @@ class RadSearchEnv(gym.Env):
     | next 2 | posterior standard deviation of x, y (``belief``) | [0, 1] | m / max(W, H) |
     | next 1 | log-intensity estimate (``belief``) | [0, 1] | position in the log-uniform prior range |
     | next 1 | posterior mass within 1 m of the mean (``belief``) | [0, 1] | probability |
+    | next S | posterior mass by direction, within 6 m (``sectors``, S of them; 0 by default) | [0, 1] | p / (p + q) |
 
     R = ``n_ranges`` (default 8), K = ``history_steps`` (default 3, the paper's selective history).
 
@@ -124,7 +125,7 @@ class RadSearchEnv(gym.Env):
     (``EnvConfig`` or a dict of overrides), ``render_mode`` (``"rgb_array"`` or None).
 
     **Version history**: v0, the first release; ``frame="metric"`` added 2026-12-20 (the default
-    ``arena`` frame is unchanged).
+    ``arena`` frame is unchanged); ``sectors`` added 2026-12-20 (off by default).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -246,10 +247,10 @@ class RadSearchEnv(gym.Env):
         if heading is not None and cfg.reward.obstacle > 0:
             origin = w.data.site_xpos[w.lidar_site_id]
             d = w.ray_distance(
-                origin, np.array([direction[0], direction[1], 0.0]), cfg.reward.obstacle_range_m
+                origin, np.array([direction[0], direction[1], 0.0]), OBSTACLE_RANGE_M
             )
-            if d < cfg.reward.obstacle_range_m:
-                obstacle_term = -cfg.reward.obstacle * (1.0 - d / cfg.reward.obstacle_range_m)
+            if d < OBSTACLE_RANGE_M:
+                obstacle_term = -cfg.reward.obstacle * (1.0 - d / OBSTACLE_RANGE_M)
 
         collision = False
         ctrl = self._controller

@@ -70,7 +70,7 @@ class ObservationConfig:
     p / (p + q), p the posterior mass in the sector and q the mass a uniform posterior would put there
     (its area inside the arena over the arena's): 0 where the readings have ruled the area out, 0.5 where
     nothing is known yet, towards 1 where the source is likely, 0 for a sector wholly outside the arena.
-    So the policy sees which directions are still unexplored. 0: off (every policy before 2026-12-21)."""
+    So the policy sees which directions are still unexplored. 0: off, as in every earlier policy."""
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -11,6 +11,7 @@ episodes: 6000
 env:
   observation:
     frame: metric
+    sectors: 8             # where the belief's mass lies around the robot: the unexplored directions (docs/env.md)
   speed:
     reference: estimate    # the tiers on (reading - background estimate), docs/env.md
 curriculum:

@@ -354,7 +354,7 @@ def test_config_file_errors_name_the_file(tmp_path, capsys):
     assert "bad.yaml" in err and "sac.actor_lr" in err
 
 
-@pytest.mark.parametrize("name", ["paper", "sites"])
+@pytest.mark.parametrize("name", ["paper", "sites", "world"])
 def test_shipped_configs_resolve_with_nothing_dropped(name):
     """train/configs/*.yaml load as they stand: no removed option silently dropped, and paper.yaml is the
     paper's method (no belief), not the default variant."""
@@ -371,6 +371,9 @@ def test_shipped_configs_resolve_with_nothing_dropped(name):
             "partition",
             500,
         )
+    if name == "world":  # the any-site recipe: metric frame, belief with its sectors
+        obs = cfg.env.observation
+        assert (obs.frame, obs.belief, obs.sectors) == ("metric", True, 8)
 
 
 def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path, capsys):
@@ -565,7 +568,11 @@ def test_retired_options_read_at_their_one_value_and_are_refused_at_any_other():
     assert path.read_bytes() == before  # read, not rewritten
     shipped = read_policy(ROOT / "assets" / "policies" / "saccl-fixed.pt")  # its config holds all three
     assert not hasattr(shipped.env.drive, "allow_reverse")
-    retired = (("sac.compile", True), ("env.drive.allow_reverse", False), ("env.reward.obstacle_range_m", 2.0))
+    retired = (
+        ("sac.compile", True),
+        ("env.drive.allow_reverse", False),
+        ("env.reward.obstacle_range_m", 2.0),
+    )
     for dotted, value in retired:
         bad = yaml.safe_load(before)
         *parents, last = dotted.split(".")
@@ -573,7 +580,9 @@ def test_retired_options_read_at_their_one_value_and_are_refused_at_any_other():
         for part in parents:
             node = node[part]
         node[last] = value
-        with pytest.raises(ConfigError, match=rf"{dotted}: option removed.*commit {READS_RETIRED} still reads"):
+        with pytest.raises(
+            ConfigError, match=rf"{dotted}: option removed.*commit {READS_RETIRED} still reads"
+        ):
             make_config(bad)
 
 

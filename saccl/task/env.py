@@ -246,9 +246,7 @@ class RadSearchEnv(gym.Env):
         obstacle_term = 0.0
         if heading is not None and cfg.reward.obstacle > 0:
             origin = w.data.site_xpos[w.lidar_site_id]
-            d = w.ray_distance(
-                origin, np.array([direction[0], direction[1], 0.0]), OBSTACLE_RANGE_M
-            )
+            d = w.ray_distance(origin, np.array([direction[0], direction[1], 0.0]), OBSTACLE_RANGE_M)
             if d < OBSTACLE_RANGE_M:
                 obstacle_term = -cfg.reward.obstacle * (1.0 - d / OBSTACLE_RANGE_M)
 

@@ -1,7 +1,8 @@
 # The any-site generalist (issue #35): one saccl_belief run over the built-in family "world" (5-50 m
 # sites, corridors, rooms with doorways, boxes and thin plates, the paper's and the bright sites'
 # physics; docs/scenarios.md, "Site families"), with the metric observation frame, so that a situation
-# around the robot reads the same in every site (docs/env.md, "Frames"). The curriculum's regions are, for a
+# around the robot reads the same in every site (docs/env.md, "Frames"), and the belief's sectors, so
+# that the policy sees which directions around it are still unexplored. The curriculum's regions are, for a
 # family, regions of its difficulty square (x the site size, y the clutter): the four stages below grow
 # both together, 5-9 m and the least clutter first, up to 5-50 m and all of it.
 #   python train/sac.py --config train/configs/world.yaml --out runs/world --run-name world_s0

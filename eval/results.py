@@ -1,6 +1,6 @@
 """The paper's tables and figures at equal budgets over seeds: regenerate docs/results.md from the sweep's runs.
 
-    python eval/results.py                  # score the finished runs of eval/ablation, write docs/results.md
+    python eval/results.py                  # score the finished runs of results/ablation, write docs/results.md
     python eval/results.py --train          # first train what is missing (resuming stopped runs), then the same
     python eval/results.py --train --scenarios fixed --episodes 200 --runs-dir runs/smoke --out /tmp/r.md
     python eval/results.py --train --engine ray --address auto   # the grid as Ray tasks on a cluster
@@ -28,7 +28,7 @@ from saccl.safeio import CliParser, int_in, run_cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SWEEP_RUNS_DIR = Path(
-    "eval/ablation"
+    "results/ablation"
 )  # SweepConfig.runs_dir (a test keeps them equal); importing it loads torch
 
 

@@ -1,6 +1,6 @@
 """Ship a trained policy with saccl: copy it to assets/policies/<name>.pt and write its card.
 
-    python eval/ship_policy.py eval/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
+    python eval/ship_policy.py results/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
     python eval/ship_policy.py RUN_DIR NAME --testsets fixed --trained-commit 92b66f0
 
 Given several runs it ships the one with the best final validation (success, then mean error); the test

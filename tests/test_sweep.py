@@ -314,7 +314,7 @@ print(run_sweep(cfg, log=lambda m: None), flush=True)
 
 
 def test_the_committed_grid_holds_only_finished_runs_of_its_budget():
-    """``eval/ablation`` is the sweep's default runs dir and is committed: every run folder there is a job
+    """``results/ablation`` is the sweep's default runs dir and is committed: every run folder there is a job
     of the default grid, finished (``done``: a clone that lacks its checkpoints must not retrain it),
     trained with the grid's budget, with a policy that loads without executing code; and none of the
     sweep's bulky working files is tracked."""
@@ -325,7 +325,7 @@ def test_the_committed_grid_holds_only_finished_runs_of_its_budget():
     from saccl.experiments.jobs import ROOT, check_budgets
 
     cfg = SweepConfig()
-    assert cfg.runs_dir == Path("eval/ablation")
+    assert cfg.runs_dir == Path("results/ablation")
     spec = importlib.util.spec_from_file_location("results_cli", ROOT / "eval" / "results.py")
     results_cli = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(results_cli)

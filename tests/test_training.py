@@ -560,7 +560,7 @@ def test_retired_options_read_at_their_one_value_and_are_refused_at_any_other():
 
     from saccl.evaluation.policy_file import READS_RETIRED, read_policy
 
-    path = ROOT / "eval" / "world" / "world_s0" / "config.yaml"
+    path = ROOT / "results" / "world" / "world_s0" / "config.yaml"
     before = path.read_bytes()
     committed = yaml.safe_load(before)
     assert committed["sac"]["compile"] is False and committed["env"]["drive"]["allow_reverse"] is True

@@ -7,7 +7,7 @@ and shipped, and its scores on the shipped test sets. ``load_policy("saccl-fixed
 ``python eval/evaluate.py saccl-fixed fixed``) finds it by name; ``tests/test_shipped.py`` fails when a
 shipped policy no longer loads or no longer scores what its card says.
 
-    python eval/ship_policy.py eval/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
+    python eval/ship_policy.py results/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
 
 Given several runs, ``ship`` takes the one with the best final validation (success, then the lower mean
 error): the test sets only score the policy, they do not choose it. The card names the runs it chose from.

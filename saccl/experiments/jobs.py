@@ -55,7 +55,7 @@ class SweepConfig:
     """Episode budget per job (the paper's stabilisation point)."""
     max_wall_clock_s: float = 7200.0
     """Wall-clock budget per job, s (the same for all; counted across resumes)."""
-    runs_dir: Path = Path("eval/ablation")
+    runs_dir: Path = Path("results/ablation")
     """Parent of the run directories. The default is committed: a finished run's small results are kept in
     git (its ``.gitignore`` leaves out checkpoints, snapshots and logs), so the grid grows across machines
     whose disks do not last; a run stopped part-way starts over on a fresh clone."""

@@ -37,8 +37,8 @@ def source_commit() -> str | None:
 
 
 def commit_date(path: Path) -> str | None:
-    """The date (YYYY-MM-DD) of the last commit of ``path`` when git tracks it unchanged; None for a file
-    git does not track, one changed since, or outside a git checkout."""
+    """The date (YYYY-MM-DD) of the last commit that added or changed ``path`` (renames followed) when git
+    tracks it unchanged; None for a file git does not track, one changed since, or outside a git checkout."""
     import subprocess
 
     git = ["git", "-C", str(path.parent)]
@@ -47,7 +47,11 @@ def commit_date(path: Path) -> str | None:
             [*git, "status", "--porcelain", "--", path.name], capture_output=True, text=True, timeout=10
         )
         last = subprocess.run(
-            [*git, "log", "-1", "--format=%cs", "--", path.name], capture_output=True, text=True, timeout=10
+            # --follow and A/M only: a commit that merely moved the file (results/ from eval/) is not its date
+            [*git, "log", "-1", "--follow", "--diff-filter=AM", "--format=%cs", "--", path.name],
+            capture_output=True,
+            text=True,
+            timeout=10,
         )
     except (OSError, subprocess.SubprocessError):
         return None

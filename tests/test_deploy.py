@@ -18,7 +18,7 @@ from saccl import paths
 from saccl.config import ConfigError
 from saccl.deploy import drivelog
 from saccl.deploy.bundle import SPEC, file_entry, read_bundle, sha256_bytes
-from saccl.deploy.parity import check_parity
+from saccl.deploy.parity import ParityReport, check_parity
 from saccl.deploy.searcher import Searcher
 from saccl.deploy.site import load_site
 
@@ -58,7 +58,8 @@ def test_every_shipped_policy_exports_and_the_searcher_acts_as_the_env_policy_di
     assert set(exported) == set(paths.shipped_names()) and len(exported) >= 4
     for name, (folder, report) in exported.items():
         assert report.passed, f"{name}: {report.line()}"
-        assert report.steps > 2 and report.max_action_diff < 1e-5 and report.max_estimate_diff_m == 0.0
+        assert report.steps > 2 and report.max_actor_diff < 1e-5 and report.max_estimate_diff_m == 0.0
+        assert report.max_action_diff < 1e-4
         assert report.speed_mismatches == 0
         spec = read_bundle(folder).spec
         assert spec["source"]["sha256"] == sha256_bytes(paths.shipped_policy(name).read_bytes())
@@ -91,7 +92,7 @@ def test_parity_fails_when_the_exported_weights_are_perturbed(exported, tmp_path
     last.CopyFrom(numpy_helper.from_array(perturbed.astype(np.float32), last.name))
     _rewrite(folder, "actor.onnx", model.SerializeToString())
     report = check_parity(folder)
-    assert not report.passed and report.max_action_diff > 1e-5, report.line()
+    assert not report.passed and report.max_actor_diff > 1e-5, report.line()
     spec = json.loads((folder / SPEC).read_text())
     del spec["parity"]  # a bundle that never passed its check is not driven
     _rewrite_spec(folder, spec)
@@ -261,3 +262,12 @@ def test_the_searcher_refuses_bad_measurements(exported):
     ):
         with pytest.raises(ValueError, match=match):
             searcher.step(*args)
+
+
+def test_parity_holds_the_actor_alone_tighter_than_the_closed_loop():
+    def report(actor, action):
+        return ParityReport(1, 10, 1e-5, action, 0.0, 1.0, speed_mismatches=0, max_actor_diff=actor)
+
+    assert report(actor=2e-6, action=2e-5).passed  # the history's magnification, carried through the actor
+    assert not report(actor=2e-5, action=2e-5).passed  # the exported actor itself disagrees
+    assert not report(actor=2e-6, action=2e-4).passed

@@ -2,9 +2,11 @@
 
 ``saccl.deploy.export`` records evaluation episodes of the policy in the env (the torch actor, MuJoCo's
 poses, ranges and readings) into the bundle's ``parity.json``; ``check_parity`` feeds the same measurements
-through ``Searcher`` and compares its actions (at most ``ACTION_TOLERANCE`` apart, per component), its
-observations (``OBSERVATION_TOLERANCE``), its speeds and tiers (exactly) and its source estimates: mean,
-95% region and intensity (``ESTIMATE_TOLERANCE_M``). Runs with numpy and onnxruntime alone.
+through ``Searcher`` and compares two things. The exported actor alone: on the env's own observation its
+action is at most ``ACTION_TOLERANCE`` from the torch actor's, per component. The whole searcher, closed
+loop: its own observations (``OBSERVATION_TOLERANCE``), its actions on them
+(``CLOSED_LOOP_ACTION_TOLERANCE``), its speeds and tiers (exactly) and its source estimates: mean, 95%
+region and intensity (``ESTIMATE_TOLERANCE_M``). Runs with numpy and onnxruntime alone.
 
 ``parity.json`` (format ``saccl-parity-v1``): ``episodes``, each with its ``case_id``, its ``site``
 (``saccl.deploy.site``), the filter's ``estimator_seed``, and per step ``pose`` (x m, y m, yaw rad),
@@ -30,6 +32,7 @@ from saccl.errors import ConfigError
 
 __all__ = [
     "ACTION_TOLERANCE",
+    "CLOSED_LOOP_ACTION_TOLERANCE",
     "ESTIMATE_TOLERANCE_M",
     "OBSERVATION_TOLERANCE",
     "PARITY_FORMAT",
@@ -39,10 +42,14 @@ __all__ = [
 
 PARITY_FORMAT = "saccl-parity-v1"
 ACTION_TOLERANCE = 1e-5
-"""Largest difference of an action component between the searcher and the env-driven policy."""
+"""Largest difference of an action component between the exported actor and the torch actor, both on the
+env's observation (onnxruntime and torch differ by about 1e-6 in float32)."""
 OBSERVATION_TOLERANCE = 1e-4
 """Largest difference of an observation entry. The history holds unit directions a / |a|, which magnify
 the float32 difference of onnxruntime and torch (about 1e-6) by 1 / |a| for a short action."""
+CLOSED_LOOP_ACTION_TOLERANCE = 1e-4
+"""Largest difference of an action component between the searcher (on its own observation) and the
+env-driven policy: the actor carries the observation's difference on, so it gets the same bound."""
 ESTIMATE_TOLERANCE_M = 1e-6
 """Largest distance between their source estimates, m (the same filter on the same inputs and seed)."""
 
@@ -54,11 +61,14 @@ class ParityReport:
     max_observation_diff: float
     """Largest difference of an observation entry (the env's and the searcher's own)."""
     max_action_diff: float
+    """Largest difference of an action component, closed loop (the searcher on its own observation)."""
     max_estimate_diff_m: float
     step_ms: float
     """Mean wall time of one ``Searcher.step``, ms (filter and actor included)."""
     speed_mismatches: int = 0
     """Steps whose speed or speed tier differ from the env's (the rule must agree exactly)."""
+    max_actor_diff: float = 0.0
+    """Largest difference of an action component, open loop (the exported actor on the env's observation)."""
 
     def summary(self) -> dict:
         return {
@@ -66,6 +76,7 @@ class ParityReport:
             "episodes": self.episodes,
             "steps": self.steps,
             "max_observation_diff": self.max_observation_diff,
+            "max_actor_diff": self.max_actor_diff,
             "max_action_diff": self.max_action_diff,
             "max_estimate_diff_m": self.max_estimate_diff_m,
             "speed_mismatches": self.speed_mismatches,
@@ -74,8 +85,9 @@ class ParityReport:
     @property
     def passed(self) -> bool:
         return (
-            self.max_observation_diff <= OBSERVATION_TOLERANCE
-            and self.max_action_diff <= ACTION_TOLERANCE
+            self.max_actor_diff <= ACTION_TOLERANCE
+            and self.max_observation_diff <= OBSERVATION_TOLERANCE
+            and self.max_action_diff <= CLOSED_LOOP_ACTION_TOLERANCE
             and self.max_estimate_diff_m <= ESTIMATE_TOLERANCE_M
             and self.speed_mismatches == 0
         )
@@ -83,9 +95,11 @@ class ParityReport:
     def line(self) -> str:
         verdict = "ok" if self.passed else "FAILED"
         return (
-            f"parity {verdict}: {self.episodes} episodes, {self.steps} steps; max |difference| of an "
-            f"observation entry {self.max_observation_diff:.2e}, of an action component "
-            f"{self.max_action_diff:.2e} (tolerances {OBSERVATION_TOLERANCE:.0e}, {ACTION_TOLERANCE:.0e}), of the estimate "
+            f"parity {verdict}: {self.episodes} episodes, {self.steps} steps; max |difference| of the "
+            f"actor's action on the env's observation {self.max_actor_diff:.2e} (tolerance "
+            f"{ACTION_TOLERANCE:.0e}); closed loop, of an observation entry {self.max_observation_diff:.2e}, "
+            f"of an action component {self.max_action_diff:.2e} (tolerances {OBSERVATION_TOLERANCE:.0e}, "
+            f"{CLOSED_LOOP_ACTION_TOLERANCE:.0e}), of the estimate "
             f"{self.max_estimate_diff_m:.2e} m (tolerance {ESTIMATE_TOLERANCE_M:.0e} m); "
             f"{self.speed_mismatches} speed mismatches; "
             f"{self.step_ms:.2f} ms per step"
@@ -127,7 +141,7 @@ def check_parity(folder: str | Path | Bundle) -> ParityReport:
     """Replay the bundle's recorded episodes through a ``Searcher`` built from it (module docstring)."""
     bundle = folder if isinstance(folder, Bundle) else read_bundle(folder)
     episodes = recorded_episodes(bundle)
-    max_obs = max_action = max_est = 0.0
+    max_obs = max_action = max_actor = max_est = 0.0
     speed_mismatches = steps = 0
     elapsed = 0.0
     try:
@@ -137,6 +151,8 @@ def check_parity(folder: str | Path | Bundle) -> ParityReport:
             steps += 1
             max_obs = max(max_obs, float(np.max(np.abs(cmd.observation - np.asarray(s["observation"][i])))))
             max_action = max(max_action, float(np.max(np.abs(np.subtract(cmd.action, s["action"][i])))))
+            open_loop = searcher.act(np.asarray(s["observation"][i], dtype=np.float32))
+            max_actor = max(max_actor, float(np.max(np.abs(open_loop - np.asarray(s["action"][i])))))
             speed_mismatches += (cmd.speed_m_s, cmd.speed_tier) != (s["speed_m_s"][i], s["speed_tier"][i])
             max_est = max(max_est, _estimate_diff(cmd, s["estimate"][i]))
     except ConfigError:
@@ -146,7 +162,9 @@ def check_parity(folder: str | Path | Bundle) -> ParityReport:
             f"a malformed recorded episode: {err!r}"[:200], source=str(bundle.folder / "parity.json")
         ) from None
     step_ms = 1000.0 * elapsed / max(steps, 1)
-    return ParityReport(len(episodes), steps, max_obs, max_action, max_est, step_ms, speed_mismatches)
+    return ParityReport(
+        len(episodes), steps, max_obs, max_action, max_est, step_ms, speed_mismatches, max_actor
+    )
 
 
 def _estimate_diff(cmd, want: dict | None) -> float:

@@ -164,7 +164,7 @@ class Searcher:
         self._observer.absorb(detector, counts, dwell)
         self._readings_cpm.append(cpm)
         obs = self._observer.observe(cpm, (x, y, yaw), ranges, self.site.arena_m)
-        action = self._session.run(None, {self._input: obs[None, :]})[0][0].astype(np.float64)
+        action = self.act(obs)
         direction, heading = direction_of(action)
         background = self.speed.reference_cpm(self._readings_cpm, dwell, self.site.background_cpm)
         speed, tier = self.speed.speed(cpm, background), self.speed.tier(cpm, background)
@@ -182,6 +182,11 @@ class Searcher:
             mass_within_1m=None if est is None else float(est.mass_within_1m),
             observation=obs,
         )
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        """The actor's deterministic action (float64, 2 values) for one observation, through onnxruntime."""
+        obs = np.asarray(observation, dtype=np.float32)[None, :]
+        return self._session.run(None, {self._input: obs})[0][0].astype(np.float64)
 
     def _check_inside(self, what: str, x: float, y: float) -> None:
         if not self.site.holds(x, y, POSE_TOLERANCE_M):

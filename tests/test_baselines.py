@@ -17,14 +17,13 @@ from saccl.evaluation.baselines import (
 )
 from saccl.evaluation.protocol import Policy
 from saccl.task.env import EnvConfig, ObservationConfig, RadSearchEnv
-from saccl.task.scenario import Case, Obstacle
+from saccl.task.scenario import Case, CaseSource, Obstacle
 
 
 def case(source=(10.0, 9.0), start=(10.0, 2.0), yaw=math.pi / 2, obstacles=(), max_steps=60):
     return Case(
         arena=(20.0, 20.0),
-        source_xy=source,
-        intensity_cpm=5520.0,
+        sources=(CaseSource(source, 5520.0),),
         background_cpm=20.0,
         start_xy=start,
         start_yaw=yaw,
@@ -192,8 +191,7 @@ def test_gradient_keeps_the_papers_thresholds_at_20_cpm():
 def test_gradient_finds_a_strong_source_over_a_bright_background():
     c = Case(
         arena=(20.0, 20.0),
-        source_xy=(12.0, 9.0),
-        intensity_cpm=30000.0,
+        sources=(CaseSource((12.0, 9.0), 30000.0),),
         background_cpm=1500.0,
         start_xy=(10.0, 2.0),
         start_yaw=math.pi / 2,

@@ -29,7 +29,7 @@ def free_case(source=(10.0, 18.0), start=(10.0, 2.0), yaw=math.pi / 2, **kw):
         dwell_s=1.0,
     )
     d.update(kw)
-    return Case(**d)
+    return Case.from_dict(d)
 
 
 @pytest.mark.parametrize("name", ["free", "fixed", "unknown", "world"])
@@ -447,3 +447,63 @@ def test_complex_actions_are_refused_not_truncated():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="real"):
         env.step(np.array([1 + 2j, 0.0]))
+
+
+# ---------------------------------------------------------------------------------------------- several sources
+def _two_source_env(sources, count=(0, 3)):
+    from saccl.task.scenario import Scenario
+
+    scenario = Scenario.from_dict({"name": "multi", "source": {"count": list(count)}})
+    case = free_case(max_steps=30).to_dict()
+    del case["source_xy"], case["intensity_cpm"]
+    case["sources"] = [{"xy": list(xy), "intensity_cpm": i} for xy, i in sources]
+    return RadSearchEnv(scenario), Case.from_dict(case)
+
+
+def test_the_detector_reads_the_sum_of_every_source():
+    a, b = ((10.0, 8.0), 5520.0), ((4.0, 15.0), 20000.0)
+    env, both = _two_source_env([a, b])
+    env.reset(seed=0, options={"case": both})
+    point = (7.0, 11.0)
+    total = env.expected_cpm_at(point)
+    singles = []
+    for src in (a, b):
+        one_env, one = _two_source_env([src])
+        one_env.reset(seed=0, options={"case": one})
+        singles.append(one_env.expected_cpm_at(point) - one.background_cpm)
+    assert total == pytest.approx(sum(singles) + both.background_cpm, rel=1e-12)
+    assert env.chords_at(point, source=1) == {}
+    assert env.world.model.site_pos[env.world.source_site_ids[1]][:2].tolist() == [4.0, 15.0]
+
+
+def test_each_find_pays_and_the_episode_ends_when_all_are_found():
+    # Straight up x = 10 from y = 2: past the source at y = 6, then the one at y = 12.
+    env, case = _two_source_env([((10.0, 12.0), 5520.0), ((10.0, 6.0), 5520.0)])
+    _, info = env.reset(seed=0, options={"case": case})
+    assert info["n_sources"] == 2 and info["sources_found"] == 0 and not info["is_success"]
+    finds, end = [], None
+    for t in range(30):
+        _, _, terminated, truncated, info = env.step(np.array([0.0, 1.0]))
+        if info["reward_terms"]["success"]:
+            finds.append((t, info["reward_terms"]["success"], info["sources_found"]))
+        if terminated or truncated:
+            end = (t, terminated, info["is_success"])
+            break
+    assert [f[1:] for f in finds] == [(10.0, 1), (10.0, 2)] and finds[0][0] < finds[1][0]
+    assert end == (finds[1][0], True, True)
+
+
+def test_a_case_without_a_source_runs_to_its_step_limit():
+    env, case = _two_source_env([])
+    _, info = env.reset(seed=0, options={"case": case})
+    assert info["n_sources"] == 0 and info["distance_m"] == math.inf and not info["is_success"]
+    for _ in range(case.max_steps):
+        _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0]))
+        assert info["reward_terms"]["success"] == 0.0 and not terminated
+    assert truncated and not info["is_success"]
+
+
+def test_a_case_with_more_sources_than_the_scenario_allows_is_refused():
+    env, case = _two_source_env([((10.0, 12.0), 5520.0), ((10.0, 6.0), 5520.0)], count=(1, 1))
+    with pytest.raises(ValueError, match="holds 2 sources, but scenario 'multi' allows at most 1"):
+        env.reset(seed=0, options={"case": case})

@@ -21,7 +21,7 @@ from saccl.evaluation.protocol import (
 )
 from saccl.evaluation.reports import read_episodes_csv, write_report
 from saccl.task.env import RadSearchEnv
-from saccl.task.scenario import Case, Obstacle
+from saccl.task.scenario import Case, CaseSource, Obstacle
 from saccl.task.testset import GroupSpec, TestCase, TestSet, generate_testset, save_testset
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,8 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def hand_case(source=(10.0, 9.0), start=(10.0, 2.0), max_steps=40, obstacles=()):
     return Case(
         arena=(20.0, 20.0),
-        source_xy=source,
-        intensity_cpm=5520.0,
+        sources=(CaseSource(source, 5520.0),),
         background_cpm=20.0,
         start_xy=start,
         start_yaw=math.pi / 2,

@@ -84,7 +84,7 @@ def make_case(**kw) -> Case:
         ),
     )
     d.update(kw)
-    return Case(**d)
+    return Case.from_dict(d)
 
 
 def run(env, case, actions, seed=0):
@@ -385,3 +385,24 @@ def test_mp4_is_written(tmp_path):
     env.close()
     frames = iio.imread(env.last_video_path, index=None, plugin="FFMPEG")
     assert frames.shape[0] == infos[-1]["steps"] + 1 and frames.shape[1:3] == SMALL
+
+
+def test_a_recording_shows_every_source(tmp_path):
+    from saccl.task.scenario import Scenario
+
+    scenario = Scenario.from_dict({"name": "multi", "source": {"count": [0, 3]}})
+    env = RerunRecorder(RadSearchEnv(scenario), tmp_path, config=RecordingConfig(frames_every=0))
+    d = make_case(max_steps=3).to_dict()
+    del d["source_xy"], d["intensity_cpm"]
+    d["sources"] = [
+        {"xy": [10.0, 8.0], "intensity_cpm": 5520.0},
+        {"xy": [3.0, 17.0], "intensity_cpm": 9000.0},
+    ]
+    run(env, Case.from_dict(d), [(0.0, 1.0)] * 3)
+    env.close()
+    content = read_recording(env.last_recording_path)
+    points = content["/world/source"][0]["Points3D:positions"]
+    assert [p[:2] for p in points] == [pytest.approx((10.0, 8.0)), pytest.approx((3.0, 17.0))]
+    assert len(content["/world/source/success_radius"][0]["LineStrips3D:strips"]) == 2
+    texts = [row["TextLog:text"][0] for row in content["/events"]]
+    assert texts[0].startswith("start: 2 sources at (10.00, 8.00) m, 5520 CPM at 1 m, (3.00, 17.00) m")

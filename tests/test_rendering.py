@@ -37,7 +37,7 @@ def make_case(**kw) -> Case:
         obstacles=(Obstacle(center=(10.0, 10.0), size=(2.0, 3.0), yaw=0.4, mu_per_m=10.0),),
     )
     d.update(kw)
-    return Case(**d)
+    return Case.from_dict(d)
 
 
 @pytest.fixture(scope="module")

@@ -22,6 +22,7 @@ from saccl.task.family import InteriorWalls, ObstacleGroup, SiteFamily
 from saccl.task.scenario import (
     ROBOT_RADIUS_M,
     Case,
+    CaseSource,
     Obstacle,
     Range,
     Region,
@@ -529,8 +530,7 @@ def test_case_round_trip_exact_through_dict_json_and_yaml():
 def test_case_with_infinite_mu_round_trips():
     case = Case(
         arena=(6.0, 6.0),
-        source_xy=(1.5, 5.0),
-        intensity_cpm=8000.0,
+        sources=(CaseSource((1.5, 5.0), 8000.0),),
         background_cpm=20.0,
         start_xy=(3.0, 0.5),
         start_yaw=math.pi / 2,
@@ -609,6 +609,7 @@ def _close(a, b) -> bool:
         Region,
         Range,
         Case,
+        CaseSource,
         SiteFamily,
         InteriorWalls,
         ObstacleGroup,
@@ -748,3 +749,80 @@ def test_snr_is_the_free_space_rate_at_the_start_over_the_background():
     assert Case.from_dict(d).snr == pytest.approx(20000.0 / 100.0 / 1000.0)
     d.update(background_cpm=0.0)
     assert Case.from_dict(d).snr == math.inf
+
+
+# ---------------------------------------------------------------------------------------------- several sources
+def _multi(count, **source) -> Scenario:
+    return Scenario.from_dict({"name": "multi", "source": {"count": count, **source}, "clearance_m": 0.35})
+
+
+def test_several_sources_are_drawn_apart_and_clear_of_obstacles():
+    s = Scenario.from_dict(
+        {
+            "name": "multi",
+            "source": {"count": [0, 3], "intensity_cpm": [2000, 8000], "min_separation_m": 3.0},
+            "unknown_obstacles": {"count": 2},
+        }
+    )
+    rng = np.random.default_rng(5)
+    counts = []
+    for _ in range(200):
+        case = s.sample_case(rng)
+        counts.append(len(case.sources))
+        for i, a in enumerate(case.sources):
+            assert 2000 <= a.intensity_cpm <= 8000
+            assert wall_distance(a.xy, case.arena) >= s.clearance_m
+            assert all(ob.distance_to_point(a.xy) >= s.clearance_m for ob in case.obstacles)
+            assert all(math.dist(a.xy, b.xy) >= 3.0 for b in case.sources[:i])
+        assert Case.from_dict(json.loads(json.dumps(case.to_dict()))) == case
+    assert set(counts) == {0, 1, 2, 3}
+    again = s.sample_case(np.random.default_rng(5))
+    assert again == s.sample_case(np.random.default_rng(5))
+
+
+def test_one_source_cases_keep_the_file_format_and_several_use_a_list():
+    one = load_scenario("free").sample_case(np.random.default_rng(0))
+    d = one.to_dict()
+    assert list(d)[:3] == ["arena", "source_xy", "intensity_cpm"] and "sources" not in d
+    two = _multi(2).sample_case(np.random.default_rng(0))
+    d2 = two.to_dict()
+    assert "source_xy" not in d2 and len(d2["sources"]) == 2
+    assert Case.from_dict(d2) == two
+    with pytest.raises(ValueError, match="holds 2 sources, not one"):
+        _ = two.source_xy
+    none = _multi(0).sample_case(np.random.default_rng(0))
+    assert none.sources == () and none.snr == 0.0 and none.start_distance_m == math.inf
+    assert Case.from_dict(none.to_dict()) == none
+
+
+def test_a_single_source_scenario_saves_as_before_several_existed():
+    d = load_scenario("fixed").to_dict()
+    assert "count" not in d["source"] and "min_separation_m" not in d["source"]
+    assert "count" in _multi([1, 2]).to_dict()["source"]
+
+
+def test_bad_sources_get_one_line_each():
+    two = _multi(2).sample_case(np.random.default_rng(1)).to_dict()
+    a = two["sources"][0]
+    both = {**two, "source_xy": a["xy"], "intensity_cpm": 100.0}
+    assert "either source_xy / intensity_cpm (one source) or sources" in err(Case.from_dict, both)
+    near = {**two, "sources": [a, {"xy": [a["xy"][0] + 0.6, a["xy"][1]], "intensity_cpm": 10.0}]}
+    if near["sources"][1]["xy"][0] > two["arena"][0]:
+        near["sources"][1]["xy"][0] = a["xy"][0] - 0.6
+    assert re.search(r"sources\[1\]\.xy: overlaps sources\[0\]: 0\.600 m apart", err(Case.from_dict, near))
+    box = {"center": a["xy"], "size": [1.0, 1.0], "mu_per_m": 10.0, "known": True, "name": "crate"}
+    inside = {**two, "obstacles": [box]}
+    assert "sources[0].xy: lies inside obstacles[0] (crate)" in err(Case.from_dict, inside)
+    many = {**two, "sources": [{"xy": [1.0 + 2 * i, 10.0], "intensity_cpm": 10.0} for i in range(9)]}
+    assert "sources: at most 8 sources, got 9" in err(Case.from_dict, many)
+    assert "source.count: must be >= 0 and <= 8, got (1, 9)" in err(_multi, [1, 9])
+    assert "source.count: needs 0 <= min <= max" in err(_multi, [3, 1])
+    assert "source.min_separation_m: must exceed twice success_radius_m (1 m)" in err(
+        _multi, 2, min_separation_m=0.8
+    )
+    assert "source.count: a site family draws one source" in err(
+        SiteFamily.from_dict, {"name": "f", "source": {"count": 2}}
+    )
+    single = load_scenario("free").sample_case(np.random.default_rng(0)).to_dict()
+    del single["intensity_cpm"]
+    assert "missing required field(s) of Case: intensity_cpm" in err(Case.from_dict, single)

@@ -236,7 +236,7 @@ def test_measured_scene_reads_the_survey_at_its_points():
 def test_measured_field_refuses_a_case_with_another_source():
     env = RadSearchEnv(rs.load_scene())
     case = env.scenario.sample_case(np.random.default_rng(0))
-    moved = dataclasses.replace(case, source_xy=(4.0, 4.0))
+    moved = dataclasses.replace(case, sources=(dataclasses.replace(case.sources[0], xy=(4.0, 4.0)),))
     with pytest.raises(ValueError, match="source at"):
         env.reset(options={"case": moved})
 

@@ -13,7 +13,7 @@ import pytest
 from saccl.config import ConfigError
 from saccl.task.catalog import load_scenario
 from saccl.task.env import RadSearchEnv
-from saccl.task.scenario import Case, Obstacle
+from saccl.task.scenario import Case, CaseSource, Obstacle
 from saccl.task.testset import (
     FORMAT,
     PAPER_TESTSETS,
@@ -169,8 +169,7 @@ def test_a_case_from_the_file_replays_exactly(tmp_path):
 def test_an_infinite_mu_block_replays_and_shields_fully(tmp_path):
     case = Case(
         arena=(20.0, 20.0),
-        source_xy=(10.0, 10.0),
-        intensity_cpm=5520.0,
+        sources=(CaseSource((10.0, 10.0), 5520.0),),
         background_cpm=20.0,
         start_xy=(10.0, 2.0),
         start_yaw=0.0,
@@ -354,3 +353,24 @@ def test_snr_band_of_a_group_is_respected_and_checked():
     assert ts.generator["groups"][0]["snr"] == [0.2, math.inf]
     with pytest.raises(ValueError, match="snr needs 0 <= lo < hi"):
         GroupSpec("bad", 5, "sites", snr=(0.3, 0.1))
+
+
+def test_a_test_set_carries_every_source_and_the_evaluation_refuses_it_for_now(tmp_path):
+    from saccl.evaluation.protocol import evaluate
+    from saccl.task.scenario import Scenario
+
+    scenario = Scenario.from_dict({"name": "multi", "source": {"count": [0, 3]}})
+    ts = generate_testset("multi", [GroupSpec("all", 12, scenario)], seed=3)
+    assert {len(c.case.sources) for c in ts} >= {0, 2, 3}
+    loaded = load_testset(save_testset(ts, tmp_path / "m.json"))
+    assert [c.case for c in loaded] == [c.case for c in ts]
+    del_one = json.loads((tmp_path / "m.json").read_text())
+    two = next(c for c in del_one["cases"] if len(c["case"]["sources"]) == 2)
+    del two["case"]["sources"]
+    (tmp_path / "bad.json").write_text(json.dumps(del_one))
+    with pytest.raises(
+        ConfigError, match=r"case: missing required field\(s\): sources \(or source_xy and intensity_cpm\)"
+    ):
+        load_testset(tmp_path / "bad.json")
+    with pytest.raises(ConfigError, match="hold other than one source"):
+        evaluate(lambda obs: np.zeros(2), ts)

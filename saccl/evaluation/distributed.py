@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from saccl.config import ConfigError
-from saccl.evaluation.protocol import EpisodeResult, EvalConfig, EvalResult, _progress
+from saccl.evaluation.protocol import EpisodeResult, EvalConfig, EvalResult, _progress, require_one_source
 from saccl.task.testset import TestSet
 
 __all__ = ["RayEvalPool", "RecordOptions", "evaluate_distributed", "init_ray", "require_ray"]
@@ -244,6 +244,7 @@ def evaluate_distributed(
     CPUs / ``num_cpus``; ``name`` labels the result (default: the loaded policy's name)."""
     ray = require_ray()
     config = config or EvalConfig()
+    require_one_source(testset)
     if name is None:
         from saccl.evaluation.protocol import load_policy
 

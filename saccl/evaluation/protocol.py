@@ -409,6 +409,17 @@ EnvForCase = Callable[[int, TestCase, int], Any]
 """``(index, entry, replica) -> env``: lets a caller route chosen cases through recording wrappers."""
 
 
+def require_one_source(testset: TestSet) -> None:
+    """The metrics here are of one source per case; a test set with other cases is refused up front."""
+    several = [e.id for e in testset if len(e.case.sources) != 1]
+    if several:
+        raise ConfigError(
+            f"{len(several)} case(s), the first {several[0]!r}, hold other than one source: the evaluation "
+            "scores cases of one source",
+            source=testset.name,
+        )
+
+
 def evaluate(
     policy: Policy | LoadedPolicy,
     testset: TestSet,
@@ -432,6 +443,7 @@ def evaluate(
     import time
 
     config = config or EvalConfig()
+    require_one_source(testset)
     name = "policy"
     if isinstance(policy, LoadedPolicy):
         env_config = env_config or policy.env_config

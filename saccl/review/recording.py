@@ -283,8 +283,12 @@ class EpisodeLogger:
         self._set_time(0)
         self._log_state(info)
         case = self.env.case
+        where = ", ".join(
+            f"({s.xy[0]:.2f}, {s.xy[1]:.2f}) m, {s.intensity_cpm:.0f} CPM at 1 m" for s in case.sources
+        )
+        n = len(case.sources)
         self.event(
-            f"start: source at ({case.source_xy[0]:.2f}, {case.source_xy[1]:.2f}) m, {case.intensity_cpm:.0f} CPM at 1 m, "
+            f"start: {'source' if n == 1 else f'{n} sources'} at {where or 'none'}, "
             f"{len(case.obstacles)} obstacles, max {case.max_steps} steps",
             rr.TextLogLevel.INFO,
         )
@@ -411,20 +415,23 @@ class EpisodeLogger:
                     fill_mode="solid",
                 ),
             )
-        sx, sy = case.source_xy
+        xy = [s.xy for s in case.sources]
         log(
             "world/source",
             rr.Points3D(
-                [[sx, sy, 0.15]],
-                radii=[0.2],
-                colors=[_RGB_SOURCE],
-                labels=["source"],
+                [[x, y, 0.15] for x, y in xy],
+                radii=[0.2] * len(xy),
+                colors=[_RGB_SOURCE] * len(xy),
+                labels=["source" if len(xy) == 1 else f"source {i}" for i in range(len(xy))],
             ),
         )
         ang = np.linspace(0.0, 2.0 * np.pi, 49)
         r = case.success_radius_m
-        circle = np.stack([sx + r * np.cos(ang), sy + r * np.sin(ang), np.full_like(ang, _PATH_Z_M)], axis=1)
-        log("world/source/success_radius", rr.LineStrips3D([circle], colors=[_RGB_SOURCE], radii=[0.02]))
+        circles = [
+            np.stack([x + r * np.cos(ang), y + r * np.sin(ang), np.full_like(ang, _PATH_Z_M)], axis=1)
+            for x, y in xy
+        ]
+        log("world/source/success_radius", rr.LineStrips3D(circles, colors=[_RGB_SOURCE], radii=[0.02]))
         log(
             "world/start",
             rr.Points3D(
@@ -609,8 +616,8 @@ class EpisodeLogger:
             ]
         )
         self._row("world/estimate/region95", rr.LineStrips3D, strips=[ring], colors=[_RGB_ESTIMATE])
-        src = self.env.case.source_xy
-        self._scalar("estimate/error_m", est.error_m(src))
+        if len(self.env.case.sources) == 1:  # the single-source filter's error means one source
+            self._scalar("estimate/error_m", est.error_m(self.env.case.source_xy))
         self._scalar("estimate/intensity_cpm", est.intensity_cpm)
         self._scalar("estimate/ess", est.ess)
         self._scalar("estimate/region95_major_m", major)

@@ -68,6 +68,7 @@ class World:
     Args:
         arena_size_m: (W, H) of the walkable floor, m. The walls stand just outside it.
         obstacle_slots: how many box obstacles the model can hold at once.
+        source_slots: how many source markers it can show at once (>= 1).
         wall_height_m, wall_thickness_m: wall geometry, m.
         timestep_s: physics step, s (the arena asset's default is 0.01 s).
     """
@@ -76,6 +77,7 @@ class World:
         self,
         arena_size_m: tuple[float, float] = (20.0, 20.0),
         obstacle_slots: int = 4,
+        source_slots: int = 1,
         wall_height_m: float = 0.5,
         wall_thickness_m: float = 0.2,
         timestep_s: float | None = None,
@@ -85,9 +87,15 @@ class World:
             raise ValueError(f"arena_size_m must be positive, got {arena_size_m}")
         if obstacle_slots < 0:
             raise ValueError(f"obstacle_slots must be >= 0, got {obstacle_slots}")
+        if source_slots < 1:
+            raise ValueError(f"source_slots must be >= 1, got {source_slots}")
         self.arena_size_m = (width, height)
         self.obstacle_slots = int(obstacle_slots)
+        self.source_slots = int(source_slots)
         spec = self._compose(width, height, self.obstacle_slots, wall_height_m, wall_thickness_m)
+        marker = spec.find_default("marker")
+        for i in range(1, self.source_slots):  # "source" itself is in the arena asset
+            spec.worldbody.add_site(name=f"source_{i}", default=marker, pos=[0.0, 0.0, _PARKED_Z_M])
         if timestep_s is not None:
             spec.option.timestep = float(timestep_s)
         self.model: mujoco.MjModel = spec.compile()
@@ -144,6 +152,10 @@ class World:
         self.detector_site_id = name(m, mujoco.mjtObj.mjOBJ_SITE, ROBOT_PREFIX + "detector")
         self.lidar_site_id = name(m, mujoco.mjtObj.mjOBJ_SITE, ROBOT_PREFIX + "lidar")
         self.source_site_id = name(m, mujoco.mjtObj.mjOBJ_SITE, "source")
+        self._marker_z_m = float(m.site_pos[self.source_site_id][2])
+        self.source_site_ids = [self.source_site_id] + [
+            name(m, mujoco.mjtObj.mjOBJ_SITE, f"source_{i}") for i in range(1, self.source_slots)
+        ]
         self.left_actuator_id = name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, ROBOT_PREFIX + "left_wheel")
         self.right_actuator_id = name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, ROBOT_PREFIX + "right_wheel")
         self.obstacle_geom_ids = np.array(
@@ -210,9 +222,16 @@ class World:
         self.active_obstacles = tuple(obstacles)
         mujoco.mj_kinematics(m, self.data)
 
-    def set_source_marker(self, xy_m: Sequence[float]) -> None:
-        """Move the visual source marker (a site: invisible to rays and collisions)."""
-        self.model.site_pos[self.source_site_id][:2] = xy_m[:2]
+    def set_source_markers(self, xys_m: Sequence[Sequence[float]]) -> None:
+        """Put a visual source marker (a site: invisible to rays and collisions) at each (x, y), m; the
+        unused ones wait below the floor."""
+        if len(xys_m) > self.source_slots:
+            raise ValueError(f"{len(xys_m)} sources, but the world has {self.source_slots} marker slots")
+        for i, site in enumerate(self.source_site_ids):
+            if i < len(xys_m):
+                self.model.site_pos[site] = (xys_m[i][0], xys_m[i][1], self._marker_z_m)
+            else:
+                self.model.site_pos[site] = (0.0, 0.0, _PARKED_Z_M)
         mujoco.mj_kinematics(self.model, self.data)
 
     # ------------------------------------------------------------------ robot state

@@ -13,7 +13,7 @@ from gymnasium import spaces
 from saccl.config import Ge, NonNegativeFloat, PositiveFloat, check_fields, from_dict
 from saccl.estimation.filter import SiteMap
 from saccl.sim.drive import DiffDriveController, DriveConfig
-from saccl.sim.radiation import ChordTracer, PointSource, measure
+from saccl.sim.radiation import ChordTracer, measure
 from saccl.sim.world import GROUP_OBSTACLES, World
 from saccl.task.catalog import Site, load_scenario
 from saccl.task.family import SiteFamily
@@ -118,14 +118,21 @@ class RadSearchEnv(gym.Env):
     **Starting state**: a case (source, start pose, obstacles, intensity, background) is sampled from the
     scenario with ``self.np_random``, or given by ``reset(options={"case": ...})``.
 
-    **Episode end**: terminated when the robot is within ``success_radius_m`` (default 0.5 m) of the
-    source; truncated after the case's ``max_steps`` (default 150) steps.
+    **Several sources**: a case may hold 0 to ``MAX_SOURCES`` of them; the detector reads the sum of
+    their attenuated rates plus background. A source is found when the robot first comes within
+    ``success_radius_m`` of it, and each find pays ``success``. ``info`` counts ``n_sources`` and
+    ``sources_found``; ``distance_m`` is to the nearest source not yet found. A case without a source
+    runs to its step limit (declaring a search complete is not built yet).
+
+    **Episode end**: terminated when every source is found (the robot within ``success_radius_m``,
+    default 0.5 m); truncated after the case's ``max_steps`` (default 150) steps.
 
     **Arguments**: ``scenario`` (a built-in name, a file path, a ``Scenario`` or a ``SiteFamily``), ``config``
     (``EnvConfig`` or a dict of overrides), ``render_mode`` (``"rgb_array"`` or None).
 
     **Version history**: v0, the first release; ``frame="metric"`` added 2026-12-20 (the default
-    ``arena`` frame is unchanged); ``sectors`` added 2026-12-20 (off by default).
+    ``arena`` frame is unchanged); ``sectors`` added 2026-12-20 (off by default); several sources per case
+    added 2026-12-21 (one-source cases unchanged).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -162,6 +169,7 @@ class RadSearchEnv(gym.Env):
         self.world: World | None = None
         self._renderer = None
         self.case: Case | None = None
+        self._found: list[bool] = []
 
     # -------------------------------------------------------------------------------- public helpers
     def set_source_region(self, region: Region | tuple | None) -> None:
@@ -182,10 +190,11 @@ class RadSearchEnv(gym.Env):
         self._require_reset()
         return self.field.expected_cpm(np.array([xy_m[0], xy_m[1], self._detector_z_m]))
 
-    def chords_at(self, xy_m: tuple[float, float]) -> dict[int, float]:
-        """Chord lengths (m) per obstacle geom id of the source-to-``xy_m`` segment in this episode."""
+    def chords_at(self, xy_m: tuple[float, float], source: int = 0) -> dict[int, float]:
+        """Chord lengths (m) per obstacle geom id of the segment from source ``source`` (an index into
+        ``case.sources``) to ``xy_m`` in this episode."""
         self._require_reset()
-        start = np.array([*self.case.source_xy, self._detector_z_m])
+        start = np.array([*self.case.sources[source].xy, self._detector_z_m])
         return self.tracer.chords(self.world.data, start, np.array([xy_m[0], xy_m[1], self._detector_z_m]))
 
     # -------------------------------------------------------------------------------- gym API
@@ -203,6 +212,12 @@ class RadSearchEnv(gym.Env):
         if options.get("case") is not None:
             case = options["case"]
             case = case if isinstance(case, Case) else Case.from_dict(case)
+            allowed = self.scenario.source.count[1]
+            if len(case.sources) > allowed:
+                raise ValueError(
+                    f"the case holds {len(case.sources)} sources, but scenario {self.scenario.name!r} allows at "
+                    f"most {allowed} (source.count)"
+                )
         else:
             region = _as_region(options.get("source_region")) or self.source_region
             case = self.scenario.sample_case(self.np_random, source_region=region)
@@ -266,11 +281,15 @@ class RadSearchEnv(gym.Env):
         reading = self._measure()
         previous, self._reading_cpm = self._reading_cpm, reading.cpm
         self._readings_cpm.append(reading.cpm)
-        distance = math.hypot(x1 - self.case.source_xy[0], y1 - self.case.source_xy[1])
-        success = distance <= self.case.success_radius_m
+        new_finds = 0
+        for i, d in enumerate(self._distances(x1, y1)):
+            if not self._found[i] and d <= self.case.success_radius_m:
+                self._found[i] = True
+                new_finds += 1
+        success = bool(self._found) and all(self._found)
         rw = cfg.reward
         terms = {
-            "success": rw.success if success else 0.0,
+            "success": rw.success * new_finds,
             "rise": rw.rise if reading.cpm > previous else 0.0,
             "new_max": rw.new_max if reading.cpm > self._max_reading_cpm else 0.0,
             "obstacle": obstacle_term,
@@ -315,23 +334,22 @@ class RadSearchEnv(gym.Env):
             self.world is None
             or self.world.arena_size_m != tuple(case.arena)
             or n > self.world.obstacle_slots
+            or len(case.sources) > self.world.source_slots
         ):
             slots = max(n, self.scenario.max_obstacles)
-            self.world = World(arena_size_m=tuple(case.arena), obstacle_slots=slots)
+            markers = max(1, len(case.sources), self.scenario.source.count[1])
+            self.world = World(arena_size_m=tuple(case.arena), obstacle_slots=slots, source_slots=markers)
             self._build_sensors()
         self.case = case
+        self._found = [False] * len(case.sources)
         w = self.world
         w.set_obstacles(case.obstacles)
-        w.set_source_marker(case.source_xy)
+        w.set_source_markers([s.xy for s in case.sources])
         w.set_robot_pose(case.start_xy[0], case.start_xy[1], case.start_yaw)
         self._controller.reset()
         self._detector_z_m = float(w.detector_position()[2])
-        source = PointSource(
-            position_m=(case.source_xy[0], case.source_xy[1], self._detector_z_m),
-            intensity_cpm=case.intensity_cpm,
-        )
         self.field = self._field_builder.build(
-            case, source.position_m, self.tracer, w.data, w.geom_mu_per_m, self.config.r_min_m
+            case, self._detector_z_m, self.tracer, w.data, w.geom_mu_per_m, self.config.r_min_m
         )
 
     def _build_sensors(self) -> None:
@@ -366,13 +384,22 @@ class RadSearchEnv(gym.Env):
             self._ranges_m = ranges
         return self.observer.observe(self._reading_cpm, pose, ranges, w.arena_size_m)
 
+    def _distances(self, x: float, y: float) -> list[float]:
+        """The robot's distance to each source of the case, m."""
+        return [math.hypot(x - sx, y - sy) for sx, sy in (s.xy for s in self.case.sources)]
+
     def _info(self, reading, expected: float, collision: bool, terms: dict, speed: float, tier: int) -> dict:
         x, y, yaw = self.world.robot_pose()
-        distance = math.hypot(x - self.case.source_xy[0], y - self.case.source_xy[1])
+        distances = self._distances(x, y)
+        r = self.case.success_radius_m
+        within = [f or d <= r for f, d in zip(self._found, distances, strict=True)]
+        unfound = [d for f, d in zip(self._found, distances, strict=True) if not f]
         region = self.source_region
         info = {
-            "distance_m": distance,
-            "is_success": distance <= self.case.success_radius_m,
+            "distance_m": min(unfound or distances, default=math.inf),
+            "is_success": bool(within) and all(within),
+            "n_sources": len(distances),
+            "sources_found": sum(within),
             "reading_cpm": reading.cpm,
             "counts": reading.counts,
             "expected_cpm": expected,

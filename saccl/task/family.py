@@ -47,6 +47,7 @@ from saccl.task.scenario import (
     PROBE_CASES,
     ROBOT_RADIUS_M,
     Case,
+    CaseSource,
     DwellS,
     Obstacle,
     Range,
@@ -176,6 +177,8 @@ class SiteFamily:
 
     def __post_init__(self) -> None:
         check_fields(self)
+        if self.source.count != (1, 1):  # a site family places one source; scenarios place several
+            raise ConfigError(f"a site family draws one source, got {self.source.count}", "source.count")
         if self.side_m.lo < self.min_side_m:
             raise ConfigError(
                 f"must be >= min_side_m={self.min_side_m:g} m, got {self.side_m.lo:g}", "side_m"
@@ -249,8 +252,7 @@ class SiteFamily:
         source, start = self._pair(rng, arena, obstacles)
         return Case(
             arena=arena,
-            source_xy=source,
-            intensity_cpm=intensity,
+            sources=(CaseSource(source, intensity),),
             background_cpm=background,
             start_xy=start,
             start_yaw=float(rng.uniform(-math.pi, math.pi)),

@@ -8,7 +8,6 @@ reset. The survey is read and fitted once per builder (per env), not per episode
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import numpy as np
 
@@ -66,24 +65,27 @@ class FieldBuilder:
             self._measured = measured_field(self.survey, self.fit)
 
     def build(
-        self,
-        case: Case,
-        source_position_m: Sequence[float],
-        tracer,
-        data,
-        mu_per_m_by_geom: np.ndarray,
-        r_min_m: float,
+        self, case: Case, source_z_m: float, tracer, data, mu_per_m_by_geom: np.ndarray, r_min_m: float
     ):
+        """The case's field, its sources at height ``source_z_m`` (m); a fitted or measured field holds the
+        one source where it was surveyed, so it refuses a case with another number of sources."""
         model = self.spec.model
         if model == "analytic":
-            source = PointSource(position_m=tuple(source_position_m), intensity_cpm=case.intensity_cpm)
+            sources = [
+                PointSource(position_m=(s.xy[0], s.xy[1], source_z_m), intensity_cpm=s.intensity_cpm)
+                for s in case.sources
+            ]
             return AnalyticField(
-                [source], case.background_cpm, tracer, data, mu_per_m_by_geom, r_min_m=r_min_m
+                sources, case.background_cpm, tracer, data, mu_per_m_by_geom, r_min_m=r_min_m
+            )
+        if len(case.sources) != 1:
+            raise ValueError(
+                f"a {model} field is of the one source that was surveyed; the case holds {len(case.sources)}"
             )
         self._check_case(case)
         if model == "fitted":
             return FittedField(
-                source_position_m,
+                (case.source_xy[0], case.source_xy[1], source_z_m),
                 self.fit.k_cpm_m2,
                 self.fit.background_cpm,
                 tracer,

@@ -47,7 +47,9 @@ from saccl.task.fieldspec import FieldSpec
 
 __all__ = [
     "ROBOT_RADIUS_M",
+    "MAX_SOURCES",
     "Case",
+    "CaseSource",
     "Obstacle",
     "Range",
     "Region",
@@ -73,6 +75,8 @@ MAX_BACKGROUND_CPM = 1e7
 MAX_DWELL_S = 3600.0
 MAX_ARENA_M = 1000.0
 MAX_STEPS = 100_000
+#: The most sources a case may hold (a scenario's ``source.count`` stays within it).
+MAX_SOURCES = 8
 #: Radius of the circle (about the robot's root, the pose ``start_xy`` places) that holds the robot's whole
 #: footprint in ``assets/mjcf/robot.xml``, at any yaw, m: the chassis corner (-0.24, +-0.13) m is 0.273 m
 #: out, the wheels 0.25 m; rounded up. ``tests/test_world.py`` checks it against the compiled model. A start
@@ -489,39 +493,78 @@ class SourceSpec:
     """A mixture instead of the two ranges (domain randomisation over physics, e.g. the paper's 5520 / 20
     CPM beside a bright site): each case picks one component by weight, then draws its intensity and
     background. Empty (the default) = the two ranges above, which must then be left at their defaults."""
+    count: Annotated[tuple[int, int], Ge(0), Le(MAX_SOURCES)] = field(
+        default=(1, 1), metadata={"config_coerce": _int_pair}
+    )
+    """How many sources a case holds, (min, max), drawn uniformly; ``count: 2`` means (2, 2). 0 = a case
+    with background alone (a false-alarm test)."""
+    min_separation_m: NonNegativeFloat = 2.0
+    """Least distance between two sources of a case, m; at least twice the success radius when a case can
+    hold several (a find must tell them apart)."""
 
     def __post_init__(self) -> None:
         check_fields(self)
         if self.mix and (self.intensity_cpm != _PAPER_INTENSITY or self.background_cpm != _PAPER_BACKGROUND):
             raise ConfigError("give either intensity_cpm / background_cpm or mix, not both", "mix")
+        if self.count[0] > self.count[1]:
+            raise ConfigError(f"needs 0 <= min <= max, got {self.count}", "count")
 
     def sample(self, rng: np.random.Generator) -> tuple[float, float]:
-        """(intensity, background) CPM. Without ``mix``: one draw each (always, even for a fixed value).
-        With ``mix``: one draw picks the component, then one each."""
+        """(intensity, background) CPM of a single-source case (``sample_all``'s first source)."""
+        intensities, background = self.sample_all(rng, 1)
+        return intensities[0], background
+
+    def sample_all(self, rng: np.random.Generator, n: int) -> tuple[list[float], float]:
+        """(an intensity per source, the background), CPM, for ``n >= 1`` sources. Without ``mix``: one
+        draw each (always, even for a fixed value), the first intensity before the background. With ``mix``:
+        one draw picks the component, which all of the case's sources share, then one draw each."""
         if not self.mix:
-            return self.intensity_cpm.sample(rng), self.background_cpm.sample(rng)
-        weights = np.array([c.weight for c in self.mix])
-        k = int(np.searchsorted(np.cumsum(weights) / weights.sum(), float(rng.random()), side="right"))
-        comp = self.mix[min(k, len(self.mix) - 1)]
-        return comp.intensity_cpm.sample(rng), comp.background_cpm.sample(rng)
+            comp = self
+        else:
+            weights = np.array([c.weight for c in self.mix])
+            k = int(np.searchsorted(np.cumsum(weights) / weights.sum(), float(rng.random()), side="right"))
+            comp = self.mix[min(k, len(self.mix) - 1)]
+        first, background = comp.intensity_cpm.sample(rng), comp.background_cpm.sample(rng)
+        return [first] + [comp.intensity_cpm.sample(rng) for _ in range(n - 1)], background
+
+    def sample_count(self, rng: np.random.Generator) -> int:
+        """The number of sources of a case: no draw when ``count`` is one value (so single-source scenarios
+        draw their cases as before it existed)."""
+        lo, hi = self.count
+        return lo if lo == hi else int(rng.integers(lo, hi + 1))
 
 
 # ---------------------------------------------------------------------------------------------- Case
+@dataclass(frozen=True)
+class CaseSource:
+    """One point source of a case."""
+
+    xy: FinitePair
+    """Position, m."""
+    intensity_cpm: IntensityCPM
+    """Count rate at 1 m from it, CPM; > 0."""
+
+    __post_init__ = check_fields
+
+
 @dataclass(frozen=True)
 class Case:
     """One fully specified episode: what an env resets to and what a test set stores.
 
     Validation: positions and obstacles lie in the arena and the start is not inside an obstacle. The
-    clearance rules of ``Scenario`` are *not* re-checked, so a hand-written case (e.g. a shielded source
-    inside a box) is allowed.
+    clearance rules of ``Scenario`` are *not* re-checked, so a hand-written single-source case (e.g. a
+    shielded source inside a box) is allowed. A case with several sources refuses two whose success discs
+    overlap and a source inside an obstacle: each must be found on its own.
+
+    Files: a single-source case reads and writes the keys ``source_xy`` and ``intensity_cpm`` (the format
+    before several sources, unchanged); any other number of sources is a list ``sources`` of ``{"xy":,
+    "intensity_cpm":}``.
     """
 
     arena: Arena
     """(W, H), m."""
-    source_xy: tuple[float, float]
-    """Source position, m."""
-    intensity_cpm: IntensityCPM
-    """Count rate at 1 m from the source, CPM; > 0."""
+    sources: tuple[CaseSource, ...]
+    """The point sources, 0 to ``MAX_SOURCES``."""
     background_cpm: BackgroundCPM
     """Background rate, CPM; >= 0."""
     start_xy: tuple[float, float]
@@ -529,7 +572,7 @@ class Case:
     start_yaw: FiniteFloat
     """Robot start heading, rad (sampled in [-pi, pi))."""
     success_radius_m: PositiveFloat
-    """The episode succeeds when the robot is within this distance of the source, m."""
+    """A source is found when the robot comes within this distance of it, m."""
     max_steps: Steps
     """Episode length limit, steps (decisions)."""
     dwell_s: DwellS
@@ -539,18 +582,44 @@ class Case:
     scenario: str = field(default="", metadata={"optional_in_files": True})
     """Name of the scenario it was sampled from (provenance only)."""
 
+    @classmethod
+    def _config_input(cls, value: Any) -> Any:
+        if isinstance(value, Mapping) and ("source_xy" in value or "intensity_cpm" in value):
+            if "sources" in value:
+                raise ConfigError("give either source_xy / intensity_cpm (one source) or sources, not both")
+            value = dict(value)
+            required = [
+                k
+                for f in dataclasses.fields(cls)
+                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+                for k in (("source_xy", "intensity_cpm") if f.name == "sources" else (f.name,))
+            ]
+            missing = [k for k in required if k not in value]
+            if missing:
+                raise ConfigError(f"missing required field(s) of Case: {', '.join(missing)}")
+            xy = convert(FinitePair, value.pop("source_xy"), "source_xy")  # errors name the file's keys
+            value["sources"] = (
+                CaseSource(xy, convert(IntensityCPM, value.pop("intensity_cpm"), "intensity_cpm")),
+            )
+        return value
+
     def __post_init__(self) -> None:
         check_fields(self)
         arena = self.arena
         whole = Region.whole(arena)
-        for name in ("source_xy", "start_xy"):
-            p = getattr(self, name)
+        n = len(self.sources)
+        where = f" (case of scenario {self.scenario!r})" if self.scenario else ""
+        if n > MAX_SOURCES:
+            raise ConfigError(f"at most {MAX_SOURCES} sources, got {n}{where}", "sources")
+        points = [(f"sources[{i}].xy" if n > 1 else "source_xy", s.xy) for i, s in enumerate(self.sources)]
+        for name, p in [*points, ("start_xy", self.start_xy)]:
             if not whole.contains(p):
                 raise ConfigError(
                     f"must lie in the arena [0, {_fmt(arena[0])}] x [0, {_fmt(arena[1])}] m, got {p!r}", name
                 )
         _check_inside_arena(self.obstacles, arena, "obstacles")
-        where = f" (case of scenario {self.scenario!r})" if self.scenario else ""
+        if n > 1:
+            self._check_sources_apart(where)
         r = ROBOT_RADIUS_M
         x, y = self.start_xy
         for i, ob in enumerate(self.obstacles):
@@ -576,17 +645,53 @@ class Case:
                     "start_xy",
                 )
 
+    def _check_sources_apart(self, where: str) -> None:
+        r = self.success_radius_m
+        for i, a in enumerate(self.sources):
+            for j in range(i):
+                d = math.dist(a.xy, self.sources[j].xy)
+                if d <= 2 * r:
+                    raise ConfigError(
+                        f"overlaps sources[{j}]: {d:.3f} m apart, within twice the success radius "
+                        f"({_fmt(2 * r)} m), so one find could count both{where}",
+                        f"sources[{i}].xy",
+                    )
+            for k, ob in enumerate(self.obstacles):
+                if ob.distance_to_point(a.xy, signed=True) < 0:
+                    raise ConfigError(
+                        f"lies inside obstacles[{k}] ({ob.name or 'unnamed'}): with several sources each must "
+                        f"be found by coming within {_fmt(r)} m of it{where}",
+                        f"sources[{i}].xy",
+                    )
+
+    # A single-source view: the task, the filter and the reports of one source read these.
+    @property
+    def source_xy(self) -> tuple[float, float]:
+        """The position of the case's one source, m (a case with another number of sources raises)."""
+        return self._single().xy
+
+    @property
+    def intensity_cpm(self) -> float:
+        """The intensity of the case's one source, CPM at 1 m (a case with another number raises)."""
+        return self._single().intensity_cpm
+
+    def _single(self) -> CaseSource:
+        if len(self.sources) != 1:
+            raise ValueError(f"this case holds {len(self.sources)} sources, not one: read case.sources")
+        return self.sources[0]
+
     @property
     def start_distance_m(self) -> float:
-        """Start-to-source distance, m."""
-        return math.dist(self.start_xy, self.source_xy)
+        """Start to the nearest source, m (inf without a source)."""
+        return min((math.dist(self.start_xy, s.xy) for s in self.sources), default=math.inf)
 
     @property
     def snr(self) -> float:
-        """Signal-to-noise ratio at the start: the source's free-space rate there over the background,
-        ``intensity_cpm / max(d, 1 m)^2 / background_cpm`` (dimensionless; obstacles are left out, so it
-        describes the site, not the line of sight; inf without background). See docs/scenarios.md."""
-        signal = self.intensity_cpm / max(self.start_distance_m, 1.0) ** 2
+        """Signal-to-noise ratio at the start: the sources' free-space rate there over the background,
+        ``sum intensity_cpm / max(d, 1 m)^2 / background_cpm`` (dimensionless; obstacles are left out, so it
+        describes the site, not the line of sight; inf without background, 0 without a source). See
+        docs/scenarios.md."""
+        signal = sum(s.intensity_cpm / max(math.dist(self.start_xy, s.xy), 1.0) ** 2 for s in self.sources)
         return signal / self.background_cpm if self.background_cpm > 0 else math.inf
 
     @property
@@ -598,8 +703,19 @@ class Case:
         return tuple(ob for ob in self.obstacles if not ob.known)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain, JSON/YAML-safe dict; ``Case.from_dict(case.to_dict()) == case`` exactly."""
-        return to_dict(self)
+        """Plain, JSON/YAML-safe dict; ``Case.from_dict(case.to_dict()) == case`` exactly. One source is
+        written as ``source_xy`` and ``intensity_cpm``, in their old places, so single-source files keep
+        their bytes."""
+        out = to_dict(self)
+        if len(self.sources) != 1:
+            return out
+        one = out.pop("sources")[0]
+        return {
+            "arena": out.pop("arena"),
+            "source_xy": one["xy"],
+            "intensity_cpm": one["intensity_cpm"],
+            **out,
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "") -> Case:
@@ -654,6 +770,12 @@ class Scenario:
         if 2 * self.clearance_m >= min(arena):
             raise ConfigError(
                 f"must be < half the arena's smaller side, got {self.clearance_m!r}", "clearance_m"
+            )
+        if self.source.count[1] > 1 and self.source.min_separation_m <= 2 * self.success_radius_m:
+            raise ConfigError(
+                f"must exceed twice success_radius_m ({_fmt(2 * self.success_radius_m)} m) when a case can hold "
+                f"several sources, got {self.source.min_separation_m!r}",
+                "source.min_separation_m",
             )
         if self.min_start_source_distance_m > math.hypot(w, h):
             raise ConfigError(
@@ -719,9 +841,13 @@ class Scenario:
         """Draw one ``Case``. Deterministic given the state of ``rng`` (draw order may change between
         versions, so test sets store cases, not seeds).
 
-        Order: intensity, background, the unknown obstacles, then source and start together by
-        rejection: both at least ``clearance_m`` from every obstacle (known and unknown) and from the
-        walls, and at least ``min_start_source_distance_m`` apart; the start yaw is uniform in [-pi, pi).
+        Order: the number of sources (a draw only when ``source.count`` is a range), intensity,
+        background, the other sources' intensities, the unknown obstacles, then the first source and the
+        start together by rejection: both at least ``clearance_m`` from every obstacle (known and unknown)
+        and from the walls, and at least ``min_start_source_distance_m`` apart; then each further source by
+        rejection, also ``source.min_separation_m`` from the others and ``min_start_source_distance_m``
+        from the start; the start yaw is uniform in [-pi, pi). A case without a source still draws one
+        intensity and the first position (unused), so the draws keep their order.
 
         Args:
             rng: the only source of randomness.
@@ -759,10 +885,11 @@ class Scenario:
                 "(the robot's footprint)"
             )
 
-        intensity, background = self.source.sample(rng)
+        n_sources = self.source.sample_count(rng)
+        intensities, background = self.source.sample_all(rng, max(n_sources, 1))
         dmin = self.min_start_source_distance_m
         n_layouts = LAYOUT_TRIES if self.unknown_obstacles.count[1] > 0 else 1
-        rejected_source = rejected_start = rejected_distance = 0
+        rejected_source = rejected_start = rejected_distance = rejected_separation = 0
         placement_error: SamplingError | None = None
         for _ in range(n_layouts):
             try:
@@ -781,14 +908,22 @@ class Scenario:
                 if any(b.point_distance(px, py) < c_start for b in boxes):
                     rejected_start += 1
                     continue
-                if math.hypot(px - sx, py - sy) < dmin:
+                if n_sources > 0 and math.hypot(px - sx, py - sy) < dmin:
                     rejected_distance += 1
+                    continue
+                placed = [(sx, sy)][:n_sources]
+                for _ in range(1, n_sources):
+                    xy = self._sample_further_source(rng, src_box, boxes, placed, (px, py), max_tries)
+                    if xy is None:
+                        break
+                    placed.append(xy)
+                if len(placed) < n_sources:
+                    rejected_separation += 1
                     continue
                 yaw = float(rng.uniform(-math.pi, math.pi))
                 return Case(
                     arena=self.arena,
-                    source_xy=(sx, sy),
-                    intensity_cpm=intensity,
+                    sources=tuple(CaseSource(xy, i) for xy, i in zip(placed, intensities, strict=False)),
                     background_cpm=background,
                     start_xy=(px, py),
                     start_yaw=yaw,
@@ -800,13 +935,32 @@ class Scenario:
                 )
         if placement_error is not None and rejected_source + rejected_start + rejected_distance == 0:
             raise placement_error
+        further = (
+            f", a further source not placed {_fmt(self.source.min_separation_m)} m from the others "
+            f"{rejected_separation} times"
+            if n_sources > 1
+            else ""
+        )
         raise SamplingError(
             f"scenario {self.name!r}: no valid case in {n_layouts * max_tries} tries "
             f"({n_layouts} obstacle layout(s)): source within clearance_m={_fmt(c)} m of an obstacle "
             f"{rejected_source} times (source_region {src_box}), start within clearance {rejected_start} times "
-            f"(start_region {start_box}), start-source distance < {_fmt(dmin)} m {rejected_distance} times; "
+            f"(start_region {start_box}), start-source distance < {_fmt(dmin)} m {rejected_distance} times{further}; "
             "a region may be blocked by obstacles or the distance unattainable"
         )
+
+    def _sample_further_source(self, rng, src_box, boxes, placed, start, max_tries) -> Point | None:
+        """A source ``clearance_m`` from every obstacle, ``source.min_separation_m`` from ``placed`` and
+        ``min_start_source_distance_m`` from ``start``, by rejection; None after ``max_tries``."""
+        c, sep, dmin = self.clearance_m, self.source.min_separation_m, self.min_start_source_distance_m
+        for _ in range(max_tries):
+            xy = src_box.sample(rng)
+            if any(b.point_distance(*xy) < c for b in boxes):
+                continue
+            if any(math.dist(xy, q) < sep for q in placed) or math.dist(xy, start) < dmin:
+                continue
+            return xy
+        return None
 
     def _sample_unknown(self, rng: np.random.Generator, max_tries: int) -> tuple[Obstacle, ...]:
         u = self.unknown_obstacles
@@ -881,6 +1035,9 @@ class Scenario:
         out = to_dict(self)
         if self.field is None:
             out.pop("field")
+        for key in ("count", "min_separation_m"):  # one source: the dict it had before several existed
+            if self.source.count == (1, 1) and getattr(self.source, key) == getattr(SourceSpec(), key):
+                out["source"].pop(key)
         return out
 
     @classmethod

@@ -168,7 +168,13 @@ def _check_case_dict(raw: Any, where: str) -> None:
     """The strictness on top of ``Case.from_dict``: every field that matters must be present."""
     if not isinstance(raw, Mapping):
         raise _fail(f"expected a mapping, got {type(raw).__name__}", where)
-    missing = [k for k in _CASE_REQUIRED if k not in raw]
+    # The sources: either the single-source keys (the format before several) or the list.
+    one = ("source_xy", "intensity_cpm")
+    missing = [k for k in _CASE_REQUIRED if k not in raw and k != "sources"]
+    if "sources" not in raw and not any(k in raw for k in one):
+        missing.append("sources (or source_xy and intensity_cpm)")
+    elif "sources" not in raw:
+        missing += [k for k in one if k not in raw]
     if missing:
         raise _fail(f"missing required field(s): {', '.join(missing)}", where)
     obstacles = raw["obstacles"]

@@ -1,0 +1,87 @@
+"""The estimator of several sources: the number and the positions from readings, and its evidence."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from saccl.estimation.filter import SiteMap
+from saccl.estimation.multisource import MultiSourceConfig, _Likelihood, estimate_sources
+
+FREE = SiteMap((20.0, 20.0), np.zeros((0, 5)), np.zeros(0), 1.0, 20.0)
+CFG = MultiSourceConfig(n_particles=1000, max_sources=2)
+
+
+def survey(sources, background=20.0, seed=0, rows=(2, 6, 10, 14, 18)):
+    """A lawnmower survey of the 20 m arena, a reading every metre (free space)."""
+    rng = np.random.default_rng(seed)
+    pts = np.array(
+        [(x, y) for i, y in enumerate(rows) for x in np.arange(1.0, 20.0)[:: 1 if i % 2 == 0 else -1]]
+    )
+    rate = np.full(len(pts), background)
+    for (sx, sy), intensity in sources:
+        rate += intensity / np.maximum((pts[:, 0] - sx) ** 2 + (pts[:, 1] - sy) ** 2, 0.01)
+    return pts, rng.poisson(rate / 60.0)
+
+
+def nearest(est, xy):
+    return min(math.dist(xy, s.mean_xy) for s in est.sources)
+
+
+@pytest.mark.parametrize(
+    "sources",
+    [[], [((7.0, 12.0), 5520.0)], [((5.0, 4.0), 5520.0), ((15.0, 15.0), 8000.0)]],
+    ids=["none", "one", "two"],
+)
+def test_the_count_and_the_positions_come_back(sources):
+    pts, counts = survey(sources)
+    est = estimate_sources(FREE, pts, counts, CFG, np.random.default_rng(0))
+    assert est.count == len(sources) and est.p_count[len(sources)] > 0.9, est.p_count
+    assert len(est.sources) == len(sources)
+    for xy, _ in sources:
+        assert nearest(est, xy) < 0.5
+    for s in est.sources:
+        assert s.region_axes()[0] < 2.0  # a 95% region of metres, not of the arena
+
+
+def test_an_unknown_background_is_estimated_with_them():
+    sources = [((5.0, 4.0), 5520.0), ((15.0, 15.0), 8000.0)]
+    pts, counts = survey(sources, background=200.0, seed=1)
+    site = SiteMap((20.0, 20.0), np.zeros((0, 5)), np.zeros(0), 1.0, None)
+    est = estimate_sources(site, pts, counts, CFG, np.random.default_rng(1))
+    assert est.count == 2 and abs(math.log(est.background_cpm / 200.0)) < 0.25
+    assert all(nearest(est, xy) < 0.5 for xy, _ in sources)
+
+
+def test_no_source_evidence_is_the_closed_form_and_draws_are_seeded():
+    pts, counts = survey([])
+    lam, r = 20.0 / 60.0, 1.0 / CFG.dispersion  # negative binomial, its terms in the counts alone dropped
+    est = estimate_sources(FREE, pts, counts, CFG, np.random.default_rng(3))
+    want = float(np.sum(counts * math.log(lam) - (counts + r) * math.log(r + lam)))
+    assert est.log_evidence[0] == pytest.approx(want, rel=1e-12)
+    poisson = estimate_sources(FREE, pts, counts, dataclasses.replace(CFG, dispersion=0.0, max_sources=0))
+    assert poisson.log_evidence == pytest.approx((float(np.sum(counts * math.log(lam) - lam)),), rel=1e-12)
+    again = estimate_sources(FREE, pts, counts, CFG, np.random.default_rng(3))
+    assert again == est
+
+
+def test_known_obstacles_attenuate_through_the_cell_table():
+    boxes = np.array([[10.0, 10.0, 1.0, 3.0, 0.3]])
+    site = SiteMap((20.0, 20.0), boxes, np.array([20.0]), 1.0, 20.0)
+    det = np.array([[3.0, 10.0], [17.0, 9.0], [10.0, 2.0]])
+    like = _Likelihood(site, det, np.zeros(3), np.ones(3), CFG)
+    src = np.array([[14.125, 10.125], [6.125, 12.125]])  # cell centres: the table is exact there
+    from saccl.estimation.filter import ParticleFilter
+
+    pf = ParticleFilter(site, rng=np.random.default_rng(0))
+    exact = np.stack([pf.geometry(p, src) for p in det], axis=1)
+    assert np.allclose(like.geometry(src), exact, rtol=1e-5)
+    assert exact[0, 0] < 0.01 * 1.0 / ((14.125 - 3) ** 2 + 0.125**2)  # behind the box: shielded
+
+
+def test_bad_readings_are_refused():
+    with pytest.raises(ValueError, match="2 detector positions but 1 counts"):
+        estimate_sources(FREE, [[1.0, 1.0], [2.0, 2.0]], [3], CFG)
+    with pytest.raises(ValueError, match="counts finite integers >= 0"):
+        estimate_sources(FREE, [[1.0, 1.0]], [-1], CFG)

@@ -507,3 +507,22 @@ def test_a_case_with_more_sources_than_the_scenario_allows_is_refused():
     env, case = _two_source_env([((10.0, 12.0), 5520.0), ((10.0, 6.0), 5520.0)], count=(1, 1))
     with pytest.raises(ValueError, match="holds 2 sources, but scenario 'multi' allows at most 1"):
         env.reset(seed=0, options={"case": case})
+
+
+def test_a_declaration_ends_the_search_and_is_right_only_with_nothing_left():
+    none_env, none = _two_source_env([])
+    none_env = RadSearchEnv(none_env.scenario, config={"declare": True})
+    assert none_env.action_space.shape == (3,)
+    _, info = none_env.reset(seed=0, options={"case": none})
+    assert info["reward_terms"]["declare"] == 0.0
+    _, _, terminated, _, info = none_env.step(np.array([1.0, 0.0, -1.0]))  # not declared: goes on
+    assert not terminated and info["reward_terms"]["declare"] == 0.0
+    _, _, terminated, truncated, info = none_env.step(np.array([1.0, 0.0, 0.5]))
+    assert terminated and not truncated and info["is_success"] and info["reward_terms"]["declare"] == 10.0
+    env, two = _two_source_env([((10.0, 12.0), 5520.0), ((10.0, 6.0), 5520.0)])
+    env = RadSearchEnv(env.scenario, config={"declare": True})
+    env.reset(seed=0, options={"case": two})
+    _, _, terminated, _, info = env.step(np.array([0.0, 1.0, 1.0]))
+    assert terminated and not info["is_success"] and info["reward_terms"]["declare"] == -20.0
+    with pytest.raises(ValueError, match=r"action must have shape \(3,\)"):
+        env.step(np.array([0.0, 1.0]))

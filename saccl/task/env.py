@@ -70,6 +70,9 @@ class EnvConfig:
     """Time per env step, s (the paper's Δt = 1 s; the dwell time is the scenario's)."""
     render_size: Annotated[tuple[int, int], Ge(1)] = (480, 480)
     """(height, width) of ``render()`` frames, px."""
+    declare: bool = False
+    """Add a third action component: > 0 declares the search complete and ends the episode (several
+    sources, docs/multisource.md). Off: the action is the paper's direction alone."""
 
     __post_init__ = check_fields
 
@@ -121,8 +124,10 @@ class RadSearchEnv(gym.Env):
     **Several sources**: a case may hold 0 to ``MAX_SOURCES`` of them; the detector reads the sum of
     their attenuated rates plus background. A source is found when the robot first comes within
     ``success_radius_m`` of it, and each find pays ``success``. ``info`` counts ``n_sources`` and
-    ``sources_found``; ``distance_m`` is to the nearest source not yet found. A case without a source
-    runs to its step limit (declaring a search complete is not built yet).
+    ``sources_found``; ``distance_m`` is to the nearest source not yet found. With ``declare`` the action
+    has a third component: > 0 declares the search complete and ends the episode, a success only when
+    no source is left unfound (a case without a source), paid ``success``; each source left unfound costs
+    ``success`` (the ``declare`` reward term). Without it a case without a source runs to its step limit.
 
     **Episode end**: terminated when every source is found (the robot within ``success_radius_m``,
     default 0.5 m); truncated after the case's ``max_steps`` (default 150) steps.
@@ -157,7 +162,7 @@ class RadSearchEnv(gym.Env):
         """Builds the observation from the pose, ranges and readings (the same code as ``saccl.deploy``)."""
         low, high = self.observer.low, self.observer.high
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(3 if config.declare else 2,), dtype=np.float32)
 
         self._field_builder = FieldBuilder(self.scenario.field)
         """Makes ``self.field`` per case from the scenario's ``field:`` section (analytic by default)."""
@@ -170,6 +175,7 @@ class RadSearchEnv(gym.Env):
         self._renderer = None
         self.case: Case | None = None
         self._found: list[bool] = []
+        self._declared = False
 
     # -------------------------------------------------------------------------------- public helpers
     def set_source_region(self, region: Region | tuple | None) -> None:
@@ -236,7 +242,7 @@ class RadSearchEnv(gym.Env):
         self._collisions = 0
         obs = self._observation()
         info = self._info(
-            reading, self._last_expected, collision=False, terms=_zero_terms(), speed=0.0, tier=0
+            reading, self._last_expected, collision=False, terms=self._zero_terms(), speed=0.0, tier=0
         )
         return obs, info
 
@@ -245,11 +251,12 @@ class RadSearchEnv(gym.Env):
         if np.iscomplexobj(action):  # float64 would drop the imaginary part, with only a warning
             raise ValueError(f"action must be real, got {np.asarray(action).tolist()}")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (2,):
-            raise ValueError(f"action must have shape (2,), got {np.shape(action)}")
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()} (NaN/inf from the policy?)")
-        direction, heading = direction_of(a)
+        declared = bool(self.config.declare and a[2] > 0.0)
+        direction, heading = direction_of(a[:2])
 
         cfg = self.config
         w = self.world
@@ -295,12 +302,18 @@ class RadSearchEnv(gym.Env):
             "obstacle": obstacle_term,
             "time": -rw.time,
         }
+        if self.config.declare:
+            # Right only when nothing is left to find; each source still unfound then costs a find.
+            unfound = self._found.count(False)
+            wrong = -rw.success * unfound
+            terms["declare"] = (rw.success if unfound == 0 else wrong) if declared and not success else 0.0
+            self._declared = declared
         self._max_reading_cpm = max(self._max_reading_cpm, reading.cpm)
         reward = float(sum(terms.values()))
 
         self.observer.advance(previous, direction)
-        terminated = bool(success)
-        truncated = bool(not success and self._steps >= self.case.max_steps)
+        terminated = bool(success or declared)
+        truncated = bool(not terminated and self._steps >= self.case.max_steps)
         obs = self._observation()
         info = self._info(
             reading, self._last_expected, collision=collision, terms=terms, speed=speed, tier=tier
@@ -342,6 +355,7 @@ class RadSearchEnv(gym.Env):
             self._build_sensors()
         self.case = case
         self._found = [False] * len(case.sources)
+        self._declared = False
         w = self.world
         w.set_obstacles(case.obstacles)
         w.set_source_markers([s.xy for s in case.sources])
@@ -384,6 +398,12 @@ class RadSearchEnv(gym.Env):
             self._ranges_m = ranges
         return self.observer.observe(self._reading_cpm, pose, ranges, w.arena_size_m)
 
+    def _zero_terms(self) -> dict[str, float]:
+        terms = _zero_terms()
+        if self.config.declare:
+            terms["declare"] = 0.0
+        return terms
+
     def _distances(self, x: float, y: float) -> list[float]:
         """The robot's distance to each source of the case, m."""
         return [math.hypot(x - sx, y - sy) for sx, sy in (s.xy for s in self.case.sources)]
@@ -395,9 +415,10 @@ class RadSearchEnv(gym.Env):
         within = [f or d <= r for f, d in zip(self._found, distances, strict=True)]
         unfound = [d for f, d in zip(self._found, distances, strict=True) if not f]
         region = self.source_region
+        declared_right = self._declared and all(within)  # a declaration over no source left: a success
         info = {
             "distance_m": min(unfound or distances, default=math.inf),
-            "is_success": bool(within) and all(within),
+            "is_success": (bool(within) and all(within)) or declared_right,
             "n_sources": len(distances),
             "sources_found": sum(within),
             "reading_cpm": reading.cpm,

@@ -148,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
             if folder is not None:  # before the evaluation, not after it
                 check_writable_dir(folder, flag)
         set_single_thread()  # after loading: a trained policy brings torch
+        if any(len(e.case.sources) != 1 for e in testset):
+            return _evaluate_multi(args, loaded, testset, out)
         config = EvalConfig(noise_seeds=args.noise_seeds, progress=not args.no_progress)
         env_for_case = None
         recording = args.record is not None or args.video is not None or bool(args.video_cases)
@@ -188,6 +190,27 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{len(result.episodes)} episodes in {result.wall_time_s:.1f} s ({result.episodes_per_s:.2f} episodes/s); wrote {out}"
     )
+    return 0
+
+
+def _evaluate_multi(args, loaded, testset, out) -> int:
+    """A test set of several (or no) sources: ``saccl.evaluation.multisource``'s metrics per number of sources."""
+    from saccl.config import ConfigError
+    from saccl.evaluation.multisource import evaluate_multi, multi_markdown, write_multi
+
+    for flag, given in (("--ray", args.ray), ("--record", args.record), ("--video", args.video)):
+        if given is not None:
+            raise ConfigError("not yet for test sets of several sources", flag)
+    episodes, rows, seconds = evaluate_multi(
+        loaded.policy, testset, noise_seeds=args.noise_seeds, env_config=loaded.env_config
+    )
+    try:
+        write_multi(out, loaded.name, testset.name, episodes, rows)
+    except OSError as err:
+        print(f"error: {err.filename or out}: {err.strerror or err}", file=sys.stderr)
+        return 2
+    print(multi_markdown(loaded.name, testset.name, rows))
+    print(f"{len(episodes)} episodes in {seconds:.1f} s; wrote {out}")
     return 0
 
 

@@ -3,6 +3,7 @@
     python eval/make_testset.py --paper                    # (re)writes eval/testsets/{free,fixed,unknown}.json
     python eval/make_testset.py --sites                    # (re)writes eval/testsets/{sites_obstacles,sites_snr}.json
     python eval/make_testset.py --world                    # (re)writes eval/testsets/world_*.json
+    python eval/make_testset.py --multi                    # (re)writes eval/testsets/multi_*.json
     python eval/make_testset.py --scenario fixed --n 50 --seed 7 --out my_fixed.json \\
         --set source.intensity_cpm=[3000,8000] --set min_start_source_distance_m=5
     python eval/make_testset.py --scenario unknown --seed 1 --out mu.json \\
@@ -37,10 +38,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="write the world family's shipped sets (world_6m, ..., world_rooms) into --out-dir",
     )
     p.add_argument(
+        "--multi",
+        action="store_true",
+        help="write the several-source sets (multi_free, multi_fixed, multi_unknown) into --out-dir",
+    )
+    p.add_argument(
         "--out-dir",
         type=Path,
         default=None,
-        help="with --paper/--sites/--world: folder (default eval/testsets)",
+        help="with --paper/--sites/--world/--multi: folder (default eval/testsets)",
     )
     p.add_argument("--scenario", help="built-in scenario name or scenario file")
     p.add_argument("--name", help="test-set name (default: the scenario's name)")
@@ -67,6 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         return int(done.code or 0)
     from saccl.config import ConfigError, parse_overrides
     from saccl.task.testset import (
+        MULTI_TESTSETS,
         PAPER_TESTSETS,
         SITES_TESTSETS,
         WORLD_TESTSETS,
@@ -78,20 +85,21 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     try:
-        if args.paper or args.sites or args.world:
+        if args.paper or args.sites or args.world or args.multi:
             out_dir = args.out_dir or shipped_testsets_dir()
             check_writable_dir(out_dir, "--out-dir")
             names = [
                 *(PAPER_TESTSETS if args.paper else ()),
                 *(SITES_TESTSETS if args.sites else ()),
                 *(WORLD_TESTSETS if args.world else ()),
+                *(MULTI_TESTSETS if args.multi else ()),
             ]
             for name in names:
                 path = save_testset(shipped_testset(name), out_dir / f"{name}.json")
                 print(f"wrote {path}")
             return 0
         if not args.scenario or not args.out:
-            print("error: give --paper, --sites, --world, or --scenario and --out", file=sys.stderr)
+            print("error: give --paper, --sites, --world, --multi, or --scenario and --out", file=sys.stderr)
             return 2
         check_writable_dir(args.out.parent, "--out")
         common = parse_overrides(args.set)

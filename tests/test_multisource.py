@@ -85,3 +85,60 @@ def test_bad_readings_are_refused():
         estimate_sources(FREE, [[1.0, 1.0], [2.0, 2.0]], [3], CFG)
     with pytest.raises(ValueError, match="counts finite integers >= 0"):
         estimate_sources(FREE, [[1.0, 1.0]], [-1], CFG)
+
+
+# ---------------------------------------------------------------------------------------------- evaluation
+def test_ospa_counts_misses_and_false_sources_at_the_cutoff():
+    from saccl.evaluation.multisource import ospa
+
+    assert ospa([], []) == 0.0 and ospa([], [(1.0, 1.0)]) == 2.0 and ospa([(1.0, 1.0)], []) == 2.0
+    assert ospa([(0.0, 0.0), (5.0, 5.0)], [(0.3, 0.4), (5.0, 5.0)]) == pytest.approx(0.25)
+    assert ospa([(0.0, 0.0)], [(0.0, 0.5), (9.0, 9.0)]) == pytest.approx((0.5 + 2.0) / 2)
+    assert ospa([(0.0, 0.0)], [(0.0, 7.0)]) == pytest.approx(2.0)  # farther than the cutoff: the cutoff
+
+
+def test_the_evaluation_scores_finds_counts_and_false_alarms(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from saccl.evaluation.baselines import make_baseline
+    from saccl.evaluation.multisource import evaluate_multi
+    from saccl.task.testset import load_testset
+
+    ts = load_testset("multi_free").subset([0, 50])  # no source; two sources
+    assert [len(e.case.sources) for e in ts] == [0, 2]
+    episodes, rows, _ = evaluate_multi(make_baseline("gradient"), ts, estimator=CFG)
+    none, two = episodes
+    assert none.n_sources == 0 and none.found == 0 and not none.all_found and none.steps == 300
+    assert two.n_sources == 2 and two.found >= 1 and len(two.source_errors_m) == min(2, two.count_estimate)
+    assert [r["group"] for r in rows] == ["all", "0 sources", "2 sources"]
+    assert rows[1]["false_alarm_rate"] == float(none.count_estimate > 0)
+    assert rows[2]["fraction_found"] == two.found / 2
+    script = Path(__file__).resolve().parents[1] / "eval" / "evaluate.py"
+    cli = subprocess.run(
+        [
+            sys.executable,
+            str(script),
+            "gradient",
+            "multi_free",
+            "--cases",
+            "50",
+            "--out",
+            str(tmp_path / "e"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert cli.returncode == 0, cli.stderr
+    assert "| 2 sources | 1 |" in cli.stdout and (tmp_path / "e" / "summary.json").is_file()
+    bad = subprocess.run(
+        [sys.executable, str(script), "gradient", "multi_free", "--ray", "--cases", "0"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert (
+        bad.returncode == 2 and bad.stderr.strip() == "error: --ray: not yet for test sets of several sources"
+    )

@@ -17,6 +17,7 @@ from saccl.task.scenario import Case, CaseSource, Obstacle
 from saccl.task.testset import (
     FORMAT,
     PAPER_TESTSETS,
+    MULTI_TESTSETS,
     SITES_TESTSETS,
     SNR_BANDS,
     VERSION,
@@ -374,3 +375,15 @@ def test_a_test_set_carries_every_source_and_the_evaluation_refuses_it_for_now(t
         load_testset(tmp_path / "bad.json")
     with pytest.raises(ConfigError, match="hold other than one source"):
         evaluate(lambda obs: np.zeros(2), ts)
+
+
+def test_multi_source_sets_are_the_generated_ones_with_0_to_3_sources():
+    for name in MULTI_TESTSETS:
+        ts = load_testset(name)
+        assert ts.cases == shipped_testset(name).cases and len(ts) == 100, name
+        assert ts.groups == ("0_sources", "1_sources", "2_sources", "3_sources")
+        for e in ts:
+            c = e.case
+            assert len(c.sources) == int(e.group[0]) and c.max_steps == 300
+            assert all(2000.0 <= s.intensity_cpm <= 20000.0 for s in c.sources)
+            assert all(math.dist(s.xy, c.start_xy) >= 1.0 for s in c.sources)

@@ -59,6 +59,7 @@ __all__ = [
     "FORMAT",
     "VERSION",
     "PAPER_TESTSETS",
+    "MULTI_TESTSETS",
     "SHIPPED_TESTSETS",
     "SITES_TESTSETS",
     "SNR_BANDS",
@@ -568,11 +569,39 @@ WORLD_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {
     ),
 }
 
+
+# ---------------------------------------------------------------------------------------------- several sources
+def _sources(layout: str, k: int) -> GroupSpec:
+    return GroupSpec(
+        f"{k}_sources",
+        25,
+        layout,
+        {
+            "source.count": k,
+            "source.intensity_cpm": [2000.0, 20000.0],
+            "max_steps": 300,
+            "min_start_source_distance_m": 1.0,
+        },
+    )
+
+
+#: Cases of 0-3 sources in the paper's three layouts (docs/multisource.md): name -> (seed, groups, description).
+MULTI_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {
+    f"multi_{layout}": (
+        20261226 + i,
+        tuple(_sources(layout, k) for k in range(4)),
+        f"Several sources in the {layout} layout: 25 cases each of 0, 1, 2 and 3 sources, each 2,000-20,000 "
+        "CPM at 1 m, at least 2 m from the others and 1 m from the start, the layout's background, 300 steps.",
+    )
+    for i, layout in enumerate(("free", "fixed", "unknown"))
+}
+
 #: Every shipped test set (``eval/testsets/<name>.json``), found by name by ``load_testset``.
 SHIPPED_TESTSETS: dict[str, tuple[int, tuple[GroupSpec, ...], str]] = {
     **PAPER_TESTSETS,
     **SITES_TESTSETS,
     **WORLD_TESTSETS,
+    **MULTI_TESTSETS,
 }
 
 

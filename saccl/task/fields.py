@@ -1,6 +1,6 @@
 """Building the detector's field model for one case from the scenario's ``field:`` section.
 
-``FieldBuilder(spec).build(case, source_position_m, tracer, data, mu_per_m_by_geom, r_min_m)`` returns an
+``FieldBuilder(spec).build(case, source_z_m, tracer, data, mu_per_m_by_geom, r_min_m)`` returns an
 ``AnalyticField``, a ``FittedField`` or a ``MeasuredField`` (``saccl.sim``); the env calls it on every
 reset. The survey is read and fitted once per builder (per env), not per episode.
 """

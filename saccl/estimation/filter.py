@@ -178,10 +178,16 @@ class EstimatorConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        for name in ("intensity_prior_cpm", "background_prior_cpm"):
-            lo, hi = getattr(self, name)
-            if lo > hi:
-                raise ConfigError(f"needs lo <= hi, got {getattr(self, name)!r}", name)
+        check_priors(self, strict=False)
+
+
+def check_priors(config, strict: bool) -> None:
+    """``intensity_prior_cpm`` and ``background_prior_cpm`` of ``config`` need lo <= hi (lo < hi if
+    ``strict``)."""
+    for name in ("intensity_prior_cpm", "background_prior_cpm"):
+        lo, hi = getattr(config, name)
+        if lo > hi or (strict and lo == hi):
+            raise ConfigError(f"needs lo {'<' if strict else '<='} hi, got {getattr(config, name)!r}", name)
 
 
 # ---------------------------------------------------------------------------------------------- estimate

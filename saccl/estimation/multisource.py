@@ -34,8 +34,8 @@ from typing import Annotated
 
 import numpy as np
 
-from saccl.config import ConfigError, Finite, Ge, Gt, Le, NonNegativeFloat, PositiveFloat, check_fields
-from saccl.estimation.filter import SiteMap, SourceEstimate, slab_chords
+from saccl.config import Finite, Ge, Gt, Le, NonNegativeFloat, PositiveFloat, check_fields
+from saccl.estimation.filter import SiteMap, SourceEstimate, check_priors, slab_chords
 
 __all__ = ["MultiSourceConfig", "MultiSourceEstimate", "estimate_sources"]
 
@@ -72,10 +72,7 @@ class MultiSourceConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        for name in ("intensity_prior_cpm", "background_prior_cpm"):
-            lo, hi = getattr(self, name)
-            if lo >= hi:
-                raise ConfigError(f"needs lo < hi, got {getattr(self, name)!r}", name)
+        check_priors(self, strict=True)  # the sampler draws inside (lo, hi)
 
 
 @dataclass(frozen=True)

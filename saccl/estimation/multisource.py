@@ -48,8 +48,9 @@ class MultiSourceConfig:
 
     max_sources: Annotated[int, Ge(0), Le(_MAX_K)] = 3
     """The most sources a hypothesis holds; P(K) is over 0 .. max_sources."""
-    n_particles: Annotated[int, Ge(50)] = 2000
-    """Particles of each K's sampler (500 miscounted 4 of 16 synthetic surveys, 2000 none: docs/multisource.md)."""
+    n_particles: Annotated[int, Ge(50)] = 4000
+    """Particles of each K's sampler (docs/multisource.md: on 100 lawnmower surveys 4000 counted 98% right,
+    2000 93%, at about twice the time)."""
     mcmc_steps: Annotated[int, Ge(1)] = 5
     """Metropolis moves after each tempering step."""
     ess_target: Annotated[float, Gt(0), Le(0.95)] = 0.5

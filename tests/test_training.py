@@ -346,6 +346,15 @@ def test_bad_configs_give_one_clear_line(argv, message, capsys, tmp_path):
     assert not any(tmp_path.iterdir())  # nothing written
 
 
+def test_a_scenario_of_several_sources_is_refused_before_anything_is_written(tmp_path, capsys):
+    scenario = tmp_path / "multi.yaml"
+    scenario.write_text("name: multi\nsource: {count: [1, 2]}\n")
+    out = tmp_path / "runs"
+    assert _cli().main(["--scenario", str(scenario), "--episodes", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: source.count: training draws one source per case") and not out.exists()
+
+
 def test_config_file_errors_name_the_file(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("sac:\n  actor_lr: -1\n")

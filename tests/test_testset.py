@@ -16,8 +16,8 @@ from saccl.task.env import RadSearchEnv
 from saccl.task.scenario import Case, CaseSource, Obstacle
 from saccl.task.testset import (
     FORMAT,
-    PAPER_TESTSETS,
     MULTI_TESTSETS,
+    PAPER_TESTSETS,
     SITES_TESTSETS,
     SNR_BANDS,
     VERSION,

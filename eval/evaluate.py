@@ -132,6 +132,17 @@ def main(argv: list[str] | None = None) -> int:
         plot_cases = None if args.plot_cases is None else _positions(args.plot_cases, chosen, "--plot-cases")
         video_cases = _positions(args.video_cases, chosen, "--video-cases")
         loaded = load_policy(args.policy, seed=args.seed, arena_m=testset[0].case.arena)
+        several = any(len(e.case.sources) != 1 for e in testset)
+        if several:  # before the rendering check: these options are refused whatever the GL
+            for flag, given in (
+                ("--ray", args.ray),
+                ("--record", args.record),
+                ("--video", args.video),
+                ("--video-cases", args.video_cases or None),
+                ("--plot-cases", args.plot_cases),
+            ):
+                if given is not None:
+                    raise ConfigError("not yet for test sets of several sources", flag)
         renders = (
             args.video is not None
             or bool(args.video_cases)
@@ -148,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
             if folder is not None:  # before the evaluation, not after it
                 check_writable_dir(folder, flag)
         set_single_thread()  # after loading: a trained policy brings torch
-        if any(len(e.case.sources) != 1 for e in testset):
+        if several:
             return _evaluate_multi(args, loaded, testset, out)
         config = EvalConfig(noise_seeds=args.noise_seeds, progress=not args.no_progress)
         env_for_case = None
@@ -195,14 +206,14 @@ def main(argv: list[str] | None = None) -> int:
 
 def _evaluate_multi(args, loaded, testset, out) -> int:
     """A test set of several (or no) sources: ``saccl.evaluation.multisource``'s metrics per number of sources."""
-    from saccl.config import ConfigError
     from saccl.evaluation.multisource import evaluate_multi, multi_markdown, write_multi
 
-    for flag, given in (("--ray", args.ray), ("--record", args.record), ("--video", args.video)):
-        if given is not None:
-            raise ConfigError("not yet for test sets of several sources", flag)
     episodes, rows, seconds = evaluate_multi(
-        loaded.policy, testset, noise_seeds=args.noise_seeds, env_config=loaded.env_config
+        loaded.policy,
+        testset,
+        noise_seeds=args.noise_seeds,
+        env_config=loaded.env_config,
+        progress=not args.no_progress,
     )
     try:
         write_multi(out, loaded.name, testset.name, episodes, rows)

@@ -473,6 +473,8 @@ def test_the_detector_reads_the_sum_of_every_source():
         singles.append(one_env.expected_cpm_at(point) - one.background_cpm)
     assert total == pytest.approx(sum(singles) + both.background_cpm, rel=1e-12)
     assert env.chords_at(point, source=1) == {}
+    with pytest.raises(ValueError, match="source 2: the case holds 2 source"):
+        env.chords_at(point, source=2)
     assert env.world.model.site_pos[env.world.source_site_ids[1]][:2].tolist() == [4.0, 15.0]
 
 

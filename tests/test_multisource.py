@@ -142,3 +142,20 @@ def test_the_evaluation_scores_finds_counts_and_false_alarms(tmp_path):
     assert (
         bad.returncode == 2 and bad.stderr.strip() == "error: --ray: not yet for test sets of several sources"
     )
+
+
+def test_a_declaring_policy_is_scored_and_right_only_without_a_source():
+    from saccl.evaluation.multisource import evaluate_multi
+    from saccl.task.env import EnvConfig
+    from saccl.task.testset import load_testset
+
+    class DeclareAtOnce:
+        def reset(self, seed):
+            pass
+
+        def act(self, obs):
+            return np.array([0.0, 1.0, 1.0])
+
+    ts = load_testset("multi_free").subset([0, 30])  # no source; one source
+    episodes, _, _ = evaluate_multi(DeclareAtOnce(), ts, env_config=EnvConfig(declare=True), estimator=CFG)
+    assert [(e.n_sources, e.steps, e.all_found) for e in episodes] == [(0, 1, True), (1, 1, False)]

@@ -826,3 +826,26 @@ def test_bad_sources_get_one_line_each():
     single = load_scenario("free").sample_case(np.random.default_rng(0)).to_dict()
     del single["intensity_cpm"]
     assert "missing required field(s) of Case: intensity_cpm" in err(Case.from_dict, single)
+
+
+def test_an_unattainable_separation_fails_fast_and_says_so():
+    s = _multi(8, min_separation_m=9.0)
+    t0 = time.perf_counter()
+    with pytest.raises(SamplingError, match="a further source not placed 9 m from the others"):
+        s.sample_case(np.random.default_rng(0))
+    assert time.perf_counter() - t0 < 5.0
+
+
+def test_a_misspelt_key_beside_the_single_source_keys_is_named():
+    d = load_scenario("free").sample_case(np.random.default_rng(0)).to_dict()
+    d["source_xyz"] = d.pop("source_xy")
+    assert "source_xyz: unknown key (did you mean 'source_xy'?)" in err(Case.from_dict, d)
+
+
+def test_a_surveyed_field_refuses_several_sources():
+    from saccl.experiments.real_scene import load_scene
+
+    with pytest.raises(
+        ConfigError, match="source.count: a measured field is of the one source that was surveyed"
+    ):
+        override(load_scene(), {"source.count": [1, 2]})

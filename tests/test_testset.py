@@ -18,6 +18,7 @@ from saccl.task.testset import (
     FORMAT,
     MULTI_TESTSETS,
     PAPER_TESTSETS,
+    SHIPPED_TESTSETS,
     SITES_TESTSETS,
     SNR_BANDS,
     VERSION,
@@ -59,6 +60,12 @@ def test_shipped_test_sets_load_and_hold_100_valid_cases(name):
     n_unknown = {"free": 0, "fixed": 0, "unknown": 1}[name]
     assert all(len(e.case.known_obstacles) == n_known for e in ts)
     assert all(len(e.case.unknown_obstacles) == n_unknown for e in ts)
+
+
+def test_every_shipped_set_regenerates_byte_for_byte(tmp_path):
+    for name in SHIPPED_TESTSETS:
+        out = save_testset(shipped_testset(name), tmp_path / f"{name}.json")
+        assert out.read_bytes() == (shipped_testsets_dir() / f"{name}.json").read_bytes(), name
 
 
 def test_shipped_files_round_trip_byte_for_byte(tmp_path):

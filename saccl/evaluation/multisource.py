@@ -34,7 +34,7 @@ from scipy.optimize import linear_sum_assignment
 from saccl.config import write_json
 from saccl.estimation.filter import SiteMap
 from saccl.estimation.multisource import MultiSourceConfig, estimate_sources
-from saccl.evaluation.protocol import Policy, _check_action
+from saccl.evaluation.protocol import Policy, _check_action, _progress
 from saccl.task.env import EnvConfig, RadSearchEnv
 from saccl.task.scenario import MAX_SOURCES, Scenario
 from saccl.task.testset import TestCase, TestSet, replica_seed
@@ -137,7 +137,8 @@ def run_multi_episode(
     xy, counts, ret = [info["detector_xy"]], [info["counts"]], 0.0
     terminated = truncated = False
     while not (terminated or truncated):
-        obs, reward, terminated, truncated, info = env.step(_check_action(policy.act(obs), entry.id))
+        action = _check_action(policy.act(obs), entry.id, env.action_space.shape[0])  # 3 with a declaration
+        obs, reward, terminated, truncated, info = env.step(action)
         xy.append(info["detector_xy"])
         counts.append(info["counts"])
         ret += float(reward)
@@ -198,19 +199,22 @@ def evaluate_multi(
     noise_seeds: int = 1,
     env_config: EnvConfig | None = None,
     estimator: MultiSourceConfig | None = None,
+    progress: bool = False,
 ) -> tuple[list[MultiEpisode], list[dict], float]:
     """Every case of ``testset`` (``noise_seeds`` episodes each): the episodes, the summary rows (``all``,
     then one per number of sources) and the wall time, s."""
     scenario = Scenario.from_dict({"name": "any_sources", "source": {"count": [0, MAX_SOURCES]}})
     env = RadSearchEnv(scenario, config=env_config or EnvConfig())
+    bar = _progress(len(testset) * noise_seeds, testset.name, progress)
     t0 = time.perf_counter()
+    episodes = []
     try:
-        episodes = [
-            run_multi_episode(env, policy, entry, r, estimator)
-            for entry in testset
-            for r in range(noise_seeds)
-        ]
+        for entry in testset:
+            for r in range(noise_seeds):
+                episodes.append(run_multi_episode(env, policy, entry, r, estimator))
+                bar.update(1)
     finally:
+        bar.close()
         env.close()
     rows = [summarize_multi(episodes, "all")]
     for k in sorted({e.n_sources for e in episodes}):

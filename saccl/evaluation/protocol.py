@@ -332,12 +332,12 @@ def make_env(env_config: EnvConfig | None = None, render_mode: str | None = None
     return RadSearchEnv("free", config=env_config or EnvConfig(), render_mode=render_mode)
 
 
-def _check_action(action: Any, case_id: str) -> np.ndarray:
+def _check_action(action: Any, case_id: str, size: int = 2) -> np.ndarray:
     if np.iscomplexobj(action):
-        raise ValueError(f"case {case_id}: the policy returned {action!r}; expected 2 real numbers")
+        raise ValueError(f"case {case_id}: the policy returned {action!r}; expected {size} real numbers")
     a = np.asarray(action, dtype=np.float64).reshape(-1)
-    if a.shape != (2,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"case {case_id}: the policy returned {action!r}; expected 2 finite numbers")
+    if a.shape != (size,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"case {case_id}: the policy returned {action!r}; expected {size} finite numbers")
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 

@@ -200,6 +200,8 @@ class RadSearchEnv(gym.Env):
         """Chord lengths (m) per obstacle geom id of the segment from source ``source`` (an index into
         ``case.sources``) to ``xy_m`` in this episode."""
         self._require_reset()
+        if not 0 <= source < len(self.case.sources):
+            raise ValueError(f"source {source}: the case holds {len(self.case.sources)} source(s)")
         start = np.array([*self.case.sources[source].xy, self._detector_z_m])
         return self.tracer.chords(self.world.data, start, np.array([xy_m[0], xy_m[1], self._detector_z_m]))
 

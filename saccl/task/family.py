@@ -372,8 +372,11 @@ class SiteFamily:
 
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:
-        """Plain, JSON/YAML-safe dict; ``SiteFamily.from_dict(f.to_dict()) == f``."""
-        return to_dict(self)
+        """Plain, JSON/YAML-safe dict; ``SiteFamily.from_dict(f.to_dict()) == f``. Its one source is written
+        as before several existed (``SourceSpec.single_source_dict``)."""
+        out = to_dict(self)
+        out["source"] = self.source.single_source_dict(out["source"])
+        return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "") -> SiteFamily:

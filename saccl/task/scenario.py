@@ -17,6 +17,7 @@ Built-ins ``free``, ``fixed`` and ``unknown`` (the paper's section IV) are YAML 
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import numbers
 from collections.abc import Mapping, Sequence
@@ -84,6 +85,9 @@ MAX_SOURCES = 8
 ROBOT_RADIUS_M = 0.28
 #: Cases ``check_sampling`` draws (per source region) when a scenario is loaded, each with the usual budget.
 PROBE_CASES = 3
+#: Draws of each further source of a case before the first source and the start are drawn again (so an
+#: unattainable separation fails in max_tries * FURTHER_TRIES draws, not max_tries squared).
+FURTHER_TRIES = 50
 
 
 class SamplingError(RuntimeError, UserError):
@@ -509,6 +513,14 @@ class SourceSpec:
         if self.count[0] > self.count[1]:
             raise ConfigError(f"needs 0 <= min <= max, got {self.count}", "count")
 
+    def single_source_dict(self, out: dict[str, Any]) -> dict[str, Any]:
+        """``out`` (this spec's plain dict) without ``count`` and ``min_separation_m`` when they are the one
+        source's defaults: the dict a scenario had before several sources existed, so its files keep their
+        bytes."""
+        if self.count == (1, 1) and self.min_separation_m == SourceSpec.min_separation_m:
+            out = {k: v for k, v in out.items() if k not in ("count", "min_separation_m")}
+        return out
+
     def sample(self, rng: np.random.Generator) -> tuple[float, float]:
         """(intensity, background) CPM of a single-source case (``sample_all``'s first source)."""
         intensities, background = self.sample_all(rng, 1)
@@ -596,6 +608,14 @@ class Case:
             ]
             missing = [k for k in required if k not in value]
             if missing:
+                known = [f.name for f in dataclasses.fields(cls)] + ["source_xy", "intensity_cpm"]
+                for key in value:  # a misspelt key is the likelier mistake: name it, as the builder would
+                    if key not in known:
+                        close = difflib.get_close_matches(str(key), known, n=1)
+                        hint = f" (did you mean {close[0]!r}?)" if close else ""
+                        raise ConfigError(
+                            f"unknown key{hint}; valid keys for Case: {', '.join(known)}", str(key)
+                        )
                 raise ConfigError(f"missing required field(s) of Case: {', '.join(missing)}")
             xy = convert(FinitePair, value.pop("source_xy"), "source_xy")  # errors name the file's keys
             value["sources"] = (
@@ -689,8 +709,10 @@ class Case:
     def snr(self) -> float:
         """Signal-to-noise ratio at the start: the sources' free-space rate there over the background,
         ``sum intensity_cpm / max(d, 1 m)^2 / background_cpm`` (dimensionless; obstacles are left out, so it
-        describes the site, not the line of sight; inf without background, 0 without a source). See
+        describes the site, not the line of sight; 0 without a source, else inf without background). See
         docs/scenarios.md."""
+        if not self.sources:
+            return 0.0
         signal = sum(s.intensity_cpm / max(math.dist(self.start_xy, s.xy), 1.0) ** 2 for s in self.sources)
         return signal / self.background_cpm if self.background_cpm > 0 else math.inf
 
@@ -770,6 +792,11 @@ class Scenario:
         if 2 * self.clearance_m >= min(arena):
             raise ConfigError(
                 f"must be < half the arena's smaller side, got {self.clearance_m!r}", "clearance_m"
+            )
+        if self.field is not None and self.field.model != "analytic" and self.source.count != (1, 1):
+            raise ConfigError(
+                f"a {self.field.model} field is of the one source that was surveyed, got {self.source.count}",
+                "source.count",
             )
         if self.source.count[1] > 1 and self.source.min_separation_m <= 2 * self.success_radius_m:
             raise ConfigError(
@@ -913,7 +940,7 @@ class Scenario:
                     continue
                 placed = [(sx, sy)][:n_sources]
                 for _ in range(1, n_sources):
-                    xy = self._sample_further_source(rng, src_box, boxes, placed, (px, py), max_tries)
+                    xy = self._sample_further_source(rng, src_box, boxes, placed, (px, py), FURTHER_TRIES)
                     if xy is None:
                         break
                     placed.append(xy)
@@ -933,7 +960,8 @@ class Scenario:
                     obstacles=obstacles,
                     scenario=self.name,
                 )
-        if placement_error is not None and rejected_source + rejected_start + rejected_distance == 0:
+        rejected = rejected_source + rejected_start + rejected_distance + rejected_separation
+        if placement_error is not None and rejected == 0:
             raise placement_error
         further = (
             f", a further source not placed {_fmt(self.source.min_separation_m)} m from the others "
@@ -1035,9 +1063,7 @@ class Scenario:
         out = to_dict(self)
         if self.field is None:
             out.pop("field")
-        for key in ("count", "min_separation_m"):  # one source: the dict it had before several existed
-            if self.source.count == (1, 1) and getattr(self.source, key) == getattr(SourceSpec(), key):
-                out["source"].pop(key)
+        out["source"] = self.source.single_source_dict(out["source"])
         return out
 
     @classmethod

@@ -166,7 +166,8 @@ def estimate_sources(
     if not np.all(np.isfinite(dwell) & (dwell > 0)):
         raise ValueError("dwell_s must be finite and > 0 s")
     like = _Likelihood(site, det, c, dwell.astype(float), cfg)
-    log_evidence, runs = [_no_source_evidence(site, like, cfg)], [None]
+    no_source_evidence, no_source_log_b = _no_source(site, like, cfg)
+    log_evidence, runs = [no_source_evidence], [None]
     for k in range(1, cfg.max_sources + 1):
         log_z, x, log_b = _tempered_smc(k, site, like, cfg, rng)
         log_evidence.append(log_z)
@@ -176,7 +177,7 @@ def estimate_sources(
     p /= p.sum()
     k = int(np.argmax(p))
     if k == 0:
-        background = math.exp(_no_source_log_b(site, like, cfg))
+        background = math.exp(no_source_log_b)
         sources: tuple[SourceEstimate, ...] = ()
     else:
         x, log_b = runs[k]
@@ -199,17 +200,13 @@ def _background_grid(site: SiteMap, cfg: MultiSourceConfig) -> np.ndarray:
     return np.linspace(*np.log(cfg.background_prior_cpm), 256)
 
 
-def _no_source_evidence(site: SiteMap, like: _Likelihood, cfg: MultiSourceConfig) -> float:
-    log_b = _background_grid(site, cfg)
-    ll = like(0, np.zeros((len(log_b), 0, 3)), log_b)
-    return float(_logsumexp(ll) - math.log(len(ll)))  # the log-uniform prior's mean on its grid
-
-
-def _no_source_log_b(site: SiteMap, like: _Likelihood, cfg: MultiSourceConfig) -> float:
+def _no_source(site: SiteMap, like: _Likelihood, cfg: MultiSourceConfig) -> tuple[float, float]:
+    """(ln evidence, posterior mean ln B) of the model without a source, on the background's grid."""
     log_b = _background_grid(site, cfg)
     ll = like(0, np.zeros((len(log_b), 0, 3)), log_b)
     w = np.exp(ll - ll.max())
-    return float(w @ log_b / w.sum())
+    evidence = _logsumexp(ll) - math.log(len(ll))  # the log-uniform prior's mean on its grid
+    return float(evidence), float(w @ log_b / w.sum())
 
 
 # ---------------------------------------------------------------------------------------------- K > 0

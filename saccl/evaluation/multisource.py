@@ -32,12 +32,11 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from saccl.config import write_json
-from saccl.estimation.filter import SiteMap
 from saccl.estimation.multisource import MultiSourceConfig, estimate_sources
-from saccl.evaluation.protocol import Policy, _check_action, _progress
+from saccl.evaluation.protocol import Policy, _check_action, _progress, start_episode
 from saccl.task.env import EnvConfig, RadSearchEnv
 from saccl.task.scenario import MAX_SOURCES, Scenario
-from saccl.task.testset import TestCase, TestSet, replica_seed
+from saccl.task.testset import TestCase, TestSet
 
 __all__ = [
     "OSPA_CUTOFF_M",
@@ -128,12 +127,7 @@ def run_multi_episode(
     estimator: MultiSourceConfig | None = None,
 ) -> MultiEpisode:
     """Run one case to its end with ``policy``, then estimate the sources from its readings."""
-    seed = replica_seed(entry.seed, replica)
-    site = SiteMap.from_case(entry.case)
-    if hasattr(policy, "set_site"):
-        policy.set_site(site)
-    policy.reset(seed)
-    obs, info = env.reset(seed=seed, options={"case": entry.case})
+    seed, site, obs, info = start_episode(env, policy, entry, replica)
     xy, counts, ret = [info["detector_xy"]], [info["counts"]], 0.0
     terminated = truncated = False
     while not (terminated or truncated):

@@ -341,6 +341,17 @@ def _check_action(action: Any, case_id: str, size: int = 2) -> np.ndarray:
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
+def start_episode(env: Any, policy: Policy, entry: TestCase, replica: int) -> tuple[int, SiteMap, Any, dict]:
+    """Reset ``policy`` and ``env`` to case ``entry``'s replica: (its noise seed, the site map, obs, info)."""
+    seed = replica_seed(entry.seed, replica)
+    site = SiteMap.from_case(entry.case)
+    if hasattr(policy, "set_site"):  # map-aware policies (pf_*) get what a responder knows
+        policy.set_site(site)
+    policy.reset(seed)
+    obs, info = env.reset(seed=seed, options={"case": entry.case})
+    return seed, site, obs, info
+
+
 def run_episode(
     env: Any,
     policy: Policy,
@@ -352,12 +363,7 @@ def run_episode(
 ) -> EpisodeResult:
     """Run one case to its end with ``policy`` (``env`` may be wrapped, e.g. by a recorder); ``observer``
     runs a particle filter beside it for the ``estimate_*`` fields (NaN / False / -1 without)."""
-    seed = replica_seed(entry.seed, replica)
-    site = SiteMap.from_case(entry.case)
-    if hasattr(policy, "set_site"):  # map-aware policies (pf_*) get what a responder knows
-        policy.set_site(site)
-    policy.reset(seed)
-    obs, info = env.reset(seed=seed, options={"case": entry.case})
+    seed, site, obs, info = start_episode(env, policy, entry, replica)
     source = entry.case.source_xy
     pf = ParticleFilter(site, EstimatorConfig(), np.random.default_rng([seed, 0x0B5E])) if observer else None
     settled = -1

@@ -417,10 +417,10 @@ class RadSearchEnv(gym.Env):
         within = [f or d <= r for f, d in zip(self._found, distances, strict=True)]
         unfound = [d for f, d in zip(self._found, distances, strict=True) if not f]
         region = self.source_region
-        declared_right = self._declared and all(within)  # a declaration over no source left: a success
         info = {
             "distance_m": min(unfound or distances, default=math.inf),
-            "is_success": (bool(within) and all(within)) or declared_right,
+            # every source found; with none, a declaration is the success
+            "is_success": all(within) if within else self._declared,
             "n_sources": len(distances),
             "sources_found": sum(within),
             "reading_cpm": reading.cpm,

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import numbers
 from collections.abc import Mapping, Sequence
@@ -600,15 +601,9 @@ class Case:
             if "sources" in value:
                 raise ConfigError("give either source_xy / intensity_cpm (one source) or sources, not both")
             value = dict(value)
-            required = [
-                k
-                for f in dataclasses.fields(cls)
-                if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
-                for k in (("source_xy", "intensity_cpm") if f.name == "sources" else (f.name,))
-            ]
+            required, known = _single_source_keys()
             missing = [k for k in required if k not in value]
             if missing:
-                known = [f.name for f in dataclasses.fields(cls)] + ["source_xy", "intensity_cpm"]
                 for key in value:  # a misspelt key is the likelier mistake: name it, as the builder would
                     if key not in known:
                         close = difflib.get_close_matches(str(key), known, n=1)
@@ -743,6 +738,20 @@ class Case:
     def from_dict(cls, data: Mapping[str, Any], where: str = "") -> Case:
         """A validated ``Case`` from a plain dict (raises ``ConfigError`` naming the field)."""
         return from_dict(cls, data, where)
+
+
+@functools.cache
+def _single_source_keys() -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(the required keys, every key) of a case file in the single-source format."""
+    one = ("source_xy", "intensity_cpm")
+    fields = dataclasses.fields(Case)
+    required = tuple(
+        k
+        for f in fields
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        for k in (one if f.name == "sources" else (f.name,))
+    )
+    return required, tuple(f.name for f in fields) + one
 
 
 # ---------------------------------------------------------------------------------------------- Scenario

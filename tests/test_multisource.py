@@ -159,3 +159,69 @@ def test_a_declaring_policy_is_scored_and_right_only_without_a_source():
     ts = load_testset("multi_free").subset([0, 30])  # no source; one source
     episodes, _, _ = evaluate_multi(DeclareAtOnce(), ts, env_config=EnvConfig(declare=True), estimator=CFG)
     assert [(e.n_sources, e.steps, e.all_found) for e in episodes] == [(0, 1, True), (1, 1, False)]
+
+
+def test_a_found_source_is_fitted_from_the_readings_near_it():
+    from saccl.estimation.multisource import fit_found_source, gain
+
+    rng = np.random.default_rng(3)
+    source, intensity = np.array([10.3, 9.8]), 8000.0
+    t = np.linspace(0.0, 1.0, 25)
+    path = np.stack([4.0 + 6.0 * t, 4.0 + 5.5 * t], axis=1)  # ends 0.42 m from the source
+    counts = rng.poisson((20.0 + intensity * gain(FREE, [source], path)[0]) / 60.0)
+    xy, fitted = fit_found_source(FREE, path, counts, path[-1], background_cpm=20.0)
+    assert math.dist(xy, source) < 0.15 and abs(math.log(fitted / intensity)) < 0.25
+    # A second source, known, is taken out of the rate: the fit of the first stays where it was.
+    other = ((11.5, 11.0), 40000.0)
+    counts2 = counts + rng.poisson(other[1] * gain(FREE, [other[0]], path)[0] / 60.0)
+    xy2, fitted2 = fit_found_source(FREE, path, counts2, path[-1], background_cpm=20.0, known=[other])
+    assert math.dist(xy2, source) < 0.15 and abs(math.log(fitted2 / intensity)) < 0.3
+    _, biased = fit_found_source(FREE, path, counts2, path[-1], background_cpm=20.0)
+    assert biased > 1.3 * fitted2  # without it the fit takes the other's counts for its own
+
+
+def test_the_filter_weighs_another_source_against_none():
+    from saccl.estimation.filter import ParticleFilter
+
+    pts, flat = survey([], seed=1)
+    f = ParticleFilter(FREE, rng=np.random.default_rng(0))
+    for p, c in zip(pts, flat, strict=True):
+        f.update(p, c)
+    assert f.log_evidence_none > f.log_evidence + 3.0  # a swept site with background only: no source
+    pts, hot = survey([((7.0, 12.0), 5520.0)], seed=1)
+    g = ParticleFilter(FREE, rng=np.random.default_rng(0))
+    for p, c in zip(pts, hot, strict=True):
+        g.update(p, c)
+    assert g.log_evidence > g.log_evidence_none + 50.0
+    assert f.p_source() < 0.05 and g.p_source() > 0.999
+    assert ParticleFilter(dataclasses.replace(FREE, background_cpm=None)).p_source() is None
+    # A known rate on top of the background is the background raised, and an excluded disc holds nothing.
+    raised = ParticleFilter(dataclasses.replace(FREE, background_cpm=520.0), rng=np.random.default_rng(5))
+    offset = ParticleFilter(FREE, rng=np.random.default_rng(5))
+    offset.exclude((7.0, 12.0), 2.0)
+    for p, c in zip(pts[:40], hot[:40], strict=True):
+        raised.update(p, c)
+        offset.update(p, c, offset_cpm=500.0)
+    near = np.hypot(offset.particles[:, 0] - 7.0, offset.particles[:, 1] - 12.0) <= 2.0
+    assert offset.weights()[near].sum() == 0.0
+    assert offset.log_evidence_none == pytest.approx(raised.log_evidence_none)
+
+
+@pytest.mark.parametrize("name", ["gradient", "pf_infotaxis"])
+def test_the_baselines_search_on_after_a_find_and_declare_when_done(name):
+    from saccl.evaluation.baselines import SEVERAL_SOURCES_ENV, make_baseline
+    from saccl.evaluation.multisource import evaluate_multi
+    from saccl.task.testset import load_testset
+
+    ts = load_testset("multi_free").subset([0, 50])  # no source; two sources
+    policy = make_baseline(name, env_config=SEVERAL_SOURCES_ENV)
+    policy.set_site(SiteMap.from_case(ts[0].case))
+    policy.reset(0)
+    assert policy.act(np.zeros(SEVERAL_SOURCES_ENV.observation.size(), np.float32)).shape == (3,)
+    episodes, _, _ = evaluate_multi(policy, ts, env_config=SEVERAL_SOURCES_ENV, estimator=CFG)
+    none, two = episodes
+    assert none.all_found and none.steps < 150  # declared, long before the 300-step limit
+    assert two.found == 2 and two.all_found and two.steps < 300
+    # The same policy in the one-source env has neither: it stays at its first find.
+    plain, _, _ = evaluate_multi(make_baseline(name), ts.subset([1]), estimator=CFG)
+    assert plain[0].found == 1 and plain[0].steps == 300

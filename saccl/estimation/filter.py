@@ -281,7 +281,50 @@ class ParticleFilter:
         self.log_w = np.full(n, -math.log(n))
         self.n_updates = 0
         self.n_resamples = 0
+        self.log_evidence = 0.0
+        """ln p(readings so far | one source), less each reading's ln(counts!): the running sum of the
+        log mean predicted likelihood (against ``log_evidence_none``, the evidence for another source)."""
+        self.log_evidence_none = 0.0
+        """The same under no source (known background only; 0 when the background is unknown)."""
         self._attenuating = site.boxes.shape[0] > 0
+        self._excluded = np.zeros((0, 2))
+        self._exclusion_m = 0.0
+
+    def exclude(self, xy: Sequence[float] | np.ndarray, radius_m: float) -> bool:
+        """Rule out a source within ``radius_m`` of each of the points ``xy`` ((2,) or (M, 2), m): where a
+        source was found, or where the robot went and found none. Later moves keep out of these discs (one
+        radius for all of them, the latest). False, with nothing changed, when no hypothesis would be left."""
+        pts = np.asarray(xy, dtype=float).reshape(-1, 2)
+        inside = self._inside(pts, float(radius_m))
+        if np.all(inside | ~np.isfinite(self.log_w)):
+            return False
+        self.log_w = np.where(inside, -np.inf, self.log_w)
+        kept = _logsumexp(
+            self.log_w
+        )  # ln P(no source in the discs | one source), the evidence of "none there"
+        self.log_evidence += kept
+        self.log_w -= kept
+        self._excluded = np.concatenate([self._excluded, pts])
+        self._exclusion_m = float(radius_m)
+        return True
+
+    def p_source(self, prior: float = 0.5) -> float | None:
+        """P(a source, beyond the known rates | the readings and exclusions so far), from the evidence of one
+        source against none under a prior ``prior``; None when the background is unknown."""
+        if self.site.background_cpm is None:
+            return None
+        log_odds = self.log_evidence - self.log_evidence_none + math.log(prior / (1.0 - prior))
+        return 1.0 / (1.0 + math.exp(min(-log_odds, 700.0)))
+
+    def _inside(self, pts: np.ndarray, radius_m: float, xy: np.ndarray | None = None) -> np.ndarray:
+        """(N,) whether each particle (or each row of ``xy``) lies within ``radius_m`` of one of ``pts``."""
+        xy = self.particles[:, :2] if xy is None else xy
+        inside = np.zeros(len(xy), dtype=bool)
+        for start in range(0, len(pts), 256):  # (N, 256) blocks
+            p = pts[start : start + 256]
+            d2 = (xy[:, None, 0] - p[None, :, 0]) ** 2 + (xy[:, None, 1] - p[None, :, 1]) ** 2
+            inside |= (d2 <= radius_m**2).any(axis=1)
+        return inside
 
     # -- model ---------------------------------------------------------------------------------------
     def geometry(self, detector_xy: Sequence[float], source_xy: np.ndarray | None = None) -> np.ndarray:
@@ -310,9 +353,12 @@ class ParticleFilter:
         return self.particles[idx, :2], self._intensity_grid[bins], np.exp(self.particles[idx, 2])
 
     # -- update --------------------------------------------------------------------------------------
-    def update(self, detector_xy: Sequence[float], counts: int, dwell_s: float | None = None) -> None:
+    def update(
+        self, detector_xy: Sequence[float], counts: int, dwell_s: float | None = None, offset_cpm: float = 0.0
+    ) -> None:
         """Absorb one reading: ``counts`` (an integer >= 0) over ``dwell_s`` (default the site's) at
-        ``detector_xy`` (m)."""
+        ``detector_xy`` (m). ``offset_cpm`` is a known rate there on top of the background (sources already
+        found, CPM)."""
         det = np.asarray(detector_xy, dtype=float).reshape(-1)
         if det.shape != (2,) or not np.all(np.isfinite(det)):
             raise ValueError(f"detector_xy must be 2 finite numbers (m), got {detector_xy!r}")
@@ -324,7 +370,7 @@ class ParticleFilter:
         dwell = self.site.dwell_s if dwell_s is None else float(dwell_s)
         # The (N, K) block in float32: twice as fast, and each row is renormalised every step.
         g = self.geometry(det).astype(np.float32)
-        background = np.exp(self.particles[:, 2:3]).astype(np.float32)
+        background = (np.exp(self.particles[:, 2:3]) + offset_cpm).astype(np.float32)
         lam = (self._intensity_grid_f32[None, :] * g[:, None] + background) * np.float32(dwell / 60.0)
         lam = np.maximum(lam, np.float32(1e-12))
         joint = self.log_p_intensity + (np.float32(c) * np.log(lam) - lam)  # lgamma(c + 1) is common: dropped
@@ -332,7 +378,12 @@ class ParticleFilter:
         marginal = top[:, 0] + np.log(np.exp(joint - top).sum(axis=1))
         self.log_p_intensity = joint - marginal[:, None]
         self.log_w = self.log_w + marginal.astype(np.float64)
-        self.log_w -= _logsumexp(self.log_w)
+        step_evidence = _logsumexp(self.log_w)  # log_w summed to 1 before: the predicted likelihood
+        self.log_evidence += step_evidence
+        self.log_w -= step_evidence
+        if self.site.background_cpm is not None:
+            lam0 = max((self.site.background_cpm + offset_cpm) * dwell / 60.0, 1e-12)
+            self.log_evidence_none += c * math.log(lam0) - lam0
         self.n_updates += 1
         if self.ess() < self.config.resample_ess * self.config.n_particles:
             self._resample()
@@ -359,7 +410,11 @@ class ParticleFilter:
         kernel = bandwidth**2 * cov + np.diag(floor**2)
         chol = np.linalg.cholesky(kernel + np.eye(d) * 1e-12)
         moved = self.particles[:, free] + self.rng.standard_normal((n, d)) @ chol.T
-        self.particles[:, free] = np.clip(moved, self._bounds[free, 0], self._bounds[free, 1])
+        moved = np.clip(moved, self._bounds[free, 0], self._bounds[free, 1])
+        if len(self._excluded):  # a move into an excluded disc is not made
+            inside = self._inside(self._excluded, self._exclusion_m, moved[:, :2])
+            moved[inside] = self.particles[inside][:, free]
+        self.particles[:, free] = moved
         self.log_w = np.full(n, -math.log(n))
         self.n_resamples += 1
 

@@ -37,7 +37,7 @@ import numpy as np
 from saccl.config import Finite, Ge, Gt, Le, NonNegativeFloat, PositiveFloat, check_fields
 from saccl.estimation.filter import SiteMap, SourceEstimate, check_priors, slab_chords
 
-__all__ = ["MultiSourceConfig", "MultiSourceEstimate", "estimate_sources"]
+__all__ = ["MultiSourceConfig", "MultiSourceEstimate", "estimate_sources", "fit_found_source", "gain"]
 
 _MAX_K = 4  # the relabelling tries every permutation of K sources: 4! = 24
 
@@ -191,6 +191,76 @@ def estimate_sources(
         background_cpm=background,
         n_readings=len(c),
     )
+
+
+# ---------------------------------------------------------------------------------------------- a found source
+def gain(
+    site: SiteMap,
+    sources_xy: Sequence[Sequence[float]] | np.ndarray,
+    detector_xy: Sequence[Sequence[float]] | np.ndarray,
+    r_min_m: float = 0.1,
+    r0_m: float = 1.0,
+) -> np.ndarray:
+    """(M, N) rate per unit intensity at each of N detector positions from each of M source positions (m):
+    ``(r0 / max(r, r_min))**2 * exp(-sum mu l)`` through the site's known obstacles, exact chords."""
+    src = np.asarray(sources_xy, dtype=float).reshape(-1, 2)
+    det = np.asarray(detector_xy, dtype=float).reshape(-1, 2)
+    d2 = (src[:, None, 0] - det[None, :, 0]) ** 2 + (src[:, None, 1] - det[None, :, 1]) ** 2
+    g = r0_m**2 / np.maximum(d2, r_min_m**2)
+    if site.boxes.shape[0] > 0:
+        for n, p in enumerate(det):
+            depth = slab_chords(site.boxes, src, p) * site.mu_per_m
+            g[:, n] *= np.exp(-np.where(depth > 0.0, depth, 0.0).sum(axis=1))
+    return g
+
+
+def fit_found_source(
+    site: SiteMap,
+    detector_xy_m: Sequence[Sequence[float]],
+    counts: Sequence[int],
+    found_at_xy: Sequence[float],
+    *,
+    background_cpm: float,
+    known: Sequence[tuple[Sequence[float], float]] = (),
+    search_radius_m: float = 0.6,
+    fit_radius_m: float = 3.0,
+    dwell_s: float | None = None,
+) -> tuple[tuple[float, float], float]:
+    """Where a source just found at ``found_at_xy`` (the robot's position then, within the success radius
+    of it) lies, and how bright it is: (position m, intensity CPM at 1 m).
+
+    The maximum of the likelihood (negative binomial, ``MultiSourceConfig.dispersion``) of the readings
+    within ``fit_radius_m`` of the find, on a grid of positions 5 cm apart within ``search_radius_m`` of it
+    and of intensities 6% apart over 1e2-1e6 CPM. The rate is ``background_cpm`` plus the ``known``
+    sources' (position m, intensity CPM) plus this one's; a source not yet found adds little near a find.
+    A searcher subtracts the result from its readings to look for the next source.
+    """
+    cfg = MultiSourceConfig()
+    det = np.asarray(detector_xy_m, dtype=float).reshape(-1, 2)
+    c = np.asarray(counts, dtype=float).reshape(-1)
+    at = np.asarray(found_at_xy, dtype=float).reshape(2)
+    near = np.hypot(det[:, 0] - at[0], det[:, 1] - at[1]) <= fit_radius_m
+    if not near.any():
+        near = np.hypot(det[:, 0] - at[0], det[:, 1] - at[1]) <= np.min(np.hypot(*(det - at).T))
+    det, c = det[near], c[near]
+    tau = (site.dwell_s if dwell_s is None else float(dwell_s)) / 60.0
+    step = 0.05
+    k = int(math.ceil(search_radius_m / step))
+    offsets = np.stack(np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij"), -1).reshape(
+        -1, 2
+    )
+    offsets = offsets[np.hypot(offsets[:, 0], offsets[:, 1]) * step <= search_radius_m] * step
+    cand = at + offsets
+    base = np.full(len(c), max(float(background_cpm), 0.0))
+    for xy, intensity in known:
+        base += float(intensity) * gain(site, [xy], det, cfg.r_min_m, cfg.r0_m)[0]
+    g = gain(site, cand, det, cfg.r_min_m, cfg.r0_m)  # (M, N)
+    levels = np.exp(np.linspace(math.log(1e2), math.log(1e6), 161))
+    lam = np.maximum((base[None, None, :] + levels[None, :, None] * g[:, None, :]) * tau, 1e-12)
+    r = 1.0 / cfg.dispersion
+    ll = (c * np.log(lam) - (c + r) * np.log(r + lam)).sum(axis=2)  # (M, levels)
+    m, j = np.unravel_index(int(np.argmax(ll)), ll.shape)
+    return (float(cand[m, 0]), float(cand[m, 1])), float(levels[j])
 
 
 # ---------------------------------------------------------------------------------------------- K = 0

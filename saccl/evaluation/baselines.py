@@ -20,6 +20,12 @@ no access to the case, the source or the obstacle list.
   the signal is lost. Obstacles are avoided with the range readings: when the wanted direction is blocked
   it takes the nearest free ray direction, keeping to one side (a simple wall follower).
 
+  **Several sources** (an observation with ``found``, docs/multisource.md): at each find it fits the found
+  source's position and intensity to the readings around it (``fit_found_source``), takes that source's
+  field for part of the background from then on (its readings minus the field, the field's 25% model
+  error in the noise of the thresholds), and resumes the sweep. With a declaration (``EnvConfig.declare``)
+  it declares the search complete when the sweep has covered the arena once.
+
 Units: metres, radians, CPM.
 """
 
@@ -37,12 +43,15 @@ import numpy as np
 from saccl.config import ConfigError, Ge, Gt, Le, check_fields
 from saccl.estimation.background import background_cpm, reading_sigma_cpm
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
+from saccl.estimation.multisource import fit_found_source, gain
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
 from saccl.sim.drive import wrap_angle
 from saccl.task.env import EnvConfig, ObservationConfig, SpeedConfig
+from saccl.task.scenario import MAX_SOURCES
 
 __all__ = [
     "BASELINES",
+    "SEVERAL_SOURCES_ENV",
     "GradientConfig",
     "GradientPolicy",
     "PFGreedyPolicy",
@@ -59,6 +68,12 @@ _BACKGROUND_QUANTILE = 0.25
 # mean at the background rate B; back to the sweep below B + _LOSE_SIGMA of the lose_window's.
 _DETECT_SIGMA = 3.0
 _LOSE_SIGMA = 1.0
+# The field of a found source, fitted to the readings near it, is this far off (relative standard deviation):
+# its position is known to a few cm at best, and 1/r^2 is steep near it.
+_FOUND_MODEL_ERROR = 0.25
+_FOUND_FIT_RADIUS_M = 3.0  # the readings this near a find fit it, and it is refitted until the robot leaves
+_FOUND_EXCLUSION_M = 0.5  # no source left unfound this near a visited position: the env's success radius
+_COMPLETE_P = 0.01  # the pf_* declare the search complete when another source is this unlikely
 
 
 # ---------------------------------------------------------------------------------------------- observation
@@ -72,6 +87,8 @@ class Decoded:
     yaw_rad: float
     ranges_m: np.ndarray
     """Range readings, m, ray k at world angle ``yaw + 2 pi k / n``."""
+    found: int = 0
+    """Sources found so far (the ``found`` entry; 0 without it)."""
 
 
 class ObservationDecoder:
@@ -108,6 +125,7 @@ class ObservationDecoder:
             y_m=(y + 1.0) * h / 2.0,
             yaw_rad=math.atan2(sin_yaw, cos_yaw),
             ranges_m=o[at["ranges"]] * self.cfg.range_max_m,
+            found=int(round(float(o[at["found"]][0]) * MAX_SOURCES)) if self.cfg.found else 0,
         )
 
 
@@ -121,15 +139,18 @@ class RandomPolicy:
 
     name = "random"
 
-    def __init__(self, seed: int = 0) -> None:
+    def __init__(self, seed: int = 0, declare: bool = False) -> None:
         self._base_seed = int(seed)
         self._rng = np.random.default_rng(self._base_seed)
+        self.declare = bool(declare)
+        """Act with the third component of ``EnvConfig.declare`` (never declaring)."""
 
     def reset(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(self._base_seed if seed is None else [int(seed), 0x5A])
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        return _unit(float(self._rng.uniform(-math.pi, math.pi)))
+        direction = _unit(float(self._rng.uniform(-math.pi, math.pi)))
+        return np.append(direction, -1.0) if self.declare else direction
 
 
 # ---------------------------------------------------------------------------------------------- gradient
@@ -227,8 +248,19 @@ class _GradientState:
     side: int = 0
     step: int = 0
     unstuck_at: int = 0
-    sweep_cpm: list[float] = field(default_factory=list)
-    """Readings taken while sweeping (the background estimate's sample)."""
+    sweep_steps: list[int] = field(default_factory=list)
+    """Indices of the readings taken while sweeping (the background estimate's sample)."""
+    found_fields: list[float] = field(default_factory=list)
+    """The fitted field of the sources found so far at each reading's position, CPM."""
+    found_sources: list[tuple[tuple[float, float], float]] = field(default_factory=list)
+    """Each found source's fitted (position m, intensity CPM at 1 m)."""
+    found_at: list[tuple[float, float]] = field(default_factory=list)
+    """Where the robot was at each find, m (the source lies within the success radius of it)."""
+    refitting: list[bool] = field(default_factory=list)
+    """Per find: the robot has stayed within ``_FOUND_FIT_RADIUS_M`` of it since, so it is refitted."""
+    complete: bool = False
+    """The search is complete: ``gradient``'s sweep has covered the arena once, or the ``pf_*`` posterior
+    holds another source unlikely (with a declaration, the policy declares it)."""
 
 
 class GradientPolicy:
@@ -244,17 +276,23 @@ class GradientPolicy:
         config: GradientConfig | None = None,
         obs_config: ObservationConfig | None = None,
         arena_m: Sequence[float] = (20.0, 20.0),
+        declare: bool = False,
     ) -> None:
         self.config = config or GradientConfig()
         self.decode = ObservationDecoder(obs_config, arena_m)
+        self.declare = bool(declare)
+        """Act with the third component of ``EnvConfig.declare``."""
         self.state = _GradientState()
         self.site_background_cpm: float | None = None
         """The site map's background, CPM (``set_site``); None = not given."""
+        self.site: SiteMap | None = None
 
     def set_site(self, site: SiteMap) -> None:
-        """The map of the next episodes: ``gradient`` uses its arena and its surveyed background."""
+        """The map of the next episodes: ``gradient`` uses its arena, its surveyed background and, with
+        several sources, its known obstacles (the found sources' fields)."""
         self.site_background_cpm = site.background_cpm
         self.decode.arena_m = site.arena_m
+        self.site = site
 
     def reset(self, seed: int | None) -> None:
         self.state = _GradientState()
@@ -293,6 +331,7 @@ class GradientPolicy:
             s.waypoints.pop(0)
             s.waypoint_steps = 0
         if not s.waypoints:  # swept everything: start again from here
+            s.complete = True
             s.waypoints = self._plan_sweep(x, y)
         wx, wy = s.waypoints[0]
         s.waypoint_steps += 1
@@ -305,7 +344,7 @@ class GradientPolicy:
             return None
         px = np.asarray(s.xs[-n:])
         py = np.asarray(s.ys[-n:])
-        z = np.log(np.asarray(s.cpm[-n:]) + c.smoothing_cpm)
+        z = np.log(np.maximum(self._residuals(n), 0.0) + c.smoothing_cpm)
         if c.fit_radius_m is not None:  # a local fit: the field is far from planar near the source
             near = np.hypot(px - px[-1], py - py[-1]) <= c.fit_radius_m
             if near.sum() >= 3:
@@ -392,7 +431,9 @@ class GradientPolicy:
             return self.site_background_cpm
         # The sweep's readings once there are enough; before that (a climb started early) all of them, so
         # that a climb on background noise still ends when the estimate matures.
-        readings = s.sweep_cpm if len(s.sweep_cpm) >= c.fit_window else s.cpm
+        readings = self._residuals(len(s.cpm))
+        if len(s.sweep_steps) >= c.fit_window:
+            readings = readings[s.sweep_steps]
         b = background_cpm(readings, c.dwell_s, _BACKGROUND_QUANTILE)
         q = _BACKGROUND_QUANTILE
         z = NormalDist().inv_cdf(q)
@@ -400,30 +441,95 @@ class GradientPolicy:
         return max(0.0, b - se * reading_sigma_cpm(b, c.dwell_s))
 
     def thresholds_cpm(self) -> tuple[float, float]:
-        """(detect, lose) thresholds on the mean reading, CPM: the configured ones, raised to the background
-        estimate plus 3 / 1 standard deviations of the window's mean. At the
-        paper's 20 CPM the configured 180 / 60 CPM are the larger, so nothing changes there."""
+        """(detect, lose) thresholds on the mean reading (less the found sources' fields), CPM: the
+        configured ones, raised to the background estimate plus 3 / 1 standard deviations of the window's
+        mean (with the found fields' noise and model error). At the paper's 20 CPM, with nothing found, the
+        configured 180 / 60 CPM are the larger, so nothing changes there."""
         c = self.config
         if not c.adapt_to_background:
             return c.detect_cpm, c.lose_cpm
         b = self.background_cpm()
-        detect = b + _DETECT_SIGMA * reading_sigma_cpm(b, c.dwell_s, c.detect_window)
-        lose = b + _LOSE_SIGMA * reading_sigma_cpm(b, c.dwell_s, c.lose_window)
+        detect = b + _DETECT_SIGMA * self._window_sigma_cpm(b, c.detect_window)
+        lose = b + _LOSE_SIGMA * self._window_sigma_cpm(b, c.lose_window)
         return max(c.detect_cpm, detect), max(c.lose_cpm, lose)
 
+    def _window_sigma_cpm(self, background: float, n: int) -> float:
+        """Standard deviation of the mean of the last ``n`` residual readings, CPM."""
+        found = np.asarray(self.state.found_fields[-n:])
+        if not found.size or not found.any():
+            return reading_sigma_cpm(background, self.config.dwell_s, n)
+        noise = reading_sigma_cpm(background + float(found.mean()), self.config.dwell_s, n)
+        return math.hypot(noise, _FOUND_MODEL_ERROR * float(found.mean()))
+
+    def _residuals(self, n: int) -> np.ndarray:
+        """The last ``n`` readings less the found sources' fields at their positions, CPM."""
+        s = self.state
+        r = np.asarray(s.cpm[-n:] if n else [], dtype=float)
+        return r - np.asarray(s.found_fields[-n:]) if s.found_sources and n else r
+
     def _overdispersed(self) -> bool:
-        """Whether the last ``dispersion_window`` readings spread more than Poisson noise allows (chi-square
-        with n - 1 degrees of freedom at ``dispersion_p``)."""
+        """Whether the last ``dispersion_window`` residual readings spread more than Poisson noise (and the
+        found fields' model error) allows (chi-square with n - 1 degrees of freedom at ``dispersion_p``)."""
         c = self.config
         n = c.dispersion_window
         if not c.adapt_to_background or n < 3 or len(self.state.cpm) < n:
             return False
-        r = np.asarray(self.state.cpm[-n:])
-        mean = float(r.mean())
+        r = self._residuals(n)
+        mean = float(np.mean(self.state.cpm[-n:]))
         if mean <= 0.0:
             return False
-        chi2 = float(((r - mean) ** 2).sum()) / (mean * 60.0 / c.dwell_s)
+        variance = mean * 60.0 / c.dwell_s
+        if self.state.found_sources:
+            variance = variance + (_FOUND_MODEL_ERROR * np.asarray(self.state.found_fields[-n:])) ** 2
+        chi2 = float(((r - r.mean()) ** 2 / variance).sum())
         return chi2 > _chi2_quantile(c.dispersion_p, n - 1)
+
+    # ------------------------------------------------------------------ several sources
+    def _update_found(self, d: Decoded) -> bool:
+        """Fit each new find at the robot's position, and refit the finds the robot has stayed near since
+        (the readings on its way out tell more; once it has left, a fit is kept: readings on the way to a
+        source not yet found would be taken for the found one's). Then recompute the found sources' field at
+        every reading's position. After a find, back to the sweep. True when a fit changed."""
+        s = self.state
+        if self.site is None:
+            raise RuntimeError(f"{self.name} with several sources needs the site map: call set_site first")
+        new = d.found - len(s.found_sources)
+        s.found_sources.extend([((d.x_m, d.y_m), 0.0)] * new)
+        s.found_at.extend([(d.x_m, d.y_m)] * new)
+        s.refitting.extend([True] * new)
+        for k, (x, y) in enumerate(s.found_at):
+            s.refitting[k] = s.refitting[k] and math.hypot(x - d.x_m, y - d.y_m) <= _FOUND_FIT_RADIUS_M
+        near = [k for k, on in enumerate(s.refitting) if on]
+        if not near:
+            return False
+        xy = np.stack([s.xs, s.ys], axis=1)
+        counts = np.round(np.asarray(s.cpm) * self.site.dwell_s / 60.0)
+        background = self.background_cpm()
+        before = list(s.found_sources)
+        # The newest first (the others' fits do not know it yet); near two finds, twice round.
+        order = sorted(near, reverse=True)
+        for k in order * (2 if len(order) > 1 else 1):
+            others = [f for j, f in enumerate(s.found_sources) if j != k and f[1] > 0.0]
+            s.found_sources[k] = fit_found_source(
+                self.site,
+                xy,
+                counts,
+                s.found_at[k],
+                background_cpm=background,
+                known=others,
+                fit_radius_m=_FOUND_FIT_RADIUS_M,
+            )
+        fields = sum(i * gain(self.site, [p], xy)[0] for p, i in s.found_sources)
+        s.found_fields = [float(v) for v in fields]
+        if new:
+            s.climbing = False
+        return s.found_sources != before
+
+    def _action(self, heading: float) -> np.ndarray:
+        """The unit direction, and with a declaration its third component."""
+        if not self.declare:
+            return _unit(heading)
+        return np.array([math.cos(heading), math.sin(heading), 1.0 if self.state.complete else -1.0])
 
     # ------------------------------------------------------------------ act
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -432,16 +538,20 @@ class GradientPolicy:
         s.xs.append(d.x_m)
         s.ys.append(d.y_m)
         s.cpm.append(d.reading_cpm)
+        field_cpm = sum(i * gain(self.site, [xy], [(d.x_m, d.y_m)])[0, 0] for xy, i in s.found_sources)
+        s.found_fields.append(float(field_cpm))
         if not s.climbing:
-            s.sweep_cpm.append(d.reading_cpm)
+            s.sweep_steps.append(len(s.cpm) - 1)
         s.step += 1
+        if d.found > len(s.found_sources) or any(s.refitting):
+            self._update_found(d)
         detect_cpm, lose_cpm = self.thresholds_cpm()
-        recent = float(np.mean(s.cpm[-c.detect_window :]))
+        recent = float(np.mean(self._residuals(c.detect_window)))
         if not s.climbing and (recent >= detect_cpm or self._overdispersed()):
             s.climbing = True
             s.climb_start = max(0, len(s.cpm) - c.detect_window)
         elif s.climbing and len(s.cpm) - s.climb_start >= c.lose_window:
-            if float(np.mean(s.cpm[-c.lose_window :])) < lose_cpm:
+            if float(np.mean(self._residuals(c.lose_window))) < lose_cpm:
                 s.climbing = False  # resume the sweep where it was left
 
         if self._stuck() and not s.climbing and s.waypoints:
@@ -459,7 +569,7 @@ class GradientPolicy:
             wanted = self._sweep_direction(d.x_m, d.y_m)
         heading = self._avoid(wrap_angle(wanted), d)
         s.heading = wrap_angle(heading)
-        return _unit(s.heading)
+        return self._action(s.heading)
 
 
 # ---------------------------------------------------------------------------------------------- particle filter
@@ -479,8 +589,9 @@ class PFGreedyPolicy(GradientPolicy):
         arena_m: Sequence[float] = (20.0, 20.0),
         speed: SpeedConfig | None = None,
         seed: int = 0,
+        declare: bool = False,
     ) -> None:
-        super().__init__(obs_config=obs_config, arena_m=arena_m)
+        super().__init__(obs_config=obs_config, arena_m=arena_m, declare=declare)
         self.estimator_config = estimator or EstimatorConfig()
         self.speed = speed or SpeedConfig()
         self._base_seed = int(seed)
@@ -502,12 +613,50 @@ class PFGreedyPolicy(GradientPolicy):
 
     def _absorb(self, d: Decoded) -> None:
         counts = round(d.reading_cpm * self.site.dwell_s / 60.0)  # the reading is counts * 60 / dwell
-        self.filter.update((d.x_m, d.y_m), counts)
         s = self.state
         s.xs.append(d.x_m)
         s.ys.append(d.y_m)
         s.step += 1
         self._stuck()
+        if not (self.decode.cfg.found or self.declare):  # one source: the filter as it always was
+            self.filter.update((d.x_m, d.y_m), counts)
+            return
+        s.cpm.append(d.reading_cpm)
+        s.found_fields.append(
+            sum(i * float(gain(self.site, [xy], [(d.x_m, d.y_m)])[0, 0]) for xy, i in s.found_sources)
+        )
+        if (d.found > len(s.found_sources) or any(s.refitting)) and self._update_found(d):
+            self._restart_filter()  # a find or a refit: the filter starts again, for the rest
+        else:
+            if not self._dominated(s.found_fields[-1]):
+                self.filter.update((d.x_m, d.y_m), counts, offset_cpm=s.found_fields[-1])
+            # No source is left unfound within the success radius of where the robot is.
+            if not self.filter.exclude((d.x_m, d.y_m), _FOUND_EXCLUSION_M):
+                self._restart_filter()  # it held every hypothesis: start again from the prior
+        self._check_complete()
+
+    def _check_complete(self) -> None:
+        """Complete when another source has become unlikely (never with an unknown background)."""
+        p = self.filter.p_source()
+        self.state.complete = p is not None and p < _COMPLETE_P
+
+    def _dominated(self, field_cpm: float) -> bool:
+        """Whether the found sources' model error swamps a reading there (twice its Poisson noise): such a
+        reading says little of any other source, and is left out of the filter."""
+        noise = reading_sigma_cpm(self.background_cpm() + field_cpm, self.site.dwell_s)
+        return _FOUND_MODEL_ERROR * field_cpm > 2.0 * noise
+
+    def _restart_filter(self) -> None:
+        """A filter for the next source: none near a find, the found sources' field added to each reading's
+        rate, every reading so far absorbed again (those the found sources swamp left out)."""
+        s = self.state
+        f = ParticleFilter(self.site, self.estimator_config, self.filter.rng)
+        f.exclude(np.stack([s.xs, s.ys], axis=1), _FOUND_EXCLUSION_M)  # every find and every visit
+        dwell = self.site.dwell_s
+        for x, y, cpm, field_cpm in zip(s.xs, s.ys, s.cpm, s.found_fields, strict=True):
+            if not self._dominated(field_cpm):
+                f.update((x, y), round(cpm * dwell / 60.0), offset_cpm=field_cpm)
+        self.filter = f
 
     def _toward_mean(self, d: Decoded) -> float:
         """Along the first leg of the shortest path to the posterior mean around the known obstacles."""
@@ -523,7 +672,7 @@ class PFGreedyPolicy(GradientPolicy):
         self._absorb(d)
         heading = self._avoid(wrap_angle(self._wanted(d)), d)
         self.state.heading = wrap_angle(heading)
-        return _unit(self.state.heading)
+        return self._action(self.state.heading)
 
 
 class PFInfotaxisPolicy(PFGreedyPolicy):
@@ -598,6 +747,10 @@ class PFInfotaxisPolicy(PFGreedyPolicy):
 # ---------------------------------------------------------------------------------------------- registry
 BASELINES = ("random", "gradient", "gradient_online", "pf_greedy", "pf_infotaxis")
 
+SEVERAL_SOURCES_ENV = EnvConfig(declare=True, observation=ObservationConfig(found=True))
+"""The env the baselines search for several sources in: they see how many are found and may declare the
+search complete (``gradient`` does when its sweep has covered the arena; the ``pf_*`` never do)."""
+
 
 def make_baseline(
     name: str,
@@ -611,13 +764,18 @@ def make_baseline(
     env_config = env_config or EnvConfig()
     obs_cfg = env_config.observation
     if name == "random":
-        return RandomPolicy(seed)
+        return RandomPolicy(seed, declare=env_config.declare)
+    declare = env_config.declare
     if name in ("gradient", "gradient_online"):
         background = "site" if name == "gradient" else "estimate"
-        return GradientPolicy(GradientConfig(background=background), obs_config=obs_cfg, arena_m=arena_m)
+        config = GradientConfig(background=background)
+        return GradientPolicy(config, obs_config=obs_cfg, arena_m=arena_m, declare=declare)
     if name in ("pf_greedy", "pf_infotaxis"):
         cls = PFGreedyPolicy if name == "pf_greedy" else PFInfotaxisPolicy
-        return cls(obs_cfg.estimator, obs_config=obs_cfg, arena_m=arena_m, speed=env_config.speed, seed=seed)
+        speed = env_config.speed
+        return cls(
+            obs_cfg.estimator, obs_config=obs_cfg, arena_m=arena_m, speed=speed, seed=seed, declare=declare
+        )
     raise ConfigError(f"unknown baseline {name!r}; valid: {', '.join(BASELINES)}")
 
 

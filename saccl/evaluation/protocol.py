@@ -83,9 +83,12 @@ class LoadedPolicy:
 
 
 def load_policy(
-    name_or_path: str | Path, *, seed: int = 0, arena_m: Sequence[float] = (20.0, 20.0)
+    name_or_path: str | Path, *, seed: int = 0, arena_m: Sequence[float] = (20.0, 20.0), several: bool = False
 ) -> LoadedPolicy:
     """A baseline by name (``random``, ``gradient``) or a trained agent from a run dir / checkpoint.
+
+    With ``several`` a baseline runs in ``baselines.SEVERAL_SOURCES_ENV`` (it sees the finds and may
+    declare the search complete); a trained agent always in its own env.
 
     Trained agents are read from a run directory's ``policy.pt`` (``saccl.evaluation.policy_file``), which
     brings the config saved with it; its ``env`` section becomes the evaluation's env config (observation
@@ -98,9 +101,9 @@ def load_policy(
 
     text = str(name_or_path)
     if text in baselines.BASELINES and not Path(text).exists():
-        return LoadedPolicy(
-            baselines.make_baseline(text, seed=seed, arena_m=arena_m), text, None, f"baseline:{text}"
-        )
+        env = baselines.SEVERAL_SOURCES_ENV if several else None
+        policy = baselines.make_baseline(text, seed=seed, env_config=env, arena_m=arena_m)
+        return LoadedPolicy(policy, text, env, f"baseline:{text}")
     from saccl.paths import shipped_names, shipped_policy
 
     path, label = Path(name_or_path), None

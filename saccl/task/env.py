@@ -106,6 +106,7 @@ class RadSearchEnv(gym.Env):
     | next 1 | log-intensity estimate (``belief``) | [0, 1] | position in the log-uniform prior range |
     | next 1 | posterior mass within 1 m of the mean (``belief``) | [0, 1] | probability |
     | next S | posterior mass by direction, within 6 m (``sectors``, S of them; 0 by default) | [0, 1] | p / (p + q) |
+    | last 1 | sources found so far (``found``; off by default) | [0, 1] | n / ``MAX_SOURCES`` (8) |
 
     R = ``n_ranges`` (default 8), K = ``history_steps`` (default 3, the paper's selective history).
 
@@ -137,7 +138,7 @@ class RadSearchEnv(gym.Env):
 
     **Version history**: v0, the first release; ``frame="metric"`` added 2026-12-20 (the default
     ``arena`` frame is unchanged); ``sectors`` added 2026-12-20 (off by default); several sources per case
-    added 2026-12-21 (one-source cases unchanged).
+    added 2026-12-21 (one-source cases unchanged); ``found`` added 2026-12-21 (off by default).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -398,7 +399,7 @@ class RadSearchEnv(gym.Env):
             dirs = np.stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)], axis=1)
             ranges = w.ranges(dirs, cfg.range_max_m)
             self._ranges_m = ranges
-        return self.observer.observe(self._reading_cpm, pose, ranges, w.arena_size_m)
+        return self.observer.observe(self._reading_cpm, pose, ranges, w.arena_size_m, sum(self._found))
 
     def _zero_terms(self) -> dict[str, float]:
         terms = _zero_terms()

@@ -18,6 +18,7 @@ import numpy as np
 from saccl.config import ConfigError, Finite, Ge, Gt, check_fields
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap, SourceEstimate
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
+from saccl.task.scenario import MAX_SOURCES
 
 __all__ = [
     "BELIEF_SIZE",
@@ -71,6 +72,9 @@ class ObservationConfig:
     (its area inside the arena over the arena's): 0 where the readings have ruled the area out, 0.5 where
     nothing is known yet, towards 1 where the source is likely, 0 for a sector wholly outside the arena.
     So the policy sees which directions are still unexplored. 0: off, as in every earlier policy."""
+    found: bool = False
+    """Append the number of sources found so far (several sources, docs/multisource.md): 1 entry,
+    n / ``MAX_SOURCES``. Off in every earlier policy."""
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -78,17 +82,17 @@ class ObservationConfig:
             raise ConfigError(f"needs belief: true, got {self.sectors} with the belief off", "sectors")
 
     def size(self) -> int:
-        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief + sectors, less
-        the 2 position entries in the ``metric`` frame."""
+        """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief + sectors +
+        found, less the 2 position entries in the ``metric`` frame."""
         position = 2 if self.frame == "arena" else 0
         belief = BELIEF_SIZE * int(self.belief) + self.sectors
-        return 3 + position + self.n_ranges + 3 * self.history_steps + belief
+        return 3 + position + self.n_ranges + 3 * self.history_steps + belief + int(self.found)
 
     def layout(self) -> dict[str, slice]:
         """Where the parts of the observation vector lie: ``reading``, ``heading`` (cos, sin), ``position``
         (x, y; ``arena`` frame only), ``ranges``, ``history_readings``, ``history_actions`` (newest first,
-        (x, y) each) from the front, then ``belief`` and ``sectors`` at the end (empty slices for parts that
-        are off)."""
+        (x, y) each) from the front, then ``belief``, ``sectors`` and ``found`` at the end (empty slices for
+        parts that are off)."""
         lengths = {
             "reading": 1,
             "heading": 2,
@@ -101,7 +105,8 @@ class ObservationConfig:
         for name, n in lengths.items():
             out[name] = slice(start, start + n)
             start += n
-        end = self.size()
+        end = self.size() - int(self.found)
+        out["found"] = slice(end, self.size())
         out["sectors"] = slice(end - self.sectors, end)
         out["belief"] = slice(end - self.sectors - BELIEF_SIZE * int(self.belief), end - self.sectors)
         return out
@@ -116,7 +121,7 @@ class ObservationConfig:
             else ([], [])
         )
         pose = 4 if self.frame == "arena" else 2  # heading (cos, sin), then x, y in the arena frame
-        n = self.sectors
+        n = self.sectors + int(self.found)
         low = np.concatenate(
             [[0.0], -np.ones(pose), np.zeros(r), np.zeros(k), -np.ones(2 * k), b_low, np.zeros(n)]
         )
@@ -184,10 +189,11 @@ class Observer:
         pose: tuple[float, float, float],
         ranges_m: np.ndarray | None,
         arena_m: tuple[float, float],
+        found: int = 0,
     ) -> np.ndarray:
         """The vector (float32): the reading (CPM), the pose (x m, y m, yaw rad) in the arena frame, the
-        ``n_ranges`` range readings (m, capped at ``range_max_m``, ahead first, counter-clockwise) and the
-        arena's (W, H) in m."""
+        ``n_ranges`` range readings (m, capped at ``range_max_m``, ahead first, counter-clockwise), the
+        arena's (W, H) in m and the number of sources found so far (the ``found`` entry)."""
         x, y, yaw = pose
         cfg = self.config
         width, height = arena_m
@@ -204,6 +210,8 @@ class Observer:
             parts.append(self._belief(x, y, max(width, height) if cfg.frame == "arena" else None))
         if cfg.sectors:
             parts.append(self._sectors(x, y))
+        if cfg.found:
+            parts.append([found / MAX_SOURCES])
         obs = np.concatenate(parts)
         # Clip only guards the declared bounds (e.g. a robot pushed onto a wall edge); values are already scaled.
         return np.clip(obs, self.low, self.high).astype(np.float32)

@@ -225,3 +225,28 @@ def test_the_baselines_search_on_after_a_find_and_declare_when_done(name):
     # The same policy in the one-source env has neither: it stays at its first find.
     plain, _, _ = evaluate_multi(make_baseline(name), ts.subset([1]), estimator=CFG)
     assert plain[0].found == 1 and plain[0].steps == 300
+
+
+def test_the_next_source_is_sought_on_the_rest_of_the_readings():
+    from saccl.estimation.sequential import NextSource
+
+    sources = [((6.0, 6.0), 8000.0), ((14.0, 14.0), 6000.0)]
+    pts, counts = survey(sources, seed=2, rows=(6, 10, 14))  # the first row passes over the first source
+    search = NextSource(FREE, rng=np.random.default_rng(0))
+    found = 0
+    for p, c in zip(pts, counts, strict=True):
+        found = max(found, sum(math.dist(p, s) <= 0.5 for s, _ in sources[:1]))  # only the first is found
+        search.absorb(p, c * 60.0, found)
+    (fit_xy, fit_i), = search.found.sources
+    assert math.dist(fit_xy, sources[0][0]) < 0.3 and abs(math.log(fit_i / 8000.0)) < 0.3
+    est = search.filter.estimate()
+    assert math.dist(est.mean_xy, sources[1][0]) < 1.0  # the filter is on the other one, not the found one
+    assert search.p_source() > 0.999 and search.n_restarts >= 1
+    # With only the found one there, nothing is left to explain: another source becomes unlikely.
+    pts, counts = survey(sources[:1], seed=2)
+    alone = NextSource(FREE, rng=np.random.default_rng(0))
+    found = 0
+    for p, c in zip(pts, counts, strict=True):
+        found = max(found, int(math.dist(p, sources[0][0]) <= 0.5))
+        alone.absorb(p, c * 60.0, found)
+    assert found == 1 and alone.p_source() < 0.05

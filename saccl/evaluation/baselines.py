@@ -43,8 +43,8 @@ import numpy as np
 from saccl.config import ConfigError, Ge, Gt, Le, check_fields
 from saccl.estimation.background import background_cpm, reading_sigma_cpm
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
-from saccl.estimation.multisource import fit_found_source, gain
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
+from saccl.estimation.sequential import FOUND_MODEL_ERROR, FoundSources, NextSource
 from saccl.sim.drive import wrap_angle
 from saccl.task.env import EnvConfig, ObservationConfig, SpeedConfig
 from saccl.task.scenario import MAX_SOURCES
@@ -68,11 +68,6 @@ _BACKGROUND_QUANTILE = 0.25
 # mean at the background rate B; back to the sweep below B + _LOSE_SIGMA of the lose_window's.
 _DETECT_SIGMA = 3.0
 _LOSE_SIGMA = 1.0
-# The field of a found source, fitted to the readings near it, is this far off (relative standard deviation):
-# its position is known to a few cm at best, and 1/r^2 is steep near it.
-_FOUND_MODEL_ERROR = 0.25
-_FOUND_FIT_RADIUS_M = 3.0  # the readings this near a find fit it, and it is refitted until the robot leaves
-_FOUND_EXCLUSION_M = 0.5  # no source left unfound this near a visited position: the env's success radius
 _COMPLETE_P = 0.01  # the pf_* declare the search complete when another source is this unlikely
 
 
@@ -250,14 +245,8 @@ class _GradientState:
     unstuck_at: int = 0
     sweep_steps: list[int] = field(default_factory=list)
     """Indices of the readings taken while sweeping (the background estimate's sample)."""
-    found_fields: list[float] = field(default_factory=list)
-    """The fitted field of the sources found so far at each reading's position, CPM."""
-    found_sources: list[tuple[tuple[float, float], float]] = field(default_factory=list)
-    """Each found source's fitted (position m, intensity CPM at 1 m)."""
-    found_at: list[tuple[float, float]] = field(default_factory=list)
-    """Where the robot was at each find, m (the source lies within the success radius of it)."""
-    refitting: list[bool] = field(default_factory=list)
-    """Per find: the robot has stayed within ``_FOUND_FIT_RADIUS_M`` of it since, so it is refitted."""
+    found: FoundSources | None = None
+    """The sources found so far and their field (an observation with ``found`` only)."""
     complete: bool = False
     """The search is complete: ``gradient``'s sweep has covered the arena once, or the ``pf_*`` posterior
     holds another source unlikely (with a declaration, the policy declares it)."""
@@ -455,17 +444,25 @@ class GradientPolicy:
 
     def _window_sigma_cpm(self, background: float, n: int) -> float:
         """Standard deviation of the mean of the last ``n`` residual readings, CPM."""
-        found = np.asarray(self.state.found_fields[-n:])
-        if not found.size or not found.any():
+        found = self._found_fields(n)
+        if not found.any():
             return reading_sigma_cpm(background, self.config.dwell_s, n)
         noise = reading_sigma_cpm(background + float(found.mean()), self.config.dwell_s, n)
-        return math.hypot(noise, _FOUND_MODEL_ERROR * float(found.mean()))
+        return math.hypot(noise, FOUND_MODEL_ERROR * float(found.mean()))
+
+    def _found_fields(self, n: int) -> np.ndarray:
+        """The found sources' field at the last ``n`` readings, CPM (zeros before any find)."""
+        found = self.state.found
+        return (
+            np.asarray(found.fields_cpm[-n:])
+            if found is not None and n
+            else np.zeros(min(n, len(self.state.cpm)))
+        )
 
     def _residuals(self, n: int) -> np.ndarray:
         """The last ``n`` readings less the found sources' fields at their positions, CPM."""
-        s = self.state
-        r = np.asarray(s.cpm[-n:] if n else [], dtype=float)
-        return r - np.asarray(s.found_fields[-n:]) if s.found_sources and n else r
+        r = np.asarray(self.state.cpm[-n:] if n else [], dtype=float)
+        return r - self._found_fields(n)
 
     def _overdispersed(self) -> bool:
         """Whether the last ``dispersion_window`` residual readings spread more than Poisson noise (and the
@@ -478,52 +475,24 @@ class GradientPolicy:
         mean = float(np.mean(self.state.cpm[-n:]))
         if mean <= 0.0:
             return False
-        variance = mean * 60.0 / c.dwell_s
-        if self.state.found_sources:
-            variance = variance + (_FOUND_MODEL_ERROR * np.asarray(self.state.found_fields[-n:])) ** 2
+        variance = mean * 60.0 / c.dwell_s + (FOUND_MODEL_ERROR * self._found_fields(n)) ** 2
         chi2 = float(((r - r.mean()) ** 2 / variance).sum())
         return chi2 > _chi2_quantile(c.dispersion_p, n - 1)
 
     # ------------------------------------------------------------------ several sources
-    def _update_found(self, d: Decoded) -> bool:
-        """Fit each new find at the robot's position, and refit the finds the robot has stayed near since
-        (the readings on its way out tell more; once it has left, a fit is kept: readings on the way to a
-        source not yet found would be taken for the found one's). Then recompute the found sources' field at
-        every reading's position. After a find, back to the sweep. True when a fit changed."""
+    def _track_finds(self, d: Decoded) -> None:
+        """With the ``found`` entry: the reading into the found sources' record, each new find fitted (and
+        refitted while the robot stays near it); after a find, back to the sweep."""
         s = self.state
         if self.site is None:
             raise RuntimeError(f"{self.name} with several sources needs the site map: call set_site first")
-        new = d.found - len(s.found_sources)
-        s.found_sources.extend([((d.x_m, d.y_m), 0.0)] * new)
-        s.found_at.extend([(d.x_m, d.y_m)] * new)
-        s.refitting.extend([True] * new)
-        for k, (x, y) in enumerate(s.found_at):
-            s.refitting[k] = s.refitting[k] and math.hypot(x - d.x_m, y - d.y_m) <= _FOUND_FIT_RADIUS_M
-        near = [k for k, on in enumerate(s.refitting) if on]
-        if not near:
-            return False
-        xy = np.stack([s.xs, s.ys], axis=1)
-        counts = np.round(np.asarray(s.cpm) * self.site.dwell_s / 60.0)
-        background = self.background_cpm()
-        before = list(s.found_sources)
-        # The newest first (the others' fits do not know it yet); near two finds, twice round.
-        order = sorted(near, reverse=True)
-        for k in order * (2 if len(order) > 1 else 1):
-            others = [f for j, f in enumerate(s.found_sources) if j != k and f[1] > 0.0]
-            s.found_sources[k] = fit_found_source(
-                self.site,
-                xy,
-                counts,
-                s.found_at[k],
-                background_cpm=background,
-                known=others,
-                fit_radius_m=_FOUND_FIT_RADIUS_M,
-            )
-        fields = sum(i * gain(self.site, [p], xy)[0] for p, i in s.found_sources)
-        s.found_fields = [float(v) for v in fields]
+        if s.found is None:
+            s.found = FoundSources(self.site)
+        new = d.found > len(s.found.sources)
+        s.found.add((d.x_m, d.y_m), d.reading_cpm)
+        s.found.update(d.found, self.background_cpm())
         if new:
             s.climbing = False
-        return s.found_sources != before
 
     def _action(self, heading: float) -> np.ndarray:
         """The unit direction, and with a declaration its third component."""
@@ -538,13 +507,11 @@ class GradientPolicy:
         s.xs.append(d.x_m)
         s.ys.append(d.y_m)
         s.cpm.append(d.reading_cpm)
-        field_cpm = sum(i * gain(self.site, [xy], [(d.x_m, d.y_m)])[0, 0] for xy, i in s.found_sources)
-        s.found_fields.append(float(field_cpm))
         if not s.climbing:
             s.sweep_steps.append(len(s.cpm) - 1)
         s.step += 1
-        if d.found > len(s.found_sources) or any(s.refitting):
-            self._update_found(d)
+        if self.decode.cfg.found:
+            self._track_finds(d)
         detect_cpm, lose_cpm = self.thresholds_cpm()
         recent = float(np.mean(self._residuals(c.detect_window)))
         if not s.climbing and (recent >= detect_cpm or self._overdispersed()):
@@ -597,7 +564,9 @@ class PFGreedyPolicy(GradientPolicy):
         self._base_seed = int(seed)
         self.site: SiteMap | None = None
         self.filter: ParticleFilter | None = None
-        self._seed: int | None = None
+        """The filter over the (next) source."""
+        self.search: NextSource | None = None
+        """With the ``found`` entry: the found sources and the filter over the next one."""
 
     def set_site(self, site: SiteMap) -> None:
         """The map of the next episodes (call before ``reset``)."""
@@ -609,54 +578,24 @@ class PFGreedyPolicy(GradientPolicy):
         if self.site is None:
             raise RuntimeError(f"{self.name} needs the site map: call set_site(SiteMap) before reset")
         rng = np.random.default_rng([self._base_seed if seed is None else int(seed), 0x9F])
-        self.filter = ParticleFilter(self.site, self.estimator_config, rng)
+        self.search = NextSource(self.site, self.estimator_config, rng) if self.decode.cfg.found else None
+        self.filter = (
+            self.search.filter if self.search else ParticleFilter(self.site, self.estimator_config, rng)
+        )
 
     def _absorb(self, d: Decoded) -> None:
-        counts = round(d.reading_cpm * self.site.dwell_s / 60.0)  # the reading is counts * 60 / dwell
         s = self.state
         s.xs.append(d.x_m)
         s.ys.append(d.y_m)
         s.step += 1
         self._stuck()
-        if not (self.decode.cfg.found or self.declare):  # one source: the filter as it always was
-            self.filter.update((d.x_m, d.y_m), counts)
-            return
-        s.cpm.append(d.reading_cpm)
-        s.found_fields.append(
-            sum(i * float(gain(self.site, [xy], [(d.x_m, d.y_m)])[0, 0]) for xy, i in s.found_sources)
-        )
-        if (d.found > len(s.found_sources) or any(s.refitting)) and self._update_found(d):
-            self._restart_filter()  # a find or a refit: the filter starts again, for the rest
-        else:
-            if not self._dominated(s.found_fields[-1]):
-                self.filter.update((d.x_m, d.y_m), counts, offset_cpm=s.found_fields[-1])
-            # No source is left unfound within the success radius of where the robot is.
-            if not self.filter.exclude((d.x_m, d.y_m), _FOUND_EXCLUSION_M):
-                self._restart_filter()  # it held every hypothesis: start again from the prior
-        self._check_complete()
-
-    def _check_complete(self) -> None:
-        """Complete when another source has become unlikely (never with an unknown background)."""
-        p = self.filter.p_source()
-        self.state.complete = p is not None and p < _COMPLETE_P
-
-    def _dominated(self, field_cpm: float) -> bool:
-        """Whether the found sources' model error swamps a reading there (twice its Poisson noise): such a
-        reading says little of any other source, and is left out of the filter."""
-        noise = reading_sigma_cpm(self.background_cpm() + field_cpm, self.site.dwell_s)
-        return _FOUND_MODEL_ERROR * field_cpm > 2.0 * noise
-
-    def _restart_filter(self) -> None:
-        """A filter for the next source: none near a find, the found sources' field added to each reading's
-        rate, every reading so far absorbed again (those the found sources swamp left out)."""
-        s = self.state
-        f = ParticleFilter(self.site, self.estimator_config, self.filter.rng)
-        f.exclude(np.stack([s.xs, s.ys], axis=1), _FOUND_EXCLUSION_M)  # every find and every visit
-        dwell = self.site.dwell_s
-        for x, y, cpm, field_cpm in zip(s.xs, s.ys, s.cpm, s.found_fields, strict=True):
-            if not self._dominated(field_cpm):
-                f.update((x, y), round(cpm * dwell / 60.0), offset_cpm=field_cpm)
-        self.filter = f
+        if self.search is None:  # one source: the filter as it always was
+            self.filter.update((d.x_m, d.y_m), round(d.reading_cpm * self.site.dwell_s / 60.0))
+        else:  # several: the filter over the next source (saccl.estimation.sequential)
+            self.search.absorb((d.x_m, d.y_m), d.reading_cpm, d.found)
+            self.filter = self.search.filter
+        p = self.filter.p_source()  # complete once another source is unlikely (never with B unknown)
+        s.complete = p is not None and p < _COMPLETE_P
 
     def _toward_mean(self, d: Decoded) -> float:
         """Along the first leg of the shortest path to the posterior mean around the known obstacles."""

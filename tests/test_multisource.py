@@ -237,7 +237,7 @@ def test_the_next_source_is_sought_on_the_rest_of_the_readings():
     for p, c in zip(pts, counts, strict=True):
         found = max(found, sum(math.dist(p, s) <= 0.5 for s, _ in sources[:1]))  # only the first is found
         search.absorb(p, c * 60.0, found)
-    (fit_xy, fit_i), = search.found.sources
+    ((fit_xy, fit_i),) = search.found.sources
     assert math.dist(fit_xy, sources[0][0]) < 0.3 and abs(math.log(fit_i / 8000.0)) < 0.3
     est = search.filter.estimate()
     assert math.dist(est.mean_xy, sources[1][0]) < 1.0  # the filter is on the other one, not the found one

@@ -498,7 +498,7 @@ def test_each_find_pays_and_the_episode_ends_when_all_are_found():
 def test_a_case_without_a_source_runs_to_its_step_limit():
     env, case = _two_source_env([])
     _, info = env.reset(seed=0, options={"case": case})
-    assert info["n_sources"] == 0 and info["distance_m"] == math.inf and not info["is_success"]
+    assert info["n_sources"] == 0 and info["distance_m"] == 0.0 and not info["is_success"]
     for _ in range(case.max_steps):
         _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0]))
         assert info["reward_terms"]["success"] == 0.0 and not terminated
@@ -519,7 +519,9 @@ def test_a_declaration_ends_the_search_and_is_right_only_with_nothing_left():
     assert info["reward_terms"]["declare"] == 0.0
     _, _, terminated, _, info = none_env.step(np.array([1.0, 0.0, -1.0]))  # not declared: goes on
     assert not terminated and info["reward_terms"]["declare"] == 0.0
-    _, _, terminated, truncated, info = none_env.step(np.array([1.0, 0.0, 0.5]))
+    _, _, terminated, _, info = none_env.step(np.array([1.0, 0.0, 0.98]))  # not above DECLARE_ABOVE
+    assert not terminated
+    _, _, terminated, truncated, info = none_env.step(np.array([1.0, 0.0, 0.995]))
     assert terminated and not truncated and info["is_success"] and info["reward_terms"]["declare"] == 10.0
     env, two = _two_source_env([((10.0, 12.0), 5520.0), ((10.0, 6.0), 5520.0)])
     env = RadSearchEnv(env.scenario, config={"declare": True})
@@ -528,3 +530,23 @@ def test_a_declaration_ends_the_search_and_is_right_only_with_nothing_left():
     assert terminated and not info["is_success"] and info["reward_terms"]["declare"] == -20.0
     with pytest.raises(ValueError, match=r"action must have shape \(3,\)"):
         env.step(np.array([0.0, 1.0]))
+
+
+def test_the_found_block_counts_finds_and_the_belief_turns_to_the_next_source():
+    env, two = _two_source_env([((10.0, 12.0), 5520.0), ((10.0, 6.0), 5520.0)])
+    cfg = {"observation": {"belief": True, "found": True}, "declare": True}
+    env = RadSearchEnv(env.scenario, config=cfg)
+    at = env.config.observation.layout()["found"]
+    assert at.stop == env.observation_space.shape[0] and at.stop - at.start == 2
+    obs, _ = env.reset(seed=0, options={"case": two})
+    assert obs[at][0] == 0.0 and 0.0 < obs[at][1] <= 1.0
+    for _ in range(150):  # drive north over (10, 6), then towards (10, 12)
+        x, y, _ = env.unwrapped.world.robot_pose()
+        goal = (10.0, 6.0) if not env.unwrapped._found[1] else (10.0, 12.0)
+        obs, _, terminated, _, info = env.step(np.array([goal[0] - x, goal[1] - y, -1.0]))
+        if info["sources_found"] == 1:
+            break
+    assert info["sources_found"] == 1 and obs[at][0] == pytest.approx(1 / 8)
+    assert 0.0 <= obs[at][1] <= 1.0
+    assert env.unwrapped.observer.search.found.sources  # fitted, and the belief restarted without it
+    assert math.dist(env.unwrapped.observer.search.found.sources[0][0], (10.0, 6.0)) < 0.6

@@ -352,7 +352,8 @@ def test_a_scenario_of_several_sources_is_refused_before_anything_is_written(tmp
     out = tmp_path / "runs"
     assert _cli().main(["--scenario", str(scenario), "--episodes", "2", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: source.count: training draws one source per case") and not out.exists()
+    assert err.startswith("error: source.count: scenario ") and "needs env.observation.found" in err
+    assert not out.exists()
 
 
 def test_config_file_errors_name_the_file(tmp_path, capsys):

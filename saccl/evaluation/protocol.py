@@ -367,7 +367,12 @@ def run_episode(
     """Run one case to its end with ``policy`` (``env`` may be wrapped, e.g. by a recorder); ``observer``
     runs a particle filter beside it for the ``estimate_*`` fields (NaN / False / -1 without)."""
     seed, site, obs, info = start_episode(env, policy, entry, replica)
-    source = entry.case.source_xy
+    one = len(entry.case.sources) == 1  # else success and steps only: the error is to the nearest unfound
+    if observer and not one:
+        raise ValueError(
+            f"case {entry.id}: the estimate observer is of one source, the case holds another number"
+        )
+    source = entry.case.source_xy if one else (math.nan, math.nan)
     pf = ParticleFilter(site, EstimatorConfig(), np.random.default_rng([seed, 0x0B5E])) if observer else None
     settled = -1
     if pf is not None:
@@ -378,7 +383,7 @@ def run_episode(
     ret = 0.0
     terminated = truncated = False
     while not (terminated or truncated):
-        action = _check_action(policy.act(obs), entry.id)
+        action = _check_action(policy.act(obs), entry.id, env.action_space.shape[0])  # 3 with a declaration
         obs, reward, terminated, truncated, info = env.step(action)
         ret += float(reward)
         min_err = min(min_err, info["distance_m"])
@@ -397,14 +402,14 @@ def run_episode(
         group=entry.group,
         replica=replica,
         seed=seed,
-        success=bool(terminated),
+        success=bool(info["is_success"]),  # a declaration also ends an episode
         final_error_m=float(info["distance_m"]),
         min_error_m=float(min_err),
         steps=int(info["steps"]),
         path_length_m=float(info["path_length_m"]),
         collisions=int(info["collisions"]),
         episode_return=ret,
-        source_xy=tuple(entry.case.source_xy),
+        source_xy=tuple(source),
         start_xy=tuple(entry.case.start_xy),
         end_xy=(float(x), float(y)),
         estimate_error_m=estimate.error_m(source) if estimate is not None else math.nan,
@@ -419,7 +424,8 @@ EnvForCase = Callable[[int, TestCase, int], Any]
 
 
 def require_one_source(testset: TestSet) -> None:
-    """The metrics here are of one source per case; a test set with other cases is refused up front."""
+    """The estimate metrics here are of one source per case; a test set with other cases is refused up
+    front (training's validation, without them, takes any number: ``saccl.training.validation``)."""
     several = [e.id for e in testset if len(e.case.sources) != 1]
     if several:
         raise ConfigError(
@@ -452,7 +458,8 @@ def evaluate(
     import time
 
     config = config or EvalConfig()
-    require_one_source(testset)
+    if config.observer:
+        require_one_source(testset)
     name = "policy"
     if isinstance(policy, LoadedPolicy):
         env_config = env_config or policy.env_config

@@ -34,6 +34,9 @@ __all__ = [
 ]
 
 OBSTACLE_RANGE_M = 1.2  # R_o's activation distance along the intended direction, m (the paper's)
+DECLARE_ABOVE = 0.99
+"""A declaration is a third action component above this: a uniformly random action declares in 0.5% of
+its steps, so that an untrained agent still searches for about 200 steps before it ends an episode."""
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -71,7 +74,7 @@ class EnvConfig:
     render_size: Annotated[tuple[int, int], Ge(1)] = (480, 480)
     """(height, width) of ``render()`` frames, px."""
     declare: bool = False
-    """Add a third action component: > 0 declares the search complete and ends the episode (several
+    """Add a third action component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and ends the episode (several
     sources, docs/multisource.md). Off: the action is the paper's direction alone."""
 
     __post_init__ = check_fields
@@ -106,7 +109,8 @@ class RadSearchEnv(gym.Env):
     | next 1 | log-intensity estimate (``belief``) | [0, 1] | position in the log-uniform prior range |
     | next 1 | posterior mass within 1 m of the mean (``belief``) | [0, 1] | probability |
     | next S | posterior mass by direction, within 6 m (``sectors``, S of them; 0 by default) | [0, 1] | p / (p + q) |
-    | last 1 | sources found so far (``found``; off by default) | [0, 1] | n / ``MAX_SOURCES`` (8) |
+    | next 1 | sources found so far (``found``; off by default) | [0, 1] | n / ``MAX_SOURCES`` (8) |
+    | last 1 | P(another source), with ``found`` and ``belief``; the belief is then of the next source | [0, 1] | probability |
 
     R = ``n_ranges`` (default 8), K = ``history_steps`` (default 3, the paper's selective history).
 
@@ -126,7 +130,7 @@ class RadSearchEnv(gym.Env):
     their attenuated rates plus background. A source is found when the robot first comes within
     ``success_radius_m`` of it, and each find pays ``success``. ``info`` counts ``n_sources`` and
     ``sources_found``; ``distance_m`` is to the nearest source not yet found. With ``declare`` the action
-    has a third component: > 0 declares the search complete and ends the episode, a success only when
+    has a third component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and ends the episode, a success only when
     no source is left unfound (a case without a source), paid ``success``; each source left unfound costs
     ``success`` (the ``declare`` reward term). Without it a case without a source runs to its step limit.
 
@@ -237,6 +241,7 @@ class RadSearchEnv(gym.Env):
             self.observer.reset()
 
         reading = self._measure()
+        self.observer.absorb(self._detector_xy, reading.counts, case.dwell_s)
         self._reading_cpm = reading.cpm
         self._readings_cpm = [reading.cpm]
         self._max_reading_cpm = reading.cpm
@@ -258,7 +263,7 @@ class RadSearchEnv(gym.Env):
             raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()} (NaN/inf from the policy?)")
-        declared = bool(self.config.declare and a[2] > 0.0)
+        declared = bool(self.config.declare and a[2] > DECLARE_ABOVE)
         direction, heading = direction_of(a[:2])
 
         cfg = self.config
@@ -296,6 +301,7 @@ class RadSearchEnv(gym.Env):
             if not self._found[i] and d <= self.case.success_radius_m:
                 self._found[i] = True
                 new_finds += 1
+        self.observer.absorb(self._detector_xy, reading.counts, self.case.dwell_s, sum(self._found))
         success = bool(self._found) and all(self._found)
         rw = cfg.reward
         terms = {
@@ -386,7 +392,7 @@ class RadSearchEnv(gym.Env):
         expected = self.field.expected_cpm(detector)
         self._last_expected = expected
         reading = measure(expected, self.case.dwell_s, self.np_random)
-        self.observer.absorb(detector[:2], reading.counts, self.case.dwell_s)
+        self._detector_xy = detector[:2]
         return reading
 
     def _observation(self) -> np.ndarray:
@@ -419,7 +425,7 @@ class RadSearchEnv(gym.Env):
         unfound = [d for f, d in zip(self._found, distances, strict=True) if not f]
         region = self.source_region
         info = {
-            "distance_m": min(unfound or distances, default=math.inf),
+            "distance_m": min(unfound or distances, default=0.0),  # 0 on a case without a source
             # every source found; with none, a declaration is the success
             "is_success": all(within) if within else self._declared,
             "n_sources": len(distances),

@@ -18,6 +18,7 @@ import numpy as np
 from saccl.config import ConfigError, Finite, Ge, Gt, check_fields
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap, SourceEstimate
 from saccl.estimation.planning import PATH_CLEARANCE_M, first_leg
+from saccl.estimation.sequential import NextSource
 from saccl.task.scenario import MAX_SOURCES
 
 __all__ = [
@@ -73,8 +74,9 @@ class ObservationConfig:
     nothing is known yet, towards 1 where the source is likely, 0 for a sector wholly outside the arena.
     So the policy sees which directions are still unexplored. 0: off, as in every earlier policy."""
     found: bool = False
-    """Append the number of sources found so far (several sources, docs/multisource.md): 1 entry,
-    n / ``MAX_SOURCES``. Off in every earlier policy."""
+    """Several sources (docs/multisource.md): append the number found so far, n / ``MAX_SOURCES``; with
+    ``belief`` also P(another source | readings), and the belief is then of the next source, the found ones
+    taken out (``saccl.estimation.sequential.NextSource``). Off in every earlier policy."""
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -83,10 +85,14 @@ class ObservationConfig:
 
     def size(self) -> int:
         """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief + sectors +
-        found, less the 2 position entries in the ``metric`` frame."""
+        the found block (1, 2 with the belief), less the 2 position entries in the ``metric`` frame."""
         position = 2 if self.frame == "arena" else 0
         belief = BELIEF_SIZE * int(self.belief) + self.sectors
-        return 3 + position + self.n_ranges + 3 * self.history_steps + belief + int(self.found)
+        return 3 + position + self.n_ranges + 3 * self.history_steps + belief + self.found_size()
+
+    def found_size(self) -> int:
+        """Entries of the found block: the count, and with the belief P(another source)."""
+        return (1 + int(self.belief)) if self.found else 0
 
     def layout(self) -> dict[str, slice]:
         """Where the parts of the observation vector lie: ``reading``, ``heading`` (cos, sin), ``position``
@@ -105,7 +111,7 @@ class ObservationConfig:
         for name, n in lengths.items():
             out[name] = slice(start, start + n)
             start += n
-        end = self.size() - int(self.found)
+        end = self.size() - self.found_size()
         out["found"] = slice(end, self.size())
         out["sectors"] = slice(end - self.sectors, end)
         out["belief"] = slice(end - self.sectors - BELIEF_SIZE * int(self.belief), end - self.sectors)
@@ -121,7 +127,7 @@ class ObservationConfig:
             else ([], [])
         )
         pose = 4 if self.frame == "arena" else 2  # heading (cos, sin), then x, y in the arena frame
-        n = self.sectors + int(self.found)
+        n = self.sectors + self.found_size()
         low = np.concatenate(
             [[0.0], -np.ones(pose), np.zeros(r), np.zeros(k), -np.ones(2 * k), b_low, np.zeros(n)]
         )
@@ -158,7 +164,9 @@ class Observer:
         self._history_readings = np.zeros(k)
         self._history_actions = np.zeros((k, 2))
         self.estimator: ParticleFilter | None = None
-        """The belief's particle filter in this episode (``belief`` only)."""
+        """The belief's particle filter in this episode (``belief`` only; with ``found``, over the next source)."""
+        self.search: NextSource | None = None
+        """With ``belief`` and ``found``: the found sources and the filter over the next one."""
         self.estimate: SourceEstimate | None = None
         """Its estimate after the last ``absorb``."""
         self._sector_grid = _sector_grid(config.sectors)
@@ -169,14 +177,24 @@ class Observer:
         self._history_actions.fill(0.0)
         self.estimate = None
         self.estimator = None
+        self.search = None
         if self.config.belief:
             if site is None:
                 raise ValueError("an observation with the belief needs the site map")
-            self.estimator = ParticleFilter(site, self.config.estimator, rng)
+            if self.config.found:
+                self.search = NextSource(site, self.config.estimator, rng)
+                self.estimator = self.search.filter
+            else:
+                self.estimator = ParticleFilter(site, self.config.estimator, rng)
 
-    def absorb(self, detector_xy: Sequence[float], counts: int, dwell_s: float) -> None:
-        """One reading of ``counts`` over ``dwell_s`` at ``detector_xy`` (m) into the belief (a no-op without)."""
-        if self.estimator is not None:
+    def absorb(self, detector_xy: Sequence[float], counts: int, dwell_s: float, found: int = 0) -> None:
+        """One reading of ``counts`` over ``dwell_s`` at ``detector_xy`` (m) into the belief (a no-op without),
+        with ``found`` sources found so far (read with ``found`` only)."""
+        if self.search is not None:
+            self.search.absorb(detector_xy, counts * 60.0 / dwell_s, found)
+            self.estimator = self.search.filter
+            self.estimate = self.estimator.estimate()
+        elif self.estimator is not None:
             self.estimator.update(detector_xy, counts, dwell_s)
             self.estimate = self.estimator.estimate()
 
@@ -212,6 +230,9 @@ class Observer:
             parts.append(self._sectors(x, y))
         if cfg.found:
             parts.append([found / MAX_SOURCES])
+            if self.search is not None:
+                p = self.search.p_source()
+                parts.append([0.5 if p is None else p])
         obs = np.concatenate(parts)
         # Clip only guards the declared bounds (e.g. a robot pushed onto a wall edge); values are already scaled.
         return np.clip(obs, self.low, self.high).astype(np.float32)

@@ -145,9 +145,10 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             f"device: {cfg.device!r} requested but CUDA is not available (torch {torch.__version__})"
         )
     scenario = load_scenario(cfg.scenario)  # fail before touching the disk
-    if scenario.source.count != (1, 1):  # validation, the curriculum and the belief are of one source
-        raise ConfigError(
-            f"training draws one source per case; scenario {scenario.name!r} draws {scenario.source.count}",
+    if scenario.source.count != (1, 1) and not (cfg.env.observation.found and cfg.env.declare):
+        raise ConfigError(  # without them the agent cannot tell a find, nor end a search without a source
+            f"scenario {scenario.name!r} draws {scenario.source.count} sources per case: a searcher of several "
+            "sources needs env.observation.found and env.declare",
             "source.count",
         )
     scenario.check_sampling((None, *RegionCurriculum(cfg.curriculum, scenario.source_region).regions))

@@ -271,3 +271,22 @@ def test_parity_holds_the_actor_alone_tighter_than_the_closed_loop():
     assert report(actor=2e-6, action=2e-5).passed  # the history's magnification, carried through the actor
     assert not report(actor=2e-5, action=2e-5).passed  # the exported actor itself disagrees
     assert not report(actor=2e-6, action=2e-4).passed
+
+
+def test_a_searcher_of_several_sources_is_not_exported_yet(tmp_path, monkeypatch):
+    import dataclasses
+
+    from saccl.deploy.export import export
+    from saccl.evaluation import policy_file
+    from saccl.task.env import EnvConfig
+
+    real = policy_file.read_policy
+
+    def several(path):
+        trained = real(path)
+        return dataclasses.replace(trained, env=EnvConfig(declare=True))
+
+    monkeypatch.setattr(policy_file, "read_policy", several)
+    with pytest.raises(ConfigError, match="several sources .* cannot be exported yet"):
+        export("saccl-fixed", tmp_path / "out")
+    assert not any((tmp_path / "out").glob("*.onnx"))

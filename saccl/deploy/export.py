@@ -174,6 +174,11 @@ def export(policy: str, out: str | Path, *, testset: str = "fixed", episodes: in
     path = _policy_file(policy)
     trained = read_policy(path)  # checks the checksum
     env_cfg = trained.env
+    if env_cfg.observation.found or env_cfg.declare:  # the searcher takes no finds and no declaration yet
+        raise ConfigError(
+            "a searcher of several sources (env.observation.found, env.declare) cannot be exported yet",
+            source=str(path),
+        )
     obs_dim = env_cfg.observation.size()
     try:
         module = deterministic_module(trained.actor)

@@ -134,13 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         several = any(len(e.case.sources) != 1 for e in testset)
         loaded = load_policy(args.policy, seed=args.seed, arena_m=testset[0].case.arena, several=several)
         if several:  # before the rendering check: these options are refused whatever the GL
-            for flag, given in (
-                ("--ray", args.ray),
-                ("--record", args.record),
-                ("--video", args.video),
-                ("--video-cases", args.video_cases or None),
-                ("--plot-cases", args.plot_cases),
-            ):
+            for flag, given in (("--ray", args.ray), ("--plot-cases", args.plot_cases)):
                 if given is not None:
                     raise ConfigError("not yet for test sets of several sources", flag)
         renders = (
@@ -159,8 +153,6 @@ def main(argv: list[str] | None = None) -> int:
             if folder is not None:  # before the evaluation, not after it
                 check_writable_dir(folder, flag)
         set_single_thread()  # after loading: a trained policy brings torch
-        if several:
-            return _evaluate_multi(args, loaded, testset, out)
         config = EvalConfig(noise_seeds=args.noise_seeds, progress=not args.no_progress)
         env_for_case = None
         recording = args.record is not None or args.video is not None or bool(args.video_cases)
@@ -177,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
                 video_fps=args.video_fps,
                 video_format=args.video_format,
             )
+        if several:
+            return _evaluate_multi(args, loaded, testset, out, env_for_case)
         if args.ray is not None:
             if env_for_case is not None:  # built only to check the options; the workers record
                 env_for_case.close()
@@ -204,17 +198,22 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _evaluate_multi(args, loaded, testset, out) -> int:
+def _evaluate_multi(args, loaded, testset, out, env_for_case=None) -> int:
     """A test set of several (or no) sources: ``saccl.evaluation.multisource``'s metrics per number of sources."""
     from saccl.evaluation.multisource import evaluate_multi, multi_markdown, write_multi
 
-    episodes, rows, seconds = evaluate_multi(
-        loaded.policy,
-        testset,
-        noise_seeds=args.noise_seeds,
-        env_config=loaded.env_config,
-        progress=not args.no_progress,
-    )
+    try:
+        episodes, rows, seconds = evaluate_multi(
+            loaded.policy,
+            testset,
+            noise_seeds=args.noise_seeds,
+            env_config=loaded.env_config,
+            progress=not args.no_progress,
+            env_for_case=env_for_case,
+        )
+    finally:
+        if env_for_case is not None:
+            env_for_case.close()
     try:
         write_multi(out, loaded.name, testset.name, episodes, rows)
     except OSError as err:

@@ -406,3 +406,26 @@ def test_a_recording_shows_every_source(tmp_path):
     assert len(content["/world/source/success_radius"][0]["LineStrips3D:strips"]) == 2
     texts = [row["TextLog:text"][0] for row in content["/events"]]
     assert texts[0].startswith("start: 2 sources at (10.00, 8.00) m, 5520 CPM at 1 m, (3.00, 17.00) m")
+
+
+def test_a_search_for_several_sources_is_recorded_with_its_finds_and_p_another(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "eval" / "evaluate.py"
+    cli = subprocess.run(
+        [sys.executable, str(script), "gradient", "multi_free", "--cases", "50"]
+        + ["--record", str(tmp_path / "rrd"), "--out", str(tmp_path / "out"), "--no-progress"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert cli.returncode == 0, cli.stderr
+    content = read_recording(tmp_path / "rrd" / "multi_free-050.rrd")
+    found = content["/world/estimate/found"]
+    assert len(found[0].get("Points3D:positions") or []) == 0 and len(found[-1]["Points3D:positions"]) == 2
+    assert [r["Scalars:scalars"][0] for r in content["/estimate/sources_found"]][-1] == 2.0
+    p = [r["Scalars:scalars"][0] for r in content["/estimate/p_another_source"]]
+    assert all(0.0 <= v <= 1.0 for v in p)
+    assert content["/events"][-1]["TextLog:text"][0].startswith("all found after")

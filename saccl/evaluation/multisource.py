@@ -33,7 +33,7 @@ from scipy.optimize import linear_sum_assignment
 
 from saccl.config import write_json
 from saccl.estimation.multisource import MultiSourceConfig, estimate_sources
-from saccl.evaluation.protocol import Policy, _check_action, _progress, start_episode
+from saccl.evaluation.protocol import EnvForCase, Policy, _check_action, _progress, start_episode
 from saccl.task.env import EnvConfig, RadSearchEnv
 from saccl.task.scenario import MAX_SOURCES, Scenario
 from saccl.task.testset import TestCase, TestSet
@@ -194,18 +194,21 @@ def evaluate_multi(
     env_config: EnvConfig | None = None,
     estimator: MultiSourceConfig | None = None,
     progress: bool = False,
+    env_for_case: EnvForCase | None = None,
 ) -> tuple[list[MultiEpisode], list[dict], float]:
     """Every case of ``testset`` (``noise_seeds`` episodes each): the episodes, the summary rows (``all``,
-    then one per number of sources) and the wall time, s."""
+    then one per number of sources) and the wall time, s. ``env_for_case`` may route cases through
+    recording wrappers, as in ``saccl.evaluation.protocol.evaluate``."""
     scenario = Scenario.from_dict({"name": "any_sources", "source": {"count": [0, MAX_SOURCES]}})
     env = RadSearchEnv(scenario, config=env_config or EnvConfig())
     bar = _progress(len(testset) * noise_seeds, testset.name, progress)
     t0 = time.perf_counter()
     episodes = []
     try:
-        for entry in testset:
+        for i, entry in enumerate(testset):
             for r in range(noise_seeds):
-                episodes.append(run_multi_episode(env, policy, entry, r, estimator))
+                case_env = env if env_for_case is None else env_for_case(i, entry, r)
+                episodes.append(run_multi_episode(case_env, policy, entry, r, estimator))
                 bar.update(1)
     finally:
         bar.close()

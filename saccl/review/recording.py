@@ -43,6 +43,7 @@ import rerun.blueprint as rrb
 
 from saccl.config import Ge, Le, NonEmpty, check_fields
 from saccl.estimation.filter import ParticleFilter, SiteMap
+from saccl.estimation.sequential import NextSource
 from saccl.review.recorder import EpisodeRecorder, check_name
 from saccl.safeio import atomic_path
 from saccl.sim.rendering import WorldRenderer
@@ -263,6 +264,7 @@ class EpisodeLogger:
         self._rows: dict[str, _Rows] = {}
         self._observer: ParticleFilter | None = None
         self._own_observer = False
+        self._search: NextSource | None = None  # a case of other than one source: found ones and the next
         self.ended = False
 
     def _p(self, sub: str) -> str:
@@ -273,16 +275,24 @@ class EpisodeLogger:
         """Log the static scene and the state at step 0."""
         # The source estimate: the env's own filter when it has one (``observation.belief``), else an
         # observer over the same readings, as the evaluation runs one.
+        # With other than one source: the found sources and a filter over the next one
+        # (saccl.estimation.sequential), the env's own (``observation.found`` with the belief) or one here.
+        case = self.env.case
+        env_search = getattr(getattr(self.env, "observer", None), "search", None)
         self._observer = getattr(self.env, "estimator", None)
-        self._own_observer = self._observer is None
+        self._own_observer = self._observer is None or (len(case.sources) != 1 and env_search is None)
+        self._search = env_search
         if self._own_observer:
-            self._observer = ParticleFilter(
-                SiteMap.from_case(self.env.case), rng=np.random.default_rng(0x0B5E)
-            )
+            rng = np.random.default_rng(0x0B5E)
+            site = SiteMap.from_case(case)
+            if len(case.sources) == 1:
+                self._observer = ParticleFilter(site, rng=rng)
+            else:
+                self._search = NextSource(site, rng=rng)
+                self._observer = self._search.filter
         self._log_static()
         self._set_time(0)
         self._log_state(info)
-        case = self.env.case
         where = ", ".join(
             f"({s.xy[0]:.2f}, {s.xy[1]:.2f}) m, {s.intensity_cpm:.0f} CPM at 1 m" for s in case.sources
         )
@@ -324,7 +334,16 @@ class EpisodeLogger:
         if collision and not self._in_contact:  # one event per contact, not one per step spent in it
             self.event(f"collision at ({info['pose'][0]:.2f}, {info['pose'][1]:.2f}) m", rr.TextLogLevel.WARN)
         self._in_contact = collision
-        if terminated:
+        if terminated and len(self.env.case.sources) != 1:
+            found, n = info["sources_found"], info["n_sources"]
+            how = "all found" if found == n and n else "declared complete"
+            self.event(
+                f"{how} after {step} steps: {found} of {n} sources found, {'a success' if info['is_success'] else 'a failure'}, "
+                f"path {info['path_length_m']:.1f} m, return {self._return:.2f}",
+                rr.TextLogLevel.INFO if info["is_success"] else rr.TextLogLevel.WARN,
+            )
+            self.ended = True
+        elif terminated:
             self.event(
                 f"success after {step} steps: {info['distance_m']:.2f} m from the source, "
                 f"path {info['path_length_m']:.1f} m, return {self._return:.2f}",
@@ -585,8 +604,14 @@ class EpisodeLogger:
         pf = self._observer
         if pf is None:
             return
-        if self._own_observer:
+        if self._own_observer and self._search is not None:
+            dwell = self.env.case.dwell_s
+            self._search.absorb(info["detector_xy"], info["counts"] * 60.0 / dwell, info["sources_found"])
+        elif self._own_observer:
             pf.update(info["detector_xy"], info["counts"])
+        if self._search is not None:
+            pf = self._observer = self._search.filter  # a new filter after each find
+            self._log_found(self._search)
         est = pf.estimate()
         xy, _, _ = pf.sample(_PARTICLES_SHOWN, np.random.default_rng(self._step))
         z = np.full((len(xy), 1), _ESTIMATE_Z_M)
@@ -621,6 +646,22 @@ class EpisodeLogger:
         self._scalar("estimate/intensity_cpm", est.intensity_cpm)
         self._scalar("estimate/ess", est.ess)
         self._scalar("estimate/region95_major_m", major)
+
+    def _log_found(self, search: NextSource) -> None:
+        """The found sources' fits, how many, and P(another source) (several sources)."""
+        fits = search.found.sources
+        self._row(
+            "world/estimate/found",
+            rr.Points3D,
+            positions=[np.array((*xy, _ESTIMATE_Z_M)) for xy, _ in fits],
+            colors=[_RGB_ESTIMATE] * len(fits),
+            radii=[0.08] * len(fits),
+            labels=[f"found, fitted {i:.0f} CPM at 1 m" for _, i in fits],
+        )
+        self._scalar("estimate/sources_found", float(len(fits)))
+        p = search.p_source()
+        if p is not None:
+            self._scalar("estimate/p_another_source", p)
 
 
 # ---------------------------------------------------------------------------------------------- wrapper

@@ -250,3 +250,16 @@ def test_the_next_source_is_sought_on_the_rest_of_the_readings():
         found = max(found, int(math.dist(p, sources[0][0]) <= 0.5))
         alone.absorb(p, c * 60.0, found)
     assert found == 1 and alone.p_source() < 0.05
+
+
+def test_finds_bound_the_count_and_pin_their_sources():
+    sources = [((5.0, 4.0), 5520.0), ((15.0, 15.0), 8000.0)]
+    pts, counts = survey(sources, seed=4)
+    finds = [(5.3, 4.2), (14.8, 15.3)]  # within 0.5 m of each
+    est = estimate_sources(FREE, pts, counts, CFG, np.random.default_rng(0), found_at_xy=finds)
+    assert est.p_count[0] == 0.0 and est.p_count[1] == 0.0 and est.count == 2
+    for (fx, fy), s in zip(finds, est.sources, strict=True):  # in find order, inside each disc
+        assert math.hypot(s.mean_xy[0] - fx, s.mean_xy[1] - fy) <= 0.5
+    assert nearest(est, sources[0][0]) < 0.3 and nearest(est, sources[1][0]) < 0.3
+    with pytest.raises(ValueError, match="3 finds, but the estimator counts at most 2"):
+        estimate_sources(FREE, pts, counts, CFG, found_at_xy=[*finds, (1.0, 1.0)])

@@ -149,9 +149,15 @@ def estimate_sources(
     rng: np.random.Generator | None = None,
     *,
     dwell_s: float | Sequence[float] | None = None,
+    found_at_xy: Sequence[Sequence[float]] = (),
+    found_radius_m: float = 0.5,
 ) -> MultiSourceEstimate:
     """The posterior over the number of sources and their parameters from readings of ``counts`` (integers
-    >= 0) over ``dwell_s`` (default the site's) at ``detector_xy_m`` (m). ``rng`` seeds every draw."""
+    >= 0) over ``dwell_s`` (default the site's) at ``detector_xy_m`` (m). ``rng`` seeds every draw.
+
+    ``found_at_xy``: where the searcher found a source (m), each within ``found_radius_m`` of one: there are
+    at least that many (P(K) is 0 below), and the first sources of each hypothesis lie in those discs (their
+    prior is uniform there), which is what a find tells; the rest are uniform over the arena."""
     cfg = config or MultiSourceConfig()
     rng = rng if rng is not None else np.random.default_rng(0)
     det = np.asarray(detector_xy_m, dtype=float).reshape(-1, 2)
@@ -165,11 +171,18 @@ def estimate_sources(
     dwell = np.broadcast_to(np.asarray(site.dwell_s if dwell_s is None else dwell_s, dtype=float), c.shape)
     if not np.all(np.isfinite(dwell) & (dwell > 0)):
         raise ValueError("dwell_s must be finite and > 0 s")
+    found = np.asarray(found_at_xy, dtype=float).reshape(-1, 2)
+    if len(found) > cfg.max_sources:
+        raise ValueError(f"{len(found)} finds, but the estimator counts at most {cfg.max_sources} sources")
     like = _Likelihood(site, det, c, dwell.astype(float), cfg)
     no_source_evidence, no_source_log_b = _no_source(site, like, cfg)
-    log_evidence, runs = [no_source_evidence], [None]
+    log_evidence, runs = [no_source_evidence if not len(found) else -math.inf], [None]
     for k in range(1, cfg.max_sources + 1):
-        log_z, x, log_b = _tempered_smc(k, site, like, cfg, rng)
+        if k < len(found):
+            log_evidence.append(-math.inf)
+            runs.append(None)
+            continue
+        log_z, x, log_b = _tempered_smc(k, site, like, cfg, rng, found, found_radius_m)
         log_evidence.append(log_z)
         runs.append((x, log_b))
     ev = np.array(log_evidence)
@@ -181,7 +194,7 @@ def estimate_sources(
         sources: tuple[SourceEstimate, ...] = ()
     else:
         x, log_b = runs[k]
-        x = _relabel(x)
+        x = np.concatenate([x[:, : len(found)], _relabel(x[:, len(found) :])], axis=1)  # the found stay put
         background = float(np.exp(log_b.mean()))
         sources = tuple(_summary(x[:, j], background, len(c)) for j in range(k))
     return MultiSourceEstimate(
@@ -280,8 +293,18 @@ def _no_source(site: SiteMap, like: _Likelihood, cfg: MultiSourceConfig) -> tupl
 
 
 # ---------------------------------------------------------------------------------------------- K > 0
-def _tempered_smc(k: int, site: SiteMap, like: _Likelihood, cfg: MultiSourceConfig, rng: np.random.Generator):
-    """(ln evidence, final particles (N, k, 3), their ln B (N,)) of the k-source model."""
+def _tempered_smc(
+    k: int,
+    site: SiteMap,
+    like: _Likelihood,
+    cfg: MultiSourceConfig,
+    rng: np.random.Generator,
+    found: np.ndarray | None = None,
+    found_radius_m: float = 0.5,
+):
+    """(ln evidence, final particles (N, k, 3), their ln B (N,)) of the k-source model; its first
+    ``len(found)`` sources uniform in the discs of ``found_radius_m`` around ``found`` (m)."""
+    found = np.zeros((0, 2)) if found is None else found
     n = cfg.n_particles
     w, h = site.arena_m
     lo_i, hi_i = np.log(cfg.intensity_prior_cpm)
@@ -301,6 +324,21 @@ def _tempered_smc(k: int, site: SiteMap, like: _Likelihood, cfg: MultiSourceConf
         return x, log_b
 
     theta = lo + (hi - lo) * rng.random((n, dim))
+    for j, (fx, fy) in enumerate(found):  # a found source: uniform in its disc (and the arena)
+        xy = theta[:, 3 * j : 3 * j + 2]
+        todo = np.ones(n, dtype=bool)
+        while todo.any():
+            r = found_radius_m * np.sqrt(rng.random(todo.sum()))
+            a = rng.uniform(0.0, 2.0 * math.pi, todo.sum())
+            xy[todo] = np.stack([fx + r * np.cos(a), fy + r * np.sin(a)], axis=1)
+            todo = ~np.all((xy >= 0.0) & (xy <= (w, h)), axis=1)
+
+    def in_discs(t: np.ndarray) -> np.ndarray:
+        ok = np.ones(len(t), dtype=bool)
+        for j, (fx, fy) in enumerate(found):
+            ok &= np.hypot(t[:, 3 * j] - fx, t[:, 3 * j + 1] - fy) <= found_radius_m
+        return ok
+
     ll = like(k, *split(theta))
     phi, log_z = 0.0, 0.0
     scale = 2.38 / math.sqrt(dim)
@@ -317,7 +355,7 @@ def _tempered_smc(k: int, site: SiteMap, like: _Likelihood, cfg: MultiSourceConf
         chol = np.linalg.cholesky(cov)
         for _ in range(cfg.mcmc_steps * (4 if phi >= 1.0 else 1)):  # the last stage: the summary's sample
             prop = theta + scale * rng.standard_normal((n, dim)) @ chol.T
-            inside = np.all((prop >= lo) & (prop <= hi), axis=1)
+            inside = np.all((prop >= lo) & (prop <= hi), axis=1) & in_discs(prop)
             ll_prop = np.full(n, -np.inf)
             if inside.any():
                 ll_prop[inside] = like(k, *split(prop[inside]))
@@ -350,7 +388,7 @@ def _next_step(ll: np.ndarray, room: float, ess_goal: float) -> float:
 def _relabel(x: np.ndarray, rounds: int = 5) -> np.ndarray:
     """Permute each particle's sources to best match the per-source means (label switching)."""
     k = x.shape[1]
-    if k == 1:
+    if k <= 1:
         return x
     x = np.take_along_axis(x, np.argsort(x[:, :, 0], axis=1)[:, :, None], axis=1)
     perms = np.array(list(itertools.permutations(range(k))))

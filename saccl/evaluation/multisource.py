@@ -2,8 +2,8 @@
 
 Each episode runs like ``saccl.evaluation.protocol.run_episode``: the policy drives the env to the end
 (every source found, a declaration, or the step limit). Then the estimator of several sources
-(``saccl.estimation.multisource``) reads every reading of the episode, so every policy is judged by the
-same estimate of what its readings show. Metrics per episode (``MultiEpisode``) and per group of the same
+(``saccl.estimation.multisource``) reads every reading of the episode and where the robot was at each find,
+so every policy is judged by the same estimate of what its readings and finds show. Metrics per episode (``MultiEpisode``) and per group of the same
 number of sources (``summarize_multi``):
 
 * all-found success (the env's: every source found, or a right declaration on a case without one), and
@@ -129,14 +129,25 @@ def run_multi_episode(
     """Run one case to its end with ``policy``, then estimate the sources from its readings."""
     seed, site, obs, info = start_episode(env, policy, entry, replica)
     xy, counts, ret = [info["detector_xy"]], [info["counts"]], 0.0
+    finds = [info["pose"][:2]] * info["sources_found"]  # where the robot was at each find
     terminated = truncated = False
     while not (terminated or truncated):
         action = _check_action(policy.act(obs), entry.id, env.action_space.shape[0])  # 3 with a declaration
+        before = info["sources_found"]
         obs, reward, terminated, truncated, info = env.step(action)
         xy.append(info["detector_xy"])
         counts.append(info["counts"])
+        finds += [info["pose"][:2]] * (info["sources_found"] - before)
         ret += float(reward)
-    est = estimate_sources(site, xy, counts, estimator, np.random.default_rng([seed, 0x3A17]))
+    est = estimate_sources(
+        site,
+        xy,
+        counts,
+        estimator,
+        np.random.default_rng([seed, 0x3A17]),
+        found_at_xy=finds,
+        found_radius_m=entry.case.success_radius_m,
+    )
     truth = [s.xy for s in entry.case.sources]
     mean_xy = [s.mean_xy for s in est.sources]
     errors: tuple[float, ...] = ()

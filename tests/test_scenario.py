@@ -80,9 +80,25 @@ def check_case(scenario: Scenario, case: Case, source_region: Region | None = No
 
 # ---------------------------------------------------------------------------------------------- built-ins
 def test_builtin_names_and_unknown_name_error():
-    assert builtin_scenarios() == ("fixed", "free", "sites", "sites_mix", "unknown", "world")
+    assert builtin_scenarios() == ("fixed", "free", "several", "sites", "sites_mix", "unknown", "world")
     msg = err(load_scenario, "fixd")
-    assert "unknown scenario 'fixd'" in msg and "fixed, free, sites, sites_mix, unknown" in msg
+    assert "unknown scenario 'fixd'" in msg and "fixed, free, several, sites, sites_mix, unknown" in msg
+
+
+def test_the_several_scenario_is_the_multi_unknown_family():
+    from saccl.task.testset import GroupSpec
+
+    overrides = {
+        "source.count": [0, 3],
+        "source.intensity_cpm": [2000.0, 20000.0],
+        "max_steps": 300,
+        "min_start_source_distance_m": 1.0,
+    }
+    family = GroupSpec("all", 1, "unknown", overrides).resolved().to_dict()
+    several = load_scenario("several").to_dict()
+    for d in (family, several):
+        d.pop("name"), d.pop("description", None)
+    assert several == family
 
 
 def test_builtins_match_the_documented_choices():

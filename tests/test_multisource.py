@@ -263,3 +263,19 @@ def test_finds_bound_the_count_and_pin_their_sources():
     assert nearest(est, sources[0][0]) < 0.3 and nearest(est, sources[1][0]) < 0.3
     with pytest.raises(ValueError, match="3 finds, but the estimator counts at most 2"):
         estimate_sources(FREE, pts, counts, CFG, found_at_xy=[*finds, (1.0, 1.0)])
+
+
+def test_the_training_validation_takes_cases_of_several_sources():
+    from saccl.config import ConfigError
+    from saccl.evaluation.baselines import SEVERAL_SOURCES_ENV, make_baseline
+    from saccl.evaluation.protocol import EvalConfig, evaluate
+    from saccl.task.testset import load_testset
+
+    ts = load_testset("multi_free").subset([0, 50])  # no source; two sources
+    policy = make_baseline("gradient", env_config=SEVERAL_SOURCES_ENV)
+    quiet = EvalConfig(observer=False, progress=False, keep_paths=False)
+    result = evaluate(policy, ts, quiet, env_config=SEVERAL_SOURCES_ENV)  # as saccl.training.validation does
+    assert [(e.success, e.final_error_m) for e in result.episodes][0] == (True, 0.0)
+    assert result.episodes[1].success and math.isnan(result.episodes[1].source_xy[0])
+    with pytest.raises(ConfigError, match="hold other than one source"):  # the estimate metrics: one source
+        evaluate(policy, ts, EvalConfig(progress=False), env_config=SEVERAL_SOURCES_ENV)

@@ -33,9 +33,8 @@ from scipy.optimize import linear_sum_assignment
 
 from saccl.config import write_json
 from saccl.estimation.multisource import MultiSourceConfig, estimate_sources
-from saccl.evaluation.protocol import EnvForCase, Policy, _check_action, _progress, start_episode
+from saccl.evaluation.protocol import EnvForCase, Policy, _check_action, _progress, make_env, start_episode
 from saccl.task.env import EnvConfig, RadSearchEnv
-from saccl.task.scenario import MAX_SOURCES, Scenario
 from saccl.task.testset import TestCase, TestSet
 
 __all__ = [
@@ -210,8 +209,7 @@ def evaluate_multi(
     """Every case of ``testset`` (``noise_seeds`` episodes each): the episodes, the summary rows (``all``,
     then one per number of sources) and the wall time, s. ``env_for_case`` may route cases through
     recording wrappers, as in ``saccl.evaluation.protocol.evaluate``."""
-    scenario = Scenario.from_dict({"name": "any_sources", "source": {"count": [0, MAX_SOURCES]}})
-    env = RadSearchEnv(scenario, config=env_config or EnvConfig())
+    env = make_env(env_config, several=True)
     bar = _progress(len(testset) * noise_seeds, testset.name, progress)
     t0 = time.perf_counter()
     episodes = []

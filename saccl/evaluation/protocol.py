@@ -31,6 +31,7 @@ import numpy as np
 
 from saccl.config import ConfigError, Ge, check_fields
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
+from saccl.task.catalog import replay_scenario
 from saccl.task.env import EnvConfig, RadSearchEnv
 from saccl.task.testset import TestCase, TestSet, replica_seed
 
@@ -330,9 +331,12 @@ class EvalResult:
 
 
 # ---------------------------------------------------------------------------------------------- running
-def make_env(env_config: EnvConfig | None = None, render_mode: str | None = None) -> RadSearchEnv:
-    """The env every case is replayed in (the case brings arena, obstacles and source)."""
-    return RadSearchEnv("free", config=env_config or EnvConfig(), render_mode=render_mode)
+def make_env(
+    env_config: EnvConfig | None = None, render_mode: str | None = None, several: bool = False
+) -> RadSearchEnv:
+    """The env every case is replayed in (the case brings arena, obstacles and sources; ``several``: cases
+    of any number of them, up to ``MAX_SOURCES``)."""
+    return RadSearchEnv(replay_scenario(several), config=env_config or EnvConfig(), render_mode=render_mode)
 
 
 def _check_action(action: Any, case_id: str, size: int = 2) -> np.ndarray:
@@ -467,7 +471,7 @@ def evaluate(
         policy = policy.policy
     own_env = None
     if env_for_case is None:
-        own_env = make_env(env_config)
+        own_env = make_env(env_config, several=any(len(e.case.sources) != 1 for e in testset))
 
         def env_for_case(_i: int, _e: TestCase, _r: int) -> Any:
             return own_env

@@ -9,8 +9,8 @@ from typing import Any
 from saccl.config import ConfigError
 from saccl.review.recording import RecordingConfig, RerunRecorder
 from saccl.review.video import VideoRecorder
+from saccl.task.catalog import replay_scenario
 from saccl.task.env import EnvConfig, RadSearchEnv
-from saccl.task.scenario import MAX_SOURCES, Scenario
 from saccl.task.testset import TestCase, TestSet
 
 __all__ = ["RecordingEnvs"]
@@ -49,13 +49,8 @@ class RecordingEnvs:
         self._record_dir = record_dir
         self._frames_every = record_frames_every
         self._current = ""
-        # The cases are given; the scenario only bounds how many sources one may hold.
         several = any(len(e.case.sources) != 1 for e in testset)
-        site = (
-            Scenario.from_dict({"name": "any_sources", "source": {"count": [0, MAX_SOURCES]}})
-            if several
-            else "free"
-        )
+        site = replay_scenario(several)  # the cases bring everything but how many sources one may hold
         self.plain = self._wrap_record(RadSearchEnv(site, config=env_config or EnvConfig()))
         self.video: Any = None
         if self.video_cases:

@@ -13,9 +13,17 @@ from typing import Any
 
 from saccl.config import ConfigError, load_file, save_file
 from saccl.task.family import SiteFamily
-from saccl.task.scenario import Scenario
+from saccl.task.scenario import MAX_SOURCES, Scenario
 
-__all__ = ["Site", "builtin_scenarios", "is_scenario_path", "load_scenario", "save_scenario", "scenario_stem"]
+__all__ = [
+    "Site",
+    "builtin_scenarios",
+    "is_scenario_path",
+    "load_scenario",
+    "replay_scenario",
+    "save_scenario",
+    "scenario_stem",
+]
 
 Site = Scenario | SiteFamily
 """What a scenario file or name gives: one site's ranges, or a family of sites."""
@@ -93,3 +101,11 @@ def _load_scenario_file(path: Path) -> Site:
 def save_scenario(scenario: Site, path: str | Path) -> Path:
     """Write ``scenario`` as YAML or JSON (by suffix), in the format ``load_scenario`` reads."""
     return save_file(scenario, path)
+
+
+def replay_scenario(several: bool = False) -> Scenario:
+    """The scenario of an env that only replays given cases (evaluation, recording): ``free``, or with
+    ``several`` one that admits cases of 0 to ``MAX_SOURCES`` sources (the cases bring everything else)."""
+    if several:
+        return Scenario.from_dict({"name": "any_sources", "source": {"count": [0, MAX_SOURCES]}})
+    return load_scenario("free")

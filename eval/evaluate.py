@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         # --plot-cases and --video-cases are indices into the full test set.
         plot_cases = None if args.plot_cases is None else _positions(args.plot_cases, chosen, "--plot-cases")
         video_cases = _positions(args.video_cases, chosen, "--video-cases")
-        several = any(len(e.case.sources) != 1 for e in testset)
+        several = testset.several_sources
         loaded = load_policy(args.policy, seed=args.seed, arena_m=testset[0].case.arena, several=several)
         if several:  # before the rendering check: these options are refused whatever the GL
             for flag, given in (("--ray", args.ray), ("--plot-cases", args.plot_cases)):

@@ -275,6 +275,7 @@ class GradientPolicy:
         self.site_background_cpm: float | None = None
         """The site map's background, CPM (``set_site``); None = not given."""
         self.site: SiteMap | None = None
+        """The site map (``set_site``; the ``pf_*`` need it before ``reset``)."""
 
     def set_site(self, site: SiteMap) -> None:
         """The map of the next episodes: ``gradient`` uses its arena, its surveyed background and, with
@@ -562,16 +563,10 @@ class PFGreedyPolicy(GradientPolicy):
         self.estimator_config = estimator or EstimatorConfig()
         self.speed = speed or SpeedConfig()
         self._base_seed = int(seed)
-        self.site: SiteMap | None = None
         self.filter: ParticleFilter | None = None
         """The filter over the (next) source."""
         self.search: NextSource | None = None
         """With the ``found`` entry: the found sources and the filter over the next one."""
-
-    def set_site(self, site: SiteMap) -> None:
-        """The map of the next episodes (call before ``reset``)."""
-        super().set_site(site)  # (the arena too)
-        self.site = site
 
     def reset(self, seed: int | None) -> None:
         super().reset(seed)

@@ -2,9 +2,9 @@
 
 Each episode runs like ``saccl.evaluation.protocol.run_episode``: the policy drives the env to the end
 (every source found, a declaration, or the step limit). Then the estimator of several sources
-(``saccl.estimation.multisource``) reads every reading of the episode and where the robot was at each find,
-so every policy is judged by the same estimate of what its readings and finds show. Metrics per episode (``MultiEpisode``) and per group of the same
-number of sources (``summarize_multi``):
+(``saccl.estimation.multisource``) reads every reading of the episode and where the robot was at each
+find, so every policy is judged by the same estimate of what its readings and finds show. Metrics per
+episode (``MultiEpisode``) and per group of the same number of sources (``summarize_multi``):
 
 * all-found success (the env's: every source found, or a right declaration on a case without one), and
   the fraction of sources found;

@@ -471,7 +471,7 @@ def evaluate(
         policy = policy.policy
     own_env = None
     if env_for_case is None:
-        own_env = make_env(env_config, several=any(len(e.case.sources) != 1 for e in testset))
+        own_env = make_env(env_config, several=testset.several_sources)
 
         def env_for_case(_i: int, _e: TestCase, _r: int) -> Any:
             return own_env

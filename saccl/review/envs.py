@@ -49,8 +49,9 @@ class RecordingEnvs:
         self._record_dir = record_dir
         self._frames_every = record_frames_every
         self._current = ""
-        several = any(len(e.case.sources) != 1 for e in testset)
-        site = replay_scenario(several)  # the cases bring everything but how many sources one may hold
+        site = replay_scenario(
+            testset.several_sources
+        )  # the cases bring everything but how many sources one may hold
         self.plain = self._wrap_record(RadSearchEnv(site, config=env_config or EnvConfig()))
         self.video: Any = None
         if self.video_cases:

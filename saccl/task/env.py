@@ -74,8 +74,8 @@ class EnvConfig:
     render_size: Annotated[tuple[int, int], Ge(1)] = (480, 480)
     """(height, width) of ``render()`` frames, px."""
     declare: bool = False
-    """Add a third action component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and ends the episode (several
-    sources, docs/multisource.md). Off: the action is the paper's direction alone."""
+    """Add a third action component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and
+    ends the episode (several sources, docs/multisource.md). Off: the action is the paper's direction alone."""
 
     __post_init__ = check_fields
 
@@ -130,8 +130,8 @@ class RadSearchEnv(gym.Env):
     their attenuated rates plus background. A source is found when the robot first comes within
     ``success_radius_m`` of it, and each find pays ``success``. ``info`` counts ``n_sources`` and
     ``sources_found``; ``distance_m`` is to the nearest source not yet found. With ``declare`` the action
-    has a third component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and ends the episode, a success only when
-    no source is left unfound (a case without a source), paid ``success``; each source left unfound costs
+    has a third component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and ends the
+    episode, a success only when no source is left unfound (a case without a source), paid ``success``; each source left unfound costs
     ``success`` (the ``declare`` reward term). Without it a case without a source runs to its step limit.
 
     **Episode end**: terminated when every source is found (the robot within ``success_radius_m``,

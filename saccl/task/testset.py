@@ -130,6 +130,11 @@ class TestSet:
         return self.cases[index]
 
     @property
+    def several_sources(self) -> bool:
+        """Whether some case holds other than one source (0 or several)."""
+        return any(len(e.case.sources) != 1 for e in self.cases)
+
+    @property
     def groups(self) -> tuple[str, ...]:
         """The subgroup labels in order of first appearance."""
         return tuple(dict.fromkeys(c.group for c in self.cases))

@@ -5,12 +5,11 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Unbounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
-from torchrl.modules import set_recurrent_mode
 
 from saccl.agents import (
     AgentConfig,
+    RecurrentLearner,
     SACConfig,
-    embed_batch,
     find_lstm,
     make_actor,
     make_critic,
@@ -151,38 +150,44 @@ def _lstm_rollout(actor, steps=12, episode_len=5):
     return torch.stack(stored)
 
 
-def test_lstm_recurrent_mode_from_stored_state_reproduces_the_online_embedding():
+def _rewarded(data):
+    data["next", "reward"] = torch.randn(*data.batch_size, 1)
+    data["next", "done"] = torch.zeros(*data.batch_size, 1, dtype=torch.bool)
+    data["next", "terminated"] = torch.zeros(*data.batch_size, 1, dtype=torch.bool)
+    return data
+
+
+@pytest.mark.parametrize("burn_in", [0, 2])
+def test_recurrent_learner_from_stored_state_reproduces_the_online_embedding(burn_in):
     torch.manual_seed(0)
-    cfg = AgentConfig(hidden_sizes=(16,), lstm=True, lstm_hidden_size=8)
+    cfg = AgentConfig(hidden_sizes=(16,), lstm=True, lstm_hidden_size=8, lstm_burn_in=burn_in)
     actor = make_actor(cfg, OBS, ACT)
-    data = _lstm_rollout(actor, steps=12, episode_len=5)
-    # a slice starting mid-episode (t = 1..3 of episode 0) starts from its stored state
-    window = data[1:4].unsqueeze(0).clone()
+    learner = RecurrentLearner(cfg, SACConfig(), actor, OBS, ACT)
+    data = _rewarded(_lstm_rollout(actor, steps=12, episode_len=12))
+    # a slice starting mid-episode (t = 2..7) starts from its stored state; its last step is padding
+    window = data[2:8].unsqueeze(0).clone()
     window["is_init"][:, 0] = True  # as the SliceSampler marks slice starts
-    embed_batch(actor, window)
-    torch.testing.assert_close(window["embed"][0], data["seq_embed"][1:4])
-    # a window crossing an episode boundary (t = 3..7) resets at is_init
-    window = data[3:8].unsqueeze(0).clone()
-    embed_batch(actor, window)
-    torch.testing.assert_close(window["embed"][0], data["seq_embed"][3:8])
+    window["collector", "mask"] = torch.tensor([[True] * 5 + [False]])
+    pi_in, q_in, _, next_pi_in, next_q_in, *_ = learner._inputs(window)
+    assert q_in.shape == (5 - burn_in, 7 + 8)
+    torch.testing.assert_close(q_in[:, 7:], data["seq_embed"][2 + burn_in : 7])
+    torch.testing.assert_close(next_pi_in[:, 7:], data["seq_embed"][3 + burn_in : 8])
+    torch.testing.assert_close(next_q_in, next_pi_in)  # the target encoder starts as a copy
+    assert q_in.requires_grad and not pi_in.requires_grad  # the actor head reads the embedding detached
+    learner.update(window)
+    assert window["td_error"].shape == (1, 6) and float(window["td_error"][0, -1]) == 0.0
 
 
-def test_lstm_critic_reads_the_embedding_detached():
+def test_recurrent_critic_loss_trains_the_lstm_and_the_actor_loss_does_not():
     torch.manual_seed(0)
-    cfg = AgentConfig(hidden_sizes=(16,), lstm=True, lstm_hidden_size=8)
-    actor, critic = make_actor(cfg, OBS, ACT), make_critic(cfg, OBS, ACT)
-    assert "embed" in critic.in_keys
-    loss, _ = make_loss(SACConfig(), actor, critic, ACT)
-    data = _lstm_rollout(actor, steps=10, episode_len=10).unsqueeze(0)
-    data["is_init"][:, 0] = True
-    data["next", "reward"] = torch.randn(1, 10, 1)
-    data["next", "done"] = torch.zeros(1, 10, 1, dtype=torch.bool)
-    data["next", "terminated"] = torch.zeros(1, 10, 1, dtype=torch.bool)
-    with set_recurrent_mode(True):
-        embed_batch(actor, data)
-        out = loss(data)
-    lstm_params = [p for n, p in actor.named_parameters() if "lstm" in n]
-    grads = torch.autograd.grad(out["loss_qvalue"], lstm_params, allow_unused=True)
-    assert all(g is None or float(g.abs().sum()) == 0.0 for g in grads)  # Q loss does not train the LSTM
-    grads = torch.autograd.grad(out["loss_actor"], lstm_params, allow_unused=True)
-    assert any(g is not None and float(g.abs().sum()) > 0 for g in grads)  # the actor loss does
+    cfg = AgentConfig(hidden_sizes=(16,), lstm=True, lstm_hidden_size=8, lstm_burn_in=0)
+    actor = make_actor(cfg, OBS, ACT)
+    learner = RecurrentLearner(cfg, SACConfig(), actor, OBS, ACT)
+    data = _rewarded(_lstm_rollout(actor, steps=10, episode_len=10)).unsqueeze(0)
+    losses, *_ = learner._losses(*learner._inputs(data))
+    lstm_params = list(find_lstm(actor).parameters())
+    grads = torch.autograd.grad(losses[0], lstm_params, retain_graph=True, allow_unused=True)
+    assert all(g is not None and float(g.abs().sum()) > 0 for g in grads)  # the critic loss trains it
+    grads = torch.autograd.grad(losses[1], lstm_params, allow_unused=True)
+    assert all(g is None or float(g.abs().sum()) == 0.0 for g in grads)  # the actor loss does not
+    assert not any(p is q for p in learner.optimizers["actor"].param_groups[0]["params"] for q in lstm_params)

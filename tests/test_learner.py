@@ -7,9 +7,10 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded, Unbounded
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from saccl.agents import AgentConfig, SACConfig, make_actor, make_critic, make_loss, make_optimizers
-from saccl.agents.learner import LEARNER_FORMAT, Learner, SACLossLearner, make_learner
+from saccl.agents.learner import LEARNER_FORMAT, Learner, RecurrentLearner, make_learner
 
 OBS, ACT = Unbounded((7,)), Bounded(-1.0, 1.0, (2,))
 SMALL = AgentConfig(hidden_sizes=(32, 32))
@@ -224,7 +225,91 @@ def test_state_dict_round_trip_and_refusal():
         b.load_state_dict({"actor": {}})
 
 
-def test_make_learner_keeps_sacloss_for_the_lstm_variant():
+def test_make_learner_picks_the_recurrent_learner_for_the_lstm_variant():
     lstm = AgentConfig(hidden_sizes=(16,), lstm=True, lstm_hidden_size=8)
-    assert isinstance(make_learner(lstm, SACConfig(), make_actor(lstm, OBS, ACT), OBS, ACT), SACLossLearner)
-    assert isinstance(make_learner(SMALL, SACConfig(), make_actor(SMALL, OBS, ACT), OBS, ACT), Learner)
+    assert isinstance(make_learner(lstm, SACConfig(), make_actor(lstm, OBS, ACT), OBS, ACT), RecurrentLearner)
+    assert type(make_learner(SMALL, SACConfig(), make_actor(SMALL, OBS, ACT), OBS, ACT)) is Learner
+    with pytest.raises(ValueError, match="RecurrentLearner"):
+        Learner(lstm, SACConfig(), make_actor(lstm, OBS, ACT), OBS, ACT)
+    learner = RecurrentLearner(lstm, SACConfig(), make_actor(lstm, OBS, ACT), OBS, ACT)
+    with pytest.raises(ValueError, match="commit 5897d83"):
+        learner.load_state_dict({"loss": {}, "optimizers": {}})
+
+
+# ---------------------------------------------------------------------------------------------- memory
+# A cue seen once: obs_0 = [cue, 0] with cue = +-1, then [0, 0] ... and [0, 1] at the last of 4 steps, where
+# the reward is cue * action[0]. Only a memory of step 0 can earn it; a memoryless policy gets half right.
+CUE_OBS, CUE_STEPS = Unbounded((2,)), 4
+
+
+def _cue_episodes(actor, n, g, *, explore=True):
+    """``n`` episodes [n, CUE_STEPS] collected with ``actor`` as the trainer does (stored recurrent state)."""
+    from saccl.agents import find_lstm
+
+    cue = torch.randint(0, 2, (n,), generator=g).float() * 2 - 1
+    obs = torch.zeros(n, CUE_STEPS + 1, 2)
+    obs[:, 0, 0] = cue
+    obs[:, CUE_STEPS - 1, 1] = 1.0
+    lstm = find_lstm(actor)
+    td = TensorDict({"observation": obs[:, 0], "is_init": torch.ones(n, 1, dtype=torch.bool)}, [n])
+    if lstm is not None:
+        for k, spec in lstm.make_tensordict_primer().primers.items(True, True):
+            td[k] = torch.zeros(n, *spec.shape)
+    keep = [
+        "observation",
+        "action",
+        "is_init",
+        *[("next", k) for k in ("observation", "reward", "terminated")],
+    ]
+    if lstm is not None:
+        keep += ["recurrent_state_h", "recurrent_state_c"]
+    steps = []
+    mode = ExplorationType.RANDOM if explore else ExplorationType.DETERMINISTIC
+    with torch.no_grad(), set_exploration_type(mode):
+        for t in range(CUE_STEPS):
+            td = actor(td)
+            last = t == CUE_STEPS - 1
+            td["next"] = td.get("next", TensorDict({}, [n])).update(
+                {
+                    "observation": obs[:, t + 1],
+                    "reward": (cue * td["action"][:, 0] if last else torch.zeros(n)).unsqueeze(-1),
+                    "terminated": torch.full((n, 1), last),
+                    "done": torch.full((n, 1), last),
+                    "is_init": torch.zeros(n, 1, dtype=torch.bool),
+                }
+            )
+            steps.append(td.select(*keep).clone())
+            td = step_mdp(td)
+    return torch.stack(steps, 1)
+
+
+def _train_on_cues(cfg: AgentConfig, seed: int = 0) -> float:
+    """Success (the sign of the last action equals the cue) of the deterministic actor after training."""
+    torch.manual_seed(seed)
+    g = torch.Generator().manual_seed(seed)
+    sac = SACConfig(actor_lr=1e-3, critic_lr=1e-3, alpha_lr=1e-3, alpha_init=0.1)
+    actor = make_actor(cfg, CUE_OBS, ACT)
+    learner = make_learner(cfg, sac, actor, CUE_OBS, ACT)
+    data = []
+    for _ in range(6):
+        data.append(_cue_episodes(actor, 32, g))
+        pool = torch.cat(data, 0)
+        for _ in range(40):
+            pick = pool[torch.randint(0, pool.shape[0], (16,), generator=g)]
+            learner.update(pick if cfg.lstm else pick.reshape(-1))
+    test = _cue_episodes(actor, 400, g, explore=False)
+    return float((test["next", "reward"][:, -1] > 0).float().mean())
+
+
+def test_the_recurrent_learner_remembers_a_cue_that_a_memoryless_sac_cannot():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny networks: a second thread only costs
+    recurrent = AgentConfig(
+        hidden_sizes=(32, 32), lstm=True, lstm_hidden_size=16, lstm_slice_len=4, lstm_burn_in=0
+    )
+    memoryless = AgentConfig(hidden_sizes=(32, 32))
+    try:
+        assert _train_on_cues(recurrent) >= 0.95
+        assert _train_on_cues(memoryless) <= 0.6
+    finally:
+        torch.set_num_threads(threads)

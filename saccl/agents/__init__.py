@@ -1,11 +1,10 @@
 """Agents: SAC networks from TorchRL parts (``saccl.agents.sac``) and the update (``saccl.agents.learner``)."""
 
-from saccl.agents.learner import Learner, SACLossLearner, TwinQ, make_learner
+from saccl.agents.learner import Learner, RecurrentLearner, TwinQ, make_learner
 from saccl.agents.sac import (
     AgentConfig,
     Optimizers,
     SACConfig,
-    embed_batch,
     find_lstm,
     make_actor,
     make_critic,
@@ -18,9 +17,8 @@ __all__ = [
     "Learner",
     "Optimizers",
     "SACConfig",
-    "SACLossLearner",
+    "RecurrentLearner",
     "TwinQ",
-    "embed_batch",
     "find_lstm",
     "make_actor",
     "make_critic",

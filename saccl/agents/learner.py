@@ -23,17 +23,23 @@ replay as PER priorities (``saccl.agents.replay.update_priorities``) and steps t
 
   The noise is drawn in ``SACLoss``'s order (next state first, then the current state), so with the same
   torch seed both give the same numbers.
-- ``SACLossLearner`` (the LSTM variant ``sac_lstm``): TorchRL's ``SACLoss`` over the recurrent actor, as
-  before (``make_loss``, ``make_optimizers``, ``embed_batch``). A lean recurrent update would have to
-  re-implement the LSTM's sequence handling (``is_init`` resets, stored states); it stays on TorchRL.
+- ``RecurrentLearner`` (the LSTM variant ``sac_lstm``): the same step, with a memory that the critic loss
+  trains. The actor's LSTM is the shared encoder: the critics read ``[observation, embed]`` with the
+  gradient, the actor head reads the embedding detached (the convention of SAC-AE and DrQ: the actor loss
+  would otherwise move the memory to flatter the critics). A batch is ``[slices, time]`` of within-episode
+  sequences (``saccl.agents.replay``). Each slice starts from the recurrent state the actor had when it
+  collected the slice's first step (the stored state of R2D2, Kapturowski et al. 2019), runs
+  ``agent.lstm_burn_in`` steps without gradient to refresh it, and contributes losses on the remaining
+  valid steps (``("collector", "mask")``). The target critics read a target encoder (a Polyak copy of the
+  LSTM, updated with the critics), the next action is drawn on the online embedding, as when acting.
 
 Checkpoints: ``state_dict()`` is a ``weights_only``-loadable dict.
 """
 
 from __future__ import annotations
 
+import copy
 import math
-from contextlib import nullcontext
 from typing import Any
 
 import torch
@@ -41,23 +47,20 @@ import torch.nn.functional as F
 from tensordict import TensorDictBase
 from torch import nn
 from torchrl.data import TensorSpec
-from torchrl.modules import ProbabilisticActor, set_recurrent_mode
+from torchrl.modules import ProbabilisticActor
 from torchrl.modules.distributions.utils import safetanh_noeps
 
 from saccl.agents.sac import (
     ACTIVATIONS,
+    RECURRENT_KEYS,
     AgentConfig,
     SACConfig,
     _dim,
     _GaussianHead,
-    embed_batch,
     find_lstm,
-    make_critic,
-    make_loss,
-    make_optimizers,
 )
 
-__all__ = ["LEARNER_FORMAT", "Learner", "SACLossLearner", "TwinQ", "make_learner"]
+__all__ = ["LEARNER_FORMAT", "Learner", "RecurrentLearner", "TwinQ", "make_learner"]
 
 LEARNER_FORMAT = "saccl-learner-v1"
 _LOG_2 = math.log(2.0)
@@ -142,8 +145,9 @@ class Learner(_UpdateStep):
         observation_spec: TensorSpec,
         action_spec: TensorSpec,
     ) -> None:
-        if find_lstm(actor) is not None:
-            raise ValueError("Learner is for feed-forward actors; use SACLossLearner for the LSTM variant")
+        lstm = find_lstm(actor)
+        if (lstm is not None) != isinstance(self, RecurrentLearner):
+            raise ValueError("Learner is for feed-forward actors, RecurrentLearner for the LSTM variant")
         low, high = action_spec.space.low, action_spec.space.high
         if not (bool((low == -1).all()) and bool((high == 1).all())):
             raise ValueError(f"Learner expects actions in [-1, 1], got [{low}, {high}]")
@@ -152,19 +156,22 @@ class Learner(_UpdateStep):
             raise ValueError("expected an actor from make_actor (one _GaussianHead)")
         device = next(actor.parameters()).device
         obs_dim, act_dim = _dim(observation_spec), _dim(action_spec)
+        q_in = obs_dim + (0 if lstm is None else lstm.lstm.hidden_size) + act_dim
         self.cfg = sac_cfg
         self.actor = actor
         self._head = heads[0]
-        self.critic = TwinQ(obs_dim + act_dim, agent_cfg.hidden_sizes, agent_cfg.activation).to(device)
-        self.target_critic = TwinQ(obs_dim + act_dim, agent_cfg.hidden_sizes, agent_cfg.activation).to(device)
+        self.critic = TwinQ(q_in, agent_cfg.hidden_sizes, agent_cfg.activation).to(device)
+        self.target_critic = TwinQ(q_in, agent_cfg.hidden_sizes, agent_cfg.activation).to(device)
         self.target_critic.load_state_dict(self.critic.state_dict())
         self.target_critic.requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(sac_cfg.alpha_init), device=device))
         self.target_entropy = float(-act_dim if sac_cfg.target_entropy == "auto" else sac_cfg.target_entropy)
         self.gamma = torch.tensor(sac_cfg.gamma, device=device)  # float32, as SACLoss's value estimator
         self._distance = _DISTANCES[sac_cfg.loss_function]
-        self._actor_params = list(actor.parameters())
-        self._critic_params = self.critic.params()
+        # The encoder (the actor's LSTM, if any) trains with the critics: the actor's Adam takes the rest.
+        encoder = [] if lstm is None else list(lstm.lstm.parameters())
+        self._actor_params = [p for p in actor.parameters() if all(p is not q for q in encoder)]
+        self._critic_params = [*self.critic.params(), *encoder]
         self._target_params = self.target_critic.params()
         self.optimizers = {
             "actor": torch.optim.Adam(self._actor_params, lr=sac_cfg.actor_lr, fused=True),
@@ -193,24 +200,31 @@ class Learner(_UpdateStep):
 
     def _losses(
         self,
-        obs: torch.Tensor,
+        pi_in: torch.Tensor,
+        q_in: torch.Tensor,
         action: torch.Tensor,
-        next_obs: torch.Tensor,
+        next_pi_in: torch.Tensor,
+        next_q_in: torch.Tensor,
         reward: torch.Tensor,
         terminated: torch.Tensor,
         weight: torch.Tensor | None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """``[loss_q, loss_actor, loss_alpha]`` (reduced), the entropy, alpha and the TD errors ``[B]``."""
+        """``[loss_q, loss_actor, loss_alpha]`` (reduced), the entropy, alpha and the TD errors ``[B]``.
+
+        ``pi_in`` is what the actor head reads (and the critics, for the actor loss), ``q_in`` what the
+        critics read for their own loss, ``next_q_in`` what the target critics read: all the observation for a
+        feed-forward actor; for a recurrent one the observation and the embedding (detached in ``pi_in``).
+        """
         alpha = self.log_alpha.detach().exp()
         with torch.no_grad():
-            next_action, next_log_prob, _ = self._pi(next_obs)
-            next_value = self.target_critic(next_obs, next_action).min(0).values - alpha * next_log_prob
+            next_action, next_log_prob, _ = self._pi(next_pi_in)
+            next_value = self.target_critic(next_q_in, next_action).min(0).values - alpha * next_log_prob
             target = reward + self.gamma * (~terminated) * next_value
-        q = self.critic(obs, action)
+        q = self.critic(q_in, action)
         td_error = (q.detach() - target).abs().max(0).values
         loss_q = self._distance(q, target.expand_as(q), reduction="none").sum(0)
-        new_action, log_prob, _ = self._pi(obs)
-        min_q = self.critic(obs, new_action, detach=True).min(0).values
+        new_action, log_prob, _ = self._pi(pi_in)
+        min_q = self.critic(pi_in, new_action, detach=True).min(0).values
         loss_actor = alpha * log_prob - min_q
         loss_alpha = -self.log_alpha * (log_prob.detach() + self.target_entropy)
         if weight is None:
@@ -223,19 +237,25 @@ class Learner(_UpdateStep):
     def _inputs(self, batch: TensorDictBase) -> tuple[torch.Tensor | None, ...]:
         """The arguments of ``_losses``, read from ``batch``."""
         nxt = batch.get("next")
+        obs, next_obs = batch.get("observation"), nxt.get("observation")
         return (
-            batch.get("observation"),
+            obs,
+            obs,
             batch.get("action"),
-            nxt.get("observation"),
+            next_obs,
+            next_obs,
             nxt.get("reward").squeeze(-1),
             nxt.get("terminated").squeeze(-1),
             batch.get("priority_weight", None),
         )
 
+    def _write_td_error(self, batch: TensorDictBase, td_error: torch.Tensor) -> None:
+        batch.set("td_error", td_error)
+
     def _step(self, batch: TensorDictBase) -> dict[str, float]:
         """One gradient step on ``batch``; writes ``batch["td_error"]``."""
         losses, entropy, alpha, td_error = self._losses(*self._inputs(batch))
-        batch.set("td_error", td_error)
+        self._write_td_error(batch, td_error)
         total = losses.sum()
         skipped = not bool(torch.isfinite(total))
         if not skipped:
@@ -287,11 +307,10 @@ class Learner(_UpdateStep):
             opt.load_state_dict(state["optimizers"][k])
 
 
-class SACLossLearner(_UpdateStep):
-    """TorchRL's ``SACLoss`` behind the Learner interface (the recurrent variant; see the module docstring).
-
-    Its state is the pre-Learner checkpoint layout, ``{"loss": ..., "optimizers": ...}``.
-    """
+class RecurrentLearner(Learner):
+    """The Learner's step for an actor with an LSTM (``sac_lstm``), on ``[slices, time]`` batches; see the
+    module docstring. Same arguments as ``Learner``; ``agent_cfg.lstm_burn_in`` steps of each slice only
+    refresh the stored state."""
 
     def __init__(
         self,
@@ -301,47 +320,62 @@ class SACLossLearner(_UpdateStep):
         observation_spec: TensorSpec,
         action_spec: TensorSpec,
     ) -> None:
-        device = next(actor.parameters()).device
-        self.actor = actor
-        critic = make_critic(agent_cfg, observation_spec, action_spec).to(device)
-        self.loss, self.target_updater = make_loss(sac_cfg, actor, critic, action_spec)
-        self.loss.to(device)
-        self.optim = make_optimizers(sac_cfg, self.loss)
-        self._recurrent = find_lstm(actor) is not None
+        super().__init__(agent_cfg, sac_cfg, actor, observation_spec, action_spec)
+        self.encoder = find_lstm(actor).lstm
+        self.target_encoder = copy.deepcopy(self.encoder).requires_grad_(False)
+        self._target_params = [*self._target_params, *self.target_encoder.parameters()]
+        self.burn_in = agent_cfg.lstm_burn_in
+        self._valid: torch.Tensor | None = None
 
-    @property
-    def alpha(self) -> float:
-        return float(self.loss.log_alpha.detach().exp())
+    def _inputs(self, batch: TensorDictBase) -> tuple[torch.Tensor | None, ...]:
+        """The arguments of ``_losses`` over the valid steps after the burn-in, flattened."""
+        nxt = batch.get("next")
+        obs, next_obs = batch.get("observation"), nxt.get("observation")
+        # s_0 then each step's next observation: within an episode next_obs[t] is s_{t+1}
+        seq = torch.cat([obs[:, :1], next_obs], 1)
+        state = tuple(batch.get(k)[:, 0].transpose(0, 1).contiguous() for k in RECURRENT_KEYS)
+        b = self.burn_in
+        with torch.no_grad():
+            online_state = self.encoder(seq[:, :b], state)[1] if b else state
+            target_state = self.target_encoder(seq[:, :b], state)[1] if b else state
+            target_embed = self.target_encoder(seq[:, b:], target_state)[0][:, 1:]
+        embed = self.encoder(seq[:, b:], online_state)[0]  # the embeddings of s_b .. s_T
+        mask = batch.get(("collector", "mask"), None)
+        valid = torch.ones(obs.shape[:2], dtype=torch.bool) if mask is None else mask.reshape(obs.shape[:2])
+        valid = valid[:, b:]
+        self._valid = valid
+        o, o_next = obs[:, b:][valid], next_obs[:, b:][valid]
+        e, e_next = embed[:, :-1][valid], embed[:, 1:][valid].detach()
+        return (
+            torch.cat([o, e.detach()], -1),
+            torch.cat([o, e], -1),
+            batch.get("action")[:, b:][valid],
+            torch.cat([o_next, e_next], -1),
+            torch.cat([o_next, target_embed[valid]], -1),
+            nxt.get("reward")[:, b:][valid].squeeze(-1),
+            nxt.get("terminated")[:, b:][valid].squeeze(-1),
+            None,
+        )
 
-    def _step(self, batch: TensorDictBase) -> dict[str, float]:
-        """One gradient step with TorchRL's ``SACLoss`` (it writes ``batch["td_error"]``)."""
-        with set_recurrent_mode(True) if self._recurrent else nullcontext():
-            embed_batch(self.actor, batch)
-            out = self.loss(batch)
-        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
-        skipped = not bool(torch.isfinite(total))
-        if not skipped:
-            self.optim.zero_grad()
-            total.backward()
-            self.optim.step()
-            self.target_updater.step()
-        td_error = batch.get("td_error")
-        return {
-            "loss_qvalue": float(out["loss_qvalue"].detach()),
-            "loss_actor": float(out["loss_actor"].detach()),
-            "loss_alpha": float(out["loss_alpha"].detach()),
-            "alpha": float(out["alpha"]),
-            "entropy": float(out["entropy"]),
-            "td_error": float(td_error[torch.isfinite(td_error)].mean()),
-            "skipped": float(skipped),
-        }
+    def _write_td_error(self, batch: TensorDictBase, td_error: torch.Tensor) -> None:
+        """``td_error`` per step of the batch, zero on the burn-in and the padding."""
+        full = torch.zeros(batch.batch_size, dtype=td_error.dtype)
+        full[:, self.burn_in :][self._valid] = td_error
+        batch.set("td_error", full)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"loss": self.loss.state_dict(), "optimizers": self.optim.state_dict()}
+        return {**super().state_dict(), "target_encoder": self.target_encoder.state_dict()}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.loss.load_state_dict(state["loss"])
-        self.optim.load_state_dict(state["optimizers"])
+        """Load ``state_dict()``'s output; a checkpoint of the SACLoss recurrent learner (before 2026-12-21) is
+        refused with the commit that reads it."""
+        if "loss" in state:
+            raise ValueError(
+                "a recurrent checkpoint of TorchRL's SACLoss (sac_lstm before 2026-12-21) is read by commit "
+                "5897d83 (git checkout 5897d83)"
+            )
+        super().load_state_dict(state)
+        self.target_encoder.load_state_dict(state["target_encoder"])
 
 
 def make_learner(
@@ -350,7 +384,7 @@ def make_learner(
     actor: ProbabilisticActor,
     observation_spec: TensorSpec,
     action_spec: TensorSpec,
-) -> Learner | SACLossLearner:
-    """The lean ``Learner`` for feed-forward actors, ``SACLossLearner`` for the LSTM variant."""
-    cls = SACLossLearner if agent_cfg.lstm else Learner
+) -> Learner:
+    """``Learner`` for feed-forward actors, ``RecurrentLearner`` for the LSTM variant."""
+    cls = RecurrentLearner if agent_cfg.lstm else Learner
     return cls(agent_cfg, sac_cfg, actor, observation_spec, action_spec)

@@ -10,19 +10,14 @@ Builders, each a small function of a typed config (no hyperparameter is hard-cod
   temperature (``target_entropy="auto"`` = -dim(A)), plus the ``SoftUpdate`` of the target critics.
 - ``make_optimizers(cfg, loss)``: three Adams (actor, critics, log-alpha).
 
-Training updates through ``saccl.agents.learner`` (``make_learner``): the lean ``Learner`` for feed-forward
-actors, and ``make_loss``/``make_optimizers`` behind ``SACLossLearner`` for the LSTM variant; ``make_loss``
-is also the reference that ``tests/test_learner.py`` checks the Learner against.
+Training updates through ``saccl.agents.learner`` (``make_learner``): the lean ``Learner``, and for the LSTM
+variant its ``RecurrentLearner``, whose critics train the LSTM. ``make_loss``/``make_optimizers`` are
+TorchRL's ``SACLoss`` as configured here: the reference that ``tests/test_learner.py`` checks the Learner
+against.
 
 Tensordict keys: ``"observation"`` in, ``"action"`` out; the recurrent variant adds ``"embed"`` (the LSTM
 output) and the LSTM's ``"recurrent_state_h"``/``"recurrent_state_c"`` (carried by the env's primer
 transform and stored in the replay buffer; see ``saccl.agents.replay``).
-
-Recurrent variant, design: the LSTM belongs to the actor. The critics read the actor's history
-embedding *detached* (``[observation, embed, action]``), so the LSTM is trained by the actor loss only
-and the actor loss cannot move the embedding to flatter the critics. Before the loss, ``embed_batch``
-writes the embedding of the sampled slices (no grad) for the current-state Q values; ``SACLoss``
-recomputes it itself for the actor loss and, from the stored next recurrent state, for the target.
 """
 
 from __future__ import annotations
@@ -32,7 +27,6 @@ from dataclasses import dataclass
 from typing import Annotated, Literal
 
 import torch
-from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import TensorSpec
@@ -48,7 +42,6 @@ __all__ = [
     "Optimizers",
     "SACConfig",
     "deterministic_module",
-    "embed_batch",
     "make_actor",
     "make_critic",
     "make_loss",
@@ -74,18 +67,26 @@ class AgentConfig:
     scale_lb: Annotated[float, Gt(0)] = 1e-4
     """Lower bound of the TanhNormal's pre-tanh standard deviation."""
     lstm: bool = False
-    """Put an LSTM over the observation stream in front of the actor (the ``sac_lstm`` variant); the
-    replay buffer then samples contiguous slices (``lstm_slice_len``) so the LSTM sees history."""
+    """Put an LSTM over the observation stream in front of the actor and the critics (the ``sac_lstm``
+    variant; the critic loss trains it, ``RecurrentLearner``); the replay buffer then samples contiguous
+    slices (``lstm_slice_len``) so the LSTM sees history."""
     lstm_hidden_size: Annotated[int, Ge(1)] = 128
     """LSTM hidden units (the embedding width)."""
     lstm_slice_len: Annotated[int, Ge(1)] = 16
     """Steps per sampled sequence when ``lstm`` is on; ``sac.batch_size`` transitions = batch_size //
     lstm_slice_len slices."""
+    lstm_burn_in: Annotated[int, Ge(0)] = 4
+    """The first steps of each sampled sequence only refresh the stored recurrent state (no loss, no
+    gradient; R2D2's burn-in); < ``lstm_slice_len``."""
 
     def __post_init__(self) -> None:
         check_fields(self)
         if not self.hidden_sizes:
             raise ConfigError("must be a non-empty tuple of widths >= 1", "hidden_sizes")
+        if self.lstm_burn_in >= self.lstm_slice_len:
+            raise ConfigError(
+                f"must be < lstm_slice_len ({self.lstm_slice_len}), got {self.lstm_burn_in}", "lstm_burn_in"
+            )
 
 
 @dataclass(frozen=True)
@@ -136,13 +137,6 @@ class _GaussianHead(nn.Module):
 
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.extractor(self.mlp(*inputs))
-
-
-class _Detach(nn.Module):
-    """The critics' view of the actor's history embedding: no gradient flows back into the LSTM."""
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x.detach()
 
 
 def _dim(spec: TensorSpec) -> int:
@@ -202,40 +196,12 @@ def make_actor(cfg: AgentConfig, observation_spec: TensorSpec, action_spec: Tens
     )
 
 
-def make_critic(
-    cfg: AgentConfig, observation_spec: TensorSpec, action_spec: TensorSpec
-) -> TensorDictModuleLike:
-    """Q(s, a) -> ``state_action_value``; with ``cfg.lstm`` it also reads the detached ``embed``."""
+def make_critic(cfg: AgentConfig, observation_spec: TensorSpec, action_spec: TensorSpec) -> ValueOperator:
+    """Q(s, a) -> ``state_action_value`` of a feed-forward actor (``SACLoss``'s critic, the reference)."""
+    if cfg.lstm:
+        raise ValueError("the recurrent variant's critics live in RecurrentLearner")
     obs_dim, act_dim = _dim(observation_spec), _dim(action_spec)
-    if not cfg.lstm:
-        return ValueOperator(_mlp(cfg, obs_dim + act_dim, 1), in_keys=["observation", "action"])
-    detach = TensorDictModule(_Detach(), in_keys=[EMBED_KEY], out_keys=["embed_detached"])
-    q = ValueOperator(
-        _mlp(cfg, obs_dim + cfg.lstm_hidden_size + act_dim, 1),
-        in_keys=["observation", "embed_detached", "action"],
-    )
-    return TensorDictSequential(detach, q)
-
-
-TensorDictModuleLike = TensorDictModule | TensorDictSequential
-
-
-def embed_batch(actor: ProbabilisticActor, batch: TensorDictBase) -> TensorDictBase:
-    """Write the actor LSTM's ``embed`` for every step of a [slices, time] batch (recurrent mode, no grad).
-
-    Runs on a shallow selection so the stored ``("next", recurrent_state_*)`` entries, which ``SACLoss``
-    needs for the target, are not overwritten. A no-op for feed-forward actors.
-    """
-    lstm = _find_lstm(actor)
-    if lstm is None:
-        return batch
-    from torchrl.modules import set_recurrent_mode
-
-    view = batch.select(*lstm.in_keys, strict=True)
-    with torch.no_grad(), set_recurrent_mode(True):
-        out = lstm(view)
-    batch.set(EMBED_KEY, out.get(EMBED_KEY))
-    return batch
+    return ValueOperator(_mlp(cfg, obs_dim + act_dim, 1), in_keys=["observation", "action"])
 
 
 def _find_lstm(module: nn.Module) -> LSTMModule | None:

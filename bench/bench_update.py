@@ -8,7 +8,7 @@ All three do the same mathematics (twin Q with targets, auto temperature, PER im
 ``sum(w l) / sum(w)``, TD(0) targets masked on ``terminated``, one fused backward, three Adams, soft target
 update, TD errors for the priorities) on the same pre-sampled batches of real transitions:
 
-* ``a_sacloss``: ``SACLossLearner`` (``make_loss`` + ``make_optimizers``: the update before the Learner);
+* ``a_sacloss``: TorchRL's ``SACLoss`` (``make_loss`` + ``make_optimizers``: the update before the Learner);
 * ``b_learner``: ``Learner.update`` (reads the sampled tensordict, writes ``td_error``, returns metrics);
 * ``c_plain``: a compact hand-written reference below (two ``nn.Sequential`` critics, foreach Adam), fed
   with the batches' tensors already extracted.
@@ -39,9 +39,33 @@ import torch.nn.functional as F  # noqa: E402
 from torch import nn  # noqa: E402
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp  # noqa: E402
 
-from saccl.agents import Learner, SACLossLearner, TwinQ, make_actor  # noqa: E402
+from saccl.agents import (  # noqa: E402
+    Learner,
+    TwinQ,
+    make_actor,
+    make_critic,
+    make_loss,
+    make_optimizers,
+)
 from saccl.agents.replay import EPISODE_KEY, make_replay_buffer, update_priorities  # noqa: E402
 from saccl.training import make_config, make_env  # noqa: E402
+
+
+class SACLossStep:
+    """One update with TorchRL's ``SACLoss`` as ``make_loss`` configures it (the update before the Learner)."""
+
+    def __init__(self, agent_cfg, sac_cfg, actor, obs_spec, act_spec) -> None:
+        self.loss, self.target_updater = make_loss(
+            sac_cfg, actor, make_critic(agent_cfg, obs_spec, act_spec), act_spec
+        )
+        self.optim = make_optimizers(sac_cfg, self.loss)
+
+    def update(self, batch) -> None:
+        out = self.loss(batch)
+        self.optim.zero_grad()
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+        self.optim.step()
+        self.target_updater.step()
 
 
 class PlainSAC:
@@ -194,7 +218,7 @@ def main() -> int:
     ]  # fmt: skip
 
     variants = {
-        "a_sacloss": SACLossLearner(cfg.agent, cfg.sac, actor(), obs_spec, act_spec),
+        "a_sacloss": SACLossStep(cfg.agent, cfg.sac, actor(), obs_spec, act_spec),
         "b_learner": Learner(cfg.agent, cfg.sac, actor(), obs_spec, act_spec),
         "c_plain": PlainSAC(obs_dim, act_dim, args.hidden, cfg.sac),
     }

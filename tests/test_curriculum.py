@@ -72,7 +72,7 @@ def test_state_round_trip():
     assert b.state_dict() == a.state_dict() and b.region == a.region
     for s in [True, True, False, True]:
         assert a.record(s) == b.record(s)
-    with pytest.raises(ValueError, match="regions"):
+    with pytest.raises(ValueError, match="stages"):
         RegionCurriculum(CurriculumConfig(regions=(((0, 1), (0, 1)),)), AREA).load_state_dict(a.state_dict())
 
 
@@ -94,6 +94,8 @@ def test_sources_follow_the_current_region():
         ({"episodes_per_region": 0}, "episodes_per_region"),
         ({"success_threshold": 1.5}, "success_threshold"),
         ({"windw": 3}, "windw"),
+        ({"source_counts": [2, 1]}, "source_counts"),
+        ({"source_counts": [-1]}, "source_counts"),
     ],
 )
 def test_bad_configs_name_the_field(data, field):
@@ -119,3 +121,29 @@ def test_expanding_mode_keeps_the_earlier_regions_in_the_mix():
     assert part.region.y == (10.0, 15.0)
     with pytest.raises(ConfigError, match="mode"):
         from_dict(CurriculumConfig, {"mode": "mixed"})
+
+
+def test_a_curriculum_over_the_number_of_sources():
+    cfg = CurriculumConfig(source_counts=(1, 2), episodes_per_region=3, success_threshold=None)
+    cur = RegionCurriculum(cfg, AREA)
+    seen = []
+    for _ in range(8):
+        seen.append((cur.stage_name, cur.max_sources, cur.region))
+        cur.record(success=True)
+    assert seen == [("K<=1", 1, None)] * 3 + [("K<=2", 2, None)] * 3 + [(WHOLE_AREA, None, None)] * 2
+    assert "K<=1: at most 1 source(s)" in cur.describe()
+    again = RegionCurriculum(cfg, AREA)
+    again.load_state_dict(cur.state_dict())
+    assert again.stage_name == WHOLE_AREA
+    off = RegionCurriculum(CurriculumConfig(source_counts=(1,), enabled=False), AREA)
+    assert off.max_sources is None and off.finished
+
+
+def test_the_cap_bounds_the_number_of_sources_drawn():
+    from saccl.task.catalog import load_scenario
+
+    scenario = load_scenario("several")
+    rng = np.random.default_rng(0)
+    counts = {len(scenario.sample_case(rng, max_sources=1).sources) for _ in range(40)}
+    assert counts == {0, 1}
+    assert max(len(scenario.sample_case(rng).sources) for _ in range(40)) == 3

@@ -550,3 +550,23 @@ def test_the_found_block_counts_finds_and_the_belief_turns_to_the_next_source():
     assert 0.0 <= obs[at][1] <= 1.0
     assert env.unwrapped.observer.search.found.sources  # fitted, and the belief restarted without it
     assert math.dist(env.unwrapped.observer.search.found.sources[0][0], (10.0, 6.0)) < 0.6
+
+
+def test_a_cap_on_the_number_of_sources_holds_for_every_following_reset():
+    env = RadSearchEnv("several", config=EnvConfig(declare=True, observation=ObservationConfig(found=True)))
+
+    def counts(seeds, **options):
+        out = []
+        for s in seeds:
+            env.reset(seed=s, **options)
+            out.append(len(env.case.sources))
+        return out
+
+    env.set_max_sources(0)
+    assert counts(range(5)) == [0] * 5
+    env.set_max_sources(None)
+    assert max(counts(range(30))) == 3
+    assert max(counts(range(30), options={"max_sources": 1})) == 1
+    with pytest.raises(ValueError, match="max_sources"):
+        env.set_max_sources(True)
+    env.close()

@@ -607,3 +607,27 @@ def test_the_config_reference_tables_are_made_from_the_fields():
     stale = page.replace("| `sac.gamma` | `0.99` |", "| `sac.gamma` | `0.9` |")
     assert stale != page and tool["render"](stale) == page
     assert "collector.kind" in page and "curriculum.regions" in page
+
+
+def test_a_curriculum_over_the_number_of_sources_trains_and_is_checked(tmp_path, capsys):
+    from saccl.task.catalog import save_scenario
+    from saccl.task.scenario import Scenario, SourceSpec
+
+    multi = Scenario(
+        name="tiny_multi",
+        arena=(6.0, 6.0),
+        success_radius_m=1.0,
+        max_steps=20,
+        source=SourceSpec(count=(0, 2), min_separation_m=2.5),
+    )
+    path = save_scenario(multi, tmp_path / "multi.yaml")
+    extra = {"env.declare": True, "env.observation.found": True, "curriculum.source_counts": [1]}
+    cfg = make_config(overrides=small(path, tmp_path, episodes=5, run_name="counts", **extra))
+    summary = train(cfg)
+    assert [h["stage"] for h in summary["curriculum"]["history"]] == [0, 1]
+    regions = [r["region"] for r in read_csv(tmp_path / "counts" / "metrics" / "episodes.csv")]
+    assert regions == ["K<=1"] * 3 + ["all"] * 2
+    argv = ["--scenario", str(path), "--episodes", "2", "--out", str(tmp_path / "bad")]
+    argv += ["--set", "env.declare=true", "--set", "env.observation.found=true"]
+    assert _cli().main([*argv, "--set", "curriculum.source_counts=[2]"]) == 2
+    assert "curriculum.source_counts: needs a scenario of several sources" in capsys.readouterr().err

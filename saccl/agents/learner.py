@@ -341,7 +341,10 @@ class RecurrentLearner(Learner):
             target_embed = self.target_encoder(seq[:, b:], target_state)[0][:, 1:]
         embed = self.encoder(seq[:, b:], online_state)[0]  # the embeddings of s_b .. s_T
         mask = batch.get(("collector", "mask"), None)
-        valid = torch.ones(obs.shape[:2], dtype=torch.bool) if mask is None else mask.reshape(obs.shape[:2])
+        if mask is None:
+            valid = torch.ones(obs.shape[:2], dtype=torch.bool, device=obs.device)
+        else:
+            valid = mask.reshape(obs.shape[:2])
         valid = valid[:, b:]
         self._valid = valid
         o, o_next = obs[:, b:][valid], next_obs[:, b:][valid]
@@ -359,7 +362,7 @@ class RecurrentLearner(Learner):
 
     def _write_td_error(self, batch: TensorDictBase, td_error: torch.Tensor) -> None:
         """``td_error`` per step of the batch, zero on the burn-in and the padding."""
-        full = torch.zeros(batch.batch_size, dtype=td_error.dtype)
+        full = torch.zeros(batch.batch_size, dtype=td_error.dtype, device=td_error.device)
         full[:, self.burn_in :][self._valid] = td_error
         batch.set("td_error", full)
 

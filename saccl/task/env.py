@@ -172,6 +172,7 @@ class RadSearchEnv(gym.Env):
         self._field_builder = FieldBuilder(self.scenario.field)
         """Makes ``self.field`` per case from the scenario's ``field:`` section (analytic by default)."""
         self._source_region: Region | None = None
+        self._max_sources: int | None = None
         self.estimator_seed: list[int] | None = None
         """The seed words of this episode's belief filter (``np.random.default_rng(words)``), which a deployed
         searcher replaying the episode needs (``saccl.deploy``); None without the belief."""
@@ -186,6 +187,13 @@ class RadSearchEnv(gym.Env):
     def set_source_region(self, region: Region | tuple | None) -> None:
         """Sample sources from ``region`` in every following reset (None: the scenario's region)."""
         self._source_region = _as_region(region)
+
+    def set_max_sources(self, max_sources: int | None) -> None:
+        """Sample cases of at most ``max_sources`` sources in every following reset (None: the scenario's
+        ``source.count``); a curriculum over the number of sources sets it."""
+        if max_sources is not None and (isinstance(max_sources, bool) or int(max_sources) != max_sources):
+            raise ValueError(f"max_sources must be an int or None, got {max_sources!r}")
+        self._max_sources = None if max_sources is None else int(max_sources)
 
     @property
     def estimator(self):
@@ -214,9 +222,11 @@ class RadSearchEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         options = dict(options or {})
-        unknown = set(options) - {"case", "source_region"}
+        unknown = set(options) - {"case", "source_region", "max_sources"}
         if unknown:
-            raise ValueError(f"reset options: unknown keys {sorted(unknown)}; valid: 'case', 'source_region'")
+            raise ValueError(
+                f"reset options: unknown keys {sorted(unknown)}; valid: 'case', 'source_region', 'max_sources'"
+            )
         # The belief's filter draws from its own generator, seeded from the env's generator state without
         # advancing it: switching the belief on leaves cases and readings unchanged, and a checkpoint that
         # restores np_random restores the filter's draws too.
@@ -233,7 +243,9 @@ class RadSearchEnv(gym.Env):
                 )
         else:
             region = _as_region(options.get("source_region")) or self.source_region
-            case = self.scenario.sample_case(self.np_random, source_region=region)
+            cap = options.get("max_sources", self._max_sources)
+            extra = {} if cap is None else {"max_sources": int(cap)}  # (a site family places one source)
+            case = self.scenario.sample_case(self.np_random, source_region=region, **extra)
         self._load_case(case)
         if estimator_seed is not None:
             self.observer.reset(SiteMap.from_case(case), np.random.default_rng(estimator_seed))

@@ -540,10 +540,14 @@ class SourceSpec:
         first, background = comp.intensity_cpm.sample(rng), comp.background_cpm.sample(rng)
         return [first] + [comp.intensity_cpm.sample(rng) for _ in range(n - 1)], background
 
-    def sample_count(self, rng: np.random.Generator) -> int:
-        """The number of sources of a case: no draw when ``count`` is one value (so single-source scenarios
-        draw their cases as before it existed)."""
+    def sample_count(self, rng: np.random.Generator, at_most: int | None = None) -> int:
+        """The number of sources of a case, at most ``at_most`` (a curriculum's cap; None: ``count``'s own):
+        no draw when the range is one value (so single-source scenarios draw their cases as before it
+        existed)."""
         lo, hi = self.count
+        if at_most is not None:
+            hi = min(hi, at_most)
+            lo = min(lo, hi)
         return lo if lo == hi else int(rng.integers(lo, hi + 1))
 
 
@@ -872,6 +876,7 @@ class Scenario:
         rng: np.random.Generator,
         source_region: Region | Sequence[Sequence[float]] | None = None,
         *,
+        max_sources: int | None = None,
         max_tries: int = 1000,
     ) -> Case:
         """Draw one ``Case``. Deterministic given the state of ``rng`` (draw order may change between
@@ -889,6 +894,7 @@ class Scenario:
             rng: the only source of randomness.
             source_region: overrides ``self.source_region`` for this case (e.g. a curriculum zone),
                 as a ``Region`` or ``((x0, x1), (y0, y1))``; clipped to the arena.
+            max_sources: at most this many sources (a curriculum's stage; None: ``source.count``).
             max_tries: source/start draws per unknown-obstacle layout (up to ``LAYOUT_TRIES`` layouts).
 
         Raises:
@@ -921,7 +927,7 @@ class Scenario:
                 "(the robot's footprint)"
             )
 
-        n_sources = self.source.sample_count(rng)
+        n_sources = self.source.sample_count(rng, at_most=max_sources)
         intensities, background = self.source.sample_all(rng, max(n_sources, 1))
         dmin = self.min_start_source_distance_m
         n_layouts = LAYOUT_TRIES if self.unknown_obstacles.count[1] > 0 else 1

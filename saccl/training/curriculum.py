@@ -11,9 +11,14 @@ Regions are given as fractions of the source area (so one config serves a 20 m a
 four equal bands in y, which the paper's Fig. 1 suggests. For a site family (``saccl.task.family``) the
 area is its difficulty square, so the same regions are stages of site size (x) and clutter (y).
 
-``RegionCurriculum`` knows nothing of the env: the trainer asks for ``region`` and applies it with
-``env.unwrapped.set_source_region(region)`` (None = the whole area), and reports each finished episode
-with ``record(success)``. ``state_dict()`` / ``load_state_dict()`` hold plain ints and lists (safe for
+**Over the number of sources** (``source_counts``, for scenarios of several sources): stage k draws cases
+of at most ``source_counts[k]`` sources from the whole area, then the scenario's own range ("all").
+The same rules advance it.
+
+``RegionCurriculum`` knows nothing of the env: the trainer asks for ``region`` and ``max_sources`` and
+applies them with ``env.unwrapped.set_source_region(region)`` (None = the whole area) and
+``set_max_sources(max_sources)`` (None = the scenario's count), and reports each finished episode with
+``record(success)``. ``state_dict()`` / ``load_state_dict()`` hold plain ints and lists (safe for
 ``torch.load(weights_only=True)`` and JSON).
 """
 
@@ -65,6 +70,10 @@ class CurriculumConfig:
     """``partition`` (the paper): stage k draws sources from Uk alone. ``expanding`` (default): stage k
     draws from the bounding box of U1..Uk, so earlier regions stay in the mix and are not forgotten (with
     the default y-bands this is exactly their union)."""
+    source_counts: Annotated[tuple[int, ...], Ge(0)] = ()
+    """Stages over the number of sources instead of regions: stage k draws cases of at most
+    ``source_counts[k]`` sources (increasing), anywhere; then the scenario's own count. Empty: the
+    regional stages."""
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -77,6 +86,8 @@ class CurriculumConfig:
                         f"fractions must satisfy 0 <= lo < hi <= 1, got {((x0, x1), (y0, y1))}",
                         f"regions[{i}]",
                     )
+        if any(b <= a for a, b in zip(self.source_counts, self.source_counts[1:], strict=False)):
+            raise ConfigError(f"must increase, got {list(self.source_counts)}", "source_counts")
         if self.order is not None and sorted(self.order) != list(range(len(self.regions))):
             raise ConfigError(
                 f"must be a permutation of 0..{len(self.regions) - 1}, got {list(self.order)}", "order"
@@ -102,15 +113,18 @@ class RegionCurriculum:
         area: the source area in metres (normally ``scenario.source_region``); the regions are
             fractions of it.
 
-    Stages are numbered 0..k: 0..k-1 are the regions in visiting order (named "U1".."Uk"), k is the
-    whole area ("all"). With ``cfg.enabled`` False the curriculum starts (and stays) at stage k.
+    Stages are numbered 0..k: 0..k-1 are the regions in visiting order (named "U1".."Uk"), or the source
+    counts (named "K<=n"), k is the whole area with the scenario's count ("all"). With ``cfg.enabled``
+    False the curriculum starts (and stays) at stage k.
     """
 
     def __init__(self, cfg: CurriculumConfig, area: Region) -> None:
         self.cfg = cfg
         self.area = area
         self.regions: tuple[Region, ...] = tuple(self._to_metres(cfg.regions[i]) for i in cfg.visit_order())
-        self.stage = 0 if cfg.enabled else len(self.regions)
+        self.counts = cfg.source_counts
+        self.n_stages = len(self.counts) if self.counts else len(self.regions)
+        self.stage = 0 if cfg.enabled else self.n_stages
         self.episodes_in_stage = 0
         self.episodes_total = 0
         self.history: list[dict[str, Any]] = [{"stage": self.stage, "episode": 0, "reason": "start"}]
@@ -128,12 +142,17 @@ class RegionCurriculum:
     @property
     def finished(self) -> bool:
         """True in the whole-area stage."""
-        return self.stage >= len(self.regions)
+        return self.stage >= self.n_stages
+
+    @property
+    def max_sources(self) -> int | None:
+        """The current stage's cap on the number of sources (None: the scenario's count)."""
+        return None if self.finished or not self.counts else self.counts[self.stage]
 
     @property
     def region(self) -> Region | None:
         """The current source region (m), or None for the whole area."""
-        if self.finished:
+        if self.finished or self.counts:
             return None
         if self.cfg.mode == "partition":
             return self.regions[self.stage]
@@ -145,8 +164,10 @@ class RegionCurriculum:
 
     @property
     def stage_name(self) -> str:
-        """ "U1".."Uk" or "all"."""
-        return WHOLE_AREA if self.finished else f"U{self.stage + 1}"
+        """ "U1".."Uk", "K<=n" or "all"."""
+        if self.finished:
+            return WHOLE_AREA
+        return f"K<={self.counts[self.stage]}" if self.counts else f"U{self.stage + 1}"
 
     @property
     def success_rate(self) -> float:
@@ -189,14 +210,12 @@ class RegionCurriculum:
             "episodes_total": self.episodes_total,
             "window": [bool(s) for s in self._window],
             "history": [dict(h) for h in self.history],
-            "n_regions": len(self.regions),
+            "n_regions": self.n_stages,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        if int(state["n_regions"]) != len(self.regions):
-            raise ValueError(
-                f"curriculum state has {state['n_regions']} regions, this config {len(self.regions)}"
-            )
+        if int(state["n_regions"]) != self.n_stages:
+            raise ValueError(f"curriculum state has {state['n_regions']} stages, this config {self.n_stages}")
         self.stage = int(state["stage"])
         self.episodes_in_stage = int(state["episodes_in_stage"])
         self.episodes_total = int(state["episodes_total"])
@@ -205,6 +224,8 @@ class RegionCurriculum:
 
     def describe(self) -> str:
         """One line per stage, for logs."""
+        if self.counts:
+            return "; ".join(f"K<={n}: at most {n} source(s)" for n in self.counts) + f"; then {WHOLE_AREA}"
         show = _difficulty if self.area == DIFFICULTY else str
         parts = [f"U{i + 1}: {show(r)}" for i, r in enumerate(self.regions)]
         mode = "" if self.cfg.mode == "partition" else " (expanding: stage k draws from U1..Uk)"

@@ -121,6 +121,7 @@ def build(cfg: TrainConfig, run: OpenRun, scenario: Scenario) -> tuple[Parts, Tr
         if wrap is not None:
             wrap.continue_after(state.counters.episodes)
     raw_env(env).set_source_region(curriculum.region)
+    raw_env(env).set_max_sources(curriculum.max_sources)
     return parts, state
 
 
@@ -150,6 +151,12 @@ def train(cfg: TrainConfig, *, resume: Path | str | None = None) -> dict[str, An
             f"scenario {scenario.name!r} draws {scenario.source.count} sources per case: a searcher of several "
             "sources needs env.observation.found and env.declare",
             "source.count",
+        )
+    counts, most = cfg.curriculum.source_counts, scenario.source.count[1]
+    if counts and cfg.curriculum.enabled and (most < 2 or counts[-1] >= most):
+        raise ConfigError(
+            f"needs a scenario of several sources and must stay below its most ({most}), got {list(counts)}",
+            "curriculum.source_counts",
         )
     scenario.check_sampling((None, *RegionCurriculum(cfg.curriculum, scenario.source_region).regions))
     if cfg.replay.prioritized:
@@ -303,6 +310,7 @@ class _Loop:
         s.recent_return.append(float(nxt["episode_reward"]))
         if cur.record(success):
             raw_env(self.p.env).set_source_region(cur.region)
+            raw_env(self.p.env).set_max_sources(cur.max_sources)
             self.progress.say(
                 f"curriculum -> {cur.stage_name} after episode {c.episodes} ({cur.history[-1]['reason']})"
             )
@@ -339,6 +347,10 @@ class _Loop:
             f"eval.min_train_success {floor:g})"
         )
         return False
+
+    def stage(self) -> tuple[Any, int | None]:
+        """The curriculum's source region and cap on the number of sources, for the next episode."""
+        return self.p.curriculum.region, self.p.curriculum.max_sources
 
     def snapshot(self) -> dict[str, Any]:
         """Keep the actor as it is now as ``snapshots/policy_ep<N>.pt`` (small: the actor only), so a later
@@ -510,7 +522,7 @@ class _ProcessLoop(_Loop):
             self.cfg, p.store_keys, self.run_dir, env_steps=c.env_steps
         )
         if not s.in_flight:  # a fresh run: the first two episodes with the initial weights
-            s.in_flight = [collector.submission(c.episodes + i, p.actor, p.curriculum.region) for i in (0, 1)]
+            s.in_flight = [collector.submission(c.episodes + i, p.actor, *self.stage()) for i in (0, 1)]
         for sub in s.in_flight:
             collector.submit(sub)
         with self.stop_signal:
@@ -530,7 +542,7 @@ class _ProcessLoop(_Loop):
                 self.progress.time("env", t0)
                 self.learn(ep.steps)
                 self.end_episode(*ep.end())
-                sub = collector.submission(c.episodes + 1, p.actor, p.curriculum.region)
+                sub = collector.submission(c.episodes + 1, p.actor, *self.stage())
                 collector.submit(sub)
                 s.in_flight.append(sub)
                 stop_reason = self.after_episode()
@@ -564,7 +576,7 @@ class _RayLoop(_Loop):
         def send(worker: int, weights: Any) -> None:
             nonlocal submitted_steps
             random_steps = max(0, cfg.sac.random_steps - submitted_steps)
-            collector.submit(worker, weights, p.curriculum.region, random_steps)
+            collector.submit(worker, weights, *self.stage(), random_steps)
             submitted_steps += p.scenario.max_steps if random_steps else 0
 
         try:

@@ -59,11 +59,14 @@ class _EnvWorker:
     def pid(self) -> int:
         return os.getpid()
 
-    def episode(self, weights: dict[str, torch.Tensor], region: Any, random_steps: int) -> CollectedEpisode:
+    def episode(
+        self, weights: dict[str, torch.Tensor], region: Any, max_sources: int | None, random_steps: int
+    ) -> CollectedEpisode:
         from saccl.training.envs import raw_env
 
         self.actor.load_state_dict(weights)
         raw_env(self.env).set_source_region(region)
+        raw_env(self.env).set_max_sources(max_sources)
         return collect_episode(self.env, self.actor, self.keys, random_steps, self.index)
 
     def close(self) -> None:
@@ -98,8 +101,10 @@ class RayEpisodeCollector:
         """The actor's weights in the object store (put once, read by every worker)."""
         return self.ray.put({k: v.detach().cpu() for k, v in actor.state_dict().items()})
 
-    def submit(self, worker: int, weights: Any, region: Any, random_steps: int) -> None:
-        ref = self.workers[worker].episode.remote(weights, region, int(random_steps))
+    def submit(
+        self, worker: int, weights: Any, region: Any, max_sources: int | None, random_steps: int
+    ) -> None:
+        ref = self.workers[worker].episode.remote(weights, region, max_sources, int(random_steps))
         self._inflight[ref] = worker
 
     def next(self) -> CollectedEpisode:

@@ -176,6 +176,7 @@ class _Collect:
         torch.manual_seed(int(seq.generate_state(1, np.uint64)[0]) % 2**63)
         self.actor.load_state_dict(msg["actor"])
         self.raw.set_source_region(msg["region"])
+        self.raw.set_max_sources(msg.get("max_sources"))
         if self.recording is not None:  # numbered by the episode, whenever it is collected
             self.recording.continue_after(msg["episode"])
         ep = collect_episode(
@@ -207,11 +208,15 @@ class CollectorProcess:
         )
 
     @staticmethod
-    def submission(episode: int, actor: torch.nn.Module, region: Any) -> dict[str, Any]:
-        """What episode ``episode`` is collected with: a copy of the weights now, and ``region``."""
+    def submission(
+        episode: int, actor: torch.nn.Module, region: Any, max_sources: int | None = None
+    ) -> dict[str, Any]:
+        """What episode ``episode`` is collected with: a copy of the weights now, and the curriculum's
+        ``region`` and ``max_sources``."""
         weights = {k: v.detach().cpu().clone() for k, v in actor.state_dict().items()}
         plain = None if region is None else (tuple(map(float, region.x)), tuple(map(float, region.y)))
-        return {"episode": int(episode), "actor": weights, "region": plain}  # (a checkpoint holds it)
+        # (a checkpoint holds it)
+        return {"episode": int(episode), "actor": weights, "region": plain, "max_sources": max_sources}
 
     def submit(self, submission: dict[str, Any]) -> None:
         self._worker.send(submission)

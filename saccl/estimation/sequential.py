@@ -71,12 +71,6 @@ class FoundSources:
         """The found sources' fitted field at ``xy`` (m), CPM."""
         return float(sum(i * gain(self.site, [s], [xy])[0, 0] for s, i in self.sources))
 
-    def residuals_cpm(self, n: int) -> np.ndarray:
-        """The last ``n`` readings less the found field at their positions, CPM."""
-        if n <= 0:
-            return np.zeros(0)
-        return np.asarray(self.cpm[-n:]) - np.asarray(self.fields_cpm[-n:])
-
     def update(self, found: int, background_cpm: float) -> bool:
         """Take the env's count of sources found so far, after the last ``add``: fit each new find at the
         last reading's position, refit those the robot has stayed near, and recompute the field at every

@@ -302,11 +302,6 @@ def drive_log(policy_name: str = "gradient") -> tuple[str, dict]:
     return "\n".join(lines) + "\n", site_to_dict(SiteMap.from_case(entry.case))
 
 
-def found_position(result, case_id: str) -> tuple[float, float]:
-    ep = next(e for e in result.episodes if e.case_id == case_id)
-    return ep.end_xy
-
-
 def distance(a: Sequence[float], b: Sequence[float]) -> float:
     return math.hypot(a[0] - b[0], a[1] - b[1])
 

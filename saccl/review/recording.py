@@ -801,14 +801,6 @@ def _stack_if_uniform(items: list) -> Any:
     return items
 
 
-def _check_name(name: Any) -> str:
-    if not isinstance(name, str) or not name or name in (".", "..") or "/" in name or "\\" in name:
-        raise ValueError(
-            f"a recording name must be a non-empty file name without path separators, got {name!r}"
-        )
-    return name
-
-
 def _recording_id(path: Path, case) -> str:
     # The viewer merges recordings with one id, so two runs' "episode_00000" must differ: the id is fixed
     # by the file and the case (deterministic), not by the name alone.

@@ -234,6 +234,15 @@ def test_make_learner_picks_the_recurrent_learner_for_the_lstm_variant():
     learner = RecurrentLearner(lstm, SACConfig(), make_actor(lstm, OBS, ACT), OBS, ACT)
     with pytest.raises(ValueError, match="commit 5897d83"):
         learner.load_state_dict({"loss": {}, "optimizers": {}})
+    with torch.no_grad():
+        for p in learner.target_encoder.parameters():
+            p.add_(1.0)  # a target that has moved away from the online encoder
+    again = RecurrentLearner(lstm, SACConfig(), make_actor(lstm, OBS, ACT), OBS, ACT)
+    again.load_state_dict(learner.state_dict())
+    for a, b in zip(learner.target_encoder.parameters(), again.target_encoder.parameters(), strict=True):
+        assert torch.equal(a, b)
+    for a, b in zip(learner.encoder.parameters(), again.encoder.parameters(), strict=True):
+        assert torch.equal(a, b)
 
 
 # ---------------------------------------------------------------------------------------------- memory

@@ -12,7 +12,7 @@ import saccl  # noqa: F401  (registers the envs)
 from saccl.config import ConfigError
 from saccl.task.catalog import load_scenario
 from saccl.task.env import EnvConfig, ObservationConfig, RadSearchEnv, SpeedConfig
-from saccl.task.scenario import Case
+from saccl.task.scenario import Case, SamplingError
 
 
 def free_case(source=(10.0, 18.0), start=(10.0, 2.0), yaw=math.pi / 2, **kw):
@@ -569,4 +569,11 @@ def test_a_cap_on_the_number_of_sources_holds_for_every_following_reset():
     assert max(counts(range(30), options={"max_sources": 1})) == 1
     with pytest.raises(ValueError, match="max_sources"):
         env.set_max_sources(True)
+    with pytest.raises(ValueError, match="max_sources"):
+        env.reset(seed=0, options={"max_sources": -1})
     env.close()
+    world = RadSearchEnv("world")
+    world.reset(seed=0, options={"max_sources": 1})  # a family's one source is within any cap >= 1
+    with pytest.raises(SamplingError, match="one source per case"):
+        world.reset(seed=0, options={"max_sources": 0})
+    world.close()

@@ -137,6 +137,9 @@ class Learner(_UpdateStep):
         action_spec: the flat, bounded action spec ([-1, 1]^A: the TanhNormal has no affine part).
     """
 
+    recurrent = False
+    """Whether this learner takes ``[slices, time]`` batches of an actor with an LSTM."""
+
     def __init__(
         self,
         agent_cfg: AgentConfig,
@@ -146,7 +149,7 @@ class Learner(_UpdateStep):
         action_spec: TensorSpec,
     ) -> None:
         lstm = find_lstm(actor)
-        if (lstm is not None) != isinstance(self, RecurrentLearner):
+        if (lstm is not None) != self.recurrent:
             raise ValueError("Learner is for feed-forward actors, RecurrentLearner for the LSTM variant")
         low, high = action_spec.space.low, action_spec.space.high
         if not (bool((low == -1).all()) and bool((high == 1).all())):
@@ -311,6 +314,8 @@ class RecurrentLearner(Learner):
     """The Learner's step for an actor with an LSTM (``sac_lstm``), on ``[slices, time]`` batches; see the
     module docstring. Same arguments as ``Learner``; ``agent_cfg.lstm_burn_in`` steps of each slice only
     refresh the stored state."""
+
+    recurrent = True
 
     def __init__(
         self,

@@ -49,9 +49,8 @@ class RecordingEnvs:
         self._record_dir = record_dir
         self._frames_every = record_frames_every
         self._current = ""
-        site = replay_scenario(
-            testset.several_sources
-        )  # the cases bring everything but how many sources one may hold
+        # the cases bring everything but how many sources one may hold
+        site = replay_scenario(testset.several_sources)
         self.plain = self._wrap_record(RadSearchEnv(site, config=env_config or EnvConfig()))
         self.video: Any = None
         if self.video_cases:

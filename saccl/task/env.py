@@ -131,8 +131,8 @@ class RadSearchEnv(gym.Env):
     ``success_radius_m`` of it, and each find pays ``success``. ``info`` counts ``n_sources`` and
     ``sources_found``; ``distance_m`` is to the nearest source not yet found. With ``declare`` the action
     has a third component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and ends the
-    episode, a success only when no source is left unfound (a case without a source), paid ``success``; each source left unfound costs
-    ``success`` (the ``declare`` reward term). Without it a case without a source runs to its step limit.
+    episode, a success only when no source is left unfound (a case without a source), paid ``success``;
+    each source left unfound costs ``success`` (the ``declare`` reward term). Without it a case without a source runs to its step limit.
 
     **Episode end**: terminated when every source is found (the robot within ``success_radius_m``,
     default 0.5 m); truncated after the case's ``max_steps`` (default 150) steps.
@@ -191,9 +191,7 @@ class RadSearchEnv(gym.Env):
     def set_max_sources(self, max_sources: int | None) -> None:
         """Sample cases of at most ``max_sources`` sources in every following reset (None: the scenario's
         ``source.count``); a curriculum over the number of sources sets it."""
-        if max_sources is not None and (isinstance(max_sources, bool) or int(max_sources) != max_sources):
-            raise ValueError(f"max_sources must be an int or None, got {max_sources!r}")
-        self._max_sources = None if max_sources is None else int(max_sources)
+        self._max_sources = _as_cap(max_sources)
 
     @property
     def estimator(self):
@@ -243,9 +241,8 @@ class RadSearchEnv(gym.Env):
                 )
         else:
             region = _as_region(options.get("source_region")) or self.source_region
-            cap = options.get("max_sources", self._max_sources)
-            extra = {} if cap is None else {"max_sources": int(cap)}  # (a site family places one source)
-            case = self.scenario.sample_case(self.np_random, source_region=region, **extra)
+            cap = _as_cap(options["max_sources"]) if "max_sources" in options else self._max_sources
+            case = self.scenario.sample_case(self.np_random, source_region=region, max_sources=cap)
         self._load_case(case)
         if estimator_seed is not None:
             self.observer.reset(SiteMap.from_case(case), np.random.default_rng(estimator_seed))
@@ -486,6 +483,14 @@ def _zero_terms() -> dict[str, float]:
         "obstacle": 0.0,
         "time": 0.0,
     }
+
+
+def _as_cap(max_sources) -> int | None:
+    if max_sources is None:
+        return None
+    if isinstance(max_sources, bool) or not isinstance(max_sources, (int, np.integer)) or max_sources < 0:
+        raise ValueError(f"max_sources must be an int >= 0 or None, got {max_sources!r}")
+    return int(max_sources)
 
 
 def _as_region(region) -> Region | None:

@@ -226,13 +226,23 @@ class SiteFamily:
 
     # ------------------------------------------------------------------ sampling
     def sample_case(
-        self, rng: np.random.Generator, source_region: Region | Sequence[Sequence[float]] | None = None
+        self,
+        rng: np.random.Generator,
+        source_region: Region | Sequence[Sequence[float]] | None = None,
+        *,
+        max_sources: int | None = None,
     ) -> Case:
-        """Draw one ``Case``; ``source_region`` is a region of ``DIFFICULTY`` (None: all of it).
+        """Draw one ``Case``; ``source_region`` is a region of ``DIFFICULTY`` (None: all of it). A family
+        places one source, so a ``max_sources`` cap (``Scenario.sample_case``'s) below one is refused.
 
         Raises:
-            SamplingError: the region misses the difficulty square, or no source/start pair was found.
+            SamplingError: the region misses the difficulty square, no source/start pair was found, or
+                ``max_sources`` is 0.
         """
+        if max_sources is not None and max_sources < 1:
+            raise SamplingError(
+                f"family {self.name!r} places one source per case, got max_sources={max_sources}"
+            )
         level = DIFFICULTY if source_region is None else Region.of(source_region, "source_region")
         level = level.intersect(DIFFICULTY)
         if level is None:

@@ -169,14 +169,21 @@ def test_a_found_source_is_fitted_from_the_readings_near_it():
     t = np.linspace(0.0, 1.0, 25)
     path = np.stack([4.0 + 6.0 * t, 4.0 + 5.5 * t], axis=1)  # ends 0.42 m from the source
     counts = rng.poisson((20.0 + intensity * gain(FREE, [source], path)[0]) / 60.0)
-    xy, fitted = fit_found_source(FREE, path, counts, path[-1], background_cpm=20.0)
+    xy, fitted, region = fit_found_source(FREE, path, counts, path[-1], background_cpm=20.0)
     assert math.dist(xy, source) < 0.15 and abs(math.log(fitted / intensity)) < 0.25
+    assert math.dist(xy, source) <= region < 0.6  # the 95% region holds the source
+    # Readings all round it pin it far better than readings from one side.
+    a = np.linspace(0.0, 2.0 * math.pi, 40)
+    ring = source + 0.4 * np.stack([np.cos(a), np.sin(a)], axis=1)
+    around = rng.poisson((20.0 + intensity * gain(FREE, [source], ring)[0]) / 60.0)
+    xy_r, _, region_r = fit_found_source(FREE, ring, around, ring[-1], background_cpm=20.0)
+    assert math.dist(xy_r, source) <= region_r < region / 4
     # A second source, known, is taken out of the rate: the fit of the first stays where it was.
     other = ((11.5, 11.0), 40000.0)
     counts2 = counts + rng.poisson(other[1] * gain(FREE, [other[0]], path)[0] / 60.0)
-    xy2, fitted2 = fit_found_source(FREE, path, counts2, path[-1], background_cpm=20.0, known=[other])
+    xy2, fitted2, _ = fit_found_source(FREE, path, counts2, path[-1], background_cpm=20.0, known=[other])
     assert math.dist(xy2, source) < 0.15 and abs(math.log(fitted2 / intensity)) < 0.3
-    _, biased = fit_found_source(FREE, path, counts2, path[-1], background_cpm=20.0)
+    _, biased, _ = fit_found_source(FREE, path, counts2, path[-1], background_cpm=20.0)
     assert biased > 1.3 * fitted2  # without it the fit takes the other's counts for its own
 
 
@@ -239,6 +246,9 @@ def test_the_next_source_is_sought_on_the_rest_of_the_readings():
         search.absorb(p, c * 60.0, found)
     ((fit_xy, fit_i),) = search.found.sources
     assert math.dist(fit_xy, sources[0][0]) < 0.3 and abs(math.log(fit_i / 8000.0)) < 0.3
+    assert 0.05 <= search.found.regions95_m[0] <= 0.6
+    # K = 0, 1 or 2: the found one is certain, the other all but.
+    assert search.count_posterior() == pytest.approx([0.0, 1.0 - search.p_source(), search.p_source()])
     est = search.filter.estimate()
     assert math.dist(est.mean_xy, sources[1][0]) < 1.0  # the filter is on the other one, not the found one
     assert search.p_source() > 0.999 and search.n_restarts >= 1

@@ -408,7 +408,7 @@ def test_a_recording_shows_every_source(tmp_path):
     assert texts[0].startswith("start: 2 sources at (10.00, 8.00) m, 5520 CPM at 1 m, (3.00, 17.00) m")
 
 
-def test_a_search_for_several_sources_is_recorded_with_its_finds_and_p_another(tmp_path):
+def test_a_search_for_several_sources_is_recorded_with_its_finds_regions_and_count_posterior(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
@@ -428,4 +428,10 @@ def test_a_search_for_several_sources_is_recorded_with_its_finds_and_p_another(t
     assert [r["Scalars:scalars"][0] for r in content["/estimate/sources_found"]][-1] == 2.0
     p = [r["Scalars:scalars"][0] for r in content["/estimate/p_another_source"]]
     assert all(0.0 <= v <= 1.0 for v in p)
+    rings = content["/world/estimate/found/region95"]
+    assert len(rings[-1]["LineStrips3D:strips"]) == 2
+    # The posterior over the number of sources: the found ones certain, P(another) on one more.
+    bars = [r["BarChart:values"][0]["buffer"] for r in content["/estimate/p_count"]]
+    assert len(bars) == len(p) and len(bars[-1]) == 4  # K = 0 .. 3 after two finds
+    assert sum(bars[-1]) == pytest.approx(1.0) and bars[-1][3] == pytest.approx(p[-1])
     assert content["/events"][-1]["TextLog:text"][0].startswith("all found after")

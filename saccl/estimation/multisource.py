@@ -30,14 +30,21 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, NamedTuple
 
 import numpy as np
 
 from saccl.config import Finite, Ge, Gt, Le, NonNegativeFloat, PositiveFloat, check_fields
 from saccl.estimation.filter import SiteMap, SourceEstimate, check_priors, slab_chords
 
-__all__ = ["MultiSourceConfig", "MultiSourceEstimate", "estimate_sources", "fit_found_source", "gain"]
+__all__ = [
+    "FoundFit",
+    "MultiSourceConfig",
+    "MultiSourceEstimate",
+    "estimate_sources",
+    "fit_found_source",
+    "gain",
+]
 
 _MAX_K = 4  # the relabelling tries every permutation of K sources: 4! = 24
 
@@ -227,6 +234,23 @@ def gain(
     return g
 
 
+class FoundFit(NamedTuple):
+    """A found source's fit (``fit_found_source``)."""
+
+    xy_m: tuple[float, float]
+    """Its position, m."""
+    intensity_cpm: float
+    """Its intensity, CPM at 1 m."""
+    region95_m: float
+    """The radius of its position's 95% region around ``xy_m``, m: the farthest grid position whose profile
+    likelihood (maximised over the intensity) lies within ``chi2_2(0.95) / 2 = ln 20`` of the maximum (Wilks),
+    at least the grid step (5 cm) and at most the search radius."""
+
+
+_FIT_STEP_M = 0.05
+_LN_20 = math.log(20.0)  # half the 95% quantile of chi-square with 2 degrees of freedom (-2 ln 0.05)
+
+
 def fit_found_source(
     site: SiteMap,
     detector_xy_m: Sequence[Sequence[float]],
@@ -238,9 +262,9 @@ def fit_found_source(
     search_radius_m: float = 0.6,
     fit_radius_m: float = 3.0,
     dwell_s: float | None = None,
-) -> tuple[tuple[float, float], float]:
+) -> FoundFit:
     """Where a source just found at ``found_at_xy`` (the robot's position then, within the success radius
-    of it) lies, and how bright it is: (position m, intensity CPM at 1 m).
+    of it) lies, how bright it is, and how well its position is known.
 
     The maximum of the likelihood (negative binomial, ``MultiSourceConfig.dispersion``) of the readings
     within ``fit_radius_m`` of the find, on a grid of positions 5 cm apart within ``search_radius_m`` of it
@@ -257,7 +281,7 @@ def fit_found_source(
         near = np.hypot(det[:, 0] - at[0], det[:, 1] - at[1]) <= np.min(np.hypot(*(det - at).T))
     det, c = det[near], c[near]
     tau = (site.dwell_s if dwell_s is None else float(dwell_s)) / 60.0
-    step = 0.05
+    step = _FIT_STEP_M
     k = int(math.ceil(search_radius_m / step))
     offsets = np.stack(np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij"), -1).reshape(
         -1, 2
@@ -273,7 +297,12 @@ def fit_found_source(
     r = 1.0 / cfg.dispersion
     ll = (c * np.log(lam) - (c + r) * np.log(r + lam)).sum(axis=2)  # (M, levels)
     m, j = np.unravel_index(int(np.argmax(ll)), ll.shape)
-    return (float(cand[m, 0]), float(cand[m, 1])), float(levels[j])
+    profile = ll.max(axis=1)
+    inside = cand[profile >= profile[m] - _LN_20]
+    region = float(np.hypot(*(inside - cand[m]).T).max())
+    return FoundFit(
+        (float(cand[m, 0]), float(cand[m, 1])), float(levels[j]), min(max(region, step), search_radius_m)
+    )
 
 
 # ---------------------------------------------------------------------------------------------- K = 0

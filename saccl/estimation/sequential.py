@@ -57,6 +57,8 @@ class FoundSources:
         """The found sources' fitted field at each reading's position, CPM."""
         self.sources: list[tuple[tuple[float, float], float]] = []
         """Each found source's fitted (position m, intensity CPM at 1 m)."""
+        self.regions95_m: list[float] = []
+        """The radius of each found source's 95% position region (``FoundFit.region95_m``), m."""
         self._found_at: list[tuple[float, float]] = []
         self._refitting: list[bool] = []
 
@@ -80,6 +82,7 @@ class FoundSources:
             return False
         here = self.xy[-1]
         self.sources.extend([(here, 0.0)] * max(new, 0))
+        self.regions95_m.extend([FIT_RADIUS_M] * max(new, 0))
         self._found_at.extend([here] * max(new, 0))
         self._refitting.extend([True] * max(new, 0))
         for k, (x, y) in enumerate(self._found_at):
@@ -94,7 +97,7 @@ class FoundSources:
         order = sorted(near, reverse=True)
         for k in order * (2 if len(order) > 1 else 1):
             others = [f for j, f in enumerate(self.sources) if j != k and f[1] > 0.0]
-            self.sources[k] = fit_found_source(
+            fit = fit_found_source(
                 self.site,
                 xy,
                 counts,
@@ -103,6 +106,7 @@ class FoundSources:
                 known=others,
                 fit_radius_m=FIT_RADIUS_M,
             )
+            self.sources[k], self.regions95_m[k] = (fit.xy_m, fit.intensity_cpm), fit.region95_m
         fields = sum(i * gain(self.site, [s], xy)[0] for s, i in self.sources)
         self.fields_cpm = [float(v) for v in fields]
         return self.sources != before
@@ -112,7 +116,8 @@ class NextSource:
     """``FoundSources`` and a particle filter over the next source (see the module docstring).
 
     Per reading: ``absorb`` it with the env's found count. ``filter`` is the current filter, ``p_source()``
-    the probability that another source remains (None with an unknown background).
+    the probability that another source remains and ``count_posterior()`` the posterior over the number of
+    sources (None with an unknown background).
     """
 
     def __init__(
@@ -142,6 +147,18 @@ class NextSource:
     def p_source(self, prior: float = 0.5) -> float | None:
         """P(another source | readings), under ``prior``; None when the background is unknown."""
         return self.filter.p_source(prior)
+
+    def count_posterior(self, prior: float = 0.5) -> np.ndarray | None:
+        """P(K = k | readings) for k = 0 .. found + 1: the found sources are certain, and the filter weighs
+        one more against none (``p_source``), so the last entry is P(K > found). None when the background
+        is unknown."""
+        p = self.p_source(prior)
+        if p is None:
+            return None
+        n = len(self.found.sources)
+        out = np.zeros(n + 2)
+        out[n], out[n + 1] = 1.0 - p, p
+        return out
 
     def _counts(self, cpm: float) -> int:
         return round(cpm * self.site.dwell_s / 60.0)  # a reading is counts * 60 / dwell

@@ -648,7 +648,8 @@ class EpisodeLogger:
         self._scalar("estimate/region95_major_m", major)
 
     def _log_found(self, search: NextSource) -> None:
-        """The found sources' fits, how many, and P(another source) (several sources)."""
+        """The found sources' fits and their 95% regions, how many, P(another source) and the posterior over
+        the number of sources (several sources)."""
         fits = search.found.sources
         self._row(
             "world/estimate/found",
@@ -656,12 +657,24 @@ class EpisodeLogger:
             positions=[np.array((*xy, _ESTIMATE_Z_M)) for xy, _ in fits],
             colors=[_RGB_ESTIMATE] * len(fits),
             radii=[0.08] * len(fits),
-            labels=[f"found, fitted {i:.0f} CPM at 1 m" for _, i in fits],
+            labels=[
+                f"found, fitted {i:.0f} CPM at 1 m, 95% within {r:.2f} m"
+                for (_, i), r in zip(fits, search.found.regions95_m, strict=True)
+            ],
         )
+        t = np.linspace(0.0, 2.0 * math.pi, 33)
+        rings = [
+            np.column_stack([x + r * np.cos(t), y + r * np.sin(t), np.full(t.shape, _ESTIMATE_Z_M)])
+            for ((x, y), _), r in zip(fits, search.found.regions95_m, strict=True)
+        ]
+        colors = [_RGB_ESTIMATE] * len(rings)
+        self._row("world/estimate/found/region95", rr.LineStrips3D, strips=rings, colors=colors)
         self._scalar("estimate/sources_found", float(len(fits)))
         p = search.p_source()
         if p is not None:
             self._scalar("estimate/p_another_source", p)
+            # (one tensor a row: logged, not buffered into columns)
+            self.rec.log(self._p("estimate/p_count"), rr.BarChart(search.count_posterior()))
 
 
 # ---------------------------------------------------------------------------------------------- wrapper

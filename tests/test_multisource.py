@@ -187,6 +187,22 @@ def test_a_found_source_is_fitted_from_the_readings_near_it():
     assert biased > 1.3 * fitted2  # without it the fit takes the other's counts for its own
 
 
+def test_a_fit_kept_up_to_date_equals_a_fit_from_scratch():
+    from saccl.estimation.multisource import FoundSourceFit, fit_found_source, gain
+
+    rng = np.random.default_rng(4)
+    source = np.array([10.3, 9.8])
+    path = np.stack([np.linspace(4.0, 10.0, 30), np.linspace(4.0, 9.5, 30)], axis=1)
+    path = np.vstack([path, source + rng.normal(0.0, 0.5, (15, 2))])  # lingering near the find
+    counts = rng.poisson((20.0 + 8000.0 * gain(FREE, [source], path)[0]) / 60.0)
+    other = ((12.0, 12.0), 5000.0)
+    kept = FoundSourceFit(FREE, path[29])
+    for n in range(30, len(path) + 1):
+        known = [other] if n % 7 == 0 else []  # a change of the others' fits starts the sum again
+        fresh = fit_found_source(FREE, path[:n], counts[:n], path[29], background_cpm=20.0, known=known)
+        assert kept.fit(path[:n], counts[:n], background_cpm=20.0, known=known) == fresh
+
+
 def test_the_filter_weighs_another_source_against_none():
     from saccl.estimation.filter import ParticleFilter
 

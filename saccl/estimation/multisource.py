@@ -39,6 +39,7 @@ from saccl.estimation.filter import SiteMap, SourceEstimate, check_priors, slab_
 
 __all__ = [
     "FoundFit",
+    "FoundSourceFit",
     "MultiSourceConfig",
     "MultiSourceEstimate",
     "estimate_sources",
@@ -249,6 +250,99 @@ class FoundFit(NamedTuple):
 
 _FIT_STEP_M = 0.05
 _LN_20 = math.log(20.0)  # half the 95% quantile of chi-square with 2 degrees of freedom (-2 ln 0.05)
+_FIT_LEVELS_CPM = np.exp(np.linspace(math.log(1e2), math.log(1e6), 161))
+
+
+class FoundSourceFit:
+    """``fit_found_source`` for one find, kept up to date as readings come.
+
+    The likelihood of each (position, intensity) cell is a sum over readings, so while the background and
+    the other sources' fits stay as they were, a refit adds the new readings' terms to the sum it kept
+    instead of summing all of them again (a searcher refits at every step near a find). Any other change
+    starts the sum again. Either way the fit is ``fit_found_source``'s on the same readings.
+    """
+
+    def __init__(
+        self,
+        site: SiteMap,
+        found_at_xy: Sequence[float],
+        *,
+        search_radius_m: float = 0.6,
+        fit_radius_m: float = 3.0,
+        dwell_s: float | None = None,
+    ) -> None:
+        self.site = site
+        self.at = np.asarray(found_at_xy, dtype=float).reshape(2)
+        self.search_radius_m = float(search_radius_m)
+        self.fit_radius_m = float(fit_radius_m)
+        self.tau = (site.dwell_s if dwell_s is None else float(dwell_s)) / 60.0
+        self.cfg = MultiSourceConfig()
+        k = int(math.ceil(search_radius_m / _FIT_STEP_M))
+        grid = np.arange(-k, k + 1)
+        offsets = np.stack(np.meshgrid(grid, grid, indexing="ij"), -1).reshape(-1, 2)
+        offsets = (
+            offsets[np.hypot(offsets[:, 0], offsets[:, 1]) * _FIT_STEP_M <= search_radius_m] * _FIT_STEP_M
+        )
+        self.cand = self.at + offsets
+        self._key: tuple | None = None
+        self._seen = 0  # readings taken into ``_ll`` (or found too far)
+        self._ll: np.ndarray | None = None  # (M, levels) log-likelihood of the near readings so far
+
+    def fit(
+        self,
+        detector_xy_m: Sequence[Sequence[float]],
+        counts: Sequence[int],
+        *,
+        background_cpm: float,
+        known: Sequence[tuple[Sequence[float], float]] = (),
+    ) -> FoundFit:
+        """The fit on every reading so far (``fit_found_source``'s arguments; the readings of a later call
+        extend those of the earlier one)."""
+        det = np.asarray(detector_xy_m, dtype=float).reshape(-1, 2)
+        c = np.asarray(counts, dtype=float).reshape(-1)
+        key = (float(background_cpm), tuple((tuple(map(float, xy)), float(i)) for xy, i in known))
+        if key != self._key or len(c) < self._seen:
+            self._key, self._seen, self._ll = key, 0, None
+        new_det, new_c = det[self._seen :], c[self._seen :]
+        self._seen = len(c)
+        near = np.hypot(new_det[:, 0] - self.at[0], new_det[:, 1] - self.at[1]) <= self.fit_radius_m
+        if near.any():
+            ll = self._log_likelihood(new_det[near], new_c[near], background_cpm, known)
+            self._ll = ll if self._ll is None else self._ll + ll
+        if self._ll is None:  # no reading near the find: the nearest
+            d = np.hypot(*(det - self.at).T)
+            nearest = d <= d.min()
+            self._key = None  # (not kept)
+            return self._best(self._log_likelihood(det[nearest], c[nearest], background_cpm, known))
+        return self._best(self._ll)
+
+    def _log_likelihood(
+        self,
+        det: np.ndarray,
+        c: np.ndarray,
+        background_cpm: float,
+        known: Sequence[tuple[Sequence[float], float]],
+    ) -> np.ndarray:
+        cfg = self.cfg
+        base = np.full(len(c), max(float(background_cpm), 0.0))
+        for xy, intensity in known:
+            base += float(intensity) * gain(self.site, [xy], det, cfg.r_min_m, cfg.r0_m)[0]
+        g = gain(self.site, self.cand, det, cfg.r_min_m, cfg.r0_m)  # (M, N)
+        levels = _FIT_LEVELS_CPM
+        lam = np.maximum((base[None, None, :] + levels[None, :, None] * g[:, None, :]) * self.tau, 1e-12)
+        r = 1.0 / cfg.dispersion
+        return (c * np.log(lam) - (c + r) * np.log(r + lam)).sum(axis=2)  # (M, levels)
+
+    def _best(self, ll: np.ndarray) -> FoundFit:
+        m, j = np.unravel_index(int(np.argmax(ll)), ll.shape)
+        profile = ll.max(axis=1)
+        inside = self.cand[profile >= profile[m] - _LN_20]
+        region = float(np.hypot(*(inside - self.cand[m]).T).max())
+        return FoundFit(
+            (float(self.cand[m, 0]), float(self.cand[m, 1])),
+            float(_FIT_LEVELS_CPM[j]),
+            min(max(region, _FIT_STEP_M), self.search_radius_m),
+        )
 
 
 def fit_found_source(
@@ -270,39 +364,13 @@ def fit_found_source(
     within ``fit_radius_m`` of the find, on a grid of positions 5 cm apart within ``search_radius_m`` of it
     and of intensities 6% apart over 1e2-1e6 CPM. The rate is ``background_cpm`` plus the ``known``
     sources' (position m, intensity CPM) plus this one's; a source not yet found adds little near a find.
-    A searcher subtracts the result from its readings to look for the next source.
+    A searcher subtracts the result from its readings to look for the next source (``FoundSourceFit``
+    keeps the fit up to date as readings come).
     """
-    cfg = MultiSourceConfig()
-    det = np.asarray(detector_xy_m, dtype=float).reshape(-1, 2)
-    c = np.asarray(counts, dtype=float).reshape(-1)
-    at = np.asarray(found_at_xy, dtype=float).reshape(2)
-    near = np.hypot(det[:, 0] - at[0], det[:, 1] - at[1]) <= fit_radius_m
-    if not near.any():
-        near = np.hypot(det[:, 0] - at[0], det[:, 1] - at[1]) <= np.min(np.hypot(*(det - at).T))
-    det, c = det[near], c[near]
-    tau = (site.dwell_s if dwell_s is None else float(dwell_s)) / 60.0
-    step = _FIT_STEP_M
-    k = int(math.ceil(search_radius_m / step))
-    offsets = np.stack(np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij"), -1).reshape(
-        -1, 2
+    fitter = FoundSourceFit(
+        site, found_at_xy, search_radius_m=search_radius_m, fit_radius_m=fit_radius_m, dwell_s=dwell_s
     )
-    offsets = offsets[np.hypot(offsets[:, 0], offsets[:, 1]) * step <= search_radius_m] * step
-    cand = at + offsets
-    base = np.full(len(c), max(float(background_cpm), 0.0))
-    for xy, intensity in known:
-        base += float(intensity) * gain(site, [xy], det, cfg.r_min_m, cfg.r0_m)[0]
-    g = gain(site, cand, det, cfg.r_min_m, cfg.r0_m)  # (M, N)
-    levels = np.exp(np.linspace(math.log(1e2), math.log(1e6), 161))
-    lam = np.maximum((base[None, None, :] + levels[None, :, None] * g[:, None, :]) * tau, 1e-12)
-    r = 1.0 / cfg.dispersion
-    ll = (c * np.log(lam) - (c + r) * np.log(r + lam)).sum(axis=2)  # (M, levels)
-    m, j = np.unravel_index(int(np.argmax(ll)), ll.shape)
-    profile = ll.max(axis=1)
-    inside = cand[profile >= profile[m] - _LN_20]
-    region = float(np.hypot(*(inside - cand[m]).T).max())
-    return FoundFit(
-        (float(cand[m, 0]), float(cand[m, 1])), float(levels[j]), min(max(region, step), search_radius_m)
-    )
+    return fitter.fit(detector_xy_m, counts, background_cpm=background_cpm, known=known)
 
 
 # ---------------------------------------------------------------------------------------------- K = 0

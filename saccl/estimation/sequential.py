@@ -27,7 +27,7 @@ import numpy as np
 
 from saccl.estimation.background import reading_sigma_cpm
 from saccl.estimation.filter import EstimatorConfig, ParticleFilter, SiteMap
-from saccl.estimation.multisource import fit_found_source, gain
+from saccl.estimation.multisource import FoundSourceFit, gain
 
 __all__ = ["EXCLUSION_M", "FIT_RADIUS_M", "FOUND_MODEL_ERROR", "FoundSources", "NextSource"]
 
@@ -61,6 +61,8 @@ class FoundSources:
         """The radius of each found source's 95% position region (``FoundFit.region95_m``), m."""
         self._found_at: list[tuple[float, float]] = []
         self._refitting: list[bool] = []
+        self._fitters: list[FoundSourceFit] = []
+        self._gains: list[tuple[tuple[float, float], np.ndarray]] = []
 
     def add(self, xy: Sequence[float], cpm: float) -> None:
         """One more reading of ``cpm`` at ``xy`` (m)."""
@@ -85,6 +87,7 @@ class FoundSources:
         self.regions95_m.extend([FIT_RADIUS_M] * max(new, 0))
         self._found_at.extend([here] * max(new, 0))
         self._refitting.extend([True] * max(new, 0))
+        self._fitters.extend(FoundSourceFit(self.site, here, fit_radius_m=FIT_RADIUS_M) for _ in range(new))
         for k, (x, y) in enumerate(self._found_at):
             self._refitting[k] = self._refitting[k] and math.hypot(x - here[0], y - here[1]) <= FIT_RADIUS_M
         near = [k for k, on in enumerate(self._refitting) if on]
@@ -97,19 +100,26 @@ class FoundSources:
         order = sorted(near, reverse=True)
         for k in order * (2 if len(order) > 1 else 1):
             others = [f for j, f in enumerate(self.sources) if j != k and f[1] > 0.0]
-            fit = fit_found_source(
-                self.site,
-                xy,
-                counts,
-                self._found_at[k],
-                background_cpm=background_cpm,
-                known=others,
-                fit_radius_m=FIT_RADIUS_M,
-            )
+            fit = self._fitters[k].fit(xy, counts, background_cpm=background_cpm, known=others)
             self.sources[k], self.regions95_m[k] = (fit.xy_m, fit.intensity_cpm), fit.region95_m
-        fields = sum(i * gain(self.site, [s], xy)[0] for s, i in self.sources)
+        fields = sum(i * self._gain_at_readings(k, s, xy) for k, (s, i) in enumerate(self.sources))
         self.fields_cpm = [float(v) for v in fields]
         return self.sources != before
+
+    def _gain_at_readings(self, k: int, xy_m: tuple[float, float], readings_xy: np.ndarray) -> np.ndarray:
+        """``gain`` of found source ``k`` at ``xy_m`` at every reading, extended from the last call while its
+        fit stays where it was."""
+        kept = self._gains[k] if k < len(self._gains) else None
+        if kept is not None and kept[0] == xy_m:
+            g = kept[1]
+            g = np.concatenate([g, gain(self.site, [xy_m], readings_xy[len(g) :])[0]])
+        else:
+            g = gain(self.site, [xy_m], readings_xy)[0]
+        if k < len(self._gains):
+            self._gains[k] = (xy_m, g)
+        else:
+            self._gains.append((xy_m, g))
+        return g
 
 
 class NextSource:

@@ -536,6 +536,27 @@ def test_sigterm_stops_cleanly_with_a_checkpoint_and_the_run_resumes(tiny, tmp_p
     assert resumed["episodes"] == summary["episodes"] + 2
 
 
+def test_a_run_asked_to_stop_does_not_wait_for_a_background_validation():
+    """A validation of several sources can take minutes; a stop signal leaves it to the checkpoint."""
+    from types import SimpleNamespace
+
+    from saccl.training.loop import _Loop
+
+    class Busy:  # a validation still running
+        def ready(self):
+            return False
+
+        def next(self):
+            raise AssertionError("waited for the validation")
+
+    pending = [{"episode": 200}]
+    loop = SimpleNamespace(validator=Busy(), _arrived=[], s=SimpleNamespace(pending_evals=pending))
+    assert _Loop.read_validations(loop, 400, wait=False) is False
+    assert pending == [{"episode": 200}]  # still pending: the checkpoint keeps it
+    with pytest.raises(AssertionError, match="waited"):
+        _Loop.read_validations(loop, 400)
+
+
 def test_a_run_from_before_the_removed_options_is_refused_naming_the_commit_that_reads_it(tiny, tmp_path):
     """Options deleted for measuring no gain: an old run's config.yaml, checkpoint or policy that holds one,
     at any value, gets one line naming the option and the last commit that reads it."""

@@ -273,7 +273,9 @@ class _Loop:
         stop_reason = self.budget_spent()
         if stop_reason is None and self.stop_signal.received:
             stop_reason = f"signal {self.stop_signal.received}"
-        if self.read_validations(up_to_episode=c.episodes - cfg.eval.every_episodes):
+        # (a validation of several sources can take minutes: a stop signal does not wait for it)
+        due_up_to = c.episodes - cfg.eval.every_episodes
+        if self.read_validations(due_up_to, wait=not self.stop_signal.received):
             stop_reason = "target_success"
         due = c.episodes % cfg.eval.every_episodes == 0 and stop_reason != "target_success"
         if due and self.worth_validating():
@@ -378,9 +380,10 @@ class _Loop:
         self.progress.time("eval", t0)
         return self.record_eval({**row, "done_wall_s": self.progress.elapsed()}, snap["actor"])
 
-    def read_validations(self, up_to_episode: float) -> bool:
+    def read_validations(self, up_to_episode: float, *, wait: bool = True) -> bool:
         """Take in the background validations that are done, then read those of snapshots up to episode
-        ``up_to_episode`` (waiting for them). Returns whether one reached ``eval.target_success``."""
+        ``up_to_episode`` (waiting for them unless not ``wait``: a run asked to stop leaves the rest to its
+        checkpoint). Returns whether one reached ``eval.target_success``."""
         if self.validator is None:
             return False
         while self.validator.ready():
@@ -388,6 +391,8 @@ class _Loop:
         reached = False
         pending = self.s.pending_evals
         while pending and pending[0]["episode"] <= up_to_episode and not reached:
+            if not self._arrived and not wait:
+                break
             if not self._arrived:
                 t0 = time.perf_counter()
                 self._arrived.append({**self.validator.next(), "done_wall_s": self.progress.elapsed()})

@@ -201,6 +201,11 @@ def test_a_fit_kept_up_to_date_equals_a_fit_from_scratch():
         known = [other] if n % 7 == 0 else []  # a change of the others' fits starts the sum again
         fresh = fit_found_source(FREE, path[:n], counts[:n], path[29], background_cpm=20.0, known=known)
         assert kept.fit(path[:n], counts[:n], background_cpm=20.0, known=known) == fresh
+    # Readings that do not extend the last call's (as many, the last ones elsewhere) start it again.
+    moved = path.copy()
+    moved[-5:] += 0.4
+    fresh = fit_found_source(FREE, moved, counts, path[29], background_cpm=20.0)
+    assert kept.fit(moved, counts, background_cpm=20.0) == fresh
 
 
 def test_the_filter_weighs_another_source_against_none():

@@ -555,6 +555,19 @@ def test_a_run_asked_to_stop_does_not_wait_for_a_background_validation():
     assert pending == [{"episode": 200}]  # still pending: the checkpoint keeps it
     with pytest.raises(AssertionError, match="waited"):
         _Loop.read_validations(loop, 400)
+    # After an episode with the signal received, the due validation is not waited for; the resumed run's
+    # start reads it, waiting, where the run would have read it.
+    cfg = SimpleNamespace(
+        eval=SimpleNamespace(every_episodes=200), checkpoint=SimpleNamespace(every_episodes=200)
+    )
+    counters = SimpleNamespace(episodes=401)
+    loop.s.counters, loop.cfg = counters, cfg
+    loop.budget_spent = lambda start=False: None
+    loop.stop_signal = SimpleNamespace(received="SIGTERM")
+    loop.read_validations = lambda up_to, wait=True: _Loop.read_validations(loop, up_to, wait=wait)
+    assert _Loop.after_episode(loop) == "signal SIGTERM" and pending == [{"episode": 200}]
+    with pytest.raises(AssertionError, match="waited"):
+        _Loop.start(loop)
 
 
 def test_a_run_from_before_the_removed_options_is_refused_naming_the_commit_that_reads_it(tiny, tmp_path):

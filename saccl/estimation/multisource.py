@@ -249,7 +249,7 @@ class FoundFit(NamedTuple):
 
 
 _FIT_STEP_M = 0.05
-_LN_20 = math.log(20.0)  # half the 95% quantile of chi-square with 2 degrees of freedom (-2 ln 0.05)
+_LN_20 = math.log(20.0)  # half the chi-square(2) 95% quantile, which is -2 ln 0.05
 _FIT_LEVELS_CPM = np.exp(np.linspace(math.log(1e2), math.log(1e6), 161))
 
 
@@ -258,8 +258,9 @@ class FoundSourceFit:
 
     The likelihood of each (position, intensity) cell is a sum over readings, so while the background and
     the other sources' fits stay as they were, a refit adds the new readings' terms to the sum it kept
-    instead of summing all of them again (a searcher refits at every step near a find). Any other change
-    starts the sum again. Either way the fit is ``fit_found_source``'s on the same readings.
+    instead of summing all of them again (a searcher refits at every step near a find). Any other change,
+    or readings that do not extend the last call's, starts the sum again. Either way the fit is
+    ``fit_found_source``'s on the same readings (the sums differ only in the order of their terms).
     """
 
     def __init__(
@@ -286,6 +287,7 @@ class FoundSourceFit:
         self.cand = self.at + offsets
         self._key: tuple | None = None
         self._seen = 0  # readings taken into ``_ll`` (or found too far)
+        self._last: tuple | None = None  # the last of them (a later call's readings must extend them)
         self._ll: np.ndarray | None = None  # (M, levels) log-likelihood of the near readings so far
 
     def fit(
@@ -301,14 +303,17 @@ class FoundSourceFit:
         det = np.asarray(detector_xy_m, dtype=float).reshape(-1, 2)
         c = np.asarray(counts, dtype=float).reshape(-1)
         key = (float(background_cpm), tuple((tuple(map(float, xy)), float(i)) for xy, i in known))
-        if key != self._key or len(c) < self._seen:
-            self._key, self._seen, self._ll = key, 0, None
-        new_det, new_c = det[self._seen :], c[self._seen :]
-        self._seen = len(c)
+        seen = self._seen
+        last = (det[seen - 1].tolist(), float(c[seen - 1])) if 0 < seen <= len(c) else None
+        if key != self._key or last != self._last:  # other rates, or not the readings it summed
+            self._key, self._last, self._ll, seen = key, None, None, 0
+        new_det, new_c = det[seen:], c[seen:]
         near = np.hypot(new_det[:, 0] - self.at[0], new_det[:, 1] - self.at[1]) <= self.fit_radius_m
         if near.any():
             ll = self._log_likelihood(new_det[near], new_c[near], background_cpm, known)
             self._ll = ll if self._ll is None else self._ll + ll
+        self._seen = len(c)
+        self._last = (det[-1].tolist(), float(c[-1])) if len(c) else None
         if self._ll is None:  # no reading near the find: the nearest
             d = np.hypot(*(det - self.at).T)
             nearest = d <= d.min()

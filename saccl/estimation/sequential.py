@@ -4,7 +4,7 @@ A search for several sources is told of each find (the env's ``found`` count: th
 success radius of a source). From then on:
 
 * ``FoundSources`` fits each found source's position and intensity to the readings near its find
-  (``saccl.estimation.multisource.fit_found_source``), refits it while the robot stays within
+  (``saccl.estimation.multisource.FoundSourceFit``), refits it while the robot stays within
   ``FIT_RADIUS_M`` of the find (the readings on its way out tell more; once it has left, the fit is kept,
   since readings on the way to a source not yet found would be taken for the found one's), and gives the
   found sources' field at every reading, which a searcher takes for part of the background.

@@ -217,7 +217,7 @@ class _Loop:
     def run(self) -> str:
         cfg, p, c = self.cfg, self.p, self.s.counters
         act_spec = p.env.action_spec
-        stop_reason = self.budget_spent(start=True)  # a resumed run may have nothing left to do
+        stop_reason = self.start()
         td = p.env.reset()
         ep_terms: TensorDictBase | None = None
         with self.stop_signal:  # SIGTERM / SIGINT: finish the episode, checkpoint, write the policy, exit
@@ -266,16 +266,25 @@ class _Loop:
             c.update_debt -= 1.0
         self.progress.time("update", t0)
 
+    def start(self) -> str | None:
+        """Before a session's first episode: the stop reason, if any. A resumed run may have nothing left to
+        do, or hold a validation that was due when a signal stopped it: read here, waiting for it, as the
+        run would have read it had it not stopped."""
+        stop_reason = self.budget_spent(start=True)
+        if self.read_validations(self.s.counters.episodes - self.cfg.eval.every_episodes):
+            stop_reason = "target_success"
+        return stop_reason
+
     def after_episode(self) -> str | None:
         """After an episode's end: the stop reason (budget, signal, validation target) or None; reads the
         background validations due, validates and checkpoints when due."""
         c, cfg = self.s.counters, self.cfg
         stop_reason = self.budget_spent()
-        if stop_reason is None and self.stop_signal.received:
-            stop_reason = f"signal {self.stop_signal.received}"
-        # (a validation of several sources can take minutes: a stop signal does not wait for it)
-        due_up_to = c.episodes - cfg.eval.every_episodes
-        if self.read_validations(due_up_to, wait=not self.stop_signal.received):
+        signalled = self.stop_signal.received
+        if stop_reason is None and signalled:
+            stop_reason = f"signal {signalled}"
+        # (a validation of several sources can take minutes: a stop does not wait, the resume reads it)
+        if self.read_validations(c.episodes - cfg.eval.every_episodes, wait=not signalled):
             stop_reason = "target_success"
         due = c.episodes % cfg.eval.every_episodes == 0 and stop_reason != "target_success"
         if due and self.worth_validating():
@@ -520,7 +529,7 @@ class _ProcessLoop(_Loop):
 
     def run(self) -> str:
         p, c, s = self.p, self.s.counters, self.s
-        stop_reason = self.budget_spent(start=True)
+        stop_reason = self.start()
         if stop_reason is not None:
             return stop_reason
         self.collector = collector = CollectorProcess(
@@ -569,7 +578,7 @@ class _RayLoop(_Loop):
         from saccl.training.ray_collector import RayEpisodeCollector
 
         cfg, p, c = self.cfg, self.p, self.s.counters
-        stop_reason = self.budget_spent(start=True)
+        stop_reason = self.start()
         if stop_reason is not None:
             return stop_reason
         collector = RayEpisodeCollector(cfg, p.store_keys, episodes_done=c.episodes)

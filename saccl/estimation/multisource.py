@@ -317,7 +317,6 @@ class FoundSourceFit:
         if self._ll is None:  # no reading near the find: the nearest
             d = np.hypot(*(det - self.at).T)
             nearest = d <= d.min()
-            self._key = None  # (not kept)
             return self._best(self._log_likelihood(det[nearest], c[nearest], background_cpm, known))
         return self._best(self._ll)
 

@@ -84,10 +84,11 @@ class FoundSources:
             return False
         here = self.xy[-1]
         self.sources.extend([(here, 0.0)] * max(new, 0))
-        self.regions95_m.extend([FIT_RADIUS_M] * max(new, 0))
+        self.regions95_m.extend([math.nan] * max(new, 0))  # (a new find is fitted below)
         self._found_at.extend([here] * max(new, 0))
         self._refitting.extend([True] * max(new, 0))
         self._fitters.extend(FoundSourceFit(self.site, here, fit_radius_m=FIT_RADIUS_M) for _ in range(new))
+        self._gains.extend([(here, np.zeros(0))] * max(new, 0))  # (no reading's gain yet)
         for k, (x, y) in enumerate(self._found_at):
             self._refitting[k] = self._refitting[k] and math.hypot(x - here[0], y - here[1]) <= FIT_RADIUS_M
         near = [k for k, on in enumerate(self._refitting) if on]
@@ -109,16 +110,10 @@ class FoundSources:
     def _gain_at_readings(self, k: int, xy_m: tuple[float, float], readings_xy: np.ndarray) -> np.ndarray:
         """``gain`` of found source ``k`` at ``xy_m`` at every reading, extended from the last call while its
         fit stays where it was."""
-        kept = self._gains[k] if k < len(self._gains) else None
-        if kept is not None and kept[0] == xy_m:
-            g = kept[1]
-            g = np.concatenate([g, gain(self.site, [xy_m], readings_xy[len(g) :])[0]])
-        else:
-            g = gain(self.site, [xy_m], readings_xy)[0]
-        if k < len(self._gains):
-            self._gains[k] = (xy_m, g)
-        else:
-            self._gains.append((xy_m, g))
+        kept_xy, g = self._gains[k]
+        start = len(g) if kept_xy == xy_m else 0
+        g = np.concatenate([g[:start], gain(self.site, [xy_m], readings_xy[start:])[0]])
+        self._gains[k] = (xy_m, g)
         return g
 
 

@@ -2,7 +2,7 @@
 
     python eval/check_export.py exported/saccl-sites
 
-Runs with numpy and onnxruntime alone (no torch, TorchRL, MuJoCo or gym). Prints the parity line, with
+Runs with numpy, pydantic and onnxruntime alone (no torch, TorchRL, MuJoCo or gym). Prints the parity line, with
 the mean time of one Searcher.step; exit status 1 if parity fails, 2 if the folder is refused.
 """
 

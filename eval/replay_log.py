@@ -6,7 +6,7 @@
 Writes OUT/estimates.csv (the estimate after every reading: mean, 95% ellipse, intensity, background),
 OUT/estimates.png when matplotlib is installed and OUT/replay.rrd when rerun-sdk is, and prints the final
 estimate. The site file defaults to LOG's sibling <stem>.site.json; the estimator's settings come from
---searcher (an exported bundle) or are the defaults. Runs with numpy and onnxruntime alone.
+--searcher (an exported bundle) or are the defaults. Runs with numpy, pydantic and onnxruntime alone.
 """
 
 from __future__ import annotations

@@ -3,11 +3,11 @@
 One source of defaults: the dataclass. Files and CLIs only override it, and every mistake fails loudly
 with the path of the offending field (``obstacles[1].size``), what was expected and what was given.
 
-Supported field types: ``float`` (ints accepted, and the strings ``"inf"``/``".inf"``/``"-inf"``; NaN is
-rejected), ``int`` (integral floats such as ``3.0`` accepted; bools and fractional floats rejected),
-``bool``, ``str``, ``pathlib.Path``, ``Literal[...]``, ``Optional[X]``/``X | None``, other unions (tried
-in order; a mapping goes to the dataclass member), ``tuple[X, Y]``, ``tuple[X, ...]``, ``list[X]``,
-``dict[K, V]``, enums (by value), ``Any``, and nested dataclasses.
+pydantic v2 validates: a field's type hint becomes a pydantic type (``convert``), with the scalars
+stricter than pydantic's lax mode. A ``float`` takes ints and the strings ``"inf"``/``".inf"``/``"-inf"``,
+never NaN, a bool or another string; an ``int`` takes integral floats such as ``3.0``, never a bool; a
+``bool`` takes only a bool; ``str`` and ``pathlib.Path`` take only strings. Tuples and lists take lists,
+tuples and 1-D arrays; unions, ``Literal``, enums, dicts and ``Optional`` are pydantic's own.
 
 Hooks a dataclass may define:
 
@@ -48,6 +48,16 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 
 import numpy as np
+from pydantic import (
+    AfterValidator,
+    BeforeValidator,
+    ConfigDict,
+    PlainValidator,
+    TypeAdapter,
+    ValidationError,
+    WrapValidator,
+)
+from typing_extensions import TypedDict
 
 from saccl.errors import ConfigError, UserError, join_path
 from saccl.safeio import (
@@ -103,23 +113,13 @@ _INF_STRINGS = {
 }
 
 
-# ---------------------------------------------------------------------------------------------- errors
-# ConfigError, UserError and join_path live in saccl.errors (below saccl.safeio, which raises them too).
-
-
-def _short_repr(value: Any, limit: int = 80) -> str:
-    """A bounded repr (never renders the whole value: a huge or alias-expanded one would take minutes)."""
-
-    return short(value, limit)
-
-
+# ---------------------------------------------------------------------------------------------- scalars
+# pydantic's lax mode reads "1.5" as a float, True as an int and "yes" as a bool; a config refuses all three,
+# so the scalars have validators of their own and pydantic does the containers, unions and literals.
 def _type_name(tp: Any) -> str:
     if tp is type(None) or tp is None:
         return "None"
-    if tp is Any:
-        return "Any"
-    origin = get_origin(tp)
-    args = get_args(tp)
+    origin, args = get_origin(tp), get_args(tp)
     if origin is Annotated:
         return _type_name(tp.__origin__)
     if origin in (Union, types.UnionType):
@@ -127,15 +127,56 @@ def _type_name(tp: Any) -> str:
     if origin is Literal:
         return "one of " + ", ".join(repr(a) for a in args)
     if origin is not None:
-        name = getattr(origin, "__name__", str(origin))
-        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
-            return f"tuple[{_type_name(args[0])}, ...]"
-        return f"{name}[{', '.join(_type_name(a) for a in args)}]" if args else name
+        inner = ", ".join("..." if a is Ellipsis else _type_name(a) for a in args)
+        return f"{origin.__name__}[{inner}]" if args else origin.__name__
     return getattr(tp, "__name__", str(tp))
 
 
-def _wrong_type(tp: Any, value: Any, path: str) -> ConfigError:
-    return ConfigError(f"expected {_type_name(tp)}, got {_short_repr(value)} ({type(value).__name__})", path)
+def _wrong_type(tp: Any, value: Any) -> ConfigError:
+    return ConfigError(f"expected {_type_name(tp)}, got {short(value)} ({type(value).__name__})")
+
+
+def _float(value: Any) -> float:
+    if isinstance(value, str) and value.strip().lower() in _INF_STRINGS:
+        return _INF_STRINGS[value.strip().lower()]
+    if isinstance(value, (bool, np.bool_, str)) or not isinstance(value, numbers.Real):
+        raise _wrong_type(float, value)
+    if math.isnan(value):
+        raise ConfigError("expected float, got NaN (not allowed)")
+    return float(value)
+
+
+def _int(value: Any) -> int:
+    if isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)):
+        return int(value)
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    raise _wrong_type(int, value)
+
+
+def _bool(value: Any) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise _wrong_type(bool, value)
+
+
+def _str(value: Any) -> str:
+    if isinstance(value, str):
+        return value
+    raise _wrong_type(str, value)
+
+
+def _path(value: Any) -> Path:
+    if isinstance(value, (str, Path)):
+        return Path(value)
+    raise _wrong_type(Path, value)
+
+
+def _listed(value: Any) -> Any:
+    return value.tolist() if isinstance(value, np.ndarray) and value.ndim == 1 else value
+
+
+_SCALARS = {float: _float, int: _int, bool: _bool, str: _str, Path: _path}
 
 
 # ---------------------------------------------------------------------------------------------- constraints
@@ -181,56 +222,19 @@ MuPerM = Annotated[float, Ge(0)]
 """A linear attenuation coefficient, m^-1; ``inf`` blocks fully."""
 
 
-def _items(value: Any) -> Iterable[Any]:
-    if isinstance(value, (tuple, list)):
+def _checked(checks: tuple[Check, ...], value: Any) -> Any:
+    if value is None:
         return value
-    items = getattr(value, "_config_items", None)
-    return items() if items is not None else (value,)
-
-
-def _apply_checks(checks: tuple[Check, ...], value: Any, where: str) -> None:
-    items = _items(value)
+    if isinstance(value, (tuple, list)):
+        items: Iterable[Any] = value
+    else:
+        items = value._config_items() if hasattr(value, "_config_items") else (value,)
     if not all(c.ok(v) for c in checks for v in items):
-        text = " and ".join(c.text for c in checks)
-        raise ConfigError(f"must be {text}, got {_short_repr(value)}", where)
+        raise ConfigError(f"must be {' and '.join(c.text for c in checks)}, got {short(value)}")
+    return value
 
 
-def check_fields(obj: Any) -> None:
-    """Convert and check every init field of the dataclass instance ``obj`` in place (its types and
-    ``Annotated`` constraints, as ``from_dict`` does); use as ``__post_init__ = check_fields``."""
-    for f, tp in _field_types(type(obj)):
-        object.__setattr__(obj, f.name, convert(tp, _coerced(f, getattr(obj, f.name), f.name), f.name))
-
-
-@functools.cache
-def _field_types(cls: type) -> tuple[tuple[dataclasses.Field, Any], ...]:
-    hints = _hints(cls)
-    return tuple((f, hints[f.name]) for f in _init_fields(cls))
-
-
-@functools.cache
-def _annotated(tp: Any) -> tuple[Any, tuple[Check, ...]]:
-    return tp.__origin__, tuple(m for m in tp.__metadata__ if isinstance(m, Check))
-
-
-@functools.cache
-def _all_float(tp: Any) -> bool:
-    return all(a is float for a in get_args(tp))
-
-
-def _coerced(f: dataclasses.Field, raw: Any, path: str) -> Any:
-    coerce = f.metadata.get("config_coerce")
-    if coerce is None:
-        return raw
-    try:
-        return coerce(raw)
-    except ConfigError as err:
-        raise err.at(path) from None
-    except ValueError as err:
-        raise ConfigError(str(err), path) from err
-
-
-# ---------------------------------------------------------------------------------------------- from_dict
+# ---------------------------------------------------------------------------------------------- types
 @functools.cache
 def _hints(cls: type) -> dict[str, Any]:
     try:
@@ -245,203 +249,165 @@ def _init_fields(cls: type) -> list[dataclasses.Field]:
     return [f for f in dataclasses.fields(cls) if f.init]
 
 
-def convert(tp: Any, value: Any, where: str = "") -> Any:
-    """Check and convert one plain value to the type ``tp`` (the rules of ``from_dict``)."""
-    if tp is float and type(value) is float and value == value:
-        return value  # fast path: sampling builds many objects
-    if tp is Any or tp is object:
-        return value
-    if tp is type(None) or tp is None:
-        if value is None:
-            return None
-        raise _wrong_type(None, value, where)
-    origin = get_origin(tp)
-    if origin is Annotated:
-        base, checks = _annotated(tp)
-        out = convert(base, value, where)
-        if out is not None:
-            _apply_checks(checks, out, where)
-        return out
-    if origin in (Union, types.UnionType):
-        return _convert_union(tp, value, where)
-    if origin is Literal:
-        for option in get_args(tp):
-            if type(option) is type(value) and option == value:
-                return value
-        raise ConfigError(f"expected {_type_name(tp)}, got {_short_repr(value)}", where)
-    if origin is tuple:
-        return _convert_tuple(tp, value, where)
-    if origin is list:
-        if isinstance(value, np.ndarray) and value.ndim == 1:
-            value = value.tolist()
-        if isinstance(value, (list, tuple)):
-            (item_tp,) = get_args(tp) or (Any,)
-            return [convert(item_tp, v, f"{where}[{i}]") for i, v in enumerate(value)]
-        raise _wrong_type(tp, value, where)
-    if origin is dict:
-        if isinstance(value, Mapping):
-            key_tp, val_tp = get_args(tp) or (Any, Any)
-            return {
-                convert(key_tp, k, where): convert(val_tp, v, join_path(where, str(k)))
-                for k, v in value.items()
-            }
-        raise _wrong_type(tp, value, where)
+def _pydantic_type(tp: Any) -> Any:
+    """``tp`` with this module's scalar rules, checks and dataclass builder, for pydantic."""
+    if tp in _SCALARS:
+        return Annotated[Any, PlainValidator(_SCALARS[tp])]
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
-        return _convert_dataclass(tp, value, where)
-    if tp is bool:
-        if isinstance(value, (bool, np.bool_)):
-            return bool(value)
-        raise _wrong_type(tp, value, where)
-    if tp is int:
-        return _convert_int(value, where)
-    if tp is float:
-        return _convert_float(value, where)
-    if tp is str:
-        if isinstance(value, str):
-            return value
-        raise _wrong_type(tp, value, where)
-    if tp is Path:
-        if isinstance(value, (str, Path)):
-            return Path(value)
-        raise _wrong_type(tp, value, where)
-    if isinstance(tp, type) and issubclass(tp, enum.Enum):
-        if isinstance(value, tp):
-            return value
-        try:
-            return tp(value)
-        except ValueError:
-            valid = ", ".join(repr(m.value) for m in tp)
-            raise ConfigError(f"expected one of {valid}, got {_short_repr(value)}", where) from None
-    if isinstance(tp, type):
-        if isinstance(value, tp):
-            return value
-        raise _wrong_type(tp, value, where)
-    raise TypeError(f"{where or 'config'}: unsupported field type {tp!r}")
+        return Annotated[Any, PlainValidator(functools.partial(_dataclass, tp))]
+    origin, args = get_origin(tp), get_args(tp)
+    if origin is Annotated:
+        checks = tuple(m for m in tp.__metadata__ if isinstance(m, Check))
+        return Annotated[_pydantic_type(tp.__origin__), AfterValidator(functools.partial(_checked, checks))]
+    if origin is Literal:
+        return Annotated[Any, PlainValidator(functools.partial(_literal, tp))]
+    if origin in (Union, types.UnionType):
+        inner = Union[tuple(_pydantic_type(a) for a in args)]  # noqa: UP007 - built from a tuple
+        if len([a for a in args if a is not type(None)]) == 1:
+            return inner  # Optional[X]: X's own error
+        return Annotated[inner, WrapValidator(functools.partial(_union, tp))]
+    if origin in (tuple, list):
+        items = tuple(a if a is Ellipsis else _pydantic_type(a) for a in args)
+        inner = origin[items] if items else origin
+        return Annotated[inner, WrapValidator(functools.partial(_container, tp)), BeforeValidator(_listed)]
+    if origin is dict:
+        inner = dict[tuple(_pydantic_type(a) for a in args)] if args else dict
+        return Annotated[inner, WrapValidator(functools.partial(_container, tp))]
+    return tp
 
 
-def _convert_int(value: Any, where: str) -> int:
-    if isinstance(value, (bool, np.bool_)):
-        raise _wrong_type(int, value, where)
-    if isinstance(value, numbers.Integral):
-        return int(value)
-    if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
-        return int(value)
-    raise _wrong_type(int, value, where)
+def _literal(tp: Any, value: Any) -> Any:
+    if any(type(option) is type(value) and option == value for option in get_args(tp)):
+        return value  # by type too: True is not 1
+    raise ConfigError(f"expected {_type_name(tp)}, got {short(value)}")
 
 
-def _convert_float(value: Any, where: str) -> float:
-    if isinstance(value, (bool, np.bool_)):
-        raise _wrong_type(float, value, where)
-    if isinstance(value, str):
-        key = value.strip().lower()
-        if key in _INF_STRINGS:
-            return _INF_STRINGS[key]
-        raise _wrong_type(float, value, where)
-    if isinstance(value, numbers.Real):
-        out = float(value)
-        if math.isnan(out):
-            raise ConfigError("expected float, got NaN (not allowed)", where)
-        return out
-    raise _wrong_type(float, value, where)
+def _union(tp: Any, value: Any, handler: Any) -> Any:
+    if isinstance(value, Mapping):  # a mapping can only mean a dataclass: report that member's own error
+        members = [m for m in get_args(tp) if dataclasses.is_dataclass(m) or get_origin(m) is dict]
+        if len(members) == 1:
+            return convert(members[0], value)
+    try:
+        return handler(value)
+    except ValidationError:
+        raise _wrong_type(tp, value) from None
 
 
-def _convert_tuple(tp: Any, value: Any, where: str) -> tuple:
-    if type(value) is tuple and _all_float(tp) and len(value) == len(get_args(tp)):
-        if all(type(v) is float and v == v for v in value):
-            return value  # fast path: a tuple of plain floats
-    if isinstance(value, np.ndarray) and value.ndim == 1:
-        value = value.tolist()
-    if not isinstance(value, (list, tuple)):
-        raise _wrong_type(tp, value, where)
-    args = get_args(tp)
-    if not args:
-        return tuple(value)
-    if len(args) == 2 and args[1] is Ellipsis:
-        return tuple(convert(args[0], v, f"{where}[{i}]") for i, v in enumerate(value))
-    if len(value) != len(args):
-        raise ConfigError(
-            f"expected {_type_name(tp)} ({len(args)} items), got {len(value)} items: {_short_repr(value)}",
-            where,
-        )
-    return tuple(convert(a, v, f"{where}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
+def _container(tp: Any, value: Any, handler: Any) -> Any:
+    """The container's own errors (not its items') name the expected type."""
+    try:
+        return handler(value)
+    except ValidationError as err:
+        first = err.errors(include_url=False)[0]
+        if first["loc"]:
+            raise
+        if first["type"] in ("too_short", "too_long"):
+            ctx = first["ctx"]
+            raise ConfigError(
+                f"expected {_type_name(tp)} ({len(get_args(tp))} items), got {ctx['actual_length']} items: "
+                f"{short(value)}"
+            ) from None
+        raise _wrong_type(tp, value) from None
 
 
-def _convert_union(tp: Any, value: Any, where: str) -> Any:
-    members = get_args(tp)
-    if value is None:
-        if type(None) in members:
-            return None
-        raise _wrong_type(tp, value, where)
-    members = tuple(m for m in members if m is not type(None))
-    if len(members) == 1:
-        return convert(members[0], value, where)
-    if isinstance(value, Mapping):
-        # A mapping can only mean a dataclass (or a dict): report that member's own, precise error.
-        mapping_members = [m for m in members if dataclasses.is_dataclass(m) or get_origin(m) is dict]
-        if len(mapping_members) == 1:
-            return convert(mapping_members[0], value, where)
-    for member in members:
-        try:
-            return convert(member, value, where)
-        except ConfigError:
-            continue
-    raise _wrong_type(tp, value, where)
+@functools.cache
+def _adapter(tp: Any) -> TypeAdapter:
+    return TypeAdapter(_pydantic_type(tp), config=ConfigDict(arbitrary_types_allowed=True))
 
 
-def _convert_dataclass(cls: type, value: Any, where: str) -> Any:
+@functools.cache
+def _fields_dict(cls: type) -> Any:
+    """The fields of ``cls`` as a pydantic-validated TypedDict (only the keys given, defaults left to ``cls``)."""
+    hints = _hints(cls)
+    fields = {}
+    for f in _init_fields(cls):
+        tp = _pydantic_type(hints[f.name])
+        if "config_coerce" in f.metadata:
+            tp = Annotated[tp, BeforeValidator(f.metadata["config_coerce"])]
+        fields[f.name] = tp
+    out = TypedDict(cls.__name__, fields, total=False)  # type: ignore[misc]
+    out.__pydantic_config__ = ConfigDict(extra="forbid", arbitrary_types_allowed=True)
+    return TypeAdapter(out)
+
+
+def _dataclass(cls: type, value: Any) -> Any:
     if isinstance(value, cls):
         return value
     hook = getattr(cls, "_config_input", None)
     if hook is not None:
-        try:
-            value = hook(value)
-        except ConfigError as err:
-            raise err.at(where) from None
-        except ValueError as err:
-            raise ConfigError(str(err), where) from err
+        value = hook(value)
         if isinstance(value, cls):
             return value
     if not isinstance(value, Mapping):
         raise ConfigError(
-            f"expected a mapping for {cls.__name__}, got {_short_repr(value)} ({type(value).__name__})", where
+            f"expected a mapping for {cls.__name__}, got {short(value)} ({type(value).__name__})"
         )
-    return _build(cls, value, where)
-
-
-def _build(cls: type, data: Mapping, where: str) -> Any:
-    fields = _init_fields(cls)
-    names = [f.name for f in fields]
-    for key in data:
+    names = [f.name for f in _init_fields(cls)]
+    for key in value:
         if not isinstance(key, str):
-            raise ConfigError(f"keys must be strings, got {_short_repr(key)}", where)
+            raise ConfigError(f"keys must be strings, got {short(key)}")
         if key not in names:
             close = difflib.get_close_matches(key, names, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ConfigError(
-                f"unknown key{hint}; valid keys for {cls.__name__}: {', '.join(names)}", join_path(where, key)
-            )
+            raise ConfigError(f"unknown key{hint}; valid keys for {cls.__name__}: {', '.join(names)}", key)
     missing = [
         f.name
-        for f in fields
-        if f.name not in data
+        for f in _init_fields(cls)
+        if f.name not in value
         and f.default is dataclasses.MISSING
         and f.default_factory is dataclasses.MISSING
     ]
     if missing:
-        raise ConfigError(f"missing required field(s) of {cls.__name__}: {', '.join(missing)}", where)
-    hints = _hints(cls)
-    kwargs = {}
-    for f in fields:
-        if f.name not in data:
-            continue
-        path = join_path(where, f.name)
-        kwargs[f.name] = convert(hints[f.name], _coerced(f, data[f.name], path), path)
+        raise ConfigError(f"missing required field(s) of {cls.__name__}: {', '.join(missing)}")
     try:
-        return cls(**kwargs)
-    except ConfigError as err:
-        raise err.at(where) from None
-    except ValueError as err:
-        raise ConfigError(str(err), where) from err
+        kwargs = _fields_dict(cls).validate_python(value)
+    except ValidationError as err:
+        raise _config_error(err) from None
+    return cls(**kwargs)
+
+
+def _config_error(err: ValidationError, where: str = "") -> ConfigError:
+    """pydantic's first error as a ConfigError with the path of the field (``obstacles[1].size``)."""
+    first = err.errors(include_url=False)[0]
+    path = where
+    for part in first["loc"]:
+        if isinstance(part, int):
+            path = f"{path}[{part}]"
+        elif "[" not in part:  # "function-plain[_float()]" and the like name a union's member
+            path = join_path(path, part)
+    cause = first.get("ctx", {}).get("error")
+    if isinstance(cause, ConfigError):
+        return ConfigError(cause.message, join_path(path, cause.path))
+    if isinstance(cause, ValueError):
+        return ConfigError(str(cause), path)
+    given = first.get("input")
+    return ConfigError(
+        f"{first['msg'][0].lower()}{first['msg'][1:]}, got {short(given)} ({type(given).__name__})", path
+    )
+
+
+# ---------------------------------------------------------------------------------------------- from_dict
+def convert(tp: Any, value: Any, where: str = "") -> Any:
+    """Check and convert one plain value to the type ``tp`` (the rules of ``from_dict``)."""
+    try:
+        return _adapter(tp).validate_python(value)
+    except ValidationError as err:
+        raise _config_error(err, where) from None
+
+
+def check_fields(obj: Any) -> None:
+    """Convert and check every init field of the dataclass instance ``obj`` in place (its types and
+    ``Annotated`` constraints, as ``from_dict`` does); use as ``__post_init__ = check_fields``."""
+    hints = _hints(type(obj))
+    for f in _init_fields(type(obj)):
+        raw = getattr(obj, f.name)
+        coerce = f.metadata.get("config_coerce")
+        if coerce is not None:
+            try:
+                raw = coerce(raw)
+            except ConfigError as err:
+                raise err.at(f.name) from None
+        object.__setattr__(obj, f.name, convert(hints[f.name], raw, f.name))
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -488,7 +454,7 @@ def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
     """
     if not (dataclasses.is_dataclass(cls) and isinstance(cls, type)):
         raise TypeError(f"from_dict needs a dataclass type, got {cls!r}")
-    return _convert_dataclass(cls, data, where)
+    return convert(cls, data, where)
 
 
 # ---------------------------------------------------------------------------------------------- to_dict
@@ -516,7 +482,7 @@ def _plain(value: Any) -> Any:
         return [_plain(v) for v in value]
     if hasattr(value, "item") and getattr(value, "ndim", None) == 0:  # a 0-d tensor
         return _plain(value.item())
-    raise TypeError(f"cannot convert {type(value).__name__} to a plain config value: {_short_repr(value)}")
+    raise TypeError(f"cannot convert {type(value).__name__} to a plain config value: {short(value)}")
 
 
 def to_json(obj: Any, indent: int | None = 2, **dumps_kwargs: Any) -> str:
@@ -568,7 +534,7 @@ def _parse_text(text: str, suffix: str, source: str) -> Any:
         except ConfigError:
             raise
         except ValueError as err:  # pragma: no cover - parse_json_bounded maps these
-            raise ConfigError(f"invalid JSON: {_short_repr(str(err), 200)}", source=source) from None
+            raise ConfigError(f"invalid JSON: {short(str(err), 200)}", source=source) from None
     from saccl import yamlio
 
     return yamlio.parse_bounded(text, source)
@@ -681,9 +647,7 @@ def override(obj: T, dotted: Mapping[str, Any]) -> T:
                     node = node[part]
             else:
                 parent = _fmt_parts(parts[:depth])
-                raise ConfigError(
-                    f"is {_short_repr(node)}, which has no field {part!r}; set it whole", parent
-                )
+                raise ConfigError(f"is {short(node)}, which has no field {part!r}; set it whole", parent)
     return from_dict(type(obj), data)
 
 

@@ -18,7 +18,7 @@ from saccl.safeio import MAX_DEPTH, MAX_NODES, short
 
 try:
     import yaml
-except ImportError:  # pragma: no cover - the light deploy install (numpy and onnxruntime only)
+except ImportError:  # pragma: no cover - the light deploy install (numpy, pydantic and onnxruntime only)
     raise ConfigError(
         "reading or writing YAML needs PyYAML (pip install pyyaml), or use a .json file"
     ) from None

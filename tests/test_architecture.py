@@ -149,7 +149,7 @@ def test_the_cycle_finder_finds_a_cycle():
 #: Where a distribution's import name differs from its name in pyproject.toml.
 IMPORT_NAMES = {"rerun-sdk": "rerun", "pyyaml": "yaml"}
 #: Modules that come with a base dependency, by its name in pyproject.toml.
-INDIRECT = {"pyarrow": "rerun-sdk"}
+INDIRECT = {"pyarrow": "rerun-sdk", "typing_extensions": "pydantic"}
 #: Modules of an extra: imported lazily, behind an ImportError that names the extra.
 EXTRAS = {"ray": "ray", "onnxruntime": "deploy", "onnx": "export", "onnxscript": "export"}
 
@@ -194,7 +194,8 @@ def test_every_third_party_import_is_a_base_dependency_or_a_guarded_extra():
     bad = []
     for path in MODULES:
         for module, lazy in third_party_imports(path).items():
-            if module in base or IMPORT_NAMES.get(INDIRECT.get(module, ""), "") in base:
+            via = INDIRECT.get(module, "")
+            if module in base or IMPORT_NAMES.get(via, via.replace("-", "_")) in base:
                 continue
             extra = EXTRAS.get(module)
             if extra is None:

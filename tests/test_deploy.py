@@ -163,7 +163,7 @@ def test_a_changed_file_is_refused_by_its_checksum(exported, tmp_path):
 _LIGHT = """
 import importlib.abc, runpy, sys
 HEAVY = set({heavy!r})
-ALLOWED = {{"numpy", "onnxruntime", "saccl"}}
+ALLOWED = {{"numpy", "onnxruntime", "saccl", "pydantic", "pydantic_core", "annotated_types", "typing_extensions", "typing_inspection"}}
 class Block(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path, target=None):
         if name.split(".")[0] in HEAVY:
@@ -175,7 +175,7 @@ try:
 except SystemExit as done:
     loaded = {{m.split(".")[0] for m in sys.modules}} - set(sys.stdlib_module_names)
     extra = sorted(m for m in loaded if m not in ALLOWED and not m.startswith("_") and m != "cython_runtime")
-    assert not extra, "beyond numpy and onnxruntime: " + ", ".join(extra)
+    assert not extra, "beyond numpy, pydantic and onnxruntime: " + ", ".join(extra)
     raise
 """
 
@@ -185,8 +185,8 @@ def _light(argv: list[str]) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
 
 
-def test_the_searcher_and_the_log_replay_load_nothing_but_numpy_and_onnxruntime(exported, tmp_path):
-    """With the heavy packages blocked from import, and only numpy and onnxruntime (and saccl) loaded after."""
+def test_the_searcher_and_the_log_replay_load_nothing_but_numpy_pydantic_and_onnxruntime(exported, tmp_path):
+    """With the heavy packages blocked from import, and only numpy, pydantic and onnxruntime (and saccl) loaded after."""
     folder = exported["saccl-sites"][0]
     out = _light(["eval/check_export.py", str(folder)])
     assert out.returncode == 0 and "parity ok" in out.stdout, out.stdout + out.stderr

@@ -7,7 +7,7 @@ replay as PER priorities (``saccl.agents.replay.update_priorities``) and steps t
 
 - ``Learner`` (feed-forward actors): one fused SAC step written on torch primitives. The twin critics are
   one ensemble MLP (``TwinQ``: weights stacked ``[2, out, in]``, evaluated with ``baddbmm``), the batch
-  is read once from the sampled tensordict, Adam runs ``foreach`` and the target update is one
+  is read once from the sampled tensordict, Adam is ``fused`` and the target update is one
   ``_foreach_lerp_``. Its mathematics is that of TorchRL's ``SACLoss`` as ``make_loss`` configures it
   (``tests/test_learner.py`` checks losses and gradients against it):
 

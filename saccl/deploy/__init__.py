@@ -1,4 +1,4 @@
-"""Deployment: an exported policy as a ``Searcher`` that a robot runs with numpy and onnxruntime alone.
+"""Deployment: an exported policy as a ``Searcher`` a robot runs with numpy, pydantic and onnxruntime alone.
 
 - ``saccl.deploy.searcher``: ``Searcher.load(DIR, site=...)``, ``reset()``, ``step(...) -> Command``.
 - ``saccl.deploy.bundle``: the exported folder and its checksums; ``saccl.deploy.site``: the site file.

@@ -6,7 +6,7 @@ through ``Searcher`` and compares two things. The exported actor alone: on the e
 action is at most ``ACTION_TOLERANCE`` from the torch actor's, per component. The whole searcher, closed
 loop: its own observations (``OBSERVATION_TOLERANCE``), its actions on them
 (``CLOSED_LOOP_ACTION_TOLERANCE``), its speeds and tiers (exactly) and its source estimates: mean, 95%
-region and intensity (``ESTIMATE_TOLERANCE_M``). Runs with numpy and onnxruntime alone.
+region and intensity (``ESTIMATE_TOLERANCE_M``). Runs with numpy, pydantic and onnxruntime alone.
 
 ``parity.json`` (format ``saccl-parity-v1``): ``episodes``, each with its ``case_id``, its ``site``
 (``saccl.deploy.site``), the filter's ``estimator_seed``, and per step ``pose`` (x m, y m, yaw rad),

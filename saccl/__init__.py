@@ -24,7 +24,7 @@ _ENTRY = "saccl.task.env:RadSearchEnv"
 def _register() -> None:
     try:
         import gymnasium as gym
-    except ImportError:  # the light deploy install (saccl.deploy: numpy, pydantic and onnxruntime only) has no env
+    except ImportError:  # the light deploy install (saccl.deploy) has no env
         return
     if "saccl/RadSearch-v0" in gym.registry:
         return

@@ -52,6 +52,7 @@ from pydantic import (
     AfterValidator,
     BeforeValidator,
     ConfigDict,
+    Field,
     PlainValidator,
     TypeAdapter,
     ValidationError,
@@ -147,9 +148,9 @@ def _float(value: Any) -> float:
 
 
 def _int(value: Any) -> int:
-    if isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)):
-        return int(value)
-    if isinstance(value, float) and value.is_integer():
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise _wrong_type(int, value)
+    if isinstance(value, numbers.Integral) or (math.isfinite(value) and float(value).is_integer()):
         return int(value)
     raise _wrong_type(int, value)
 
@@ -170,10 +171,6 @@ def _path(value: Any) -> Path:
     if isinstance(value, (str, Path)):
         return Path(value)
     raise _wrong_type(Path, value)
-
-
-def _listed(value: Any) -> Any:
-    return value.tolist() if isinstance(value, np.ndarray) and value.ndim == 1 else value
 
 
 _SCALARS = {float: _float, int: _int, bool: _bool, str: _str, Path: _path}
@@ -249,13 +246,19 @@ def _init_fields(cls: type) -> list[dataclasses.Field]:
     return [f for f in dataclasses.fields(cls) if f.init]
 
 
+_BARE_ARGS = {tuple: (Any, ...), list: (Any,), dict: (Any, Any), Mapping: (Any, Any)}
+
+
 def _pydantic_type(tp: Any) -> Any:
     """``tp`` with this module's scalar rules, checks and dataclass builder, for pydantic."""
+    if tp is Any or tp is object:
+        return Any
     if tp in _SCALARS:
         return Annotated[Any, PlainValidator(_SCALARS[tp])]
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         return Annotated[Any, PlainValidator(functools.partial(_dataclass, tp))]
-    origin, args = get_origin(tp), get_args(tp)
+    origin = get_origin(tp) or tp
+    args = get_args(tp) or _BARE_ARGS.get(origin, ())  # a bare tuple, list or dict (or tuple[()]): any items
     if origin is Annotated:
         checks = tuple(m for m in tp.__metadata__ if isinstance(m, Check))
         return Annotated[_pydantic_type(tp.__origin__), AfterValidator(functools.partial(_checked, checks))]
@@ -265,21 +268,42 @@ def _pydantic_type(tp: Any) -> Any:
         inner = Union[tuple(_pydantic_type(a) for a in args)]  # noqa: UP007 - built from a tuple
         if len([a for a in args if a is not type(None)]) == 1:
             return inner  # Optional[X]: X's own error
-        return Annotated[inner, WrapValidator(functools.partial(_union, tp))]
-    if origin in (tuple, list):
-        items = tuple(a if a is Ellipsis else _pydantic_type(a) for a in args)
-        inner = origin[items] if items else origin
-        return Annotated[inner, WrapValidator(functools.partial(_container, tp)), BeforeValidator(_listed)]
-    if origin is dict:
-        inner = dict[tuple(_pydantic_type(a) for a in args)] if args else dict
-        return Annotated[inner, WrapValidator(functools.partial(_container, tp))]
-    return tp
+        return Annotated[
+            inner, Field(union_mode="left_to_right"), WrapValidator(functools.partial(_union, tp))
+        ]
+    if origin in (tuple, list, dict, Mapping):
+        inner = (dict if origin is Mapping else origin)[
+            tuple(a if a is Ellipsis else _pydantic_type(a) for a in args)
+        ]
+        return Annotated[inner, WrapValidator(functools.partial(_container, tp, origin, args))]
+    if origin is not tp:
+        raise TypeError(f"unsupported config field type {tp!r}")
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        return Annotated[Any, PlainValidator(functools.partial(_enum, tp))]
+    if isinstance(tp, type):
+        return Annotated[Any, PlainValidator(functools.partial(_instance, tp))]
+    raise TypeError(f"unsupported config field type {tp!r}")
 
 
 def _literal(tp: Any, value: Any) -> Any:
     if any(type(option) is type(value) and option == value for option in get_args(tp)):
         return value  # by type too: True is not 1
     raise ConfigError(f"expected {_type_name(tp)}, got {short(value)}")
+
+
+def _enum(tp: type[enum.Enum], value: Any) -> Any:
+    try:
+        return value if isinstance(value, tp) else tp(value)
+    except ValueError:
+        raise ConfigError(
+            f"expected one of {', '.join(repr(m.value) for m in tp)}, got {short(value)}"
+        ) from None
+
+
+def _instance(tp: type, value: Any) -> Any:
+    if isinstance(value, tp):
+        return value
+    raise _wrong_type(tp, value)
 
 
 def _union(tp: Any, value: Any, handler: Any) -> Any:
@@ -293,25 +317,29 @@ def _union(tp: Any, value: Any, handler: Any) -> Any:
         raise _wrong_type(tp, value) from None
 
 
-def _container(tp: Any, value: Any, handler: Any) -> Any:
-    """The container's own errors (not its items') name the expected type."""
-    try:
+def _container(tp: Any, origin: type, args: tuple, value: Any, handler: Any) -> Any:
+    """The container's own shape (pydantic's lax mode would take a set, a generator or a 2-D array)."""
+    if origin in (dict, Mapping):
+        if not isinstance(value, Mapping):
+            raise _wrong_type(tp, value)
         return handler(value)
-    except ValidationError as err:
-        first = err.errors(include_url=False)[0]
-        if first["loc"]:
-            raise
-        if first["type"] in ("too_short", "too_long"):
-            ctx = first["ctx"]
-            raise ConfigError(
-                f"expected {_type_name(tp)} ({len(get_args(tp))} items), got {ctx['actual_length']} items: "
-                f"{short(value)}"
-            ) from None
-        raise _wrong_type(tp, value) from None
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)):
+        raise _wrong_type(tp, value)
+    if origin is tuple and args and args[-1] is not Ellipsis and len(value) != len(args):
+        raise ConfigError(
+            f"expected {_type_name(tp)} ({len(args)} items), got {len(value)} items: {short(value)}"
+        )
+    return handler(value)
+
+
+def _adapter(tp: Any) -> TypeAdapter:
+    return _adapter_of(tp, repr(tp))  # by repr too: int | float == float | int, but is tried in its order
 
 
 @functools.cache
-def _adapter(tp: Any) -> TypeAdapter:
+def _adapter_of(tp: Any, _: str) -> TypeAdapter:
     return TypeAdapter(_pydantic_type(tp), config=ConfigDict(arbitrary_types_allowed=True))
 
 

@@ -406,3 +406,31 @@ def test_json_writer_round_trips_inf_and_writes_nan_as_null(tmp_path):
     path = write_json(Bounded(mu=math.inf), tmp_path / "b.json")
     assert from_dict(Bounded, load_file(path)) == Bounded(mu=math.inf)
     assert path.read_text().endswith("}\n") and "Infinity" not in path.read_text()
+
+
+def test_what_pydantic_lax_mode_would_take_is_refused():
+    """pydantic validates, but its lax coercions are not let through (a differential check against the
+    converter before pydantic found each of these)."""
+    import numpy as np
+
+    for tp, value in [
+        (float, "1.5"),
+        (int, True),
+        (int, "3"),
+        (bool, "yes"),
+        (bool, 1),
+        (str, 3),
+        (tuple[float, float], {1.0, 2.0}),  # a set has no order
+        (tuple[float, ...], (x for x in [1.0])),
+        (tuple[tuple[float, float], ...], np.array([[0.0, 1.0], [0.0, 0.5]])),
+        (list[int], range(3)),
+    ]:
+        assert "expected" in err(convert, tp, value, "f"), (tp, value)
+    assert convert(int, np.float32(3.0)) == 3 and type(convert(int, np.float32(3.0))) is int
+    assert convert(tuple[float, float], np.array([1, 2])) == (1.0, 2.0)
+    assert "2 items), got 1 items" in err(convert, tuple[float, float], [0.0], "f")
+
+
+def test_a_union_is_tried_in_its_own_order_whatever_was_converted_before():
+    assert type(convert(float | int, 0)) is float
+    assert type(convert(int | float, 0)) is int  # int | float == float | int, but not the same adapter

@@ -7,7 +7,6 @@
   ``ConfigError`` instead of a RecursionError or gigabytes of memory.
 - ``short``: a bounded ``repr`` (``reprlib``) for error messages, which never renders a whole value.
 - ``safe_name``: names and ids that become file names: ``[A-Za-z0-9._-]``, no leading dot, <= 100 chars.
-- ``inside``: the resolved path of a child, refused if it leaves its folder.
 - ``check_writable_dir``: an output folder is creatable and writable (probed with a real file, which
   also catches read-only filesystems and root's bypass of permission bits).
 - ``RunLock``: one writer per run directory (``fcntl.flock`` on ``RUN_DIR/.lock``, released by the kernel
@@ -42,7 +41,6 @@ __all__ = [
     "atomic_path",
     "atomic_write_text",
     "check_writable_dir",
-    "inside",
     "parse_json_bounded",
     "read_text_bounded",
     "safe_name",
@@ -149,15 +147,6 @@ def safe_name(text: Any, what: str = "name") -> str:
             what,
         )
     return text
-
-
-def inside(base: Path, child: str | Path, what: str = "path") -> Path:
-    """``base / child``, resolved; ``ConfigError`` if it is outside ``base``."""
-    base_r = Path(base).resolve()
-    out = (base_r / child).resolve()
-    if out != base_r and base_r not in out.parents:
-        raise ConfigError(f"{short(str(child), 60)} would write outside {base}", what)
-    return out
 
 
 # ---------------------------------------------------------------------------------------------- writing

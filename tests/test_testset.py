@@ -27,7 +27,6 @@ from saccl.task.testset import (
     TestSet,
     generate_testset,
     load_testset,
-    paper_testset,
     replica_seed,
     save_testset,
     shipped_testset,
@@ -91,10 +90,10 @@ def test_unknown_set_has_the_documented_mu_split():
 
 
 def test_paper_sets_regenerate_identically():
-    # Generation is a function of (scenario, seed); the shipped files were written by paper_testset.
+    # Generation is a function of (scenario, seed); the shipped files were written by shipped_testset.
     # If this fails, scenario sampling changed: keep the shipped files (they are the fixed protocol).
     for name in PAPER_TESTSETS:
-        assert paper_testset(name) == load_testset(name), name
+        assert shipped_testset(name) == load_testset(name), name
 
 
 # ---------------------------------------------------------------------------------------------- generation

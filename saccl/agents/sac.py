@@ -204,16 +204,9 @@ def make_critic(cfg: AgentConfig, observation_spec: TensorSpec, action_spec: Ten
     return ValueOperator(_mlp(cfg, obs_dim + act_dim, 1), in_keys=["observation", "action"])
 
 
-def _find_lstm(module: nn.Module) -> LSTMModule | None:
-    for m in module.modules():
-        if isinstance(m, LSTMModule):
-            return m
-    return None
-
-
 def find_lstm(actor: ProbabilisticActor) -> LSTMModule | None:
     """The actor's ``LSTMModule`` (None for the feed-forward variants)."""
-    return _find_lstm(actor)
+    return next((m for m in actor.modules() if isinstance(m, LSTMModule)), None)
 
 
 class _DeterministicAction(nn.Module):

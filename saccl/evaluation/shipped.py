@@ -41,7 +41,6 @@ __all__ = [
 
 CARD_FORMAT = "saccl-policy-card-v1"
 _CARD_KEYS = ("format", "name", "policy_file", "sha256", "trained", "scores", "shipped")
-_SCORE_KEYS = ("success_rate", "mean_error_m", "median_error_m", "mean_steps", "mean_path_length_m")
 
 
 def card_path(name: str, folder: Path | None = None) -> Path:

@@ -14,8 +14,6 @@ from typing import Literal
 
 from saccl.config import ConfigError, convert
 
-FIELD_MODELS = ("analytic", "fitted", "measured")
-
 
 @dataclass(frozen=True)
 class FieldSpec:

@@ -34,8 +34,8 @@ for ``known``, ``mu``, ``yaw``...): only ``scenario`` (provenance) and an obstac
 
 Generation: ``generate_testset(name, [GroupSpec(...), ...], seed)`` samples every group from its scenario
 (with dotted overrides, e.g. ``{"unknown_obstacles.mu_per_m": 10.0}``) using one child seed per group,
-so the cases of one group do not depend on the others. ``paper_testset(name)`` builds the three shipped
-protocols (``eval/testsets/{free,fixed,unknown}.json``). No MuJoCo here.
+so the cases of one group do not depend on the others. ``shipped_testset(name)`` builds any shipped
+set (``eval/testsets/*.json``). No MuJoCo here.
 """
 
 from __future__ import annotations
@@ -68,7 +68,6 @@ __all__ = [
     "TestSet",
     "generate_testset",
     "load_testset",
-    "paper_testset",
     "replica_seed",
     "resolve_testset_path",
     "save_testset",
@@ -615,12 +614,4 @@ def shipped_testset(name: str) -> TestSet:
     if name not in SHIPPED_TESTSETS:
         raise ConfigError(f"unknown shipped test set {name!r}; valid: {', '.join(SHIPPED_TESTSETS)}")
     seed, groups, description = SHIPPED_TESTSETS[name]
-    return generate_testset(name, groups, seed, description=description)
-
-
-def paper_testset(name: str) -> TestSet:
-    """One of the shipped protocols, generated afresh (``eval/make_testsets.py`` writes them)."""
-    if name not in PAPER_TESTSETS:
-        raise ConfigError(f"unknown protocol {name!r}; valid: {', '.join(PAPER_TESTSETS)}")
-    seed, groups, description = PAPER_TESTSETS[name]
     return generate_testset(name, groups, seed, description=description)

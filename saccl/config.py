@@ -242,8 +242,19 @@ def _hints(cls: type) -> dict[str, Any]:
         ) from err
 
 
-def _init_fields(cls: type) -> list[dataclasses.Field]:
-    return [f for f in dataclasses.fields(cls) if f.init]
+@functools.cache
+def _init_fields(cls: type) -> tuple[dataclasses.Field, ...]:
+    return tuple(f for f in dataclasses.fields(cls) if f.init)
+
+
+@functools.cache
+def _field_adapters(cls: type) -> tuple[tuple[str, Any, TypeAdapter], ...]:
+    """(name, its ``config_coerce`` or None, its adapter) per init field: what ``check_fields`` runs for every
+    object built in Python, looked up once per class."""
+    hints = _hints(cls)
+    return tuple(
+        (f.name, f.metadata.get("config_coerce"), _adapter(hints[f.name])) for f in _init_fields(cls)
+    )
 
 
 _BARE_ARGS = {tuple: (Any, ...), list: (Any,), dict: (Any, Any), Mapping: (Any, Any)}
@@ -370,7 +381,8 @@ def _dataclass(cls: type, value: Any) -> Any:
         raise ConfigError(
             f"expected a mapping for {cls.__name__}, got {short(value)} ({type(value).__name__})"
         )
-    names = [f.name for f in _init_fields(cls)]
+    fields = _init_fields(cls)
+    names = [f.name for f in fields]
     for key in value:
         if not isinstance(key, str):
             raise ConfigError(f"keys must be strings, got {short(key)}")
@@ -380,7 +392,7 @@ def _dataclass(cls: type, value: Any) -> Any:
             raise ConfigError(f"unknown key{hint}; valid keys for {cls.__name__}: {', '.join(names)}", key)
     missing = [
         f.name
-        for f in _init_fields(cls)
+        for f in fields
         if f.name not in value
         and f.default is dataclasses.MISSING
         and f.default_factory is dataclasses.MISSING
@@ -426,16 +438,18 @@ def convert(tp: Any, value: Any, where: str = "") -> Any:
 def check_fields(obj: Any) -> None:
     """Convert and check every init field of the dataclass instance ``obj`` in place (its types and
     ``Annotated`` constraints, as ``from_dict`` does); use as ``__post_init__ = check_fields``."""
-    hints = _hints(type(obj))
-    for f in _init_fields(type(obj)):
-        raw = getattr(obj, f.name)
-        coerce = f.metadata.get("config_coerce")
-        if coerce is not None:
-            try:
-                raw = coerce(raw)
-            except ConfigError as err:
-                raise err.at(f.name) from None
-        object.__setattr__(obj, f.name, convert(hints[f.name], raw, f.name))
+    for name, coerce, adapter in _field_adapters(type(obj)):
+        try:
+            value = adapter.validate_python(
+                getattr(obj, name) if coerce is None else coerce(getattr(obj, name))
+            )
+        except ValidationError as err:
+            raise _config_error(err, name) from None
+        except ConfigError as err:  # from the coerce hook
+            raise err.at(name) from None
+        except ValueError as err:
+            raise ConfigError(str(err), name) from None
+        object.__setattr__(obj, name, value)
 
 
 def field_docs(cls: type) -> dict[str, str]:

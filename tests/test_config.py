@@ -434,3 +434,22 @@ def test_what_pydantic_lax_mode_would_take_is_refused():
 def test_a_union_is_tried_in_its_own_order_whatever_was_converted_before():
     assert type(convert(float | int, 0)) is float
     assert type(convert(int | float, 0)) is int  # int | float == float | int, but not the same adapter
+
+
+def _even(value):
+    if value % 2:
+        raise ValueError("must be even")
+    return value
+
+
+@dataclass(frozen=True)
+class _Coerced:
+    n: int = field(default=0, metadata={"config_coerce": _even})
+    __post_init__ = check_fields
+
+
+def test_a_coerce_hook_error_names_the_field_built_in_python_or_from_a_dict():
+    assert _Coerced(4).n == 4
+    assert err(_Coerced, 3) == "n: must be even"
+    assert "n: must be even" in err(from_dict, _Coerced, {"n": 3})
+    assert type(_Coerced(4.0).n) is int  # the type check runs after the hook

@@ -2,9 +2,12 @@
 
     python eval/ship_policy.py results/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
     python eval/ship_policy.py RUN_DIR NAME --testsets fixed --trained-commit 92b66f0
+    python eval/ship_policy.py results/several/several_cc_s{0,1,2}/snapshots/policy_ep*.pt saccl-several \
+        --testsets multi_free,multi_fixed,multi_unknown,free,fixed,unknown
 
-Given several runs it ships the one with the best final validation (success, then mean error); the test
-sets score it, they do not choose it.
+Given several candidates it ships the one with the best validation (success, then mean error): a run's
+final validation, or a snapshot's at its episode (the run's metrics/eval.csv). The test sets score it,
+they do not choose it; a set of several sources is scored per number of sources, as eval/evaluate.py does.
 
 The card (assets/policies/<name>.json) holds the run's config, budget, seed, stop, commit, the date and
 machine, and the policy's scores on the shipped test sets (each case once, as eval/evaluate.py).
@@ -31,7 +34,7 @@ from saccl.safeio import CliParser, run_cli  # noqa: E402
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = CliParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
-        "source", type=Path, nargs="+", help="finished run directories (their policy.pt) or one policy file"
+        "source", type=Path, nargs="+", help="finished run directories (their policy.pt), runs' validated snapshots, or one policy file"
     )
     p.add_argument("name", help="the shipped name, e.g. saccl-fixed")
     p.add_argument("--testsets", default="free,fixed,unknown", help="shipped test sets to score it on")

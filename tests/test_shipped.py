@@ -17,6 +17,8 @@ from saccl.task.testset import load_testset
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ("saccl-free", "saccl-fixed", "saccl-unknown")
 GENERALIST = "saccl-sites"  # one policy for the paper's and the bright, cluttered sites (issue #16)
+SEVERAL = "saccl-several"  # the searcher of 0-3 sources (issue #37)
+MULTI_SETS = {"multi_free", "multi_fixed", "multi_unknown"}
 
 
 def test_every_scenario_has_a_shipped_policy_with_a_full_card():
@@ -39,8 +41,23 @@ def test_the_generalist_ships_with_its_scores_on_the_paper_and_the_sites_sets():
     assert (paths.policies_dir() / f"{GENERALIST}.pt").stat().st_size < 2_000_000
 
 
+def test_the_searcher_of_several_sources_ships_with_its_scores_per_number_of_sources():
+    card = read_card(SEVERAL)
+    trained = card["trained"]
+    assert trained["scenario"] == "several" and trained["config"]["env"]["declare"] is True
+    assert trained["snapshot_episode"] == trained["validation"]["episode"]  # chosen by its validation
+    assert len(trained["chosen_from"]) >= 3 * 10  # the snapshots of three seeds
+    assert set(card["scores"]) == MULTI_SETS | {"free", "fixed", "unknown"}
+    for name in MULTI_SETS:
+        groups = card["scores"][name]["groups"]
+        assert set(groups) == {f"{k} sources" for k in range(4)}, name
+        assert groups["0 sources"]["false_alarm_rate"] is not None
+    assert (paths.policies_dir() / f"{SEVERAL}.pt").stat().st_size < 2_000_000
+
+
 @pytest.mark.parametrize(
-    ("name", "testset"), [*((n, n.split("-", 1)[1]) for n in NAMES), (GENERALIST, "sites_obstacles")]
+    ("name", "testset"),
+    [*((n, n.split("-", 1)[1]) for n in NAMES), (GENERALIST, "sites_obstacles"), (SEVERAL, "fixed")],
 )
 def test_a_shipped_policy_scores_what_its_card_says(name, testset):
     """Exactly on the machine (CPU, kernel, library versions) that wrote the card. Elsewhere the last bits
@@ -135,6 +152,50 @@ def test_shipping_several_runs_takes_the_best_validation_and_names_them_all(tmp_
     (tmp_path / "s3").mkdir()
     with pytest.raises(Exception, match="not a finished run"):
         best_run([*runs, tmp_path / "s3"])
+
+
+def test_a_snapshot_is_chosen_by_its_own_validation_and_a_multi_set_scored_per_number_of_sources(tmp_path):
+    """A run trained to its budget can end below its best: the snapshots compete on the validation at their
+    episode (metrics/eval.csv), and the card says which one shipped."""
+    from saccl.evaluation.shipped import best_run, ship, validation_of
+    from saccl.task.testset import save_testset
+
+    run = _finished_run(tmp_path / "s0", 0.90, 0.30)
+    (run / "metrics").mkdir()
+    (run / "metrics" / "eval.csv").write_text(
+        "episode,env_steps,success_rate,mean_error_m\n200,900,0.95,0.5\n400,1800,0.97,0.4\n"
+    )
+    (run / "snapshots").mkdir()
+    snaps = [run / "snapshots" / f"policy_ep{n:06d}.pt" for n in (200, 400, 600)]
+    for snap in snaps:
+        for suffix in ("", ".sha256"):
+            (snap.parent / f"{snap.name}{suffix}").write_bytes((run / f"policy.pt{suffix}").read_bytes())
+    assert validation_of(snaps[1]) == {
+        "episode": 400,
+        "env_steps": 1800.0,
+        "success_rate": 0.97,
+        "mean_error_m": 0.4,
+    }
+    assert best_run([run, *snaps[:2]]) == snaps[1]
+    with pytest.raises(Exception, match="never validated episode 600"):
+        best_run([run, *snaps])
+    with pytest.raises(Exception, match="neither a run folder nor"):
+        best_run([run, tmp_path / "loose.pt"])
+    multi = save_testset(load_testset("multi_free").subset([0, 30]), tmp_path / "two.json")  # 0 and 1 source
+    card = json.loads(
+        ship([run, *snaps[:2]], "probe", testsets=(str(multi),), folder=tmp_path / "out").read_text()
+    )
+    trained = card["trained"]
+    assert trained["run"] == str(run) and trained["snapshot_episode"] == 400
+    assert (
+        trained["validation"]["success_rate"] == 0.97 and trained["final_validation"]["success_rate"] == 0.90
+    )
+    scores = card["scores"][str(multi)]
+    assert (
+        set(scores["groups"]) == {"0 sources", "1 sources"}
+        and scores["groups"]["1 sources"]["false_alarm_rate"] is None
+    )
+    assert 0.0 <= scores["all_found"] <= 1.0 and scores["groups"]["0 sources"]["fraction_found"] is None
 
 
 def test_ship_policy_cli_refuses_an_unfinished_run_in_one_line(tmp_path):

@@ -9,12 +9,19 @@ shipped policy no longer loads or no longer scores what its card says.
 
     python eval/ship_policy.py results/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
 
-Given several runs, ``ship`` takes the one with the best final validation (success, then the lower mean
-error): the test sets only score the policy, they do not choose it. The card names the runs it chose from.
+    python eval/ship_policy.py results/several/several_cc_s{0,1,2}/snapshots/policy_ep*.pt saccl-several \
+        --testsets multi_free,multi_fixed,multi_unknown,free,fixed,unknown
+
+Given several candidates, ``ship`` takes the one with the best validation (success, then the lower mean
+error): a run's final validation, or a snapshot's (``RUN/snapshots/policy_ep<N>.pt``, validated at episode N
+on the run's own validation set, ``RUN/metrics/eval.csv``). The test sets only score the policy, they do not
+choose it. The card names the candidates. A test set of several sources is scored as ``eval/evaluate.py``
+scores it (``saccl.evaluation.multisource``): all cases, then each number of sources.
 """
 
 from __future__ import annotations
 
+import csv
 import datetime
 import json
 import shutil
@@ -31,6 +38,7 @@ from saccl.safeio import safe_name
 __all__ = [
     "CARD_FORMAT",
     "best_run",
+    "validation_of",
     "card_path",
     "make_card",
     "read_card",
@@ -72,8 +80,9 @@ def make_card(
     trained_commit: str | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``policy_file`` on each of ``testsets`` (the standard protocol, one episode per case) and
-    describe it: the run's config, budget, seed and stop (from ``run_dir/summary.json``), the commits,
-    the date and the machine."""
+    describe it: the run's config, budget, seed and stop (from ``run_dir/summary.json``), which snapshot and
+    its validation, the commits, the date and the machine."""
+    from saccl.evaluation.multisource import evaluate_multi
     from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
     from saccl.provenance import machine_description, source_commit
     from saccl.task.testset import load_testset
@@ -85,9 +94,16 @@ def make_card(
     loaded = load_policy(policy_file)
     scores = {}
     for ts_name in testsets:
-        result = evaluate(loaded, load_testset(ts_name), EvalConfig(progress=False, keep_paths=False))
+        testset = load_testset(ts_name)
+        if testset.several_sources:
+            _, rows, _ = evaluate_multi(loaded.policy, testset, env_config=loaded.env_config)
+            groups = {r["group"]: {k: v for k, v in r.items() if k != "group"} for r in rows}
+            scores[ts_name] = {**groups.pop("all"), "groups": groups}
+            continue
+        result = evaluate(loaded, testset, EvalConfig(progress=False, keep_paths=False))
         scores[ts_name] = {k: v for k, v in result.summary()[0].row().items() if k != "group"}
     sidecar = policy_file.with_name(policy_file.name + ".sha256")
+    snapshot = _snapshot_episode(policy_file) if run_dir is not None else None
     commit = trained_commit or summary.get("code_commit") or "not recorded by the run"
     return {
         "format": CARD_FORMAT,
@@ -106,6 +122,9 @@ def make_card(
             "wall_clock_s": summary.get("wall_clock_s"),
             "stop_reason": summary.get("stop_reason"),
             "final_validation": summary.get("final_eval"),
+            "snapshot_episode": snapshot,
+            # the shipped policy's own validation: a snapshot's, else the run's final one
+            "validation": validation_of(policy_file) if snapshot is not None else summary.get("final_eval"),
             "commit": commit,
             "machine": summary.get("machine") or "not recorded by the run",
             "date": _finished_date(run_dir / "summary.json") if run_dir is not None else None,
@@ -128,20 +147,65 @@ def loaded_config(policy_file: Path) -> dict[str, Any]:
     return read_pt(policy_file, POLICY_FORMAT)["config"]
 
 
-def best_run(run_dirs: Sequence[Path]) -> Path:
-    """The finished run with the best final validation (``summary.json``): the higher success, then the
-    lower mean error (m), then the first given.
+def _snapshot_episode(path: Path) -> int | None:
+    """N of ``RUN/snapshots/policy_ep<N>.pt``; None for any other file or folder."""
+    stem = path.name.removesuffix(".pt")
+    if path.parent.name != "snapshots" or not stem.startswith("policy_ep") or path.suffix != ".pt":
+        return None
+    digits = stem.removeprefix("policy_ep")
+    return int(digits) if digits.isdigit() else None
+
+
+def _run_of(source: Path) -> Path | None:
+    """The run folder of a candidate: itself, a snapshot's run, or None for a loose policy file."""
+    if source.is_dir():
+        return source
+    return source.parent.parent if _snapshot_episode(source) is not None else None
+
+
+def validation_of(source: Path) -> dict[str, Any]:
+    """A candidate's validation: a finished run's final one (``summary.json``), or a snapshot's (the row of
+    its run's ``metrics/eval.csv`` at the snapshot's episode). Success and mean error (m) are numbers.
 
     Raises:
-        ConfigError: a run without a summary and its final validation.
+        ConfigError: a run without a final validation, a snapshot its run never validated, or a loose file.
     """
-    ranked = []
-    for i, run_dir in enumerate(run_dirs):
-        file = run_dir / "summary.json"
+    episode = _snapshot_episode(source)
+    if source.is_dir():
+        file = source / "summary.json"
         final = (load_file(file).get("final_eval") or {}) if file.is_file() else {}
         if "success_rate" not in final or "mean_error_m" not in final:
-            raise ConfigError(f"{run_dir}: not a finished run (no summary.json with a final validation)")
-        ranked.append((-float(final["success_rate"]), float(final["mean_error_m"]), i, run_dir))
+            raise ConfigError(f"{source}: not a finished run (no summary.json with a final validation)")
+        return final
+    if episode is None:
+        raise ConfigError(
+            f"{source}: neither a run folder nor a run's snapshots/policy_ep<N>.pt, so no validation"
+        )
+    table = source.parent.parent / "metrics" / "eval.csv"
+    try:
+        with table.open(newline="") as f:
+            row = next((r for r in csv.DictReader(f) if r.get("episode") == str(episode)), None)
+    except OSError as err:
+        raise ConfigError(f"{table}: cannot read the run's validations ({err.strerror or err})") from None
+    if row is None:
+        raise ConfigError(f"{source}: its run never validated episode {episode} ({table})")
+    try:
+        return {k: int(v) if k == "episode" else float(v) for k, v in row.items() if v not in ("", None)}
+    except ValueError:
+        raise ConfigError(f"{table}: episode {episode}'s validation is not numbers") from None
+
+
+def best_run(candidates: Sequence[Path]) -> Path:
+    """The candidate (a finished run, or a validated snapshot of one) with the best validation
+    (``validation_of``): the higher success, then the lower mean error (m), then the first given.
+
+    Raises:
+        ConfigError: a candidate without a validation.
+    """
+    ranked = []
+    for i, source in enumerate(candidates):
+        v = validation_of(source)
+        ranked.append((-float(v["success_rate"]), float(v["mean_error_m"]), i, source))
     return min(ranked)[3]
 
 
@@ -153,17 +217,18 @@ def ship(
     trained_commit: str | None = None,
     folder: Path | None = None,
 ) -> Path:
-    """Copy a run's ``policy.pt`` (or a policy file) to ``folder/<name>.pt`` with its checksum, and write its
-    card. Several runs: the one ``best_run`` picks, and the card lists them all. Returns the card's path.
+    """Copy a run's ``policy.pt`` (or a policy file, or a run's snapshot) to ``folder/<name>.pt`` with its
+    checksum, and write its card. Several candidates: the one ``best_run`` picks, and the card lists them
+    all. Returns the card's path.
 
     Raises:
-        ConfigError: a bad name, no policy file at ``source``, or one of several runs not finished.
+        ConfigError: a bad name, no policy file at ``source``, or one of several candidates not validated.
     """
     safe_name(name, "name")
     folder = folder or paths.policies_dir()
     candidates = [source] if isinstance(source, Path) else list(source)
     source = best_run(candidates) if len(candidates) > 1 else candidates[0]
-    run_dir = source if source.is_dir() else None
+    run_dir = _run_of(source)
     policy = source / "policy.pt" if source.is_dir() else source
     if not policy.is_file():
         raise ConfigError(f"{policy}: no policy file to ship")
@@ -171,7 +236,7 @@ def ship(
     card = make_card(name, policy, run_dir, testsets, trained_commit=trained_commit)
     if len(candidates) > 1:
         card["trained"]["chosen_from"] = [str(c) for c in candidates]
-        card["trained"]["chosen_by"] = "final validation: success, then the lower mean error (m)"
+        card["trained"]["chosen_by"] = "validation: success, then the lower mean error (m)"
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / f"{name}.pt"
     shutil.copyfile(policy, target)

@@ -346,7 +346,7 @@ class ParticleFilter:
     def sample(self, m: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``m`` hypotheses drawn from the posterior: positions (m, 2) m, intensities (m,) CPM and
         backgrounds (m,) CPM (systematic draw of particles, then one intensity bin each)."""
-        idx = _systematic(self.weights(), m, rng)
+        idx = systematic_indices(self.weights(), m, rng)
         p_i = np.exp(self.log_p_intensity[idx])
         cum = np.cumsum(p_i, axis=1)
         bins = np.minimum((cum < rng.uniform(size=(m, 1)) * cum[:, -1:]).sum(axis=1), p_i.shape[1] - 1)
@@ -400,7 +400,7 @@ class ParticleFilter:
         x = self.particles[:, free]
         mean = w @ x
         cov = ((x - mean) * w[:, None]).T @ (x - mean)
-        idx = _systematic(w, n, self.rng)
+        idx = systematic_indices(w, n, self.rng)
         self.particles = self.particles[idx]
         self.log_p_intensity = self.log_p_intensity[idx]
         # Regularisation (Musso et al. 2001): Gaussian kernel, optimal bandwidth for dimension d.
@@ -448,7 +448,7 @@ class ParticleFilter:
         )
 
 
-def _systematic(w: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
+def systematic_indices(w: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
     """``m`` indices drawn by systematic resampling: one uniform offset, m evenly spaced pointers."""
     return np.minimum(np.searchsorted(np.cumsum(w), (rng.uniform() + np.arange(m)) / m), len(w) - 1)
 

@@ -35,7 +35,7 @@ from typing import Annotated, NamedTuple
 import numpy as np
 
 from saccl.config import Finite, Ge, Gt, Le, NonNegativeFloat, PositiveFloat, check_fields
-from saccl.estimation.filter import SiteMap, SourceEstimate, check_priors, slab_chords
+from saccl.estimation.filter import SiteMap, SourceEstimate, check_priors, slab_chords, systematic_indices
 
 __all__ = [
     "FoundFit",
@@ -450,7 +450,7 @@ def _tempered_smc(
         wts = np.exp(inc - inc.max())
         wts /= wts.sum()
         phi = 1.0 if delta >= 1.0 - phi else phi + delta
-        idx = _systematic(wts, n, rng)
+        idx = systematic_indices(wts, n, rng)
         theta, ll = theta[idx], ll[idx]
         cov = np.cov(theta, rowvar=False).reshape(dim, dim) + np.eye(dim) * 1e-6
         chol = np.linalg.cholesky(cov)
@@ -516,10 +516,6 @@ def _summary(x: np.ndarray, background_cpm: float, n_readings: int) -> SourceEst
         mass_within_1m=float(((d**2).sum(axis=1) <= 1.0).mean()),
         n_updates=n_readings,
     )
-
-
-def _systematic(w: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
-    return np.minimum(np.searchsorted(np.cumsum(w), (rng.uniform() + np.arange(m)) / m), len(w) - 1)
 
 
 def _logsumexp(v: np.ndarray) -> float:

@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LOG = paths.logs_dir() / "real_scene_drive.csv"
 SITE = LOG.with_suffix(".site.json")
 PARITY_SETS = {"saccl-sites": "sites_obstacles"}
+NOT_EXPORTED = {"saccl-several"}  # a searcher of several sources: the export refuses it in one line (below)
 HEAVY = (
     "torch",
     "torchrl",
@@ -47,7 +48,7 @@ def exported(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("exported")
     out = {}
-    for name in paths.shipped_names():
+    for name in sorted(set(paths.shipped_names()) - NOT_EXPORTED):
         folder = root / name
         report = export(name, folder, testset=PARITY_SETS.get(name, name.removeprefix("saccl-")), episodes=2)
         out[name] = (folder, report)
@@ -55,7 +56,7 @@ def exported(tmp_path_factory):
 
 
 def test_every_shipped_policy_exports_and_the_searcher_acts_as_the_env_policy_did(exported):
-    assert set(exported) == set(paths.shipped_names()) and len(exported) >= 4
+    assert set(exported) == set(paths.shipped_names()) - NOT_EXPORTED and len(exported) >= 4
     for name, (folder, report) in exported.items():
         assert report.passed, f"{name}: {report.line()}"
         assert report.steps > 2 and report.max_actor_diff < 1e-5 and report.max_estimate_diff_m == 0.0
@@ -64,6 +65,15 @@ def test_every_shipped_policy_exports_and_the_searcher_acts_as_the_env_policy_di
         spec = read_bundle(folder).spec
         assert spec["source"]["sha256"] == sha256_bytes(paths.shipped_policy(name).read_bytes())
         assert spec["parity"]["passed"] is True and spec["parity"]["steps"] == report.steps
+
+
+def test_a_searcher_of_several_sources_is_refused_by_the_export_in_one_line(tmp_path):
+    from saccl.deploy.export import export
+
+    for name in NOT_EXPORTED:
+        with pytest.raises(ConfigError, match="several sources .* cannot be exported yet"):
+            export(name, tmp_path / name, testset="multi_free", episodes=1)
+        assert not (tmp_path / name).exists()
 
 
 def _rewrite(folder: Path, name: str, blob: bytes) -> None:

@@ -34,7 +34,10 @@ from saccl.safeio import CliParser, run_cli  # noqa: E402
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = CliParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
-        "source", type=Path, nargs="+", help="finished run directories (their policy.pt), runs' validated snapshots, or one policy file"
+        "source",
+        type=Path,
+        nargs="+",
+        help="finished run directories (their policy.pt), runs' validated snapshots, or one policy file",
     )
     p.add_argument("name", help="the shipped name, e.g. saccl-fixed")
     p.add_argument("--testsets", default="free,fixed,unknown", help="shipped test sets to score it on")

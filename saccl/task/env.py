@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from saccl.config import Ge, NonNegativeFloat, PositiveFloat, check_fields, from_dict
+from saccl.config import ConfigError, Ge, Gt, Le, NonNegativeFloat, PositiveFloat, check_fields, from_dict
 from saccl.estimation.filter import SiteMap
 from saccl.sim.drive import DiffDriveController, DriveConfig
 from saccl.sim.radiation import ChordTracer, measure
@@ -76,8 +76,16 @@ class EnvConfig:
     declare: bool = False
     """Add a third action component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and
     ends the episode (several sources, docs/multisource.md). Off: the action is the paper's direction alone."""
+    declare_below_p: Annotated[float, Gt(0), Le(1)] | None = None
+    """With ``declare`` and the belief of the next source (``observation.belief`` and ``found``): a
+    declaration counts only while the P(another source) that the agent observed is below this; else the
+    search goes on. None: every declaration counts. Under trial (issue #37, notes log 2026-12-21 evening)."""
 
-    __post_init__ = check_fields
+    def __post_init__(self) -> None:
+        check_fields(self)
+        obs = self.observation
+        if self.declare_below_p is not None and not (self.declare and obs.belief and obs.found):
+            raise ConfigError("needs declare, observation.belief and observation.found", "declare_below_p")
 
 
 # ---------------------------------------------------------------------------------------------- env
@@ -273,7 +281,7 @@ class RadSearchEnv(gym.Env):
             raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()} (NaN/inf from the policy?)")
-        declared = bool(self.config.declare and a[2] > DECLARE_ABOVE)
+        declared = bool(self.config.declare and a[2] > DECLARE_ABOVE and self._belief_allows_declaring())
         direction, heading = direction_of(a[:2])
 
         cfg = self.config
@@ -356,6 +364,14 @@ class RadSearchEnv(gym.Env):
             self._renderer = None
 
     # -------------------------------------------------------------------------------- internals
+    def _belief_allows_declaring(self) -> bool:
+        """``declare_below_p`` on the P(another) of the last observation (before this step's reading)."""
+        limit, search = self.config.declare_below_p, self.observer.search
+        if limit is None or search is None:
+            return True
+        p = search.p_source()
+        return p is None or p < limit
+
     def _require_reset(self) -> None:
         if self.case is None:
             raise RuntimeError("call reset() before step()/render()/field queries")

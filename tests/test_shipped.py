@@ -181,6 +181,15 @@ def test_a_snapshot_is_chosen_by_its_own_validation_and_a_multi_set_scored_per_n
         best_run([run, *snaps])
     with pytest.raises(Exception, match="neither a run folder nor"):
         best_run([run, tmp_path / "loose.pt"])
+    table = run / "metrics" / "eval.csv"
+    good = table.read_text()
+    table.write_text("episode,success_rate\n400,0.97\n")
+    with pytest.raises(Exception, match="lacks its success rate or mean error"):
+        validation_of(snaps[1])
+    table.write_text("episode,success_rate,mean_error_m\n400,high,0.4\n")
+    with pytest.raises(Exception, match="is not numbers"):
+        validation_of(snaps[1])
+    table.write_text(good)
     multi = save_testset(load_testset("multi_free").subset([0, 30]), tmp_path / "two.json")  # 0 and 1 source
     card = json.loads(
         ship([run, *snaps[:2]], "probe", testsets=(str(multi),), folder=tmp_path / "out").read_text()

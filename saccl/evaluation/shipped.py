@@ -190,9 +190,12 @@ def validation_of(source: Path) -> dict[str, Any]:
     if row is None:
         raise ConfigError(f"{source}: its run never validated episode {episode} ({table})")
     try:
-        return {k: int(v) if k == "episode" else float(v) for k, v in row.items() if v not in ("", None)}
-    except ValueError:
+        out = {k: int(v) if k == "episode" else float(v) for k, v in row.items() if k and v not in ("", None)}
+    except (TypeError, ValueError):
         raise ConfigError(f"{table}: episode {episode}'s validation is not numbers") from None
+    if "success_rate" not in out or "mean_error_m" not in out:
+        raise ConfigError(f"{table}: episode {episode}'s validation lacks its success rate or mean error")
+    return out
 
 
 def best_run(candidates: Sequence[Path]) -> Path:

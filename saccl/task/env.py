@@ -140,8 +140,9 @@ class RadSearchEnv(gym.Env):
     ``sources_found``; ``distance_m`` is to the nearest source not yet found. With ``declare`` the action
     has a third component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and ends the
     episode, a success only when no source is left unfound (a case without a source), paid ``success``;
-    each source left unfound costs ``success`` (the ``declare`` reward term). Without it a case without a
-    source runs to its step limit.
+    each source left unfound costs ``success`` (the ``declare`` reward term); with ``declare_below_p`` only
+    while the observed P(another source) is below it. Without it a case without a source runs to its step
+    limit.
 
     **Episode end**: terminated when every source is found (the robot within ``success_radius_m``,
     default 0.5 m); truncated after the case's ``max_steps`` (default 150) steps.

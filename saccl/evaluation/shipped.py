@@ -38,13 +38,13 @@ from saccl.safeio import safe_name
 __all__ = [
     "CARD_FORMAT",
     "best_run",
-    "validation_of",
     "card_path",
     "make_card",
     "read_card",
     "ship",
     "shipped_names",
     "shipped_policy",
+    "validation_of",
 ]
 
 CARD_FORMAT = "saccl-policy-card-v1"
@@ -149,11 +149,9 @@ def loaded_config(policy_file: Path) -> dict[str, Any]:
 
 def _snapshot_episode(path: Path) -> int | None:
     """N of ``RUN/snapshots/policy_ep<N>.pt``; None for any other file or folder."""
-    stem = path.name.removesuffix(".pt")
-    if path.parent.name != "snapshots" or not stem.startswith("policy_ep") or path.suffix != ".pt":
-        return None
-    digits = stem.removeprefix("policy_ep")
-    return int(digits) if digits.isdigit() else None
+    digits = path.stem.removeprefix("policy_ep")
+    ok = path.parent.name == "snapshots" and path.suffix == ".pt" and path.stem != digits and digits.isdigit()
+    return int(digits) if ok else None
 
 
 def _run_of(source: Path) -> Path | None:

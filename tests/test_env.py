@@ -553,18 +553,22 @@ def test_the_found_block_counts_finds_and_the_belief_turns_to_the_next_source():
 
 
 def test_a_declaration_the_belief_does_not_confirm_is_refused():
-    """With declare_below_p the search goes on while the observed P(another source) is not below it."""
+    """With the belief of the next source the search goes on while the observed P(another source) is not
+    below DECLARE_BELOW_P; without it every declaration counts."""
+    from saccl.task.env import DECLARE_BELOW_P
+
     env, none = _two_source_env([])
-    base = {"observation": {"belief": True, "found": True}, "declare": True}
-    for limit, ends in ((None, True), (0.05, False), (1.0, True)):
-        gated = RadSearchEnv(env.scenario, config={**base, "declare_below_p": limit})
-        obs, _ = gated.reset(seed=0, options={"case": none})
-        assert 0.05 < obs[-1] < 1.0  # nothing measured yet: P(another) is far from 0
-        _, _, terminated, _, info = gated.step(np.array([1.0, 0.0, 1.0]))
-        assert terminated is ends and info["reward_terms"]["declare"] == (10.0 if ends else 0.0), limit
-        gated.close()
-    with pytest.raises(ConfigError, match="declare_below_p: needs declare, observation.belief"):
-        EnvConfig(declare=True, declare_below_p=0.05)
+    for observation, ends in (({"found": True}, True), ({"belief": True, "found": True}, False)):
+        declaring = RadSearchEnv(env.scenario, config={"observation": observation, "declare": True})
+        obs, _ = declaring.reset(seed=0, options={"case": none})
+        if ends is False:
+            assert DECLARE_BELOW_P < obs[-1] < 1.0  # nothing measured yet: P(another) is far from 0
+        _, _, terminated, _, info = declaring.step(np.array([1.0, 0.0, 1.0]))
+        assert terminated is ends and info["reward_terms"]["declare"] == (10.0 if ends else 0.0), observation
+        if ends is False:  # once the belief holds another source unlikely, the declaration counts
+            declaring.observer.search.p_source = lambda: DECLARE_BELOW_P / 2
+            assert declaring.step(np.array([1.0, 0.0, 1.0]))[2] is True
+        declaring.close()
 
 
 def test_a_cap_on_the_number_of_sources_holds_for_every_following_reset():

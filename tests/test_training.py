@@ -597,12 +597,13 @@ def test_a_run_from_before_the_removed_options_is_refused_naming_the_commit_that
 
 
 def test_retired_options_read_at_their_one_value_and_are_refused_at_any_other():
-    """``sac.compile``, ``drive.allow_reverse`` and ``reward.obstacle_range_m`` are gone: every committed run's
-    config holds them at the value saccl now always uses and still loads (the shipped policies too); any
-    other value is one line naming the option and the last commit that has it."""
+    """``sac.compile``, ``drive.allow_reverse``, ``reward.obstacle_range_m`` and ``declare_below_p`` are gone:
+    every committed run's config holds them at the value saccl now always uses, or not at all, and still
+    loads (the shipped policies too); any other value is one line naming the option and the last commit
+    that has it."""
     import yaml
 
-    from saccl.evaluation.policy_file import READS_RETIRED, read_policy
+    from saccl.evaluation.policy_file import _RETIRED, read_policy
 
     path = ROOT / "results" / "world" / "world_s0" / "config.yaml"
     before = path.read_bytes()
@@ -612,10 +613,13 @@ def test_retired_options_read_at_their_one_value_and_are_refused_at_any_other():
     assert path.read_bytes() == before  # read, not rewritten
     shipped = read_policy(ROOT / "assets" / "policies" / "saccl-fixed.pt")  # its config holds all three
     assert not hasattr(shipped.env.drive, "allow_reverse")
+    gated = yaml.safe_load((ROOT / "results" / "several" / "several_gate_s0" / "config.yaml").read_text())
+    assert gated["env"]["declare_below_p"] == 0.05 and make_config(gated).env.declare
     retired = (
         ("sac.compile", True),
         ("env.drive.allow_reverse", False),
         ("env.reward.obstacle_range_m", 2.0),
+        ("env.declare_below_p", None),
     )
     for dotted, value in retired:
         bad = yaml.safe_load(before)
@@ -625,7 +629,7 @@ def test_retired_options_read_at_their_one_value_and_are_refused_at_any_other():
             node = node[part]
         node[last] = value
         with pytest.raises(
-            ConfigError, match=rf"{dotted}: option removed.*commit {READS_RETIRED} still reads"
+            ConfigError, match=rf"{dotted}: option removed.*commit {_RETIRED[dotted][1]} still reads"
         ):
             make_config(bad)
 

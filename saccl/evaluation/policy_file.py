@@ -278,11 +278,14 @@ _REMOVED_OPTIONS = (
     "sac.min_alpha",
 )
 """Options deleted because they measured no gain (docs/notes.md, the speed and "one house" entries)."""
-READS_RETIRED = "51eb230"
-"""The last commit with the options of ``_RETIRED``."""
-_RETIRED = {"sac.compile": False, "env.drive.allow_reverse": True, "env.reward.obstacle_range_m": 1.2}
-"""Options that were never worth setting, with the one value saccl now always uses: every saved config holds
-them (at that value), so a file holding that value reads as before; any other value is refused."""
+_RETIRED = {
+    "sac.compile": (False, "51eb230"),
+    "env.drive.allow_reverse": (True, "51eb230"),
+    "env.reward.obstacle_range_m": (1.2, "51eb230"),
+    "env.declare_below_p": (0.05, "9466903"),
+}
+"""Options with one value saccl now always uses, each with the last commit that has the option: a saved
+config without it, or with it at that value, reads as before; any other value is refused."""
 
 
 def refuse_removed(data: Mapping[str, Any]) -> dict[str, Any]:
@@ -292,16 +295,10 @@ def refuse_removed(data: Mapping[str, Any]) -> dict[str, Any]:
         node: Any = data
         for part in dotted.split("."):
             node = node.get(part, _MISSING) if isinstance(node, Mapping) else _MISSING
-        if node is _MISSING or (
-            dotted in _RETIRED and node == _RETIRED[dotted] and type(node) is type(_RETIRED[dotted])
-        ):
+        value, commit = _RETIRED.get(dotted, (_MISSING, READS_OLD_FILES))
+        if node is _MISSING or (node == value and type(node) is type(value)):
             continue
-        commit = READS_OLD_FILES if dotted in _REMOVED_OPTIONS else READS_RETIRED
-        why = (
-            "it measured no gain"
-            if dotted in _REMOVED_OPTIONS
-            else f"saccl now always uses {_RETIRED[dotted]!r}"
-        )
+        why = "it measured no gain" if value is _MISSING else f"saccl now always uses {value!r}"
         raise ConfigError(
             f"option removed ({why}); this file comes from an older saccl: commit {commit} still reads it "
             f"(git checkout {commit})",

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from saccl.config import ConfigError, Ge, Gt, Le, NonNegativeFloat, PositiveFloat, check_fields, from_dict
+from saccl.config import Ge, NonNegativeFloat, PositiveFloat, check_fields, from_dict
 from saccl.estimation.filter import SiteMap
 from saccl.sim.drive import DiffDriveController, DriveConfig
 from saccl.sim.radiation import ChordTracer, measure
@@ -37,6 +37,10 @@ OBSTACLE_RANGE_M = 1.2  # R_o's activation distance along the intended direction
 DECLARE_ABOVE = 0.99
 """A declaration is a third action component above this: a uniformly random action declares in 0.5% of
 its steps, so that an untrained agent still searches for about 200 steps before it ends an episode."""
+DECLARE_BELOW_P = 0.05
+"""With the belief of the next source, a declaration counts only while the P(another source) that the agent
+observed is below this; else the search goes on. It turns a several-source searcher's early declarations
+into finds; 0.01 starves the cases without a source (notes log, 2026-12-21)."""
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -75,17 +79,11 @@ class EnvConfig:
     """(height, width) of ``render()`` frames, px."""
     declare: bool = False
     """Add a third action component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and
-    ends the episode (several sources, docs/multisource.md). Off: the action is the paper's direction alone."""
-    declare_below_p: Annotated[float, Gt(0), Le(1)] | None = None
-    """With ``declare`` and the belief of the next source (``observation.belief`` and ``found``): a
-    declaration counts only while the P(another source) that the agent observed is below this; else the
-    search goes on. None: every declaration counts. Under trial (issue #37, notes log 2026-12-21 evening)."""
+    ends the episode (several sources, docs/multisource.md); with the belief of the next source, only while
+    P(another source) is below ``DECLARE_BELOW_P``. Off: the action is the paper's direction alone."""
 
     def __post_init__(self) -> None:
         check_fields(self)
-        obs = self.observation
-        if self.declare_below_p is not None and not (self.declare and obs.belief and obs.found):
-            raise ConfigError("needs declare, observation.belief and observation.found", "declare_below_p")
 
 
 # ---------------------------------------------------------------------------------------------- env
@@ -140,9 +138,10 @@ class RadSearchEnv(gym.Env):
     ``sources_found``; ``distance_m`` is to the nearest source not yet found. With ``declare`` the action
     has a third component: above ``DECLARE_ABOVE`` (0.99) it declares the search complete and ends the
     episode, a success only when no source is left unfound (a case without a source), paid ``success``;
-    each source left unfound costs ``success`` (the ``declare`` reward term); with ``declare_below_p`` only
-    while the observed P(another source) is below it. Without it a case without a source runs to its step
-    limit.
+    each source left unfound costs ``success`` (the ``declare`` reward term). With the belief of the next
+    source (``observation.belief`` and ``found``) a declaration counts only while the P(another source)
+    that the agent observed is below ``DECLARE_BELOW_P`` (0.05). Without ``declare`` a case without a
+    source runs to its step limit.
 
     **Episode end**: terminated when every source is found (the robot within ``success_radius_m``,
     default 0.5 m); truncated after the case's ``max_steps`` (default 150) steps.
@@ -366,12 +365,9 @@ class RadSearchEnv(gym.Env):
 
     # -------------------------------------------------------------------------------- internals
     def _belief_allows_declaring(self) -> bool:
-        """``declare_below_p`` on the P(another) of the last observation (before this step's reading)."""
-        limit, search = self.config.declare_below_p, self.observer.search
-        if limit is None or search is None:
-            return True
-        p = search.p_source()
-        return p is None or p < limit
+        """``DECLARE_BELOW_P`` on the P(another) of the last observation (before this step's reading)."""
+        p = self.observer.search.p_source() if self.observer.search is not None else None
+        return p is None or p < DECLARE_BELOW_P
 
     def _require_reset(self) -> None:
         if self.case is None:

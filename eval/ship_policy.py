@@ -2,7 +2,7 @@
 
     python eval/ship_policy.py results/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
     python eval/ship_policy.py RUN_DIR NAME --testsets fixed --trained-commit 92b66f0
-    python eval/ship_policy.py results/several/several_cc_s{0,1,2}/snapshots/policy_ep*.pt saccl-several \
+    python eval/ship_policy.py results/several/several_gate_s{0,1,2}/snapshots/policy_ep*.pt saccl-several \
         --testsets multi_free,multi_fixed,multi_unknown,free,fixed,unknown
 
 Given several candidates it ships the one with the best validation (success, then mean error): a run's

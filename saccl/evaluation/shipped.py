@@ -9,7 +9,7 @@ shipped policy no longer loads or no longer scores what its card says.
 
     python eval/ship_policy.py results/ablation/fixed__saccl_belief__{0,1,2} saccl-fixed
 
-    python eval/ship_policy.py results/several/several_cc_s{0,1,2}/snapshots/policy_ep*.pt saccl-several \
+    python eval/ship_policy.py results/several/several_gate_s{0,1,2}/snapshots/policy_ep*.pt saccl-several \
         --testsets multi_free,multi_fixed,multi_unknown,free,fixed,unknown
 
 Given several candidates, ``ship`` takes the one with the best validation (success, then the lower mean

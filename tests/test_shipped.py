@@ -45,6 +45,7 @@ def test_the_searcher_of_several_sources_ships_with_its_scores_per_number_of_sou
     card = read_card(SEVERAL)
     trained = card["trained"]
     assert trained["scenario"] == "several" and trained["config"]["env"]["declare"] is True
+    assert trained["config"]["env"]["declare_below_p"] == 0.05  # trained with the rule the env now applies
     assert trained["snapshot_episode"] == trained["validation"]["episode"]  # chosen by its validation
     assert len(trained["chosen_from"]) >= 3 * 10  # the snapshots of three seeds
     assert set(card["scores"]) == MULTI_SETS | {"free", "fixed", "unknown"}

@@ -603,7 +603,7 @@ def test_retired_options_read_at_their_one_value_and_are_refused_at_any_other():
     that has it."""
     import yaml
 
-    from saccl.evaluation.policy_file import _RETIRED, read_policy
+    from saccl.evaluation.policy_file import read_policy
 
     path = ROOT / "results" / "world" / "world_s0" / "config.yaml"
     before = path.read_bytes()
@@ -615,22 +615,20 @@ def test_retired_options_read_at_their_one_value_and_are_refused_at_any_other():
     assert not hasattr(shipped.env.drive, "allow_reverse")
     gated = yaml.safe_load((ROOT / "results" / "several" / "several_gate_s0" / "config.yaml").read_text())
     assert gated["env"]["declare_below_p"] == 0.05 and make_config(gated).env.declare
-    retired = (
-        ("sac.compile", True),
-        ("env.drive.allow_reverse", False),
-        ("env.reward.obstacle_range_m", 2.0),
-        ("env.declare_below_p", None),
+    retired = (  # the option, a value it no longer takes, the last commit that has it
+        ("sac.compile", True, "51eb230"),
+        ("env.drive.allow_reverse", False, "51eb230"),
+        ("env.reward.obstacle_range_m", 2.0, "51eb230"),
+        ("env.declare_below_p", None, "9466903"),
     )
-    for dotted, value in retired:
+    for dotted, value, commit in retired:
         bad = yaml.safe_load(before)
         *parents, last = dotted.split(".")
         node = bad
         for part in parents:
             node = node[part]
         node[last] = value
-        with pytest.raises(
-            ConfigError, match=rf"{dotted}: option removed.*commit {_RETIRED[dotted][1]} still reads"
-        ):
+        with pytest.raises(ConfigError, match=rf"{dotted}: option removed.*commit {commit} still reads"):
             make_config(bad)
 
 

@@ -6,8 +6,10 @@
     python eval/results.py --train --engine ray --address auto   # the grid as Ray tasks on a cluster
 
 The grid (scenarios x variants x seeds, one budget for all) is saccl/experiments/sweep.py's; each run's
-test-set score is cached in the run and redone only when its policy changes. Figures go to img/ beside
---out. Details: docs/evaluation.md ("The paper's tables").
+test-set score is cached in the run and redone only when its policy or the scoring code changes. With the
+default --runs-dir the page also holds the follow-up grids (saccl.experiments.jobs.FOLLOW_UPS: results/paper,
+results/lstm; --train trains them after the grid). Figures go to img/ beside --out. Details:
+docs/evaluation.md ("The paper's tables").
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
@@ -67,26 +70,31 @@ def main(argv: list[str] | None = None) -> int:
 
     check_writable_dir(args.out.parent, "--out")  # before any training or evaluation
     from saccl.experiments.ablation import collect, figures, results_page
-    from saccl.experiments.sweep import SweepConfig, run_sweep
+    from saccl.experiments.sweep import FOLLOW_UPS, SweepConfig, follow_up, run_sweep
 
     runs_dir = args.runs_dir.resolve()
     if runs_dir.is_relative_to(ROOT):
         runs_dir = runs_dir.relative_to(ROOT)  # the page names it as a user of this checkout types it
         os.chdir(ROOT)
+    engine = {"parallel": args.parallel, "engine": args.engine, "num_cpus": args.num_cpus}
     cfg = SweepConfig(
         scenarios=tuple(s.strip() for s in args.scenarios.split(",") if s.strip()),
         episodes=args.episodes,
         runs_dir=runs_dir,
-        parallel=args.parallel,
-        engine=args.engine,
-        num_cpus=args.num_cpus,
+        **engine,
     )
+    default_grid = (runs_dir, args.scenarios, args.episodes) == (SWEEP_RUNS_DIR, "fixed,unknown,free", 3000)
+    follow_ups = {name: replace(follow_up(name), **engine) for name in FOLLOW_UPS} if default_grid else {}
     if args.train:
-        states = run_sweep(cfg, address=args.address)
+        states: dict[str, str] = {}
+        for grid in (cfg, *follow_ups.values()):
+            states |= run_sweep(grid, address=args.address)
+            if any(v != "done" for v in states.values()):
+                break
         left = sum(v != "done" for v in states.values())
         if left:  # stopped (a signal) or a job failed: no minutes of scoring in a session that is ending
             print(
-                f"the grid is not complete ({left} of {len(states)} jobs not done); the page was not written: "
+                f"the grids are not complete ({left} of {len(states)} jobs not done); the page was not written: "
                 "run again to resume, or `python eval/results.py` (no --train) for a page of the finished runs",
                 file=sys.stderr,
             )
@@ -103,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         if value != default
     )
-    text = results_page(grids, figs, command=command, cfg=cfg, page_dir=args.out.parent)
+    follow = [(name, grid, collect(grid, baselines=())) for name, grid in follow_ups.items()]
+    text = results_page(grids, figs, command=command, cfg=cfg, page_dir=args.out.parent, follow_ups=follow)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text, encoding="utf-8")
     print(text)

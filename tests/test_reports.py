@@ -3,6 +3,7 @@ eval/results.py end to end (train a tiny grid, score it, write the page)."""
 
 import csv
 import dataclasses
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -292,7 +293,8 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     figs = {g.scenario: ablation.figures(g, tmp_path / "img") for g in grids}
     assert [f.name for f in figs["fixed"]] == ["results_fixed_curves.png", "results_fixed_paths_saccl.png"]
     page = ablation.results_page(grids, figs, command="python eval/results.py", cfg=cfg, page_dir=tmp_path)
-    assert "| SACCL | all | 1 | 2 of 2 ep" in page and "| SAC | all | 1 |" in page
+    assert re.search(r"\| SACCL \| all \| 1 \| 2 of 2 ep, \d+ env steps, \d+ min \|", page)
+    assert "| SAC | all | 1 |" in page
     assert "not tested" in page and "![results_fixed_curves](img/results_fixed_curves.png)" in page
     # The paper's stated setup stands beside the values the runs were trained with (their config.yaml).
     assert "fixed__saccl__0/config.yaml" in page
@@ -307,6 +309,32 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     bigger = dataclasses.replace(cfg, seeds={"saccl": 1, "sac": 1, "sac_cl": 1})
     page = ablation.results_page(grids, figs, command="python eval/results.py", cfg=bigger, page_dir=tmp_path)
     assert "**2 of 3 jobs have finished**" in page and "The 1 left need about 0 core-hours more" in page
+    # A follow-up grid: its own folder and recipe, the final policy and the snapshot of episode 1 scored,
+    # each row against the ablation grid's row of its variant.
+    recipe = tmp_path / "recipe.yaml"
+    recipe.write_text("agent:\n  hidden_sizes: [8]\n")
+    follow = dataclasses.replace(
+        cfg,
+        seeds={"saccl": 1},
+        runs_dir=Path("runs_follow"),
+        recipe=recipe,
+        overrides={**tiny, "eval.every_episodes": 1, "eval.min_train_success": 0.0},
+        snapshot_episodes=(1,),
+    )
+    assert sweep.run_sweep(follow, log=lambda _m: None) == {"fixed__saccl__0": "done"}
+    follow_grids = ablation.collect(
+        follow, baselines=(), testsets={"fixed": str(ts_path)}, log=lambda _m: None
+    )
+    assert set(follow_grids[0].scores) == {"saccl", "saccl@1"}
+    page = ablation.results_page(
+        grids, figs, command="x", cfg=cfg, page_dir=tmp_path, follow_ups=[("tiny", follow, follow_grids)]
+    )
+    section = page[page.index("## Follow-up grid `tiny`") :]
+    assert "**1 of 1 jobs have finished**" in section and f"recipe `{recipe}`" in section
+    assert re.search(r"\| SACCL at 1 ep \| all \| 1 \| 1 ep, \d+ env steps \|", section)
+    assert "| SAC |" not in section
+    assert "- SACCL at 1 ep: " in section and "for the ablation grid's SACCL (1 run, commit `" in section
+    assert "the paper: 98%" in section
 
 
 def test_a_page_scored_on_several_machines_counts_each():

@@ -4,6 +4,7 @@ Ray task, and a task whose worker is SIGKILLed in the middle is retried and resu
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import os
 import signal
@@ -189,6 +190,38 @@ def test_a_run_with_another_budget_is_refused_by_the_sweep_and_the_page(tmp_path
     assert "error: parallel: must be >= 1" in capsys.readouterr().err
 
 
+def test_a_follow_up_grid_trains_from_its_recipe_and_refuses_runs_without_it(tmp_path, capsys):
+    """``--grid paper``: every job starts from ``train/configs/paper.yaml`` (``--config``), and a run in its
+    folder that was trained without the recipe's values (the default networks) is refused like another
+    budget; snapshot episodes lie inside the budget."""
+
+    from saccl.config import save_file
+    from saccl.experiments import sweep
+    from saccl.experiments.jobs import ROOT, follow_up
+
+    paper = dataclasses.replace(follow_up("paper"), runs_dir=tmp_path)
+    cmd = command(paper, plan(paper)[0], "new")
+    assert cmd[cmd.index("--config") + 1] == str(ROOT / "train" / "configs" / "paper.yaml")
+    assert {"agent.hidden_sizes", "curriculum.mode", "episodes"} <= set(paper.recipe_keys())
+    planned = paper.planned_config("saccl")
+    assert planned.agent.hidden_sizes == (256, 256) and planned.episodes == 8000
+    run = tmp_path / "fixed__saccl__0"
+    run.mkdir()
+    save_file(planned, run / "config.yaml")
+    sweep.check_budgets(paper)
+    save_file(
+        dataclasses.replace(planned, agent=SweepConfig().planned_config("saccl").agent), run / "config.yaml"
+    )
+    with pytest.raises(
+        ConfigError, match=r"trained with agent.hidden_sizes=\(128, 128\), the sweep's is \(256, 256\)"
+    ):
+        sweep.check_budgets(paper)
+    with pytest.raises(ConfigError, match="snapshot_episodes"):
+        dataclasses.replace(paper, snapshot_episodes=(8000,))
+    assert sweep.main(["--grid", "lstm", "--runs-dir", str(tmp_path), "--parallel", "0"]) == 2
+    assert "error: parallel: must be >= 1" in capsys.readouterr().err
+
+
 def test_a_scenario_file_named_like_a_built_in_does_not_take_over_its_runs(tmp_path):
     """`my/fixed.yaml` names its runs `fixed__...` too: a runs dir holding the built-in fixed's runs is
     refused for it, instead of counting them as its own."""
@@ -313,16 +346,16 @@ print(run_sweep(cfg, log=lambda m: None), flush=True)
     assert job_state(run) == "partial"
 
 
-def test_the_committed_grid_holds_only_finished_runs_of_its_budget():
-    """``results/ablation`` is the sweep's default runs dir and is committed: every run folder there is a job
-    of the default grid, finished (``done``: a clone that lacks its checkpoints must not retrain it),
-    trained with the grid's budget, with a policy that loads without executing code; and none of the
-    sweep's bulky working files is tracked."""
+def test_the_committed_grids_hold_only_finished_runs_of_their_budget():
+    """``results/ablation`` (the sweep's default runs dir) and the follow-up grids' folders are committed:
+    every run folder there is a job of its grid, finished (``done``: a clone that lacks its checkpoints must
+    not retrain it), trained with the grid's budget, with a policy that loads without executing code; and
+    none of the sweep's bulky working files is tracked (of the snapshots, only those the page scores)."""
     import importlib.util
     import subprocess
 
     from saccl.evaluation.policy_file import read_policy
-    from saccl.experiments.jobs import ROOT, check_budgets
+    from saccl.experiments.jobs import FOLLOW_UPS, ROOT, check_budgets, follow_up
 
     cfg = SweepConfig()
     assert cfg.runs_dir == Path("results/ablation")
@@ -330,18 +363,27 @@ def test_the_committed_grid_holds_only_finished_runs_of_its_budget():
     results_cli = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(results_cli)
     assert results_cli.SWEEP_RUNS_DIR == cfg.runs_dir  # the page's default is the sweep's
-    grid = ROOT / cfg.runs_dir
-    jobs = {j.name for j in plan(cfg)}
-    ls = subprocess.run(["git", "ls-files", str(cfg.runs_dir)], cwd=ROOT, capture_output=True, text=True)
-    if ls.returncode != 0:
-        pytest.skip("not a git checkout")
-    tracked = ls.stdout.split()
-    runs = sorted({Path(f).parts[2] for f in tracked if len(Path(f).parts) > 3} - {"baselines"})
-    assert set(runs) <= jobs, f"not jobs of the grid: {set(runs) - jobs}"
-    check_budgets(SweepConfig(runs_dir=grid))
-    for name in runs:
-        assert job_state(grid / name) == "done", name
-        read_policy(grid / name / "policy.pt")
-    bulky = [f for f in tracked if any(p in Path(f).parts for p in ("checkpoints", "snapshots", "tb"))]
-    assert not bulky
-    assert all((ROOT / f).stat().st_size < 2_000_000 for f in tracked)
+    for grid_cfg in (cfg, *(follow_up(name) for name in FOLLOW_UPS)):
+        grid = ROOT / grid_cfg.runs_dir
+        jobs = {j.name for j in plan(grid_cfg)}
+        ls = subprocess.run(
+            ["git", "ls-files", str(grid_cfg.runs_dir)], cwd=ROOT, capture_output=True, text=True
+        )
+        if ls.returncode != 0:
+            pytest.skip("not a git checkout")
+        tracked = ls.stdout.split()
+        runs = sorted({Path(f).parts[2] for f in tracked if len(Path(f).parts) > 3} - {"baselines"})
+        assert set(runs) <= jobs, f"not jobs of the grid: {set(runs) - jobs}"
+        check_budgets(dataclasses.replace(grid_cfg, runs_dir=grid))
+        for name in runs:
+            assert job_state(grid / name) == "done", name
+            read_policy(grid / name / "policy.pt")
+        scored = {f"policy_ep{e:06d}.pt{x}" for e in grid_cfg.snapshot_episodes for x in ("", ".sha256")}
+        bulky = [
+            f
+            for f in tracked
+            if any(p in Path(f).parts for p in ("checkpoints", "tb"))
+            or ("snapshots" in Path(f).parts and Path(f).name not in scored)
+        ]
+        assert not bulky
+        assert all((ROOT / f).stat().st_size < 2_000_000 for f in tracked)

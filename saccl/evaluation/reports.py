@@ -36,6 +36,7 @@ __all__ = [
     "TRAINING_COLUMNS",
     "PaperNumber",
     "against_baseline",
+    "case_gap",
     "case_noise",
     "grid_markdown",
     "method_label",
@@ -146,8 +147,11 @@ PAPER_VARIANTS = tuple(dict.fromkeys(v for _table, methods in PAPER_RESULTS.valu
 
 
 def method_label(method: str) -> str:
-    """A method as the tables write it: the paper's in capitals (SACCL), the others as named."""
-    return method.upper() if method in PAPER_VARIANTS else method
+    """A method as the tables write it: the paper's in capitals (SACCL), the others as named; a snapshot's
+    row ``variant@episode`` as 'SACCL at 3000 ep'."""
+    variant, _, episode = method.partition("@")
+    label = variant.upper() if variant in PAPER_VARIANTS else variant
+    return f"{label} at {episode} ep" if episode else label
 
 
 # ---------------------------------------------------------------------------------------------- CSV
@@ -273,9 +277,11 @@ def grid_markdown(
     scores: Mapping[str, Sequence[Mapping[str, Mapping[str, Any]]]],
     *,
     trained: Mapping[str, str] | None = None,
+    paper_rows: bool = True,
 ) -> str:
     """The paper-style table for ``protocol`` over seeds: one row per (method, group) with the mean and the
-    min-max spread over the method's runs, the paper's numbers beside them.
+    min-max spread over the method's runs, the paper's numbers beside them (``paper_rows``: a row for each
+    of the paper's variants, "not run" where ``scores`` has none).
 
     Args:
         protocol: ``free``, ``fixed`` or ``unknown`` (selects the paper's table; another name: none).
@@ -291,7 +297,7 @@ def grid_markdown(
         "| mean error m (ours) | median error m | steps | path m | estimate error m | 95% region covers |",
         "|" + "---|" * 13,
     ]
-    for method in dict.fromkeys([*paper, *scores]):
+    for method in dict.fromkeys([*(paper if paper_rows else ()), *scores]):
         label = method_label(method)
         runs = list(scores.get(method, []))
         theirs = paper.get(method, {})
@@ -335,7 +341,7 @@ def case_noise(pa: float, na: int, pb: float, nb: int) -> tuple[float, float]:
     return qb - qa - half, qb - qa + half
 
 
-def _case_gap(pa: float, na: int, pb: float, nb: int) -> tuple[bool, str]:
+def case_gap(pa: float, na: int, pb: float, nb: int) -> tuple[bool, str]:
     """Whether ``pb - pa`` is beyond the case noise (``case_noise``), and the gap as the pages write it."""
     lo, hi = case_noise(pa, na, pb, nb)
     text = (
@@ -387,7 +393,7 @@ def paper_orderings(
             spread = ", on every seed" if min(xa) > max(xb) else ", within the seed spread"
         na, nb = (cases or {}).get(a, {}).get(ga), (cases or {}).get(b, {}).get(gb)
         if na and nb:
-            beyond, gap = _case_gap(ma, na, mb, nb)
+            beyond, gap = case_gap(ma, na, mb, nb)
             spread += f"; {'beyond' if beyond else 'within'} the test set's case noise"
             nums += f"; {gap}"
         if ma == mb:
@@ -418,7 +424,7 @@ def against_baseline(
         if not xa or not na:
             continue
         ma = sum(xa) / len(xa)
-        beyond, gap = _case_gap(pb, nb, ma, na)  # the gap ma - pb
+        beyond, gap = case_gap(pb, nb, ma, na)  # the gap ma - pb
         verdict = ("above it" if ma > pb else "below it") if beyond else "not distinguishable from it"
         noise = "beyond" if beyond else "within"
         text = (

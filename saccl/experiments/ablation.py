@@ -21,16 +21,19 @@ from typing import Any
 
 from saccl import paths
 from saccl.config import load_file, to_plain, write_json
-from saccl.evaluation.protocol import EvalConfig, evaluate, load_policy, set_single_thread
+from saccl.evaluation.protocol import ALL, EvalConfig, evaluate, load_policy, set_single_thread
 from saccl.evaluation.reports import (
+    PAPER_RESULTS,
     PAPER_SETUP,
     against_baseline,
+    case_gap,
     grid_markdown,
     method_label,
     paper_orderings,
     plot_paths,
     plot_variant_curves,
 )
+from saccl.experiments.jobs import ROOT
 from saccl.experiments.sweep import Job, SweepConfig, check_budgets, job_state, plan
 from saccl.provenance import machine_description
 from saccl.task.testset import load_testset, resolve_testset_path
@@ -73,16 +76,34 @@ def _scored(
     return json.loads(cache.read_text())["groups"]  # as a cached read gives it (NaN is null there)
 
 
-def score_run(run_dir: Path, testset: str) -> dict[str, dict[str, Any]]:
-    """The run's final policy on ``testset``: group -> ``GroupMetrics.row()``, cached in the run (redone
-    when the policy, the test set or the code that scores it changes, so one table is one code version)."""
+def snapshot_path(run_dir: Path, episode: int) -> Path:
+    """The run's validated snapshot of ``episode`` (``saccl.training.loop``'s name for it)."""
+    return run_dir / "snapshots" / f"policy_ep{episode:06d}.pt"
+
+
+def score_run(run_dir: Path, testset: str, episode: int | None = None) -> dict[str, dict[str, Any]]:
+    """The run's final policy (or its snapshot of ``episode``) on ``testset``: group -> ``GroupMetrics.row()``,
+    cached in the run (redone when the policy, the test set or the code that scores it changes, so one table
+    is one code version)."""
+    policy = run_dir / "policy.pt" if episode is None else snapshot_path(run_dir, episode)
     key = {
-        "policy": _sha(run_dir / "policy.pt"),
+        "policy": _sha(policy),
         "testset": _sha(resolve_testset_path(testset)),
         "code": code_sha(),
     }
-    cache = run_dir / "test" / f"{Path(testset).stem}.json"
-    return _scored(lambda _ts: load_policy(run_dir), testset, cache, key)
+    folder = run_dir / "test" if episode is None else run_dir / "test" / f"ep{episode:06d}"
+    return _scored(lambda _ts: load_policy(policy), testset, folder / f"{Path(testset).stem}.json", key)
+
+
+def env_steps_at(run_dir: Path, episode: int) -> int | None:
+    """Env steps the run had taken at the end of ``episode`` (its ``metrics/episodes.csv``; None without)."""
+    import csv
+
+    path = run_dir / "metrics" / "episodes.csv"
+    if not path.is_file():
+        return None
+    with path.open(newline="") as f:
+        return next((int(r["env_steps"]) for r in csv.DictReader(f) if int(r["episode"]) == episode), None)
 
 
 # saccl's parts that do not compute a score: they train, draw, record, orchestrate or describe. Editing
@@ -136,6 +157,8 @@ class GridScores:
     """method -> 'episodes done (mean, min-max over runs) of the budget, wall clock' as text."""
     cut: dict[str, int] = field(default_factory=dict)
     """method -> how many of its runs the wall clock stopped before their episode budget."""
+    steps: dict[str, list[int | None]] = field(default_factory=dict)
+    """``variant@episode`` (a snapshot's row) -> the env steps of each run at that episode."""
 
 
 def collect(
@@ -158,12 +181,28 @@ def collect(
             log(f"[results] scoring {job.name} on {testset}")
             grid.scores.setdefault(job.variant, []).append(score_run(run_dir, testset))
             grid.runs.setdefault(job.variant, []).append(run_dir)
+            for episode in cfg.snapshot_episodes:
+                if not snapshot_path(run_dir, episode).is_file():
+                    log(
+                        f"[results] {job.name}: no snapshot of episode {episode} (its validation was skipped)"
+                    )
+                    continue
+                key = f"{job.variant}@{episode}"
+                grid.scores.setdefault(key, []).append(score_run(run_dir, testset, episode))
+                grid.steps.setdefault(key, []).append(env_steps_at(run_dir, episode))
         for variant, dirs in grid.runs.items():
             summaries = [json.loads((d / "summary.json").read_text()) for d in dirs]
             eps = [s["episodes"] for s in summaries]
+            steps = _mean_range([s["env_steps"] for s in summaries], "{:,.0f}")
             minutes = [s["wall_clock_s"] / 60 for s in summaries]
-            grid.trained[variant] = f"{_mean_range(eps)} of {cfg.episodes} ep, {_mean_range(minutes)} min"
+            grid.trained[variant] = (
+                f"{_mean_range(eps)} of {cfg.episodes} ep, {steps} env steps, {_mean_range(minutes)} min"
+            )
             grid.cut[variant] = sum(s.get("stop_reason") == "wall_clock" for s in summaries)
+        for key, counts in grid.steps.items():
+            known = [n for n in counts if n is not None]
+            steps = f", {_mean_range(known, '{:,.0f}')} env steps" if known else ""
+            grid.trained[key] = f"{key.split('@')[1]} ep{steps}"
         for name in baselines:
             grid.scores[name] = [score_baseline(name, testset, cfg.runs_dir / "baselines")]
             grid.trained[name] = "no training"
@@ -190,12 +229,12 @@ def machines_line(machines: dict[str, int]) -> str:
     return "; ".join(f"{m} ({n} score{'' if n == 1 else 's'})" for m, n in machines.items())
 
 
-def _mean_range(values: Sequence[float]) -> str:
+def _mean_range(values: Sequence[float], fmt: str = "{:.0f}") -> str:
     """'mean' for one value, 'mean (min-max)' for several."""
     mean = sum(values) / len(values)
     if len(values) < 2 or min(values) == max(values):
-        return f"{mean:.0f}"
-    return f"{mean:.0f} ({min(values):.0f}-{max(values):.0f})"
+        return fmt.format(mean)
+    return f"{fmt.format(mean)} ({fmt.format(min(values))}-{fmt.format(max(values))})"
 
 
 def _best_run(grid: GridScores, variant: str) -> Path | None:
@@ -281,6 +320,73 @@ def hours_left(
     return seconds / 3600
 
 
+def _commits(cfg: SweepConfig) -> list[str]:
+    """The code commits the grid's finished runs were trained at (their ``summary.json``)."""
+    done = [cfg.runs_dir / j.name for j in plan(cfg) if job_state(cfg.runs_dir / j.name) == "done"]
+    return sorted({str(json.loads((d / "summary.json").read_text()).get("code_commit"))[:7] for d in done})
+
+
+def follow_up_markdown(
+    name: str,
+    cfg: SweepConfig,
+    grids: Sequence[GridScores],
+    main: Sequence[GridScores],
+    main_cfg: SweepConfig,
+) -> list[str]:
+    """A follow-up grid's section: its setup, its tables, and each of its rows against the ablation grid's
+    row of the same variant and the paper's rate, the gaps judged against the test set's case noise."""
+    jobs = plan(cfg)
+    done = sum(job_state(cfg.runs_dir / j.name) == "done" for j in jobs)
+    recipe = cfg.recipe.relative_to(ROOT) if cfg.recipe and cfg.recipe.is_relative_to(ROOT) else cfg.recipe
+    setup = [f"recipe `{recipe}`"] if recipe else ["the defaults"]
+    setup += [f"`{k}` {to_plain(v)}" for k, v in cfg.overrides.items()]
+    cap = (
+        "no wall-clock cap" if cfg.max_wall_clock_s == float("inf") else f"{cfg.max_wall_clock_s / 3600:g} h"
+    )
+    snaps = "".join(
+        f"; also scored: each run's snapshot of episode {e} ('at {e} ep')" for e in cfg.snapshot_episodes
+    )
+    commits = ", ".join(f"`{c}`" for c in _commits(cfg)) or "none yet"
+    main_commits = ", ".join(f"`{c}`" for c in _commits(main_cfg))
+    lines = [
+        f"## Follow-up grid `{name}`",
+        "",
+        f"Runs: `{cfg.runs_dir}` (`python -m saccl.experiments.sweep --grid {name}`): {', '.join(setup)}; "
+        f"{cfg.episodes} episodes, {cap}; seeds "
+        + ", ".join(f"{v} {n}" for v, n in cfg.seeds.items())
+        + f"{snaps}. **{done} of {len(jobs)} jobs have finished**; trained at commit {commits}.",
+        "",
+    ]
+    by_scenario = {g.scenario: g for g in main}
+    for grid in grids:
+        if not grid.scores:
+            continue
+        table = grid_markdown(grid.scenario, grid.scores, trained=grid.trained, paper_rows=False)
+        lines += [table.replace(f"### {grid.scenario}", f"### `{name}`: {grid.scenario}", 1)]
+        ref = by_scenario.get(grid.scenario)
+        _, paper = PAPER_RESULTS.get(grid.scenario, ("", {}))
+        for method, runs in grid.scores.items():
+            variant = method.split("@")[0]
+            rates = [r[ALL]["success_rate"] for r in runs if ALL in r]
+            mean, n = sum(rates) / len(rates), runs[0][ALL]["n_episodes"]
+            text = f"{100 * mean:.0f}% over {len(rates)} run{'s' * (len(rates) > 1)}"
+            theirs = ref.scores.get(variant, []) if ref else []
+            if theirs:
+                base = [r[ALL]["success_rate"] for r in theirs]
+                mb = sum(base) / len(base)
+                beyond, gap = case_gap(mb, theirs[0][ALL]["n_episodes"], mean, n)
+                text += (
+                    f", against {100 * mb:.0f}% for the ablation grid's {method_label(variant)} ({len(base)} run{'s' * (len(base) > 1)}, "
+                    f"commit {main_commits}): {gap}, {'beyond' if beyond else 'within'} the test set's case noise"
+                )
+            stated = paper.get(variant, {}).get(ALL)
+            if stated is not None and stated.success_rate is not None:
+                text += f"; the paper: {100 * stated.success_rate:.0f}%"
+            lines.append(f"- {method_label(method)}: {text}.")
+        lines.append("")
+    return lines
+
+
 def results_page(
     grids: Sequence[GridScores],
     figures_by_scenario: dict[str, list[Path]],
@@ -288,8 +394,10 @@ def results_page(
     command: str,
     cfg: SweepConfig,
     page_dir: Path,
+    follow_ups: Sequence[tuple[str, SweepConfig, Sequence[GridScores]]] = (),
 ) -> str:
-    """``docs/results.md``: per scenario the table over seeds, the paper's orderings, the figures."""
+    """``docs/results.md``: per scenario the table over seeds, the paper's orderings, the figures; then each
+    follow-up grid (``follow_up_markdown``)."""
     jobs = plan(cfg)
     finished = [j for j in jobs if job_state(cfg.runs_dir / j.name) == "done"]
     done = len(finished)
@@ -359,4 +467,6 @@ def results_page(
                     "",
                 ]
             lines += [f"![{fig.stem}]({rel})", ""]
+    for name, follow_cfg, follow_grids in follow_ups:
+        lines += follow_up_markdown(name, follow_cfg, follow_grids, grids, cfg)
     return "\n".join(lines)

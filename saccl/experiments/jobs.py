@@ -6,6 +6,7 @@ subprocess one (``saccl.experiments.sweep``) and Ray's (``saccl.experiments.ray_
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import signal
 import sys
@@ -20,12 +21,14 @@ from saccl.safeio import RunLock, RunLockedError
 from saccl.training.checkpoint import checkpoint_episode, list_checkpoints
 
 __all__ = [
+    "FOLLOW_UPS",
     "ROOT",
     "Job",
     "SweepConfig",
     "check_budgets",
     "clear_new_run",
     "command",
+    "follow_up",
     "job_state",
     "on_parent_death",
     "plan",
@@ -41,6 +44,26 @@ DEFAULT_SEEDS: Mapping[str, int] = MappingProxyType(
 
 
 FIRST = "saccl_belief"
+
+#: The follow-up grids beside the ablation grid (``SweepConfig()``), each in its own runs folder with its own
+#: budget, asking why the paper's numbers are not reached here (issue #39): SACCL at the paper's stated setup
+#: and budget, scored at the end and at the ablation grid's budget; the critic-trained ``sac_lstm`` at the
+#: grid's budget (the grid's own ``sac_lstm`` runs predate it).
+FOLLOW_UPS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
+    {
+        "paper": {
+            "scenarios": ("fixed", "unknown"),
+            "seeds": {"saccl": 3},
+            "episodes": 8000,
+            "max_wall_clock_s": math.inf,
+            "recipe": Path("train/configs/paper.yaml"),
+            "runs_dir": Path("results/paper"),
+            "overrides": {"eval.every_episodes": 500},
+            "snapshot_episodes": (3000,),
+        },
+        "lstm": {"scenarios": ("fixed", "free"), "seeds": {"sac_lstm": 2}, "runs_dir": Path("results/lstm")},
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -72,6 +95,12 @@ class SweepConfig:
     overrides: Mapping[str, Any] = field(default_factory=dict)
     """Extra dotted ``TrainConfig`` overrides for every job (``--set``), e.g. small networks for a smoke run;
     the same for all, so the budgets stay equal."""
+    recipe: Path | None = None
+    """A training config file every job starts from (``train/sac.py --config``), under the variant's flags,
+    the budget and ``overrides``; None: the defaults."""
+    snapshot_episodes: tuple[int, ...] = ()
+    """Episodes whose validated snapshot (``snapshots/policy_ep<N>.pt``) is scored too, each as its own row:
+    what a run scores at a smaller budget, without training it again."""
 
     def __post_init__(self) -> None:
         from saccl.task.catalog import builtin_scenarios
@@ -103,14 +132,44 @@ class SweepConfig:
             raise ConfigError(f"must be >= 1, got {self.num_cpus}", "num_cpus")
         if self.max_retries < 0:
             raise ConfigError(f"must be >= 0, got {self.max_retries}", "max_retries")
+        if self.recipe is not None and not Path(self.recipe).is_file():
+            raise ConfigError(f"{self.recipe}: no such file", "recipe")
+        if any(not 0 < e < self.episodes for e in self.snapshot_episodes):
+            raise ConfigError(
+                f"must lie in [1, {self.episodes - 1}], got {self.snapshot_episodes}", "snapshot_episodes"
+            )
 
     def planned_config(self, variant: str) -> Any:
         """The ``TrainConfig`` a job of ``variant`` trains with: the defaults, the variant's flags, this
         sweep's budget and ``overrides`` (the scenario and seed aside)."""
+        from saccl.config import load_file
         from saccl.training.config import make_config
 
         budget = {"episodes": self.episodes, "max_wall_clock_s": self.max_wall_clock_s}
-        return make_config(overrides={**self.overrides, **budget}, variant=variant)
+        base = load_file(self.recipe) if self.recipe is not None else None
+        return make_config(base, overrides={**self.overrides, **budget}, variant=variant)
+
+    def recipe_keys(self) -> list[str]:
+        """The dotted keys the recipe sets (but the variant, which each job names)."""
+        from saccl.config import load_file
+
+        def keys(tree: Mapping[str, Any], prefix: str = "") -> list[str]:
+            out = []
+            for k, v in tree.items():
+                out += keys(v, f"{prefix}{k}.") if isinstance(v, Mapping) else [f"{prefix}{k}"]
+            return out
+
+        return [k for k in keys(load_file(self.recipe)) if k != "variant"] if self.recipe is not None else []
+
+
+def follow_up(name: str) -> SweepConfig:
+    """The follow-up grid ``name`` of ``FOLLOW_UPS``."""
+    if name not in FOLLOW_UPS:
+        raise ConfigError(f"unknown grid {name!r}; valid: {', '.join(FOLLOW_UPS)}", "grid")
+    spec = dict(FOLLOW_UPS[name])
+    if spec.get("recipe") is not None:
+        spec["recipe"] = ROOT / spec["recipe"]  # wherever the command runs
+    return SweepConfig(**spec)
 
 
 @dataclass(frozen=True)
@@ -211,7 +270,7 @@ def check_budgets(cfg: SweepConfig) -> None:
                 "runs_dir",
             )
         planned = cfg.planned_config(job.variant)
-        for key in ("episodes", "max_wall_clock_s", *cfg.overrides):
+        for key in ("episodes", "max_wall_clock_s", *cfg.recipe_keys(), *cfg.overrides):
             got, want = get_field(saved, key), get_field(planned, key)
             if got != want:
                 raise ConfigError(
@@ -236,6 +295,7 @@ def command(cfg: SweepConfig, job: Job, state: str, threads: int = 1) -> list[st
         "--threads", str(threads),
         "--out", str(cfg.runs_dir),
         "--run-name", job.name,
+        *(["--config", str(cfg.recipe)] if cfg.recipe is not None else []),
         "--set", f"checkpoint.every_episodes={cfg.checkpoint_every}",
         *[arg for k, v in cfg.overrides.items() for arg in ("--set", f"{k}={json.dumps(v)}")],
     ]  # fmt: skip

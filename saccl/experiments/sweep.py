@@ -10,6 +10,9 @@ where it was when the same command runs again.
 (``saccl.experiments.ray_sweep``): the same command, ``num_cpus`` CPUs each, retried from its checkpoint
 when it dies (docs/distributed.md).
 
+``--grid paper`` or ``--grid lstm`` trains a follow-up grid instead (``saccl.experiments.jobs.FOLLOW_UPS``): its
+own runs folder, recipe and budget, the same machinery.
+
 Jobs run in a fixed order: seed 0 of the default method in every scenario first, then seed by seed (seed 0
 of every variant in every scenario before any seed 1), so a stopped sweep has tested as many of the paper's
 orderings as it could.
@@ -28,19 +31,21 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from saccl.experiments.jobs import (
+    FOLLOW_UPS,
     ROOT,
     Job,
     SweepConfig,
     check_budgets,
     clear_new_run,
     command,
+    follow_up,
     job_state,
     on_parent_death,
     plan,
 )
 from saccl.experiments.ray_sweep import run_sweep_ray
 
-__all__ = ["Job", "SweepConfig", "check_budgets", "job_state", "plan", "run_sweep"]
+__all__ = ["FOLLOW_UPS", "Job", "SweepConfig", "check_budgets", "follow_up", "job_state", "plan", "run_sweep"]
 
 
 def run_sweep(
@@ -112,8 +117,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     from saccl.safeio import CliParser, run_cli
 
     p = CliParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--runs-dir", type=Path, default=SweepConfig.runs_dir)
-    p.add_argument("--scenarios", default=",".join(SweepConfig.scenarios))
+    p.add_argument(
+        "--grid",
+        choices=("ablation", *FOLLOW_UPS),
+        default="ablation",
+        help="the ablation grid (default) or a follow-up of saccl.experiments.jobs.FOLLOW_UPS",
+    )
+    p.add_argument("--runs-dir", type=Path, help="default: the grid's")
+    p.add_argument("--scenarios", help="comma-separated; default: the grid's")
     p.add_argument("--parallel", type=int, default=SweepConfig.parallel)
     p.add_argument("--engine", choices=("subprocess", "ray"), default=SweepConfig.engine)
     p.add_argument("--address", default=None, help="Ray engine: a cluster (auto, HOST:PORT); default local")
@@ -122,9 +133,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = p.parse_args(argv)
 
     def sweep() -> int:
-        cfg = SweepConfig(
-            scenarios=tuple(s for s in args.scenarios.split(",") if s),
-            runs_dir=args.runs_dir,
+        grid = SweepConfig() if args.grid == "ablation" else follow_up(args.grid)
+        scenarios = tuple(s for s in (args.scenarios or "").split(",") if s)
+        chosen = {"runs_dir": args.runs_dir, "scenarios": scenarios}
+        cfg = dataclasses.replace(
+            grid,
+            **{k: v for k, v in chosen.items() if v},
             parallel=args.parallel,
             engine=args.engine,
             num_cpus=args.num_cpus,

@@ -329,7 +329,8 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     page = ablation.results_page(
         grids, figs, command="x", cfg=cfg, page_dir=tmp_path, follow_ups=[("tiny", follow, follow_grids)]
     )
-    section = page[page.index("## Follow-up grid `tiny`") :]
+    section = page[page.index("## Follow-up grid `tiny`: a grid of its own") :]
+    assert "The follow-up grids below each change one thing: `tiny`, a grid of its own." in page
     assert "**1 of 1 jobs have finished**" in section and f"recipe `{recipe}`" in section
     assert re.search(r"\| SACCL at 1 ep \| all \| 1 \| 1 ep, \d+ env steps \|", section)
     assert "| SAC |" not in section

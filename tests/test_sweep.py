@@ -197,8 +197,9 @@ def test_a_follow_up_grid_trains_from_its_recipe_and_refuses_runs_without_it(tmp
 
     from saccl.config import save_file
     from saccl.experiments import sweep
-    from saccl.experiments.jobs import ROOT, follow_up
+    from saccl.experiments.jobs import FOLLOW_UP_CHANGES, FOLLOW_UPS, ROOT, follow_up
 
+    assert set(FOLLOW_UP_CHANGES) == set(FOLLOW_UPS)  # the page says what each one changes
     paper = dataclasses.replace(follow_up("paper"), runs_dir=tmp_path)
     cmd = command(paper, plan(paper)[0], "new")
     assert cmd[cmd.index("--config") + 1] == str(ROOT / "train" / "configs" / "paper.yaml")

@@ -33,7 +33,7 @@ from saccl.evaluation.reports import (
     plot_paths,
     plot_variant_curves,
 )
-from saccl.experiments.jobs import ROOT
+from saccl.experiments.jobs import FOLLOW_UP_CHANGES, ROOT
 from saccl.experiments.sweep import Job, SweepConfig, check_budgets, job_state, plan
 from saccl.provenance import machine_description
 from saccl.task.testset import load_testset, resolve_testset_path
@@ -266,9 +266,12 @@ def figures(
     return made
 
 
-def setup_markdown(cfg: SweepConfig, grids: Sequence[GridScores]) -> list[str]:
+def setup_markdown(
+    cfg: SweepConfig, grids: Sequence[GridScores], follow_ups: Sequence[str] = ()
+) -> list[str]:
     """The paper's stated training setup (``PAPER_SETUP``) beside this grid's, read from the saved
-    config of a finished ``saccl`` run (else the config the sweep would train with)."""
+    config of a finished ``saccl`` run (else the config the sweep would train with); ``follow_ups``: the
+    names of the follow-up grids the page holds."""
     from saccl.training.config import get_field, saved_config
 
     runs = [d for g in grids for d in g.runs.get("saccl", [])]
@@ -294,10 +297,15 @@ def setup_markdown(cfg: SweepConfig, grids: Sequence[GridScores]) -> list[str]:
         "stabilisation point, not its 8000 episodes, and the wall-clock cap can end a slow variant first "
         "(the 'trained' column; it is wall clock on a shared machine, so how many episodes fit in it varies "
         "with the load); the obstacles' positions and sizes and everything Table 4 holds are this "
-        "project's choices. The paper's method trained on to 7200 and 8000 episodes at an earlier commit "
-        "scored 89% and 83% on `fixed` (two seeds; docs/notes.md, 'From docs/training.md: Measured runs (2026-12-13)').",
+        "project's choices.",
         "",
     ]
+    if follow_ups:
+        lines[-2] += (
+            " The follow-up grids below each change one thing: "
+            + "; ".join(f"`{n}`, {FOLLOW_UP_CHANGES.get(n, 'a grid of its own')}" for n in follow_ups)
+            + "."
+        )
     return lines
 
 
@@ -349,7 +357,7 @@ def follow_up_markdown(
     commits = ", ".join(f"`{c}`" for c in _commits(cfg)) or "none yet"
     main_commits = ", ".join(f"`{c}`" for c in _commits(main_cfg))
     lines = [
-        f"## Follow-up grid `{name}`",
+        f"## Follow-up grid `{name}`: {FOLLOW_UP_CHANGES.get(name, 'a grid of its own')}",
         "",
         f"Runs: `{cfg.runs_dir}` (`python -m saccl.experiments.sweep --grid {name}`): {', '.join(setup)}; "
         f"{cfg.episodes} episodes, {cap}; seeds "
@@ -436,7 +444,7 @@ def results_page(
         "once, deterministic policy, the case's own noise seed.",
         "",
     ]
-    lines += setup_markdown(cfg, grids)
+    lines += setup_markdown(cfg, grids, [name for name, _, _ in follow_ups])
     for grid in grids:
         lines.append(grid_markdown(grid.scenario, grid.scores, trained=grid.trained))
         success = {

@@ -22,6 +22,7 @@ from saccl.training.checkpoint import checkpoint_episode, list_checkpoints
 
 __all__ = [
     "FOLLOW_UPS",
+    "FOLLOW_UP_CHANGES",
     "ROOT",
     "Job",
     "SweepConfig",
@@ -62,6 +63,13 @@ FOLLOW_UPS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
             "snapshot_episodes": (3000,),
         },
         "lstm": {"scenarios": ("fixed", "free"), "seeds": {"sac_lstm": 2}, "runs_dir": Path("results/lstm")},
+    }
+)
+#: What each follow-up grid changes, as the results page says it.
+FOLLOW_UP_CHANGES: Mapping[str, str] = MappingProxyType(
+    {
+        "paper": "the paper's method at its stated setup and budget",
+        "lstm": "a recurrent SAC whose critics train its memory",
     }
 )
 

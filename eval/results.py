@@ -40,8 +40,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--runs-dir",
         type=Path,
-        default=SWEEP_RUNS_DIR,
-        help=f"the sweep's runs (default {SWEEP_RUNS_DIR}: the committed grid)",
+        default=None,
+        help=f"the sweep's runs (default {SWEEP_RUNS_DIR} of this checkout: the committed grid)",
     )
     p.add_argument("--scenarios", default="fixed,unknown,free")
     p.add_argument(
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     from saccl.experiments.ablation import collect, figures, results_page
     from saccl.experiments.sweep import FOLLOW_UPS, SweepConfig, follow_up, run_sweep
 
-    runs_dir = args.runs_dir.resolve()
+    runs_dir = (args.runs_dir or ROOT / SWEEP_RUNS_DIR).resolve()
     if runs_dir.is_relative_to(ROOT):
         runs_dir = runs_dir.relative_to(ROOT)  # the page names it as a user of this checkout types it
         os.chdir(ROOT)
@@ -83,12 +83,17 @@ def main(argv: list[str] | None = None) -> int:
         runs_dir=runs_dir,
         **engine,
     )
-    default_grid = (runs_dir, args.scenarios, args.episodes) == (SWEEP_RUNS_DIR, "fixed,unknown,free", 3000)
-    follow_ups = {name: replace(follow_up(name), **engine) for name in FOLLOW_UPS} if default_grid else {}
+    default = SweepConfig()
+    the_grid = (cfg.runs_dir, cfg.scenarios, cfg.episodes) == (
+        default.runs_dir,
+        default.scenarios,
+        default.episodes,
+    )
+    follow_ups = {name: replace(follow_up(name), **engine) for name in FOLLOW_UPS} if the_grid else {}
     if args.train:
-        states: dict[str, str] = {}
-        for grid in (cfg, *follow_ups.values()):
-            states |= run_sweep(grid, address=args.address)
+        states: dict[str, str] = {}  # grid/job -> state
+        for name, grid in (("ablation", cfg), *follow_ups.items()):
+            states |= {f"{name}/{job}": v for job, v in run_sweep(grid, address=args.address).items()}
             if any(v != "done" for v in states.values()):
                 break
         left = sum(v != "done" for v in states.values())

@@ -3,6 +3,7 @@ eval/results.py end to end (train a tiny grid, score it, write the page)."""
 
 import csv
 import dataclasses
+import json
 import re
 import subprocess
 import sys
@@ -326,11 +327,14 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
         follow, baselines=(), testsets={"fixed": str(ts_path)}, log=lambda _m: None
     )
     assert set(follow_grids[0].scores) == {"saccl", "saccl@1"}
+    run = tmp_path / "runs_follow" / "fixed__saccl__0"
+    cached = json.loads((run / "test" / "ep000001" / "fixed.json").read_text())
+    assert cached["key"]["policy"] == ablation._sha(run / "snapshots" / "policy_ep000001.pt")  # not policy.pt
     page = ablation.results_page(
         grids, figs, command="x", cfg=cfg, page_dir=tmp_path, follow_ups=[("tiny", follow, follow_grids)]
     )
     section = page[page.index("## Follow-up grid `tiny`: a grid of its own") :]
-    assert "The follow-up grids below each change one thing: `tiny`, a grid of its own." in page
+    assert "The follow-up grids below each change part of it: `tiny`, a grid of its own." in page
     assert "**1 of 1 jobs have finished**" in section and f"recipe `{recipe}`" in section
     assert re.search(r"\| SACCL at 1 ep \| all \| 1 \| 1 ep, \d+ env steps \|", section)
     assert "| SAC |" not in section

@@ -190,7 +190,7 @@ def test_a_run_with_another_budget_is_refused_by_the_sweep_and_the_page(tmp_path
     assert "error: parallel: must be >= 1" in capsys.readouterr().err
 
 
-def test_a_follow_up_grid_trains_from_its_recipe_and_refuses_runs_without_it(tmp_path, capsys):
+def test_a_follow_up_grid_trains_from_its_recipe_and_refuses_runs_without_it(tmp_path, capsys, monkeypatch):
     """``--grid paper``: every job starts from ``train/configs/paper.yaml`` (``--config``), and a run in its
     folder that was trained without the recipe's values (the default networks) is refused like another
     budget; snapshot episodes lie inside the budget."""
@@ -219,7 +219,19 @@ def test_a_follow_up_grid_trains_from_its_recipe_and_refuses_runs_without_it(tmp
         sweep.check_budgets(paper)
     with pytest.raises(ConfigError, match="snapshot_episodes"):
         dataclasses.replace(paper, snapshot_episodes=(8000,))
-    assert sweep.main(["--grid", "lstm", "--runs-dir", str(tmp_path), "--parallel", "0"]) == 2
+    assert paper.overrides["eval.min_train_success"] == 0.0  # a validated snapshot at 3000, however it does
+    chosen = []
+    monkeypatch.setattr(sweep, "run_sweep", lambda c, **_k: chosen.append(c) or {})
+    assert sweep.main(["--grid", "lstm", "--runs-dir", str(tmp_path / "l")]) == 0
+    assert chosen[0].seeds == {"sac_lstm": 2} and chosen[0].scenarios == ("fixed", "free")
+    assert chosen[0].runs_dir == tmp_path / "l" and chosen[0].recipe is None
+    assert sweep.main(["--grid", "paper", "--scenarios", "fixed"]) == 0
+    assert chosen[1].scenarios == ("fixed",) and chosen[1].runs_dir == ROOT / "results" / "paper"
+    monkeypatch.chdir(ROOT)
+    relative = SweepConfig(recipe=Path("train/configs/paper.yaml"))
+    assert relative.recipe == ROOT / "train" / "configs" / "paper.yaml"  # the trainers run in ROOT
+    monkeypatch.undo()
+    assert sweep.main(["--grid", "lstm", "--parallel", "0"]) == 2
     assert "error: parallel: must be >= 1" in capsys.readouterr().err
 
 
@@ -365,11 +377,10 @@ def test_the_committed_grids_hold_only_finished_runs_of_their_budget():
     spec.loader.exec_module(results_cli)
     assert results_cli.SWEEP_RUNS_DIR == cfg.runs_dir  # the page's default is the sweep's
     for grid_cfg in (cfg, *(follow_up(name) for name in FOLLOW_UPS)):
-        grid = ROOT / grid_cfg.runs_dir
+        rel = grid_cfg.runs_dir.relative_to(ROOT) if grid_cfg.runs_dir.is_absolute() else grid_cfg.runs_dir
+        grid = ROOT / rel
         jobs = {j.name for j in plan(grid_cfg)}
-        ls = subprocess.run(
-            ["git", "ls-files", str(grid_cfg.runs_dir)], cwd=ROOT, capture_output=True, text=True
-        )
+        ls = subprocess.run(["git", "ls-files", str(rel)], cwd=ROOT, capture_output=True, text=True)
         if ls.returncode != 0:
             pytest.skip("not a git checkout")
         tracked = ls.stdout.split()
@@ -380,6 +391,10 @@ def test_the_committed_grids_hold_only_finished_runs_of_their_budget():
             assert job_state(grid / name) == "done", name
             read_policy(grid / name / "policy.pt")
         scored = {f"policy_ep{e:06d}.pt{x}" for e in grid_cfg.snapshot_episodes for x in ("", ".sha256")}
+        for name in runs:  # a fresh clone scores the snapshot rows too
+            ended = json.loads((grid / name / "summary.json").read_text())["episodes"]
+            for e in (e for e in grid_cfg.snapshot_episodes if e < ended):
+                assert f"{rel}/{name}/snapshots/policy_ep{e:06d}.pt" in tracked, name
         bulky = [
             f
             for f in tracked

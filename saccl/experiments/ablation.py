@@ -181,15 +181,21 @@ def collect(
             log(f"[results] scoring {job.name} on {testset}")
             grid.scores.setdefault(job.variant, []).append(score_run(run_dir, testset))
             grid.runs.setdefault(job.variant, []).append(run_dir)
+            ended = int(json.loads((run_dir / "summary.json").read_text())["episodes"])
             for episode in cfg.snapshot_episodes:
-                if not snapshot_path(run_dir, episode).is_file():
+                key = f"{job.variant}@{episode}"
+                if (
+                    ended <= episode
+                ):  # stopped early (a perfect validation): its policy is the one at that episode
+                    grid.scores.setdefault(key, []).append(grid.scores[job.variant][-1])
+                    grid.steps.setdefault(key, []).append(env_steps_at(run_dir, ended))
+                elif snapshot_path(run_dir, episode).is_file():
+                    grid.scores.setdefault(key, []).append(score_run(run_dir, testset, episode))
+                    grid.steps.setdefault(key, []).append(env_steps_at(run_dir, episode))
+                else:  # the 'runs' column of its row says how many runs it has
                     log(
                         f"[results] {job.name}: no snapshot of episode {episode} (its validation was skipped)"
                     )
-                    continue
-                key = f"{job.variant}@{episode}"
-                grid.scores.setdefault(key, []).append(score_run(run_dir, testset, episode))
-                grid.steps.setdefault(key, []).append(env_steps_at(run_dir, episode))
         for variant, dirs in grid.runs.items():
             summaries = [json.loads((d / "summary.json").read_text()) for d in dirs]
             eps = [s["episodes"] for s in summaries]
@@ -302,7 +308,7 @@ def setup_markdown(
     ]
     if follow_ups:
         lines[-2] += (
-            " The follow-up grids below each change one thing: "
+            " The follow-up grids below each change part of it: "
             + "; ".join(f"`{n}`, {FOLLOW_UP_CHANGES.get(n, 'a grid of its own')}" for n in follow_ups)
             + "."
         )
@@ -328,10 +334,15 @@ def hours_left(
     return seconds / 3600
 
 
-def _commits(cfg: SweepConfig) -> list[str]:
-    """The code commits the grid's finished runs were trained at (their ``summary.json``)."""
-    done = [cfg.runs_dir / j.name for j in plan(cfg) if job_state(cfg.runs_dir / j.name) == "done"]
-    return sorted({str(json.loads((d / "summary.json").read_text()).get("code_commit"))[:7] for d in done})
+def _commits(runs: Sequence[Path]) -> str:
+    """The code commits ``runs`` were trained at (their ``summary.json``), as the page writes them."""
+    commits = {str(json.loads((d / "summary.json").read_text()).get("code_commit"))[:7] for d in runs}
+    return ", ".join(f"`{c}`" for c in sorted(commits)) or "none yet"
+
+
+def _shown(path: Path) -> Path:
+    """``path`` as a user of this checkout types it (relative to the repository when inside it)."""
+    return path.relative_to(ROOT) if path.is_absolute() and path.is_relative_to(ROOT) else path
 
 
 def follow_up_markdown(
@@ -339,14 +350,12 @@ def follow_up_markdown(
     cfg: SweepConfig,
     grids: Sequence[GridScores],
     main: Sequence[GridScores],
-    main_cfg: SweepConfig,
 ) -> list[str]:
     """A follow-up grid's section: its setup, its tables, and each of its rows against the ablation grid's
     row of the same variant and the paper's rate, the gaps judged against the test set's case noise."""
     jobs = plan(cfg)
-    done = sum(job_state(cfg.runs_dir / j.name) == "done" for j in jobs)
-    recipe = cfg.recipe.relative_to(ROOT) if cfg.recipe and cfg.recipe.is_relative_to(ROOT) else cfg.recipe
-    setup = [f"recipe `{recipe}`"] if recipe else ["the defaults"]
+    finished = [cfg.runs_dir / j.name for j in jobs if job_state(cfg.runs_dir / j.name) == "done"]
+    setup = [f"recipe `{_shown(cfg.recipe)}`"] if cfg.recipe else ["the defaults"]
     setup += [f"`{k}` {to_plain(v)}" for k, v in cfg.overrides.items()]
     cap = (
         "no wall-clock cap" if cfg.max_wall_clock_s == float("inf") else f"{cfg.max_wall_clock_s / 3600:g} h"
@@ -354,15 +363,13 @@ def follow_up_markdown(
     snaps = "".join(
         f"; also scored: each run's snapshot of episode {e} ('at {e} ep')" for e in cfg.snapshot_episodes
     )
-    commits = ", ".join(f"`{c}`" for c in _commits(cfg)) or "none yet"
-    main_commits = ", ".join(f"`{c}`" for c in _commits(main_cfg))
     lines = [
         f"## Follow-up grid `{name}`: {FOLLOW_UP_CHANGES.get(name, 'a grid of its own')}",
         "",
-        f"Runs: `{cfg.runs_dir}` (`python -m saccl.experiments.sweep --grid {name}`): {', '.join(setup)}; "
-        f"{cfg.episodes} episodes, {cap}; seeds "
-        + ", ".join(f"{v} {n}" for v, n in cfg.seeds.items())
-        + f"{snaps}. **{done} of {len(jobs)} jobs have finished**; trained at commit {commits}.",
+        f"Runs: `{_shown(cfg.runs_dir)}` (`python -m saccl.experiments.sweep --grid {name}`): "
+        f"{', '.join(setup)}; {cfg.episodes} episodes, {cap}, early stop on a perfect validation as in the grid; "
+        "seeds " + ", ".join(f"{v} {n}" for v, n in cfg.seeds.items()) + f"{snaps}. "
+        f"**{len(finished)} of {len(jobs)} jobs have finished**; trained at commit {_commits(finished)}.",
         "",
     ]
     by_scenario = {g.scenario: g for g in main}
@@ -384,9 +391,11 @@ def follow_up_markdown(
                 mb = sum(base) / len(base)
                 beyond, gap = case_gap(mb, theirs[0][ALL]["n_episodes"], mean, n)
                 text += (
-                    f", against {100 * mb:.0f}% for the ablation grid's {method_label(variant)} ({len(base)} run{'s' * (len(base) > 1)}, "
-                    f"commit {main_commits}): {gap}, {'beyond' if beyond else 'within'} the test set's case noise"
+                    f", against {100 * mb:.0f}% for the ablation grid's {method_label(variant)} "
+                    f"({len(base)} run{'s' * (len(base) > 1)}, commit {_commits(ref.runs[variant])}): {gap}, "
+                    f"{'beyond' if beyond else 'within'} the test set's case noise"
                 )
+
             stated = paper.get(variant, {}).get(ALL)
             if stated is not None and stated.success_rate is not None:
                 text += f"; the paper: {100 * stated.success_rate:.0f}%"
@@ -476,5 +485,5 @@ def results_page(
                 ]
             lines += [f"![{fig.stem}]({rel})", ""]
     for name, follow_cfg, follow_grids in follow_ups:
-        lines += follow_up_markdown(name, follow_cfg, follow_grids, grids, cfg)
+        lines += follow_up_markdown(name, follow_cfg, follow_grids, grids)
     return "\n".join(lines)

@@ -59,7 +59,8 @@ FOLLOW_UPS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
             "max_wall_clock_s": math.inf,
             "recipe": Path("train/configs/paper.yaml"),
             "runs_dir": Path("results/paper"),
-            "overrides": {"eval.every_episodes": 500},
+            # every 500 episodes a validated snapshot, however the run does: the episode-3000 row needs one
+            "overrides": {"eval.every_episodes": 500, "eval.min_train_success": 0.0},
             "snapshot_episodes": (3000,),
         },
         "lstm": {"scenarios": ("fixed", "free"), "seeds": {"sac_lstm": 2}, "runs_dir": Path("results/lstm")},
@@ -68,7 +69,8 @@ FOLLOW_UPS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
 #: What each follow-up grid changes, as the results page says it.
 FOLLOW_UP_CHANGES: Mapping[str, str] = MappingProxyType(
     {
-        "paper": "the paper's method at its stated setup and budget",
+        "paper": "the paper's method with its stated curriculum and budget (8000 episodes), the usual SAC sizes "
+        "for what its Table 4 holds",
         "lstm": "a recurrent SAC whose critics train its memory",
     }
 )
@@ -140,8 +142,10 @@ class SweepConfig:
             raise ConfigError(f"must be >= 1, got {self.num_cpus}", "num_cpus")
         if self.max_retries < 0:
             raise ConfigError(f"must be >= 0, got {self.max_retries}", "max_retries")
-        if self.recipe is not None and not Path(self.recipe).is_file():
-            raise ConfigError(f"{self.recipe}: no such file", "recipe")
+        if self.recipe is not None:
+            if not Path(self.recipe).is_file():
+                raise ConfigError(f"{self.recipe}: no such file", "recipe")
+            object.__setattr__(self, "recipe", Path(self.recipe).resolve())  # the trainers run in ROOT
         if any(not 0 < e < self.episodes for e in self.snapshot_episodes):
             raise ConfigError(
                 f"must lie in [1, {self.episodes - 1}], got {self.snapshot_episodes}", "snapshot_episodes"
@@ -177,6 +181,8 @@ def follow_up(name: str) -> SweepConfig:
     spec = dict(FOLLOW_UPS[name])
     if spec.get("recipe") is not None:
         spec["recipe"] = ROOT / spec["recipe"]  # wherever the command runs
+    if not Path(spec["runs_dir"]).is_absolute():
+        spec["runs_dir"] = ROOT / spec["runs_dir"]
     return SweepConfig(**spec)
 
 

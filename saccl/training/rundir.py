@@ -28,12 +28,14 @@ RESUMABLE_FIELDS = (
     "device",
     "threads",
     "eval.target_success",
+    "eval.min_train_success",
     "log",
     "checkpoint",
     "replay.save_in_checkpoint",
     "collector",
 )
-"""Config entries a resumed run may change (budgets, limits, logging); everything else must match."""
+"""Config entries a resumed run may change (budgets, limits, when to validate and stop, logging); everything
+else must match."""
 
 
 @dataclass

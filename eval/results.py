@@ -48,7 +48,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--train", action="store_true", help="train the grid's missing runs first (resumes stopped ones)"
     )
     p.add_argument("--episodes", type=int_in(1), default=3000, help="the budget of every run (default 3000)")
-    p.add_argument("--parallel", type=int_in(1), default=2, help="trainings at once with --train (default 2)")
+    p.add_argument(
+        "--parallel",
+        type=int_in(1),
+        default=2,
+        help="trainings at once with --train, and scoring processes (default 2)",
+    )
     p.add_argument(
         "--engine",
         choices=("subprocess", "ray"),

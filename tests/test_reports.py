@@ -275,6 +275,9 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     )
     cache = tmp_path / "runs" / "fixed__saccl__0" / "test" / "fixed.json"
     assert cache.is_file()
+    pooled = json.loads(cache.read_text())["groups"]  # scored in a pool of cfg.parallel processes
+    cache.unlink()
+    assert ablation.score_run(tmp_path / "runs" / "fixed__saccl__0", str(ts_path)) == pooled  # here: the same
     calls = []
     monkeypatch.setattr(ablation, "evaluate", lambda *a, **k: calls.append(a))
     ablation.score_run(tmp_path / "runs" / "fixed__saccl__0", str(ts_path))

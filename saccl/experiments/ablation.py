@@ -44,6 +44,7 @@ __all__ = [
     "code_sha",
     "collect",
     "results_page",
+    "score_all",
     "score_baseline",
     "score_run",
     "scoring_machines",
@@ -58,15 +59,23 @@ def _sha(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _cached(cache: Path, key: dict[str, str]) -> dict[str, dict[str, Any]] | None:
+    """The groups saved in ``cache`` while its key is ``key``; None when missing or stale."""
+    if cache.is_file():
+        saved = json.loads(cache.read_text())
+        if saved.get("key") == key:
+            return saved["groups"]
+    return None
+
+
 def _scored(
     make_policy: Callable[[Any], Any], testset: str, cache: Path, key: dict[str, str]
 ) -> dict[str, dict[str, Any]]:
     """``make_policy(the test set)`` on ``testset`` (group -> ``GroupMetrics.row()``), read from ``cache``
     while its key is ``key``, else evaluated and written there."""
-    if cache.is_file():
-        saved = json.loads(cache.read_text())
-        if saved.get("key") == key:
-            return saved["groups"]
+    groups = _cached(cache, key)
+    if groups is not None:
+        return groups
     set_single_thread()
     ts = load_testset(testset)
     result = evaluate(make_policy(ts), ts, EvalConfig(progress=False, keep_paths=False))
@@ -81,10 +90,8 @@ def snapshot_path(run_dir: Path, episode: int) -> Path:
     return run_dir / "snapshots" / f"policy_ep{episode:06d}.pt"
 
 
-def score_run(run_dir: Path, testset: str, episode: int | None = None) -> dict[str, dict[str, Any]]:
-    """The run's final policy (or its snapshot of ``episode``) on ``testset``: group -> ``GroupMetrics.row()``,
-    cached in the run (redone when the policy, the test set or the code that scores it changes, so one table
-    is one code version)."""
+def _run_cache(run_dir: Path, testset: str, episode: int | None) -> tuple[Path, Path, dict[str, str]]:
+    """The policy file a run's score reads, the cache it is kept in, and the key it is kept under."""
     policy = run_dir / "policy.pt" if episode is None else snapshot_path(run_dir, episode)
     key = {
         "policy": _sha(policy),
@@ -92,7 +99,15 @@ def score_run(run_dir: Path, testset: str, episode: int | None = None) -> dict[s
         "code": code_sha(),
     }
     folder = run_dir / "test" if episode is None else run_dir / "test" / f"ep{episode:06d}"
-    return _scored(lambda _ts: load_policy(policy), testset, folder / f"{Path(testset).stem}.json", key)
+    return policy, folder / f"{Path(testset).stem}.json", key
+
+
+def score_run(run_dir: Path, testset: str, episode: int | None = None) -> dict[str, dict[str, Any]]:
+    """The run's final policy (or its snapshot of ``episode``) on ``testset``: group -> ``GroupMetrics.row()``,
+    cached in the run (redone when the policy, the test set or the code that scores it changes, so one table
+    is one code version)."""
+    policy, cache, key = _run_cache(run_dir, testset, episode)
+    return _scored(lambda _ts: load_policy(policy), testset, cache, key)
 
 
 def env_steps_at(run_dir: Path, episode: int) -> int | None:
@@ -138,11 +153,44 @@ def code_sha() -> str:
     return h.hexdigest()
 
 
+def _baseline_cache(name: str, testset: str, cache_dir: Path) -> tuple[Path, dict[str, str]]:
+    key = {"baseline": name, "testset": _sha(resolve_testset_path(testset)), "code": code_sha()}
+    return cache_dir / f"{name}__{Path(testset).stem}.json", key
+
+
 def score_baseline(name: str, testset: str, cache_dir: Path) -> dict[str, dict[str, Any]]:
     """A baseline on ``testset``: group -> ``GroupMetrics.row()``, cached in ``cache_dir``."""
-    key = {"baseline": name, "testset": _sha(resolve_testset_path(testset)), "code": code_sha()}
-    cache = cache_dir / f"{name}__{Path(testset).stem}.json"
+    cache, key = _baseline_cache(name, testset, cache_dir)
     return _scored(lambda ts: load_policy(name, arena_m=ts[0].case.arena), testset, cache, key)
+
+
+def _score_task(task: tuple[Any, ...]) -> None:
+    """One ``score_run`` (``("run", run_dir, testset, episode)``) or ``score_baseline`` (``("baseline", name,
+    testset, cache_dir)``), in a scoring process."""
+    kind, *args = task
+    (score_run if kind == "run" else score_baseline)(*args)
+
+
+def score_all(tasks: Sequence[tuple[Any, ...]], workers: int, log: Callable[[str], None] = print) -> None:
+    """Fill the caches of the ``_score_task`` tasks whose score is missing or stale, ``workers`` at a time
+    (one core and one torch thread each; each case's noise seed is its own, so the numbers do not depend
+    on the process that computes them)."""
+    stale = [
+        t
+        for t in tasks
+        if _cached(*(_run_cache(*t[1:])[1:] if t[0] == "run" else _baseline_cache(*t[1:]))) is None
+    ]
+    if workers < 2 or len(stale) < 2:
+        return
+    import concurrent.futures
+    import multiprocessing
+
+    log(f"[results] scoring {len(stale)} policies in {min(workers, len(stale))} processes")
+    ctx = multiprocessing.get_context(
+        "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    )
+    with concurrent.futures.ProcessPoolExecutor(min(workers, len(stale)), mp_context=ctx) as pool:
+        list(pool.map(_score_task, stale))
 
 
 @dataclass
@@ -168,8 +216,25 @@ def collect(
     testsets: dict[str, str] | None = None,
     log: Callable[[str], None] = print,
 ) -> list[GridScores]:
-    """Score every finished run of ``cfg``'s grid and the baselines, per scenario."""
+    """Score every finished run of ``cfg``'s grid and the baselines, per scenario (what is not cached yet
+    first, ``cfg.parallel`` processes at a time)."""
     check_budgets(cfg)
+    tasks: list[tuple[Any, ...]] = []
+    for job in plan(cfg):
+        run_dir = cfg.runs_dir / job.name
+        if job_state(run_dir) == "done":
+            testset = (testsets or {}).get(job.scenario, job.scenario)
+            ended = int(json.loads((run_dir / "summary.json").read_text())["episodes"])
+            tasks.append(("run", run_dir, testset, None))
+            tasks += [
+                ("run", run_dir, testset, e)
+                for e in cfg.snapshot_episodes
+                if e < ended and snapshot_path(run_dir, e).is_file()
+            ]
+    for scenario in cfg.scenarios:
+        testset = (testsets or {}).get(scenario, scenario)
+        tasks += [("baseline", name, testset, cfg.runs_dir / "baselines") for name in baselines]
+    score_all(tasks, cfg.parallel, log)
     out = []
     for scenario in cfg.scenarios:
         testset = (testsets or {}).get(scenario, scenario)

@@ -343,6 +343,21 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     assert "| SAC |" not in section
     assert "- SACCL at 1 ep: " in section and "for the ablation grid's SACCL (1 run, commit `" in section
     assert "the paper: 98%" in section
+    answer = page[page.index("## Why the paper's numbers are or are not reached here") :]
+    assert (
+        "- SACCL on `fixed` (the paper: 98%; the ablation grid: 0%): `tiny` SACCL, 0% (1 run): does not "
+        in answer
+    )
+    assert ablation.UNTESTED in answer
+
+
+def test_a_follow_up_rate_is_judged_against_the_grids_and_the_papers():
+    from saccl.experiments.ablation import _verdict
+
+    assert _verdict(0.97, 100, 0.60, 100, 0.98).startswith("reaches the paper's rate")
+    assert _verdict(0.85, 100, 0.60, 100, 0.98).startswith("closes 66% of the gap")
+    assert _verdict(0.30, 100, 0.60, 100, 0.98).startswith("falls further")
+    assert _verdict(0.64, 100, 0.60, 100, 0.98).startswith("does not move")
 
 
 def test_a_page_scored_on_several_machines_counts_each():

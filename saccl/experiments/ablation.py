@@ -39,7 +39,10 @@ from saccl.provenance import machine_description
 from saccl.task.testset import load_testset, resolve_testset_path
 
 __all__ = [
+    "PAPER_CASES",
+    "UNTESTED",
     "GridScores",
+    "answer_markdown",
     "PATH_CASES",
     "code_sha",
     "collect",
@@ -469,6 +472,72 @@ def follow_up_markdown(
     return lines
 
 
+#: Test cases behind each of the paper's rates ("each algorithm model was subjected to 100 random tests").
+PAPER_CASES = 100
+
+#: What the follow-up grids do not test, as the page says it after their verdicts.
+UNTESTED = (
+    "Not trained by a grid: the robot's motion. The paper moves a point (`P_t = P_(t-1) + a_t v_max dt`, its "
+    "Eq. 15); a probe that replaced the diff-drive step with exactly that (stopping 0.3 m short of "
+    "obstacles, all else unchanged) trained `saccl` for 3000 episodes on `fixed` with 2 seeds and scored "
+    "60% and 74% on the shipped set, against 55-63% for the robot: a few points, not the gap (docs/notes.md, "
+    "'The motion probe (issue #39)'). Left unexplained, because the paper's text does not give them: its "
+    "Table 4 (networks, learning rates, batch, PER's alpha and beta, the replay's capacity), the weights of "
+    "its reward terms (R_s, R_d, R_i, R_o, R_t), and the obstacles' positions and sizes."
+)
+
+
+def _verdict(rate: float, n: int, grid: float, n_grid: int, paper: float) -> str:
+    """How a follow-up's rate stands against the ablation grid's and the paper's, each gap judged against the
+    case noise (``case_gap``; the paper's rate over ``PAPER_CASES`` cases)."""
+    off_paper, _ = case_gap(paper, PAPER_CASES, rate, n)
+    moved, _ = case_gap(grid, n_grid, rate, n)
+    if not off_paper:
+        return "reaches the paper's rate (within the case noise)"
+    if moved and rate > grid:
+        share = 100 * (rate - grid) / (paper - grid) if paper > grid else 100.0
+        return f"closes {share:.0f}% of the gap (beyond the case noise of the grid's rate) and stays below the paper's"
+    if moved:
+        return "falls further from the paper's rate (beyond the case noise of the grid's)"
+    return "does not move the grid's rate beyond the case noise"
+
+
+def answer_markdown(
+    main: Sequence[GridScores], follow_ups: Sequence[tuple[str, SweepConfig, Sequence[GridScores]]]
+) -> list[str]:
+    """Why the paper's rates are or are not reached: for each published rate, the grid's and every follow-up
+    row of that variant, with a verdict (``_verdict``); then what no grid tests (``UNTESTED``)."""
+    lines = ["## Why the paper's numbers are or are not reached here", ""]
+    for grid in main:
+        _, paper = PAPER_RESULTS.get(grid.scenario, ("", {}))
+        for variant, groups in paper.items():
+            stated = groups.get(ALL)
+            runs = grid.scores.get(variant, [])
+            if stated is None or stated.success_rate is None or not runs:
+                continue
+            base = [r[ALL]["success_rate"] for r in runs]
+            mb, nb = sum(base) / len(base), runs[0][ALL]["n_episodes"]
+            parts = []
+            for name, _cfg, grids in follow_ups:
+                for g in (g for g in grids if g.scenario == grid.scenario):
+                    for method, rows in g.scores.items():
+                        if method.split("@")[0] != variant:
+                            continue
+                        rate = sum(r[ALL]["success_rate"] for r in rows) / len(rows)
+                        verdict = _verdict(rate, rows[0][ALL]["n_episodes"], mb, nb, stated.success_rate)
+                        parts.append(
+                            f"`{name}` {method_label(method)}, {100 * rate:.0f}% ({len(rows)} run{'s' * (len(rows) > 1)}): "
+                            f"{verdict}"
+                        )
+            lines.append(
+                f"- {method_label(variant)} on `{grid.scenario}` (the paper: {100 * stated.success_rate:.0f}%; the "
+                f"ablation grid: {100 * mb:.0f}%): "
+                + ("; ".join(parts) if parts else "no follow-up grid has a finished run of it yet")
+                + "."
+            )
+    return [*lines, "", UNTESTED, ""]
+
+
 def results_page(
     grids: Sequence[GridScores],
     figures_by_scenario: dict[str, list[Path]],
@@ -551,4 +620,6 @@ def results_page(
             lines += [f"![{fig.stem}]({rel})", ""]
     for name, follow_cfg, follow_grids in follow_ups:
         lines += follow_up_markdown(name, follow_cfg, follow_grids, grids)
+    if follow_ups:
+        lines += answer_markdown(grids, follow_ups)
     return "\n".join(lines)

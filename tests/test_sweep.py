@@ -403,3 +403,28 @@ def test_the_committed_grids_hold_only_finished_runs_of_their_budget():
         ]
         assert not bulky
         assert all((ROOT / f).stat().st_size < 2_000_000 for f in tracked)
+
+
+def test_the_results_command_holds_the_follow_ups_only_for_the_committed_grid(tmp_path, monkeypatch):
+    """`python eval/results.py` (from any directory) puts the follow-up grids on the page; a page of another
+    runs folder or budget holds that grid alone."""
+    import importlib.util
+
+    from saccl.experiments import ablation
+    from saccl.experiments.jobs import FOLLOW_UPS, ROOT
+
+    spec = importlib.util.spec_from_file_location("results_cli", ROOT / "eval" / "results.py")
+    results_cli = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(results_cli)
+    pages = []
+    monkeypatch.setattr(ablation, "collect", lambda cfg, **_k: [])
+    monkeypatch.setattr(ablation, "results_page", lambda grids, figs, **k: pages.append(k) or "page")
+    monkeypatch.chdir(tmp_path)  # not the checkout: the default runs folder is still the committed one
+    assert results_cli.main(["--out", str(tmp_path / "r.md")]) == 0
+    assert [name for name, _cfg, _grids in pages[0]["follow_ups"]] == list(FOLLOW_UPS)
+    assert pages[0]["cfg"].runs_dir == Path("results/ablation")
+    assert (
+        results_cli.main(["--out", str(tmp_path / "r.md"), "--runs-dir", str(tmp_path), "--episodes", "5"])
+        == 0
+    )
+    assert pages[1]["follow_ups"] == []

@@ -441,6 +441,8 @@ def test_missing_corrupt_and_foreign_checkpoints_are_clear_errors(tiny, tmp_path
     # a resume may change budgets, not the method
     with pytest.raises(ConfigError, match="cannot change 'sac.actor_lr'"):
         load_run_config(run, {"sac.actor_lr": 1.0})
+    when = {"eval.every_episodes": 3000, "eval.min_train_success": 0.0}  # when to validate: a resume may
+    assert load_run_config(run, when).eval.every_episodes == 3000
     assert cli.main(["--resume", str(run), "--seed", "3"]) == 2
     assert "cannot be combined with --resume" in capsys.readouterr().err
     # a fresh run never overwrites an existing run directory

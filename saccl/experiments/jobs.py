@@ -59,8 +59,9 @@ FOLLOW_UPS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
             "max_wall_clock_s": math.inf,
             "recipe": Path("train/configs/paper.yaml"),
             "runs_dir": Path("results/paper"),
-            # every 500 episodes a validated snapshot, however the run does: the episode-3000 row needs one
-            "overrides": {"eval.every_episodes": 500, "eval.min_train_success": 0.0},
+            # A validated snapshot at 3000 however the run does (the gate off), and few others: a validation
+            # of a policy that still fails runs every case to its step limit (about 20 min of a core here).
+            "overrides": {"eval.every_episodes": 3000, "eval.min_train_success": 0.0},
             "snapshot_episodes": (3000,),
         },
         "lstm": {"scenarios": ("fixed", "free"), "seeds": {"sac_lstm": 2}, "runs_dir": Path("results/lstm")},

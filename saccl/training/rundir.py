@@ -27,6 +27,7 @@ RESUMABLE_FIELDS = (
     "max_wall_clock_s",
     "device",
     "threads",
+    "eval.every_episodes",
     "eval.target_success",
     "eval.min_train_success",
     "log",

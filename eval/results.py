@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     from saccl.safeio import check_writable_dir
 
     check_writable_dir(args.out.parent, "--out")  # before any training or evaluation
-    from saccl.experiments.ablation import collect, figures, results_page
+    from saccl.experiments.ablation import collect, figures, follow_up_figures, results_page
     from saccl.experiments.sweep import FOLLOW_UPS, SweepConfig, follow_up, run_sweep
 
     runs_dir = (args.runs_dir or ROOT / SWEEP_RUNS_DIR).resolve()
@@ -122,7 +122,16 @@ def main(argv: list[str] | None = None) -> int:
         if value != default
     )
     follow = [(name, grid, collect(grid, baselines=())) for name, grid in follow_ups.items()]
-    text = results_page(grids, figs, command=command, cfg=cfg, page_dir=args.out.parent, follow_ups=follow)
+    follow_figs = {name: [f for g in gs for f in follow_up_figures(name, g, img)] for name, _c, gs in follow}
+    text = results_page(
+        grids,
+        figs,
+        command=command,
+        cfg=cfg,
+        page_dir=args.out.parent,
+        follow_ups=follow,
+        follow_up_figs=follow_figs,
+    )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text, encoding="utf-8")
     print(text)

@@ -333,8 +333,15 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     run = tmp_path / "runs_follow" / "fixed__saccl__0"
     cached = json.loads((run / "test" / "ep000001" / "fixed.json").read_text())
     assert cached["key"]["policy"] == ablation._sha(run / "snapshots" / "policy_ep000001.pt")  # not policy.pt
+    tiny_figs = {"tiny": ablation.follow_up_figures("tiny", follow_grids[0], tmp_path / "img")}
     page = ablation.results_page(
-        grids, figs, command="x", cfg=cfg, page_dir=tmp_path, follow_ups=[("tiny", follow, follow_grids)]
+        grids,
+        figs,
+        command="x",
+        cfg=cfg,
+        page_dir=tmp_path,
+        follow_ups=[("tiny", follow, follow_grids)],
+        follow_up_figs=tiny_figs,
     )
     section = page[page.index("## Follow-up grid `tiny`: a grid of its own") :]
     assert "The follow-up grids below each change part of it: `tiny`, a grid of its own." in page
@@ -343,6 +350,7 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     assert "| SAC |" not in section
     assert "- SACCL at 1 ep: " in section and "for the ablation grid's SACCL (1 run, commit `" in section
     assert "the paper: 98%" in section
+    assert "![results_tiny_fixed_curves](img/results_tiny_fixed_curves.png)" in section
     answer = page[page.index("## Why the paper's numbers are or are not reached here") :]
     assert (
         "- SACCL on `fixed` (the paper: 98%; the ablation grid: 0%): `tiny` SACCL, 0% (1 run): does not "

@@ -39,13 +39,16 @@ from saccl.provenance import machine_description
 from saccl.task.testset import load_testset, resolve_testset_path
 
 __all__ = [
-    "PAPER_CASES",
-    "UNTESTED",
     "GridScores",
-    "answer_markdown",
+    "PAPER_CASES",
     "PATH_CASES",
+    "UNTESTED",
+    "answer_markdown",
     "code_sha",
     "collect",
+    "figures",
+    "follow_up_figures",
+    "follow_up_markdown",
     "results_page",
     "score_all",
     "score_baseline",
@@ -340,6 +343,14 @@ def figures(
     return made
 
 
+def follow_up_figures(name: str, grid: GridScores, img_dir: Path) -> list[Path]:
+    """A follow-up grid's training curves over seeds for one scenario (``results_<name>_<scenario>_curves.png``)."""
+    if not grid.runs:
+        return []
+    path = img_dir / f"results_{name}_{grid.scenario}_curves.png"
+    return [plot_variant_curves(grid.runs, path, title=f"{name}: {grid.scenario}")]
+
+
 def setup_markdown(
     cfg: SweepConfig, grids: Sequence[GridScores], follow_ups: Sequence[str] = ()
 ) -> list[str]:
@@ -418,6 +429,8 @@ def follow_up_markdown(
     cfg: SweepConfig,
     grids: Sequence[GridScores],
     main: Sequence[GridScores],
+    figs: Sequence[Path] = (),
+    page_dir: Path | None = None,
 ) -> list[str]:
     """A follow-up grid's section: its setup, its tables, and each of its rows against the ablation grid's
     row of the same variant and the paper's rate, the gaps judged against the test set's case noise."""
@@ -469,6 +482,9 @@ def follow_up_markdown(
                 text += f"; the paper: {100 * stated.success_rate:.0f}%"
             lines.append(f"- {method_label(method)}: {text}.")
         lines.append("")
+        for fig in (f for f in figs if f.stem.endswith(f"_{grid.scenario}_curves")):
+            rel = fig.relative_to(page_dir) if page_dir and fig.is_relative_to(page_dir) else fig
+            lines += [f"![{fig.stem}]({rel})", ""]
     return lines
 
 
@@ -546,9 +562,10 @@ def results_page(
     cfg: SweepConfig,
     page_dir: Path,
     follow_ups: Sequence[tuple[str, SweepConfig, Sequence[GridScores]]] = (),
+    follow_up_figs: dict[str, list[Path]] | None = None,
 ) -> str:
     """``docs/results.md``: per scenario the table over seeds, the paper's orderings, the figures; then each
-    follow-up grid (``follow_up_markdown``)."""
+    follow-up grid (``follow_up_markdown``, its figures in ``follow_up_figs[name]``)."""
     jobs = plan(cfg)
     finished = [j for j in jobs if job_state(cfg.runs_dir / j.name) == "done"]
     done = len(finished)
@@ -619,7 +636,8 @@ def results_page(
                 ]
             lines += [f"![{fig.stem}]({rel})", ""]
     for name, follow_cfg, follow_grids in follow_ups:
-        lines += follow_up_markdown(name, follow_cfg, follow_grids, grids)
+        figs = (follow_up_figs or {}).get(name, [])
+        lines += follow_up_markdown(name, follow_cfg, follow_grids, grids, figs, page_dir)
     if follow_ups:
         lines += answer_markdown(grids, follow_ups)
     return "\n".join(lines)

@@ -357,6 +357,7 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
         in answer
     )
     assert ablation.UNTESTED in answer
+    assert "- SAC_LSTM on" not in answer  # the tiny grid has no run of it
 
 
 def test_a_follow_up_rate_is_judged_against_the_grids_and_the_papers():
@@ -521,3 +522,20 @@ def test_scoring_imports_nothing_the_score_cache_key_leaves_out():
     from saccl.experiments.ablation import NOT_SCORING
 
     assert {"training", "review"} <= set(NOT_SCORING)
+
+
+def test_the_answer_says_which_published_rates_no_follow_up_trains():
+    from saccl.experiments.ablation import GridScores, answer_markdown
+    from saccl.experiments.sweep import SweepConfig
+
+    row = {"all": {"success_rate": 0.1, "n_episodes": 100}}
+    main = [GridScores("fixed", "fixed", scores={"sac_cl": [row], "saccl": [row]})]
+    follow = SweepConfig(scenarios=("fixed",), seeds={"saccl": 1})
+    lines = answer_markdown(main, [("paper", follow, [GridScores("fixed", "fixed")])])
+    assert (
+        "- SAC_CL on `fixed` (the paper: 72%; the ablation grid: 10%): no follow-up grid trains it." in lines
+    )
+    assert (
+        "- SACCL on `fixed` (the paper: 98%; the ablation grid: 10%): no follow-up grid has a finished run of it yet."
+        in lines
+    )

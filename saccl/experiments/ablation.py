@@ -548,7 +548,13 @@ def answer_markdown(
             lines.append(
                 f"- {method_label(variant)} on `{grid.scenario}` (the paper: {100 * stated.success_rate:.0f}%; the "
                 f"ablation grid: {100 * mb:.0f}%): "
-                + ("; ".join(parts) if parts else "no follow-up grid has a finished run of it yet")
+                + (
+                    "; ".join(parts)
+                    if parts
+                    else "no follow-up grid has a finished run of it yet"
+                    if any(variant in c.seeds and grid.scenario in c.scenarios for _n, c, _g in follow_ups)
+                    else "no follow-up grid trains it"
+                )
                 + "."
             )
     return [*lines, "", UNTESTED, ""]

@@ -346,6 +346,7 @@ def test_results_trains_a_tiny_grid_resumably_and_writes_the_page(tmp_path, monk
     section = page[page.index("## Follow-up grid `tiny`: a grid of its own") :]
     assert "The follow-up grids below each change part of it: `tiny`, a grid of its own." in page
     assert "**1 of 1 jobs have finished**" in section and f"recipe `{recipe}`" in section
+    assert "### `tiny`: fixed (paper: Table 5)" in section
     assert re.search(r"\| SACCL at 1 ep \| all \| 1 \| 1 ep, \d+ env steps \|", section)
     assert "| SAC |" not in section
     assert "- SACCL at 1 ep: " in section and "for the ablation grid's SACCL (1 run, commit `" in section

@@ -34,10 +34,19 @@ __all__ = [
     "read_policy",
     "read_pt",
     "refuse_removed",
+    "snapshot_path",
     "verify_checkpoint",
 ]
 
 POLICY_FORMAT = "saccl-policy-v1"
+
+
+def snapshot_path(run_dir: Path, episode: int) -> Path:
+    """A run's snapshot of the actor at the end of ``episode``, written when a validation is due
+    (``saccl.training.loop``): ``RUN_DIR/snapshots/policy_ep<N>.pt``, N zero-padded to 6 digits."""
+    return Path(run_dir) / "snapshots" / f"policy_ep{episode:06d}.pt"
+
+
 LAYOUT_FORMAT = "saccl-checkpoint-v2"
 """A checkpoint folder's layout: checksummed manifest, pickle-free ``replay.pt``."""
 MANIFEST = "manifest.json"

@@ -278,6 +278,7 @@ def grid_markdown(
     *,
     trained: Mapping[str, str] | None = None,
     paper_rows: bool = True,
+    heading: str | None = None,
 ) -> str:
     """The paper-style table for ``protocol`` over seeds: one row per (method, group) with the mean and the
     min-max spread over the method's runs, the paper's numbers beside them (``paper_rows``: a row for each
@@ -288,10 +289,11 @@ def grid_markdown(
         scores: method -> one mapping per seed (or one for a baseline): group -> ``GroupMetrics.row()``.
             Paper variants missing here are listed as "not run".
         trained: method -> what it was trained with, as text (episodes, wall clock).
+        heading: the table's title (default ``protocol``).
     """
     table, paper = PAPER_RESULTS.get(protocol, ("", {}))
     trained = trained or {}
-    lines = [f"### {protocol}" + (f" (paper: {table})" if table else ""), ""]
+    lines = [f"### {heading or protocol}" + (f" (paper: {table})" if table else ""), ""]
     lines += [
         "| method | group | runs | trained | success (paper) | success (ours) | mean error m (paper) "
         "| mean error m (ours) | median error m | steps | path m | estimate error m | 95% region covers |",

@@ -21,6 +21,7 @@ from typing import Any
 
 from saccl import paths
 from saccl.config import load_file, to_plain, write_json
+from saccl.evaluation.policy_file import snapshot_path
 from saccl.evaluation.protocol import ALL, EvalConfig, evaluate, load_policy, set_single_thread
 from saccl.evaluation.reports import (
     PAPER_RESULTS,
@@ -89,11 +90,6 @@ def _scored(
     # Not part of the key: another CPU may move a case's path by the last bits, not what a score means.
     write_json({"key": key, "groups": groups, "machine": machine_description()}, cache)
     return json.loads(cache.read_text())["groups"]  # as a cached read gives it (NaN is null there)
-
-
-def snapshot_path(run_dir: Path, episode: int) -> Path:
-    """The run's validated snapshot of ``episode`` (``saccl.training.loop``'s name for it)."""
-    return run_dir / "snapshots" / f"policy_ep{episode:06d}.pt"
 
 
 def _run_cache(run_dir: Path, testset: str, episode: int | None) -> tuple[Path, Path, dict[str, str]]:
@@ -199,6 +195,21 @@ def score_all(tasks: Sequence[tuple[Any, ...]], workers: int, log: Callable[[str
         list(pool.map(_score_task, stale))
 
 
+def _ended(run_dir: Path) -> int:
+    """The episode a finished run ended at (its ``summary.json``)."""
+    return int(json.loads((run_dir / "summary.json").read_text())["episodes"])
+
+
+def _snapshot_rows(cfg: SweepConfig, run_dir: Path) -> list[tuple[int, str | None]]:
+    """For each of ``cfg.snapshot_episodes``, what a finished run's row scores: ``"final"`` (it ended by
+    then), ``"snapshot"`` (its snapshot of that episode), or None (no snapshot: its validation was skipped)."""
+    ended = _ended(run_dir)
+    return [
+        (e, "final" if ended <= e else "snapshot" if snapshot_path(run_dir, e).is_file() else None)
+        for e in cfg.snapshot_episodes
+    ]
+
+
 @dataclass
 class GridScores:
     """One scenario's scores: method -> one entry per run (seed): group -> metrics row."""
@@ -230,12 +241,9 @@ def collect(
         run_dir = cfg.runs_dir / job.name
         if job_state(run_dir) == "done":
             testset = (testsets or {}).get(job.scenario, job.scenario)
-            ended = int(json.loads((run_dir / "summary.json").read_text())["episodes"])
             tasks.append(("run", run_dir, testset, None))
             tasks += [
-                ("run", run_dir, testset, e)
-                for e in cfg.snapshot_episodes
-                if e < ended and snapshot_path(run_dir, e).is_file()
+                ("run", run_dir, testset, e) for e, src in _snapshot_rows(cfg, run_dir) if src == "snapshot"
             ]
     for scenario in cfg.scenarios:
         testset = (testsets or {}).get(scenario, scenario)
@@ -252,15 +260,14 @@ def collect(
             log(f"[results] scoring {job.name} on {testset}")
             grid.scores.setdefault(job.variant, []).append(score_run(run_dir, testset))
             grid.runs.setdefault(job.variant, []).append(run_dir)
-            ended = int(json.loads((run_dir / "summary.json").read_text())["episodes"])
-            for episode in cfg.snapshot_episodes:
+            for episode, source in _snapshot_rows(cfg, run_dir):
                 key = f"{job.variant}@{episode}"
                 if (
-                    ended <= episode
+                    source == "final"
                 ):  # stopped early (a perfect validation): its policy is the one at that episode
                     grid.scores.setdefault(key, []).append(grid.scores[job.variant][-1])
-                    grid.steps.setdefault(key, []).append(env_steps_at(run_dir, ended))
-                elif snapshot_path(run_dir, episode).is_file():
+                    grid.steps.setdefault(key, []).append(env_steps_at(run_dir, _ended(run_dir)))
+                elif source == "snapshot":
                     grid.scores.setdefault(key, []).append(score_run(run_dir, testset, episode))
                     grid.steps.setdefault(key, []).append(env_steps_at(run_dir, episode))
                 else:  # the 'runs' column of its row says how many runs it has
@@ -457,8 +464,15 @@ def follow_up_markdown(
     for grid in grids:
         if not grid.scores:
             continue
-        table = grid_markdown(grid.scenario, grid.scores, trained=grid.trained, paper_rows=False)
-        lines += [table.replace(f"### {grid.scenario}", f"### `{name}`: {grid.scenario}", 1)]
+        lines.append(
+            grid_markdown(
+                grid.scenario,
+                grid.scores,
+                trained=grid.trained,
+                paper_rows=False,
+                heading=f"`{name}`: {grid.scenario}",
+            )
+        )
         ref = by_scenario.get(grid.scenario)
         _, paper = PAPER_RESULTS.get(grid.scenario, ("", {}))
         for method, runs in grid.scores.items():
@@ -494,7 +508,8 @@ PAPER_CASES = 100
 #: What the follow-up grids do not test, as the page says it after their verdicts.
 UNTESTED = (
     "Not trained by a grid: the robot's motion. The paper moves a point (`P_t = P_(t-1) + a_t v_max dt`, its "
-    "Eq. 15); a probe that replaced the diff-drive step with exactly that (stopping 0.3 m short of "
+    "Eq. 15); a probe outside this repository (as issue #39 reports it) that replaced the diff-drive step "
+    "with exactly that (stopping 0.3 m short of "
     "obstacles, all else unchanged) trained `saccl` for 3000 episodes on `fixed` with 2 seeds and scored "
     "60% and 74% on the shipped set, against 55-63% for the robot: a few points, not the gap (docs/notes.md, "
     "'The motion probe (issue #39)'). Left unexplained, because the paper's text does not give them: its "
@@ -585,12 +600,11 @@ def results_page(
             "wall clock of its variant's finished runs; a variant with none at the mean of the runs that "
             "ran to their budget or the cap, or at the cap)."
         )
-    commits = sorted({str(s.get("code_commit")) for s in summaries})
     machines = scoring_machines(cfg.runs_dir, [j.name for j in finished])
     trained_at = (
-        f" Trained at commit {', '.join(f'`{c[:7]}`' for c in commits)} (each run's `summary.json`: one "
-        "training code for the whole grid is how its budgets stay equal)."
-        if commits
+        f" Trained at commit {_commits([cfg.runs_dir / j.name for j in finished])} (each run's `summary.json`: "
+        "one training code for the whole grid is how its budgets stay equal)."
+        if finished
         else ""
     )
     lines = [

@@ -37,7 +37,7 @@ from saccl.agents.replay import (
 )
 from saccl.agents.sac import RECURRENT_KEYS, find_lstm, make_actor
 from saccl.config import ConfigError, to_dict, write_json
-from saccl.evaluation.policy_file import read_policy
+from saccl.evaluation.policy_file import read_policy, snapshot_path
 from saccl.provenance import machine_description, source_commit
 from saccl.task.catalog import load_scenario
 from saccl.task.scenario import Scenario
@@ -368,9 +368,9 @@ class _Loop:
         test-set evaluation can pick the policy of any validated moment of the run
         (``bench/time_to_success.py``); the snapshot to validate."""
         c = self.s.counters
-        snapshots = self.run_dir / "snapshots"
-        snapshots.mkdir(exist_ok=True)
-        write_policy_file(self.policy_state(), snapshots / f"policy_ep{c.episodes:06d}.pt")  # (+ .sha256)
+        path = snapshot_path(self.run_dir, c.episodes)
+        path.parent.mkdir(exist_ok=True)
+        write_policy_file(self.policy_state(), path)  # (+ .sha256)
         return {"episode": c.episodes, "env_steps": c.env_steps, "actor": _copy(self.p.actor.state_dict())}
 
     def validate(self, snap: dict[str, Any], *, foreground: bool = False) -> bool:

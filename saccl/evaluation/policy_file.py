@@ -39,14 +39,6 @@ __all__ = [
 ]
 
 POLICY_FORMAT = "saccl-policy-v1"
-
-
-def snapshot_path(run_dir: Path, episode: int) -> Path:
-    """A run's snapshot of the actor at the end of ``episode``, written when a validation is due
-    (``saccl.training.loop``): ``RUN_DIR/snapshots/policy_ep<N>.pt``, N zero-padded to 6 digits."""
-    return Path(run_dir) / "snapshots" / f"policy_ep{episode:06d}.pt"
-
-
 LAYOUT_FORMAT = "saccl-checkpoint-v2"
 """A checkpoint folder's layout: checksummed manifest, pickle-free ``replay.pt``."""
 MANIFEST = "manifest.json"
@@ -74,6 +66,12 @@ _LOAD_ERRORS = (
 
 class CheckpointError(RuntimeError, UserError):
     """A checkpoint or policy file is missing, unreadable, corrupt, or from another kind of run."""
+
+
+def snapshot_path(run_dir: Path, episode: int) -> Path:
+    """A run's snapshot of the actor at the end of ``episode``, written when a validation is due
+    (``saccl.training.loop``): ``RUN_DIR/snapshots/policy_ep<N>.pt``, N zero-padded to 6 digits."""
+    return Path(run_dir) / "snapshots" / f"policy_ep{episode:06d}.pt"
 
 
 def sha256(path: Path) -> str:

@@ -32,6 +32,28 @@ def test_default_engine_command_and_order_are_unchanged():
     ]
 
 
+def test_the_subprocess_engine_gives_each_job_num_cpus_threads(tmp_path, monkeypatch):
+    import saccl.experiments.sweep as sweep
+
+    started = []
+
+    class FakeTraining:
+        returncode = 0
+
+        def __init__(self, argv, env, **_kw):
+            started.append((argv, env))
+
+        def poll(self):
+            return 0
+
+    monkeypatch.setattr(sweep.subprocess, "Popen", FakeTraining)
+    monkeypatch.setattr(sweep.time, "sleep", lambda _s: None)
+    cfg = SweepConfig(scenarios=("fixed",), seeds={"saccl": 1}, runs_dir=tmp_path, parallel=1, num_cpus=2)
+    sweep.run_sweep(cfg, log=lambda _m: None)
+    ((argv, env),) = started
+    assert argv[argv.index("--threads") + 1] == "2" and env["OMP_NUM_THREADS"] == "2"
+
+
 def test_grid_runs_seed_by_seed_after_the_default_methods_seed_0():
     """Seed 0 of every variant in every scenario comes before any seed 1, so a stopped sweep has a first
     run on each side of as many of the paper's orderings as it could."""

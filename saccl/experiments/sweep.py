@@ -1,6 +1,6 @@
 """The ablation grid: every (scenario, variant, seed) trained with one budget, resumably, N at a time.
 
-Each job is one ``train/sac.py`` process with one torch thread, in ``<runs_dir>/<scenario>__<variant>__<seed>``
+Each job is one ``train/sac.py`` process with ``num_cpus`` torch threads (default 1), in ``<runs_dir>/<scenario>__<variant>__<seed>``
 (the name ``find_runs`` and ``bench/time_to_success.py`` expect). A job whose run finished (``summary.json``
 with a budget, target or wall-clock stop) is skipped; one with a checkpoint resumes from it (``--resume``);
 anything else starts over. So a sweep stopped at any moment (a session's end, SIGTERM, a crash) continues
@@ -74,7 +74,8 @@ def run_sweep(
             proc.send_signal(signum)
 
     old = {s: signal.signal(s, stop) for s in (signal.SIGTERM, signal.SIGINT)}
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MUJOCO_GL": "egl"}
+    threads = str(cfg.num_cpus)
+    env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads, "MUJOCO_GL": "egl"}
     try:
         while pending or running:
             while pending and not stopping and len(running) < cfg.parallel:
@@ -86,7 +87,7 @@ def run_sweep(
                 logf = open(cfg.runs_dir / f"{job.name}.log", "ab")  # noqa: SIM115 (closed on exit)
                 log(f"[sweep] {'resume' if state == 'partial' else 'start'} {job.name}")
                 proc = subprocess.Popen(
-                    command(cfg, job, state),
+                    command(cfg, job, state, threads=cfg.num_cpus),
                     stdout=logf,
                     stderr=subprocess.STDOUT,
                     env=env,
@@ -128,7 +129,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--parallel", type=int, default=SweepConfig.parallel)
     p.add_argument("--engine", choices=("subprocess", "ray"), default=SweepConfig.engine)
     p.add_argument("--address", default=None, help="Ray engine: a cluster (auto, HOST:PORT); default local")
-    p.add_argument("--num-cpus", type=int, default=SweepConfig.num_cpus, help="Ray engine: CPUs per job")
+    p.add_argument("--num-cpus", type=int, default=SweepConfig.num_cpus, help="CPUs (torch threads) per job")
     p.add_argument("--max-retries", type=int, default=SweepConfig.max_retries)
     args = p.parse_args(argv)
 

@@ -100,9 +100,9 @@ class SweepConfig:
     engine: str = "subprocess"
     """``subprocess`` (``parallel`` local processes) or ``ray`` (one Ray task per job)."""
     num_cpus: int = 1
-    """CPUs per job: its trainer's ``--threads`` (and, on Ray, the task's CPUs). One run of 2 threads alone
-    finishes in about 60% of the time of two runs of 1 thread side by side (a 256x256 update: 6.8 against
-    10.9 ms idle, about 18 ms side by side), so a long run fits into one sitting."""
+    """CPUs per job: its trainer's ``--threads`` (and, on Ray, the task's CPUs). On 2 cores, one run of 2
+    threads needs about 60% of the wall clock of each of two runs of 1 thread side by side (docs/evaluation.md),
+    so a long run fits into one sitting; the two side by side do more in total."""
     max_retries: int = 3
     """Ray engine: retries of a job whose task died or whose trainer failed (each resumes)."""
     overrides: Mapping[str, Any] = field(default_factory=dict)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import signal
 import sys
@@ -101,8 +102,8 @@ class SweepConfig:
     """``subprocess`` (``parallel`` local processes) or ``ray`` (one Ray task per job)."""
     num_cpus: int = 1
     """CPUs per job: its trainer's ``--threads`` (and, on Ray, the task's CPUs). On 2 cores, one run of 2
-    threads needs about 60% of the wall clock of each of two runs of 1 thread side by side (docs/evaluation.md),
-    so a long run fits into one sitting; the two side by side do more in total."""
+    threads takes about half the wall clock of each of two runs of 1 thread side by side, so a long run fits
+    into one sitting (docs/evaluation.md)."""
     max_retries: int = 3
     """Ray engine: retries of a job whose task died or whose trainer failed (each resumes)."""
     overrides: Mapping[str, Any] = field(default_factory=dict)
@@ -297,7 +298,13 @@ def check_budgets(cfg: SweepConfig) -> None:
                 )
 
 
-def command(cfg: SweepConfig, job: Job, state: str, threads: int = 1) -> list[str]:
+def job_env(cfg: SweepConfig) -> dict[str, str]:
+    """The environment of every job's trainer: ``cfg.num_cpus`` threads, EGL for headless rendering."""
+    threads = str(cfg.num_cpus)
+    return {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads, "MUJOCO_GL": "egl"}
+
+
+def command(cfg: SweepConfig, job: Job, state: str) -> list[str]:
     run_dir = cfg.runs_dir / job.name
     if state == "partial":
         return [sys.executable, str(TRAIN_SCRIPT), "--resume", str(run_dir)]
@@ -309,7 +316,7 @@ def command(cfg: SweepConfig, job: Job, state: str, threads: int = 1) -> list[st
         "--seed", str(job.seed),
         "--episodes", str(cfg.episodes),
         "--wall-clock-s", str(cfg.max_wall_clock_s),
-        "--threads", str(threads),
+        "--threads", str(cfg.num_cpus),
         "--out", str(cfg.runs_dir),
         "--run-name", job.name,
         *(["--config", str(cfg.recipe)] if cfg.recipe is not None else []),

@@ -15,7 +15,6 @@ Ray is imported here only (an optional extra: ``pip install -e .[ray]``).
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 from collections.abc import Callable
@@ -29,6 +28,7 @@ from saccl.experiments.jobs import (
     SweepConfig,
     clear_new_run,
     command,
+    job_env,
     job_state,
     on_parent_death,
     plan,
@@ -58,17 +58,12 @@ def train_job(cfg: SweepConfig, job: Job) -> tuple[str, int, str]:
         return job.name, 0, state
     if state == "new" and not clear_new_run(run_dir, log=lambda _m: None):
         raise TrainingRefused(f"{job.name}: run directory is in use by another training process")
-    env = {
-        **os.environ,
-        "OMP_NUM_THREADS": str(cfg.num_cpus),
-        "MKL_NUM_THREADS": str(cfg.num_cpus),
-        "MUJOCO_GL": "egl",
-    }
+    env = job_env(cfg)
     with open(cfg.runs_dir / f"{job.name}.log", "ab") as logf:
         logf.write(f"[sweep:ray] {'resume' if state == 'partial' else 'start'} {job.name}\n".encode())
         logf.flush()
         proc = subprocess.Popen(
-            command(cfg, job, state, threads=cfg.num_cpus),
+            command(cfg, job, state),
             stdout=logf,
             stderr=subprocess.STDOUT,
             env=env,

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -39,6 +38,7 @@ from saccl.experiments.jobs import (
     clear_new_run,
     command,
     follow_up,
+    job_env,
     job_state,
     on_parent_death,
     plan,
@@ -74,8 +74,7 @@ def run_sweep(
             proc.send_signal(signum)
 
     old = {s: signal.signal(s, stop) for s in (signal.SIGTERM, signal.SIGINT)}
-    threads = str(cfg.num_cpus)
-    env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads, "MUJOCO_GL": "egl"}
+    env = job_env(cfg)
     try:
         while pending or running:
             while pending and not stopping and len(running) < cfg.parallel:
@@ -87,7 +86,7 @@ def run_sweep(
                 logf = open(cfg.runs_dir / f"{job.name}.log", "ab")  # noqa: SIM115 (closed on exit)
                 log(f"[sweep] {'resume' if state == 'partial' else 'start'} {job.name}")
                 proc = subprocess.Popen(
-                    command(cfg, job, state, threads=cfg.num_cpus),
+                    command(cfg, job, state),
                     stdout=logf,
                     stderr=subprocess.STDOUT,
                     env=env,

@@ -30,6 +30,8 @@ def test_default_engine_command_and_order_are_unchanged():
         "--resume",
         str(cfg.runs_dir / "fixed__saccl__0"),
     ]
+    resume = command(SweepConfig(num_cpus=2), Job("fixed", "saccl", 0), "partial")
+    assert resume[resume.index("--threads") + 1] == "2"  # a resumed run gets the engine's threads too
 
 
 def test_the_subprocess_engine_gives_each_job_num_cpus_threads(tmp_path, monkeypatch):

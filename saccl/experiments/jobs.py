@@ -307,7 +307,7 @@ def job_env(cfg: SweepConfig) -> dict[str, str]:
 def command(cfg: SweepConfig, job: Job, state: str) -> list[str]:
     run_dir = cfg.runs_dir / job.name
     if state == "partial":
-        return [sys.executable, str(TRAIN_SCRIPT), "--resume", str(run_dir)]
+        return [sys.executable, str(TRAIN_SCRIPT), "--threads", str(cfg.num_cpus), "--resume", str(run_dir)]
     return [
         sys.executable,
         str(TRAIN_SCRIPT),

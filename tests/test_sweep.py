@@ -245,7 +245,9 @@ def test_a_follow_up_grid_trains_from_its_recipe_and_refuses_runs_without_it(tmp
         dataclasses.replace(paper, snapshot_episodes=(8000,))
     assert paper.overrides["eval.min_train_success"] == 0.0  # a validated snapshot at 3000, however it does
     chosen = []
-    monkeypatch.setattr(sweep, "run_sweep", lambda c, **_k: chosen.append(c) or {})
+    monkeypatch.setattr(
+        sweep, "run_sweep", lambda c, **_k: chosen.append(c) or {j.name: "done" for j in plan(c)}
+    )
     assert sweep.main(["--grid", "lstm", "--runs-dir", str(tmp_path / "l")]) == 0
     assert chosen[0].seeds == {"sac_lstm": 2} and chosen[0].scenarios == ("fixed", "free")
     assert chosen[0].runs_dir == tmp_path / "l" and chosen[0].recipe is None
@@ -452,3 +454,37 @@ def test_the_results_command_holds_the_follow_ups_only_for_the_committed_grid(tm
         == 0
     )
     assert pages[1]["follow_ups"] == []
+
+
+def test_max_jobs_trains_only_the_next_jobs_not_done(tmp_path, monkeypatch):
+    """``--max-jobs 1`` starts the first job not done in run order and nothing after it, and exits 0 once
+    that one is done (the rest of the grid waits for the next call)."""
+    import saccl.experiments.sweep as sweep
+
+    started = []
+
+    class FakeTraining:
+        returncode = 0
+
+        def __init__(self, argv, env, **_kw):
+            out = Path(argv[argv.index("--out") + 1]) / argv[argv.index("--run-name") + 1]
+            started.append(out.name)
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "policy.pt").write_bytes(b"")
+            (out / "summary.json").write_text(json.dumps({"stop_reason": "budget", "episodes": 3000}))
+
+        def poll(self):
+            return 0
+
+    monkeypatch.setattr(sweep.subprocess, "Popen", FakeTraining)
+    monkeypatch.setattr(sweep.time, "sleep", lambda _s: None)
+    argv = ["--scenarios", "fixed", "--runs-dir", str(tmp_path), "--parallel", "2", "--max-jobs", "1"]
+    assert sweep.main(argv) == 0
+    assert started == ["fixed__saccl_belief__0"]
+    assert sweep.main(argv) == 0
+    assert started == ["fixed__saccl_belief__0", "fixed__saccl__0"]
+    assert job_state(tmp_path / "fixed__saccl__0") == "done"
+    assert job_state(tmp_path / "fixed__sac_lstm__0") == "new"
+    with pytest.raises(SystemExit) as err:
+        sweep.main([*argv[:-1], "0"])
+    assert err.value.code == 2

@@ -33,6 +33,7 @@ __all__ = [
     "follow_up",
     "job_state",
     "on_parent_death",
+    "pending_jobs",
     "plan",
 ]
 
@@ -211,6 +212,13 @@ def plan(cfg: SweepConfig) -> list[Job]:
         for scenario in cfg.scenarios:
             jobs += [Job(scenario, v, seed) for v, n in cfg.seeds.items() if seed < n]
     return sorted(jobs, key=lambda j: not (j.variant == FIRST and j.seed == 0))  # stable: keeps the rest
+
+
+def pending_jobs(cfg: SweepConfig, max_jobs: int | None = None) -> list[Job]:
+    """The jobs of ``plan(cfg)`` that are not done, in run order; the first ``max_jobs`` of them if given (a
+    sitting or a cluster allocation that fits only so many runs: the rest wait for the next call)."""
+    pending = [j for j in plan(cfg) if job_state(cfg.runs_dir / j.name) != "done"]
+    return pending if max_jobs is None else pending[:max_jobs]
 
 
 def job_state(run_dir: Path) -> str:

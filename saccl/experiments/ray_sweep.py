@@ -31,6 +31,7 @@ from saccl.experiments.jobs import (
     job_env,
     job_state,
     on_parent_death,
+    pending_jobs,
     plan,
 )
 
@@ -85,10 +86,15 @@ def train_job(cfg: SweepConfig, job: Job) -> tuple[str, int, str]:
 
 
 def run_sweep_ray(
-    cfg: SweepConfig, *, address: str | None = None, log: Callable[[str], None] = print
+    cfg: SweepConfig,
+    *,
+    address: str | None = None,
+    log: Callable[[str], None] = print,
+    max_jobs: int | None = None,
 ) -> dict[str, str]:
     """``run_sweep`` with every job a Ray task: on the cluster at ``address``, or on a local Ray of
-    ``cfg.parallel * cfg.num_cpus`` CPUs. Returns job name -> final state.
+    ``cfg.parallel * cfg.num_cpus`` CPUs; only the first ``max_jobs`` jobs not done if given. Returns job
+    name -> final state.
 
     SIGTERM / SIGINT cancel the tasks: each trainer gets SIGTERM, checkpoints and exits; the same call
     later resumes them.
@@ -99,8 +105,9 @@ def run_sweep_ray(
     cfg = replace(cfg, runs_dir=Path(cfg.runs_dir).resolve())  # the workers' cwd is the checkout
     cfg.runs_dir.mkdir(parents=True, exist_ok=True)
     started = init_ray(address, num_cpus=cfg.parallel * cfg.num_cpus)
-    pending = [j for j in plan(cfg) if job_state(cfg.runs_dir / j.name) != "done"]
-    log(f"[sweep:ray] {len(plan(cfg)) - len(pending)} of {len(plan(cfg))} jobs done; {len(pending)} to run")
+    done = sum(job_state(cfg.runs_dir / j.name) == "done" for j in plan(cfg))
+    pending = pending_jobs(cfg, max_jobs)
+    log(f"[sweep:ray] {done} of {len(plan(cfg))} jobs done; {len(pending)} to run")
     task = ray.remote(train_job).options(
         num_cpus=cfg.num_cpus,
         max_retries=cfg.max_retries,

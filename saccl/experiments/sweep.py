@@ -4,7 +4,8 @@ Each job is one ``train/sac.py`` process with ``num_cpus`` torch threads (defaul
 (the name ``find_runs`` and ``bench/time_to_success.py`` expect). A job whose run finished (``summary.json``
 with a budget, target or wall-clock stop) is skipped; one with a checkpoint resumes from it (``--resume``);
 anything else starts over. So a sweep stopped at any moment (a session's end, SIGTERM, a crash) continues
-where it was when the same command runs again.
+where it was when the same command runs again. ``--max-jobs N`` trains only the next N jobs not done and
+stops: a sitting or a cluster allocation too short for the grid takes it N runs at a time.
 
 ``engine="ray"`` (``--engine ray [--address ADDR]``) runs every job as a Ray task instead
 (``saccl.experiments.ray_sweep``): the same command, ``num_cpus`` CPUs each, retried from its checkpoint
@@ -41,6 +42,7 @@ from saccl.experiments.jobs import (
     job_env,
     job_state,
     on_parent_death,
+    pending_jobs,
     plan,
 )
 from saccl.experiments.ray_sweep import run_sweep_ray
@@ -49,9 +51,14 @@ __all__ = ["FOLLOW_UPS", "Job", "SweepConfig", "check_budgets", "follow_up", "jo
 
 
 def run_sweep(
-    cfg: SweepConfig, *, log: Callable[[str], None] = print, address: str | None = None
+    cfg: SweepConfig,
+    *,
+    log: Callable[[str], None] = print,
+    address: str | None = None,
+    max_jobs: int | None = None,
 ) -> dict[str, str]:
-    """Train every job that is not done, ``cfg.parallel`` at a time. Returns job name -> final state.
+    """Train every job that is not done, ``cfg.parallel`` at a time (only the first ``max_jobs`` of them if
+    given, in run order). Returns job name -> final state.
 
     SIGTERM / SIGINT are passed on to the running trainings, which checkpoint and exit; the sweep then
     returns, and the same call later resumes them. ``cfg.engine == "ray"``: every job a Ray task
@@ -60,10 +67,11 @@ def run_sweep(
     cfg = dataclasses.replace(cfg, runs_dir=cfg.runs_dir.resolve())  # the trainers run in ROOT
     check_budgets(cfg)
     if cfg.engine == "ray":
-        return run_sweep_ray(cfg, address=address, log=log)
+        return run_sweep_ray(cfg, address=address, log=log, max_jobs=max_jobs)
     cfg.runs_dir.mkdir(parents=True, exist_ok=True)
-    pending = [j for j in plan(cfg) if job_state(cfg.runs_dir / j.name) != "done"]
-    log(f"[sweep] {len(plan(cfg)) - len(pending)} of {len(plan(cfg))} jobs done; {len(pending)} to run")
+    done = sum(job_state(cfg.runs_dir / j.name) == "done" for j in plan(cfg))
+    pending = pending_jobs(cfg, max_jobs)
+    log(f"[sweep] {done} of {len(plan(cfg))} jobs done; {len(pending)} to run")
     running: dict[str, tuple[subprocess.Popen[bytes], object]] = {}
     stopping = False
 
@@ -114,7 +122,7 @@ def run_sweep(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from saccl.safeio import CliParser, run_cli
+    from saccl.safeio import CliParser, int_in, run_cli
 
     p = CliParser(description=__doc__.split("\n\n")[0])
     p.add_argument(
@@ -130,6 +138,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--address", default=None, help="Ray engine: a cluster (auto, HOST:PORT); default local")
     p.add_argument("--num-cpus", type=int, default=SweepConfig.num_cpus, help="CPUs (torch threads) per job")
     p.add_argument("--max-retries", type=int, default=SweepConfig.max_retries)
+    p.add_argument(
+        "--max-jobs",
+        type=int_in(1),
+        default=None,
+        help="train at most this many of the jobs not done, in run order, then stop (default: all); the "
+        "same command later goes on with the next",
+    )
     args = p.parse_args(argv)
 
     def sweep() -> int:
@@ -144,9 +159,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             num_cpus=args.num_cpus,
             max_retries=args.max_retries,
         )
-        states = run_sweep(cfg, address=args.address)
+        asked = [j.name for j in pending_jobs(cfg, args.max_jobs)]
+        states = run_sweep(cfg, address=args.address, max_jobs=args.max_jobs)
         print(json.dumps(states, indent=1))
-        return 0 if all(v == "done" for v in states.values()) else 1  # 1: stopped, or a job failed
+        return 0 if all(states[name] == "done" for name in asked) else 1  # 1: stopped, or a job failed
 
     return run_cli(sweep)
 

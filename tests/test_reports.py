@@ -370,6 +370,19 @@ def test_a_follow_up_rate_is_judged_against_the_grids_and_the_papers():
     assert _verdict(0.64, 100, 0.60, 100, 0.98).startswith("does not move")
 
 
+def test_the_answer_says_when_a_follow_ups_seeds_disagree():
+    from saccl.experiments.ablation import _seeds_note
+
+    # the lstm grid's free runs: 42% and 23% against the grid's 18%; only the first is beyond the noise alone
+    assert _seeds_note([0.42, 0.23], 100, 0.18, 100) == (
+        "; but its seeds disagree (23-42%; alone, against the case noise of the grid's rate: 1 above, 1 within)"
+    )
+    assert _seeds_note([0.56, 0.46, 0.53], 100, 0.60, 100).endswith("2 within, 1 below)")
+    assert _seeds_note([0.85, 0.89], 100, 0.60, 100) == ""  # both beyond
+    assert _seeds_note([0.24, 0.18], 100, 0.155, 100) == ""  # neither
+    assert _seeds_note([0.42], 100, 0.18, 100) == ""  # one run: nothing to disagree
+
+
 def test_a_page_scored_on_several_machines_counts_each():
     from saccl.experiments.ablation import machines_line
 

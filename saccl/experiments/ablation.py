@@ -533,6 +533,24 @@ def _verdict(rate: float, n: int, grid: float, n_grid: int, paper: float) -> str
     return "does not move the grid's rate beyond the case noise"
 
 
+def _seeds_note(rates: Sequence[float], n: int, grid: float, n_grid: int) -> str:
+    """Where the seeds disagree, their range and how many alone sit above, within or below the case noise of
+    the grid's rate: a mean of 2-3 runs can pass a test over its cases that some of its seeds fail."""
+
+    def side(rate: float) -> str:
+        moved, _ = case_gap(grid, n_grid, rate, n)
+        return "within" if not moved else "above" if rate > grid else "below"
+
+    sides = [side(r) for r in rates]
+    if len(set(sides)) < 2:
+        return ""
+    counts = ", ".join(f"{sides.count(k)} {k}" for k in ("above", "within", "below") if k in sides)
+    return (
+        f"; but its seeds disagree ({100 * min(rates):.0f}-{100 * max(rates):.0f}%; alone, against the case "
+        f"noise of the grid's rate: {counts})"
+    )
+
+
 def answer_markdown(
     main: Sequence[GridScores], follow_ups: Sequence[tuple[str, SweepConfig, Sequence[GridScores]]]
 ) -> list[str]:
@@ -554,8 +572,9 @@ def answer_markdown(
                     for method, rows in g.scores.items():
                         if method.split("@")[0] != variant:
                             continue
-                        rate = sum(r[ALL]["success_rate"] for r in rows) / len(rows)
-                        verdict = _verdict(rate, rows[0][ALL]["n_episodes"], mb, nb, stated.success_rate)
+                        rates = [r[ALL]["success_rate"] for r in rows]
+                        rate, n = sum(rates) / len(rates), rows[0][ALL]["n_episodes"]
+                        verdict = _verdict(rate, n, mb, nb, stated.success_rate) + _seeds_note(rates, n, mb, nb)
                         parts.append(
                             f"`{name}` {method_label(method)}, {100 * rate:.0f}% ({len(rows)} run{'s' * (len(rows) > 1)}): "
                             f"{verdict}"

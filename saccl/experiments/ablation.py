@@ -518,30 +518,31 @@ UNTESTED = (
 )
 
 
+def _side(rate: float, n: int, grid: float, n_grid: int) -> str:
+    """``above``, ``within`` or ``below`` the case noise of the grid's rate (``case_gap``)."""
+    moved, _ = case_gap(grid, n_grid, rate, n)
+    return "within" if not moved else "above" if rate > grid else "below"
+
+
 def _verdict(rate: float, n: int, grid: float, n_grid: int, paper: float) -> str:
     """How a follow-up's rate stands against the ablation grid's and the paper's, each gap judged against the
     case noise (``case_gap``; the paper's rate over ``PAPER_CASES`` cases)."""
     off_paper, _ = case_gap(paper, PAPER_CASES, rate, n)
-    moved, _ = case_gap(grid, n_grid, rate, n)
+    side = _side(rate, n, grid, n_grid)
     if not off_paper:
         return "reaches the paper's rate (within the case noise)"
-    if moved and rate > grid:
+    if side == "above":
         share = 100 * (rate - grid) / (paper - grid) if paper > grid else 100.0
         return f"closes {share:.0f}% of the gap (beyond the case noise of the grid's rate) and stays below the paper's"
-    if moved:
+    if side == "below":
         return "falls further from the paper's rate (beyond the case noise of the grid's)"
     return "does not move the grid's rate beyond the case noise"
 
 
 def _seeds_note(rates: Sequence[float], n: int, grid: float, n_grid: int) -> str:
     """Where the seeds disagree, their range and how many alone sit above, within or below the case noise of
-    the grid's rate: a mean of 2-3 runs can pass a test over its cases that some of its seeds fail."""
-
-    def side(rate: float) -> str:
-        moved, _ = case_gap(grid, n_grid, rate, n)
-        return "within" if not moved else "above" if rate > grid else "below"
-
-    sides = [side(r) for r in rates]
+    the grid's rate (``_side``): a mean of 2-3 runs can pass a test over its cases that some of its seeds fail."""
+    sides = [_side(r, n, grid, n_grid) for r in rates]
     if len(set(sides)) < 2:
         return ""
     counts = ", ".join(f"{sides.count(k)} {k}" for k in ("above", "within", "below") if k in sides)

@@ -575,7 +575,8 @@ def answer_markdown(
                             continue
                         rates = [r[ALL]["success_rate"] for r in rows]
                         rate, n = sum(rates) / len(rates), rows[0][ALL]["n_episodes"]
-                        verdict = _verdict(rate, n, mb, nb, stated.success_rate) + _seeds_note(rates, n, mb, nb)
+                        verdict = _verdict(rate, n, mb, nb, stated.success_rate)
+                        verdict += _seeds_note(rates, n, mb, nb)
                         parts.append(
                             f"`{name}` {method_label(method)}, {100 * rate:.0f}% ({len(rows)} run{'s' * (len(rows) > 1)}): "
                             f"{verdict}"

@@ -7,6 +7,7 @@ import csv
 import dataclasses
 import json
 import os
+import shutil
 import signal
 import threading
 import time
@@ -454,6 +455,45 @@ def test_the_results_command_holds_the_follow_ups_only_for_the_committed_grid(tm
         == 0
     )
     assert pages[1]["follow_ups"] == []
+
+
+def test_a_grid_that_continues_another_trains_only_the_episodes_beyond_its_runs_end(tiny, tmp_path):
+    """A grid at a larger budget that ``continues`` another starts each job as a copy of that grid's
+    finished run, which is left as it was, and trains only the episodes past its end: the continued run's
+    first episodes are the source's, row for row, and its config carries the new budget and place. A
+    source without its checkpoint (a fresh clone keeps none) is not copied: that job starts at episode 0."""
+    from saccl.config import load_file
+    from saccl.experiments.jobs import continue_runs
+    from saccl.experiments.sweep import run_sweep
+    from saccl.training.config import saved_config
+
+    small = {"agent.hidden_sizes": [8], "sac.batch_size": 8, "sac.random_steps": 8, "sac.learning_starts": 8,
+             "eval.n_cases": 1, "eval.every_episodes": 1000, "log.progress": False, "log.tensorboard": False,
+             "replay.capacity": 5000}  # fmt: skip
+    short = SweepConfig(
+        scenarios=(str(tiny),), seeds={"sac": 1}, episodes=2, runs_dir=tmp_path / "short", parallel=1,
+        checkpoint_every=1, overrides=small,
+    )  # fmt: skip
+    assert run_sweep(short, log=lambda _m: None) == {"tiny__sac__0": "done"}
+    longer = dataclasses.replace(short, episodes=4, runs_dir=tmp_path / "long", continues=short.runs_dir)
+    said: list[str] = []
+    assert run_sweep(longer, log=said.append) == {"tiny__sac__0": "done"}
+    assert any("tiny__sac__0 continues" in m and "from episode 2" in m for m in said)
+
+    def rows(run: Path) -> list[dict[str, str]]:
+        with (run / "metrics" / "episodes.csv").open(newline="") as f:
+            return list(csv.DictReader(f))
+
+    src, dst = short.runs_dir / "tiny__sac__0", longer.runs_dir / "tiny__sac__0"
+    assert [r["episode"] for r in rows(dst)] == ["1", "2", "3", "4"] and rows(dst)[:2] == rows(src)
+    assert json.loads((src / "summary.json").read_text())["episodes"] == 2
+    assert json.loads((dst / "summary.json").read_text())["episodes"] == 4
+    saved = saved_config(load_file(dst / "config.yaml"))
+    assert saved.episodes == 4 and Path(saved.out_dir) == longer.runs_dir and saved.run_name == dst.name
+    for ckpt in list_checkpoints(src):
+        shutil.rmtree(ckpt)
+    assert continue_runs(dataclasses.replace(longer, runs_dir=tmp_path / "fresh"), log=said.append) == []
+    assert not (tmp_path / "fresh" / "tiny__sac__0").exists()
 
 
 def test_max_jobs_trains_only_the_next_jobs_not_done(tmp_path, monkeypatch):

@@ -30,6 +30,7 @@ __all__ = [
     "check_budgets",
     "clear_new_run",
     "command",
+    "continue_runs",
     "follow_up",
     "job_state",
     "on_parent_death",
@@ -51,7 +52,7 @@ FIRST = "saccl_belief"
 #: The follow-up grids beside the ablation grid (``SweepConfig()``), each in its own runs folder with its own
 #: budget, asking why the paper's numbers are not reached here (issue #39): SACCL at the paper's stated setup
 #: and budget, scored at the end and at the ablation grid's budget; the critic-trained ``sac_lstm`` at the
-#: grid's budget (the grid's own ``sac_lstm`` runs predate it).
+#: grid's budget (the grid's own ``sac_lstm`` runs predate it), then at the paper's, continuing those runs.
 FOLLOW_UPS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
     {
         "paper": {
@@ -67,6 +68,14 @@ FOLLOW_UPS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
             "snapshot_episodes": (3000,),
         },
         "lstm": {"scenarios": ("fixed", "free"), "seeds": {"sac_lstm": 2}, "runs_dir": Path("results/lstm")},
+        "lstm_8000": {
+            "scenarios": ("fixed", "free"),
+            "seeds": {"sac_lstm": 2},
+            "episodes": 8000,
+            "max_wall_clock_s": math.inf,
+            "runs_dir": Path("results/lstm_8000"),
+            "continues": "lstm",
+        },
     }
 )
 #: What each follow-up grid changes, as the results page says it.
@@ -75,6 +84,7 @@ FOLLOW_UP_CHANGES: Mapping[str, str] = MappingProxyType(
         "paper": "the paper's method with its stated curriculum and budget (8000 episodes), the usual SAC sizes "
         "for what its Table 4 holds",
         "lstm": "a recurrent SAC whose critics train its memory",
+        "lstm_8000": "that recurrent SAC at the paper's budget (8000 episodes), the `lstm` grid's runs continued",
     }
 )
 
@@ -116,6 +126,10 @@ class SweepConfig:
     snapshot_episodes: tuple[int, ...] = ()
     """Episodes whose validated snapshot (``snapshots/policy_ep<N>.pt``) is scored too, each as its own row:
     what a run scores at a smaller budget, without training it again."""
+    continues: Path | None = None
+    """The runs folder of a grid of the same jobs at a smaller budget: a job not started here begins as a
+    copy of its finished run there (``continue_runs``) and resumes at that run's end instead of training
+    those episodes again; None: every job starts at episode 0."""
 
     def __post_init__(self) -> None:
         from saccl.task.catalog import builtin_scenarios
@@ -188,6 +202,8 @@ def follow_up(name: str) -> SweepConfig:
         spec["recipe"] = ROOT / spec["recipe"]  # wherever the command runs
     if not Path(spec["runs_dir"]).is_absolute():
         spec["runs_dir"] = ROOT / spec["runs_dir"]
+    if spec.get("continues") is not None:
+        spec["continues"] = ROOT / FOLLOW_UPS[spec["continues"]]["runs_dir"]
     return SweepConfig(**spec)
 
 
@@ -268,6 +284,73 @@ def clear_new_run(run_dir: Path, log: Callable[[str], None]) -> bool:
         log(f"[sweep] skip {run_dir.name}: {err}")
         return False
     return True
+
+
+def continue_runs(cfg: SweepConfig, log: Callable[[str], None] = print) -> list[str]:
+    """Start each ``new`` job of a grid that continues another (``cfg.continues``) as a copy of that grid's
+    finished run of the same job: its metrics, snapshots and newest checkpoint, not its summary, with this
+    grid's budget in its config. The job then resumes where that run ended, as an uninterrupted run of this
+    budget would have gone on (no schedule depends on the episode budget). A source that is unfinished, has
+    no checkpoint at its end (a fresh clone keeps none), is being trained or differs from this grid's
+    config in a key the grid sets is not copied: its job starts at episode 0. Returns the jobs copied."""
+    import dataclasses
+
+    from saccl.config import load_file
+    from saccl.training.config import get_field, saved_config
+
+    if cfg.continues is None:
+        return []
+    copied = []
+    for job in plan(cfg):
+        src, dst = Path(cfg.continues) / job.name, cfg.runs_dir / job.name
+        if job_state(dst) != "new" or job_state(src) != "done":
+            continue
+        ended = int(json.loads((src / "summary.json").read_text())["episodes"])
+        ckpts = [c for c in list_checkpoints(src) if checkpoint_episode(c) == ended]
+        saved = saved_config(load_file(src / "config.yaml"))
+        planned = cfg.planned_config(job.variant)
+        keys = [*cfg.recipe_keys(), *cfg.overrides]
+        if (
+            not ckpts
+            or ended >= cfg.episodes
+            or any(get_field(saved, k) != get_field(planned, k) for k in keys)
+        ):
+            continue
+        if dst.exists() and not clear_new_run(dst, log):
+            continue
+        budget = {"episodes": cfg.episodes, "max_wall_clock_s": cfg.max_wall_clock_s}
+        here = {"out_dir": cfg.runs_dir, "run_name": job.name}
+        try:
+            _copy_run(src, dst, ckpts[0].name, dataclasses.replace(saved, **budget, **here))
+        except RunLockedError as err:
+            log(f"[sweep] {job.name} starts at episode 0: {err}")
+            continue
+        log(f"[sweep] {job.name} continues {src} from episode {ended}")
+        copied.append(job.name)
+    return copied
+
+
+def _copy_run(src: Path, dst: Path, keep: str, config: Any) -> None:
+    """``src`` copied to ``dst`` with only its checkpoint ``keep``, no summary (so it is ``partial``) and
+    ``config`` as its config, whole or not at all: a half copy is never taken for a run to resume. Raises
+    ``RunLockedError`` if a trainer holds ``src``."""
+    from saccl.config import save_file
+
+    tmp = dst.with_name(dst.name + ".copy")
+    shutil.rmtree(tmp, ignore_errors=True)
+
+    def skipped(folder: str, names: list[str]) -> list[str]:
+        ckpts = Path(folder).name == "checkpoints"
+        return [n for n in names if n in ("summary.json", RunLock.NAME) or (ckpts and n != keep)]
+
+    try:
+        with RunLock(src):
+            shutil.copytree(src, tmp, ignore=skipped)
+        save_file(config, tmp / "config.yaml")
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    tmp.rename(dst)
 
 
 def check_budgets(cfg: SweepConfig) -> None:

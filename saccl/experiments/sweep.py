@@ -11,8 +11,10 @@ stops: a sitting or a cluster allocation too short for the grid takes it N runs 
 (``saccl.experiments.ray_sweep``): the same command, ``num_cpus`` CPUs each, retried from its checkpoint
 when it dies (docs/distributed.md).
 
-``--grid paper`` or ``--grid lstm`` trains a follow-up grid instead (``saccl.experiments.jobs.FOLLOW_UPS``): its
-own runs folder, recipe and budget, the same machinery.
+``--grid paper`` (or ``lstm``, ``lstm_8000``) trains a follow-up grid instead (``saccl.experiments.jobs.FOLLOW_UPS``):
+its own runs folder, recipe and budget, the same machinery. A grid that continues another at a larger budget
+(``SweepConfig.continues``) starts each job as a copy of that grid's finished run, where its checkpoint is
+kept.
 
 Jobs run in a fixed order: seed 0 of the default method in every scenario first, then seed by seed (seed 0
 of every variant in every scenario before any seed 1), so a stopped sweep has tested as many of the paper's
@@ -38,6 +40,7 @@ from saccl.experiments.jobs import (
     check_budgets,
     clear_new_run,
     command,
+    continue_runs,
     follow_up,
     job_env,
     job_state,
@@ -65,6 +68,7 @@ def run_sweep(
     (``ray_sweep.run_sweep_ray``) on the cluster at ``address`` or a local one.
     """
     cfg = dataclasses.replace(cfg, runs_dir=cfg.runs_dir.resolve())  # the trainers run in ROOT
+    continue_runs(cfg, log)
     check_budgets(cfg)
     if cfg.engine == "ray":
         return run_sweep_ray(cfg, address=address, log=log, max_jobs=max_jobs)

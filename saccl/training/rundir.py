@@ -38,6 +38,10 @@ RESUMABLE_FIELDS = (
 """Config entries a resumed run may change (budgets, limits, when to validate and stop, logging); everything
 else must match."""
 
+LOCATION_FIELDS = ("out_dir", "run_name")
+"""Where the run lives: a resume takes them from the directory it is given (a run copied or moved keeps
+training where it now is), and they are no difference between a checkpoint's config and the run's."""
+
 
 @dataclass
 class OpenRun:
@@ -53,7 +57,8 @@ def run_dir_name(cfg: TrainConfig, now: datetime | None = None) -> str:
 
 
 def load_run_config(run_dir: Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
-    """The config saved in ``run_dir/config.yaml``, with (only) resumable overrides applied.
+    """The config saved in ``run_dir/config.yaml``, with (only) resumable overrides applied, located at
+    ``run_dir`` (``LOCATION_FIELDS``).
 
     Raises:
         ConfigError: no or a bad config file, or an override of a field that a resume may not change.
@@ -69,8 +74,9 @@ def load_run_config(run_dir: Path, overrides: dict[str, Any] | None = None) -> T
                 f"cannot change {key!r} when resuming; resumable: {', '.join(RESUMABLE_FIELDS)}",
                 source=str(path),
             )
+    here = {"out_dir": str(Path(run_dir).parent), "run_name": Path(run_dir).name}
     try:
-        return make_config(data, overrides)
+        return make_config(data, {**overrides, **here})
     except ConfigError as err:
         raise err.in_file(path) from None
 
@@ -120,7 +126,7 @@ def check_same_run(saved: dict[str, Any], cfg: TrainConfig, where: Path) -> None
 
     def strip(d: dict[str, Any]) -> dict[str, Any]:
         d = json.loads(json.dumps(d))
-        for f in RESUMABLE_FIELDS:
+        for f in (*RESUMABLE_FIELDS, *LOCATION_FIELDS):
             node = d
             *parents, last = f.split(".")
             for p in parents:

@@ -461,7 +461,8 @@ def test_a_grid_that_continues_another_trains_only_the_episodes_beyond_its_runs_
     """A grid at a larger budget that ``continues`` another starts each job as a copy of that grid's
     finished run, which is left as it was, and trains only the episodes past its end: the continued run's
     first episodes are the source's, row for row, and its config carries the new budget and place. A
-    source without its checkpoint (a fresh clone keeps none) is not copied: that job starts at episode 0."""
+    source trained with other values of the grid's keys, or without its end checkpoint (a fresh clone keeps
+    none), is not copied: that job starts at episode 0. One that stopped on its target is copied finished."""
     from saccl.config import load_file
     from saccl.experiments.jobs import continue_runs
     from saccl.experiments.sweep import run_sweep
@@ -490,10 +491,23 @@ def test_a_grid_that_continues_another_trains_only_the_episodes_beyond_its_runs_
     assert json.loads((dst / "summary.json").read_text())["episodes"] == 4
     saved = saved_config(load_file(dst / "config.yaml"))
     assert saved.episodes == 4 and Path(saved.out_dir) == longer.runs_dir and saved.run_name == dst.name
-    for ckpt in list_checkpoints(src):
+    assert json.loads((dst / "continued_from.json").read_text())["episodes"] == 2
+
+    said.clear()
+    other = dataclasses.replace(
+        longer, runs_dir=tmp_path / "other", overrides={**small, "sac.batch_size": 16}
+    )
+    assert continue_runs(other, log=said.append) == []
+    assert "trains from episode 0" in said[0] and "sac.batch_size" in said[0]
+    for ckpt in list_checkpoints(src):  # as on a fresh clone
         shutil.rmtree(ckpt)
-    assert continue_runs(dataclasses.replace(longer, runs_dir=tmp_path / "fresh"), log=said.append) == []
-    assert not (tmp_path / "fresh" / "tiny__sac__0").exists()
+    fresh = dataclasses.replace(longer, runs_dir=tmp_path / "fresh")
+    assert continue_runs(fresh, log=said.append) == [] and "no checkpoint at its end" in said[-1]
+    assert not (fresh.runs_dir / "tiny__sac__0").exists()
+    summary = json.loads((src / "summary.json").read_text())
+    (src / "summary.json").write_text(json.dumps({**summary, "stop_reason": "target_success"}))
+    assert continue_runs(fresh, log=said.append) == ["tiny__sac__0"]  # it would have stopped there anyway
+    assert job_state(fresh.runs_dir / "tiny__sac__0") == "done"
 
 
 def test_max_jobs_trains_only_the_next_jobs_not_done(tmp_path, monkeypatch):

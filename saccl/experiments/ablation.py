@@ -421,9 +421,17 @@ def hours_left(
 
 
 def _commits(runs: Sequence[Path]) -> str:
-    """The code commits ``runs`` were trained at (their ``summary.json``), as the page writes them."""
-    commits = {str(json.loads((d / "summary.json").read_text()).get("code_commit"))[:7] for d in runs}
-    return ", ".join(f"`{c}`" for c in sorted(commits)) or "none yet"
+    """The code commits ``runs`` were trained at (their ``summary.json``), and those of the runs they
+    continue (``continued_from.json``, ``saccl.experiments.jobs.continue_runs``), as the page writes them."""
+
+    def commits(files: Sequence[Path]) -> str:
+        found = {str(json.loads(f.read_text()).get("code_commit"))[:7] for f in files if f.is_file()}
+        return ", ".join(f"`{c}`" for c in sorted(found))
+
+    origins = commits([d / "continued_from.json" for d in runs])
+    return (commits([d / "summary.json" for d in runs]) or "none yet") + (
+        f" (continuing runs trained at {origins})" if origins else ""
+    )
 
 
 def _shown(path: Path) -> Path:

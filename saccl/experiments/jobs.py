@@ -286,71 +286,123 @@ def clear_new_run(run_dir: Path, log: Callable[[str], None]) -> bool:
     return True
 
 
-def continue_runs(cfg: SweepConfig, log: Callable[[str], None] = print) -> list[str]:
-    """Start each ``new`` job of a grid that continues another (``cfg.continues``) as a copy of that grid's
-    finished run of the same job: its metrics, snapshots and newest checkpoint, not its summary, with this
-    grid's budget in its config. The job then resumes where that run ended, as an uninterrupted run of this
-    budget would have gone on (no schedule depends on the episode budget). A source that is unfinished, has
-    no checkpoint at its end (a fresh clone keeps none), is being trained or differs from this grid's
-    config in a key the grid sets is not copied: its job starts at episode 0. Returns the jobs copied."""
-    import dataclasses
-
-    from saccl.config import load_file
-    from saccl.training.config import get_field, saved_config
-
+def continue_runs(
+    cfg: SweepConfig, log: Callable[[str], None] = print, max_jobs: int | None = None
+) -> list[str]:
+    """Start each ``new`` job of a grid that continues another (``cfg.continues``; the first ``max_jobs``
+    jobs not done) as a copy of that grid's finished run of the same job, with this grid's budget in its
+    config and ``continued_from.json`` saying what it copied; the source is left as it was. A source that
+    stopped on the budget is copied without its summary and with only its end checkpoint, so the job resumes
+    where it ended and trains only the episodes past it: it goes on as one run of the larger budget would
+    have, as no schedule depends on the episode budget. One that stopped on its validation target would
+    have stopped there at any budget: it is copied whole, finished. A source that is unfinished, lacks its
+    end checkpoint (a fresh clone keeps none), is being trained, is another job's or was trained with other
+    values of the keys this grid sets is not copied (one line says why): that job starts at episode 0.
+    Returns the jobs copied."""
     if cfg.continues is None:
         return []
     copied = []
-    for job in plan(cfg):
+    for job in pending_jobs(cfg, max_jobs):
         src, dst = Path(cfg.continues) / job.name, cfg.runs_dir / job.name
-        if job_state(dst) != "new" or job_state(src) != "done":
+        if job_state(dst) != "new":
             continue
-        ended = int(json.loads((src / "summary.json").read_text())["episodes"])
-        ckpts = [c for c in list_checkpoints(src) if checkpoint_episode(c) == ended]
-        saved = saved_config(load_file(src / "config.yaml"))
-        planned = cfg.planned_config(job.variant)
-        keys = [*cfg.recipe_keys(), *cfg.overrides]
-        if (
-            not ckpts
-            or ended >= cfg.episodes
-            or any(get_field(saved, k) != get_field(planned, k) for k in keys)
-        ):
+        if job_state(src) != "done":
+            why = f"{src} is not a finished run"
+        elif not clear_new_run(dst, log):
             continue
-        if dst.exists() and not clear_new_run(dst, log):
-            continue
-        budget = {"episodes": cfg.episodes, "max_wall_clock_s": cfg.max_wall_clock_s}
-        here = {"out_dir": cfg.runs_dir, "run_name": job.name}
-        try:
-            _copy_run(src, dst, ckpts[0].name, dataclasses.replace(saved, **budget, **here))
-        except RunLockedError as err:
-            log(f"[sweep] {job.name} starts at episode 0: {err}")
-            continue
-        log(f"[sweep] {job.name} continues {src} from episode {ended}")
-        copied.append(job.name)
+        else:
+            try:
+                with RunLock(src):  # no trainer extends or prunes it while it is read and copied
+                    why = _copy_run(cfg, job, src, dst)
+            except (ConfigError, OSError) as err:  # RunLockedError is a ConfigError
+                why = str(err)
+        if why:
+            log(f"[sweep] {job.name} trains from episode 0: {why}")
+        else:
+            ended = json.loads((dst / "continued_from.json").read_text())["episodes"]
+            log(f"[sweep] {job.name} continues {src} from episode {ended}")
+            copied.append(job.name)
     return copied
 
 
-def _copy_run(src: Path, dst: Path, keep: str, config: Any) -> None:
-    """``src`` copied to ``dst`` with only its checkpoint ``keep``, no summary (so it is ``partial``) and
-    ``config`` as its config, whole or not at all: a half copy is never taken for a run to resume. Raises
-    ``RunLockedError`` if a trainer holds ``src``."""
-    from saccl.config import save_file
+def _copy_run(cfg: SweepConfig, job: Job, src: Path, dst: Path) -> str:
+    """Copy the finished run ``src`` (locked by the caller) to ``dst`` as ``continue_runs`` says, whole or
+    not at all: the copy is written and verified beside ``dst`` and renamed into place. Returns why it was
+    not copied ("" when it was)."""
+    import dataclasses
 
+    from saccl.config import load_file, save_file
+    from saccl.evaluation.policy_file import CheckpointError, verify_checkpoint
+    from saccl.training.config import get_field, saved_config
+
+    if job_state(src) != "done":
+        return f"{src} is not a finished run"
+    summary = json.loads((src / "summary.json").read_text())
+    ended = int(summary["episodes"])
+    saved = saved_config(load_file(src / "config.yaml"))
+    planned = cfg.planned_config(job.variant)
+    differs = [
+        k for k in (*cfg.recipe_keys(), *cfg.overrides) if get_field(saved, k) != get_field(planned, k)
+    ]
+    ends = [c for c in list_checkpoints(src) if checkpoint_episode(c) == ended]
+    finished = summary.get("stop_reason") == "target_success" or bool(summary.get("reached_target"))
+    if not _same_job(saved, job):
+        return f"{src} holds a run of {saved.scenario!r} / {saved.variant!r} / seed {saved.seed}"
+    if differs:
+        return f"{src} was trained with other values of {', '.join(differs)}"
+    if ended >= cfg.episodes:
+        return f"{src} ended at episode {ended}, not before this grid's {cfg.episodes}"
+    if not ends and not finished:
+        return f"{src} has no checkpoint at its end, episode {ended} (a fresh clone keeps none)"
+    keep = ends[0].name if ends else None
     tmp = dst.with_name(dst.name + ".copy")
-    shutil.rmtree(tmp, ignore_errors=True)
 
     def skipped(folder: str, names: list[str]) -> list[str]:
         ckpts = Path(folder).name == "checkpoints"
-        return [n for n in names if n in ("summary.json", RunLock.NAME) or (ckpts and n != keep)]
+        return [
+            n
+            for n in names
+            if n == RunLock.NAME or (not finished and (n == "summary.json" or (ckpts and n != keep)))
+        ]
 
+    def synced(a: str, b: str) -> None:  # on disk before the rename makes the copy a run to resume
+        shutil.copy2(a, b)
+        fd = os.open(b, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+    shutil.rmtree(tmp, ignore_errors=True)
     try:
-        with RunLock(src):
-            shutil.copytree(src, tmp, ignore=skipped)
-        save_file(config, tmp / "config.yaml")
-    except BaseException:
+        shutil.copytree(src, tmp, ignore=skipped, copy_function=synced)
+        budget = {"episodes": cfg.episodes, "max_wall_clock_s": cfg.max_wall_clock_s}
+        save_file(
+            dataclasses.replace(saved, **budget, out_dir=cfg.runs_dir, run_name=job.name), tmp / "config.yaml"
+        )
+        origin = {
+            k: summary.get(k) for k in ("stop_reason", "episodes", "env_steps", "code_commit", "machine")
+        }
+        where = src.resolve().relative_to(ROOT) if src.resolve().is_relative_to(ROOT) else src
+        (tmp / "continued_from.json").write_text(json.dumps({"run": str(where), **origin}, indent=1) + "\n")
+        for ckpt in list_checkpoints(tmp):
+            verify_checkpoint(ckpt)
+        if dst.exists():
+            return f"{dst} appeared while {src} was copied"
+        tmp.rename(dst)
+    except CheckpointError as err:
+        return f"its copy does not verify: {err}"
+    finally:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    tmp.rename(dst)
+    return ""
+
+
+def _same_job(saved: Any, job: Job) -> bool:
+    """A saved ``TrainConfig`` is a run of ``job`` (its scenario, given by name or by file, variant and seed)."""
+    same_scenario = saved.scenario == job.scenario or (
+        Path(job.scenario).is_file() and Path(saved.scenario).resolve() == Path(job.scenario).resolve()
+    )
+    return same_scenario and saved.variant == job.variant and saved.seed == job.seed
 
 
 def check_budgets(cfg: SweepConfig) -> None:
@@ -368,10 +420,7 @@ def check_budgets(cfg: SweepConfig) -> None:
             saved = saved_config(load_file(config))
         except ConfigError as err:
             raise err.in_file(config) from None
-        same_scenario = saved.scenario == job.scenario or (
-            Path(job.scenario).is_file() and Path(saved.scenario).resolve() == Path(job.scenario).resolve()
-        )
-        if not same_scenario or saved.variant != job.variant or saved.seed != job.seed:
+        if not _same_job(saved, job):
             raise ConfigError(
                 f"{config.parent}: holds a run of {saved.scenario!r} / {saved.variant!r} / seed "
                 f"{saved.seed!r}, not this job's {job.scenario!r} / {job.variant!r} / seed {job.seed} "

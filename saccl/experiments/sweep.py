@@ -68,8 +68,8 @@ def run_sweep(
     (``ray_sweep.run_sweep_ray``) on the cluster at ``address`` or a local one.
     """
     cfg = dataclasses.replace(cfg, runs_dir=cfg.runs_dir.resolve())  # the trainers run in ROOT
-    continue_runs(cfg, log)
     check_budgets(cfg)
+    continue_runs(cfg, log, max_jobs)
     if cfg.engine == "ray":
         return run_sweep_ray(cfg, address=address, log=log, max_jobs=max_jobs)
     cfg.runs_dir.mkdir(parents=True, exist_ok=True)

@@ -39,8 +39,8 @@ RESUMABLE_FIELDS = (
 else must match."""
 
 LOCATION_FIELDS = ("out_dir", "run_name")
-"""Where the run lives: a resume takes them from the directory it is given (a run copied or moved keeps
-training where it now is), and they are no difference between a checkpoint's config and the run's."""
+"""Where the run was created: no difference between a checkpoint's config and the run's (a run copied to
+another folder records its new place there)."""
 
 
 @dataclass
@@ -57,8 +57,7 @@ def run_dir_name(cfg: TrainConfig, now: datetime | None = None) -> str:
 
 
 def load_run_config(run_dir: Path, overrides: dict[str, Any] | None = None) -> TrainConfig:
-    """The config saved in ``run_dir/config.yaml``, with (only) resumable overrides applied, located at
-    ``run_dir`` (``LOCATION_FIELDS``).
+    """The config saved in ``run_dir/config.yaml``, with (only) resumable overrides applied.
 
     Raises:
         ConfigError: no or a bad config file, or an override of a field that a resume may not change.
@@ -74,9 +73,8 @@ def load_run_config(run_dir: Path, overrides: dict[str, Any] | None = None) -> T
                 f"cannot change {key!r} when resuming; resumable: {', '.join(RESUMABLE_FIELDS)}",
                 source=str(path),
             )
-    here = {"out_dir": str(Path(run_dir).parent), "run_name": Path(run_dir).name}
     try:
-        return make_config(data, {**overrides, **here})
+        return make_config(data, overrides)
     except ConfigError as err:
         raise err.in_file(path) from None
 

@@ -459,8 +459,8 @@ def test_the_results_command_holds_the_follow_ups_only_for_the_committed_grid(tm
 
 def test_a_grid_that_continues_another_trains_only_the_episodes_beyond_its_runs_end(tiny, tmp_path):
     """A grid at a larger budget that ``continues`` another starts each job as a copy of that grid's
-    finished run, which is left as it was, and trains only the episodes past its end: the continued run's
-    first episodes are the source's, row for row, and its config carries the new budget and place. A
+    finished run, which is left as it was, and trains only the episodes past its end, as an uninterrupted
+    run of the larger budget does, row for row; its config carries the new budget and place. A
     source trained with other values of the grid's keys, or without its end checkpoint (a fresh clone keeps
     none), is not copied: that job starts at episode 0. One that stopped on its target is copied finished."""
     from saccl.config import load_file
@@ -487,6 +487,12 @@ def test_a_grid_that_continues_another_trains_only_the_episodes_beyond_its_runs_
 
     src, dst = short.runs_dir / "tiny__sac__0", longer.runs_dir / "tiny__sac__0"
     assert [r["episode"] for r in rows(dst)] == ["1", "2", "3", "4"] and rows(dst)[:2] == rows(src)
+    uninterrupted = dataclasses.replace(short, episodes=4, runs_dir=tmp_path / "uninterrupted")
+    assert run_sweep(uninterrupted, log=lambda _m: None) == {"tiny__sac__0": "done"}
+    untimed = [{k: v for k, v in r.items() if k != "wall_s"} for r in rows(dst)]
+    assert untimed == [  # bit for bit: losses, alpha, rewards
+        {k: v for k, v in r.items() if k != "wall_s"} for r in rows(uninterrupted.runs_dir / "tiny__sac__0")
+    ]
     assert json.loads((src / "summary.json").read_text())["episodes"] == 2
     assert json.loads((dst / "summary.json").read_text())["episodes"] == 4
     saved = saved_config(load_file(dst / "config.yaml"))

@@ -293,8 +293,8 @@ def continue_runs(
     jobs not done) as a copy of that grid's finished run of the same job, with this grid's budget in its
     config and ``continued_from.json`` saying what it copied; the source is left as it was. A source that
     stopped on the budget is copied without its summary and with only its end checkpoint, so the job resumes
-    where it ended and trains only the episodes past it: it goes on as one run of the larger budget would
-    have, as no schedule depends on the episode budget. One that stopped on its validation target would
+    where it ended and trains only the episodes past it: as no schedule depends on the episode budget and
+    a resume is exact, it goes on as an uninterrupted run of the larger budget does. One that stopped on its validation target would
     have stopped there at any budget: it is copied whole, finished. A source that is unfinished, lacks its
     end checkpoint (a fresh clone keeps none), is being trained, is another job's or was trained with other
     values of the keys this grid sets is not copied (one line says why): that job starts at episode 0.

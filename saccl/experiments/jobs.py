@@ -18,8 +18,8 @@ from types import MappingProxyType
 from typing import Any
 
 from saccl.config import ConfigError
-from saccl.safeio import RunLock, RunLockedError
-from saccl.training.checkpoint import checkpoint_episode, list_checkpoints
+from saccl.safeio import RunLock, RunLockedError, atomic_write_text
+from saccl.training.checkpoint import checkpoint_episode, checkpoint_root, list_checkpoints
 
 __all__ = [
     "FOLLOW_UPS",
@@ -294,8 +294,8 @@ def continue_runs(
     config and ``continued_from.json`` saying what it copied; the source is left as it was. A source that
     stopped on the budget is copied without its summary and with only its end checkpoint, so the job resumes
     where it ended and trains only the episodes past it: as no schedule depends on the episode budget and
-    a resume is exact, it goes on as an uninterrupted run of the larger budget does. One that stopped on its validation target would
-    have stopped there at any budget: it is copied whole, finished. A source that is unfinished, lacks its
+    a resume is exact, it goes on as an uninterrupted run of the larger budget does. One that stopped on its
+    validation target would have stopped there at any budget: it is copied whole, finished. A source that is unfinished, lacks its
     end checkpoint (a fresh clone keeps none), is being trained, is another job's or was trained with other
     values of the keys this grid sets is not copied (one line says why): that job starts at episode 0.
     Returns the jobs copied."""
@@ -358,11 +358,12 @@ def _copy_run(cfg: SweepConfig, job: Job, src: Path, dst: Path) -> str:
     tmp = dst.with_name(dst.name + ".copy")
 
     def skipped(folder: str, names: list[str]) -> list[str]:
-        ckpts = Path(folder).name == "checkpoints"
+        top, ckpts = Path(folder) == src, Path(folder) == checkpoint_root(src)
         return [
             n
             for n in names
-            if n == RunLock.NAME or (not finished and (n == "summary.json" or (ckpts and n != keep)))
+            if n == RunLock.NAME
+            or (not finished and ((top and n == "summary.json") or (ckpts and n != keep)))
         ]
 
     def synced(a: str, b: str) -> None:  # on disk before the rename makes the copy a run to resume
@@ -384,7 +385,9 @@ def _copy_run(cfg: SweepConfig, job: Job, src: Path, dst: Path) -> str:
             k: summary.get(k) for k in ("stop_reason", "episodes", "env_steps", "code_commit", "machine")
         }
         where = src.resolve().relative_to(ROOT) if src.resolve().is_relative_to(ROOT) else src
-        (tmp / "continued_from.json").write_text(json.dumps({"run": str(where), **origin}, indent=1) + "\n")
+        atomic_write_text(
+            tmp / "continued_from.json", json.dumps({"run": str(where), **origin}, indent=1) + "\n"
+        )
         for ckpt in list_checkpoints(tmp):
             verify_checkpoint(ckpt)
         if dst.exists():

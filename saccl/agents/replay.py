@@ -79,8 +79,9 @@ class ReplayConfig:
     """epsilon of p_i = |delta_i| + epsilon (keeps zero-error transitions sampleable)."""
     save_in_checkpoint: bool = True
     """Write the buffer's contents (and priorities) into every checkpoint, so a resumed run really
-    continues; costs ~250 B per stored transition of disk (an estimate for the 22-D observation) and a
-    second or two per checkpoint."""
+    continues; it costs disk in proportion to the stored transitions: 216 B each with the paper's 22-D
+    observation, 2.2 kB with ``sac_lstm``'s stored recurrent state (the ``paper`` and ``lstm`` grids'
+    checkpoints, ``replay.pt`` over the env steps, 2026-12-25)."""
 
     __post_init__ = check_fields
 

@@ -60,8 +60,8 @@ class AgentConfig:
 
     hidden_sizes: Annotated[tuple[int, ...], Ge(1)] = (128, 128)
     """Hidden layer widths of the actor and of each critic MLP. 128x128 (the paper: 256x256, see
-    ``train/configs/paper.yaml``): about 2x the updates per second here, and it reached the same
-    validation success sooner (docs/performance.md)."""
+    ``train/configs/paper.yaml``): with batch 128 an update costs a third of the paper's 256x256 / 256,
+    and 64x64 learns no sooner (docs/performance.md, "Training: cost per update", "Width and UTD")."""
     activation: Literal["relu", "tanh", "elu", "silu"] = "relu"
     """Hidden activation of all MLPs."""
     scale_lb: Annotated[float, Gt(0)] = 1e-4
@@ -94,7 +94,8 @@ class SACConfig:
     """SAC hyperparameters (identical across variants)."""
 
     batch_size: Annotated[int, Ge(1)] = 128
-    """Transitions per gradient step (the paper: 256; 128 is ~1.3x faster per update here)."""
+    """Transitions per gradient step (the paper: 256; with 128x128 nets an update at 128 costs 1/1.2 of one
+    at 256: docs/performance.md, "Training: cost per update")."""
     utd_ratio: PositiveFloat = 1.0
     """Gradient steps per environment step (update-to-data ratio); fractions allowed (0.5 = every 2nd step)."""
     random_steps: Annotated[int, Ge(0)] = 2000
@@ -106,9 +107,9 @@ class SACConfig:
     tau: Annotated[float, Gt(0), Le(1)] = 0.005
     """Polyak factor of the target critics: target <- (1 - tau) target + tau online, every step."""
     actor_lr: PositiveFloat = 3e-4
-    """Adam learning rate of the actor (and its LSTM)."""
+    """Adam learning rate of the actor's MLP (an LSTM encoder trains with the critics, at ``critic_lr``)."""
     critic_lr: PositiveFloat = 3e-4
-    """Adam learning rate of the critics."""
+    """Adam learning rate of the critics and, in ``sac_lstm``, of the LSTM encoder their loss trains."""
     alpha_lr: PositiveFloat = 3e-4
     """Adam learning rate of log(alpha)."""
     alpha_init: PositiveFloat = 1.0

@@ -221,8 +221,8 @@ class Job:
 
 def plan(cfg: SweepConfig) -> list[Job]:
     """Every job of the grid, in run order: first seed 0 of ``FIRST`` in every scenario (the default
-    method, cheap: it stops early; its runs are the shipped policies), then seed by seed: seed 0 of every
-    variant in every scenario before any seed 1, so every ordering of the paper is tested as soon as it can be."""
+    method, cheap: it stops early), then seed by seed: seed 0 of every variant in every scenario before any
+    seed 1, so every ordering of the paper is tested as soon as it can be."""
     jobs = []
     for seed in range(max(cfg.seeds.values(), default=0)):
         for scenario in cfg.scenarios:

@@ -162,8 +162,8 @@ class LogConfig:
     """Record every N-th training episode (the 1st, the N+1-th, ...) as a rerun file
     ``recordings/episode_NNNNNN.rrd`` in the run directory; 0 = off (no recorder is even built)."""
     record_frames_every: Annotated[int, Ge(0)] = 0
-    """In recorded episodes, a top-down camera frame every this many steps; 0 = no frames (each costs
-    ~40 ms on a CPU renderer)."""
+    """In recorded episodes, a top-down camera frame every this many steps; 0 = no frames (a frame costs
+    40-55 ms on Mesa's CPU renderer: docs/recording.md, "Cost")."""
 
     __post_init__ = check_fields
 

@@ -51,9 +51,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--scenario", help="built-in scenario name or scenario file")
     p.add_argument("--name", help="test-set name (default: the scenario's name)")
     p.add_argument(
-        "--n", type=int_in(1, 100_000), default=100, help="cases when no --group is given (default 100)"
+        "--n", type=int_in(1, 100_000), default=None, help="cases when no --group is given (default 100)"
     )
-    p.add_argument("--seed", type=int_in(0, 2**63 - 1), default=0)
+    p.add_argument("--seed", type=int_in(0, 2**63 - 1), default=None, help="(default 0)")
     p.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override (repeatable)"
     )
@@ -84,8 +84,36 @@ def main(argv: list[str] | None = None) -> int:
         shipped_testsets_dir,
     )
 
+    shipped_sets = args.paper or args.sites or args.world or args.multi
+    own = [
+        f
+        for f, v in (
+            ("--scenario", args.scenario),
+            ("--name", args.name),
+            ("--n", args.n),
+            ("--seed", args.seed),
+            ("--set", args.set),
+            ("--group", args.group),
+            ("--description", args.description),
+            ("--out", args.out),
+        )
+        if v not in (None, [], "")
+    ]
+    if shipped_sets and own:
+        print(
+            f"error: {own[0]}: not with --paper/--sites/--world/--multi, which write the shipped sets "
+            "as they are defined (use --out-dir for another folder)",
+            file=sys.stderr,
+        )
+        return 2
+    if args.out_dir is not None and not shipped_sets:
+        print(
+            "error: --out-dir: only with --paper/--sites/--world/--multi (one set goes to --out)",
+            file=sys.stderr,
+        )
+        return 2
     try:
-        if args.paper or args.sites or args.world or args.multi:
+        if shipped_sets:
             out_dir = args.out_dir or shipped_testsets_dir()
             check_writable_dir(out_dir, "--out-dir")
             names = [
@@ -101,20 +129,24 @@ def main(argv: list[str] | None = None) -> int:
         if not args.scenario or not args.out:
             print("error: give --paper, --sites, --world, --multi, or --scenario and --out", file=sys.stderr)
             return 2
+        if args.out.is_dir():
+            raise ConfigError(f"{args.out} is a folder; give the .json file to write", "--out")
         check_writable_dir(args.out.parent, "--out")
         common = parse_overrides(args.set)
         groups = []
         for text in args.group:
             label, _, rest = text.partition(":")
             n_text, _, over = rest.partition(":")
-            if not label or not n_text.isdigit() or not 1 <= int(n_text) <= 100_000:
+            if not label or not n_text.isdigit():
                 raise ConfigError(f"expected LABEL:N[:KEY=VALUE;...], got {text!r}", "--group")
+            if not 1 <= int(n_text) <= 100_000:
+                raise ConfigError(f"{text!r}: N must be in [1, 100000], got {n_text}", "--group")
             extra = parse_overrides([o for o in over.split(";") if o.strip()])
             groups.append(GroupSpec(label, int(n_text), args.scenario, {**common, **extra}))
         if not groups:
-            groups = [GroupSpec("all", args.n, args.scenario, common)]
+            groups = [GroupSpec("all", args.n or 100, args.scenario, common)]
         name = args.name or groups[0].resolved().name
-        ts = generate_testset(name, groups, args.seed, description=args.description)
+        ts = generate_testset(name, groups, args.seed or 0, description=args.description)
         print(f"wrote {save_testset(ts, args.out)} ({len(ts)} cases, groups {', '.join(ts.groups)})")
     except (*user_errors(), ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

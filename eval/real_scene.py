@@ -21,7 +21,19 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
-from saccl.safeio import CliParser, float_in, int_in, run_cli  # noqa: E402
+from saccl.safeio import CliParser, atomic_write_text, check_writable_dir, float_in, int_in, run_cli  # noqa: E402
+
+
+def line_numbers(text: str) -> list[int]:
+    """An argparse ``type``: ``"12,15"`` -> ``[12, 15]``, file lines (>= 1)."""
+    out = []
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        if not part.isdigit() or int(part) < 1:
+            raise argparse.ArgumentTypeError(f"expected line numbers >= 1 separated by commas, got {part!r}")
+        out.append(int(part))
+    return out
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -45,7 +57,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         default=1.0,
         help="leave readings closer than this to the source out of the fit, m (default 1, the paper)",
     )
-    p.add_argument("--exclude-lines", default="", help="file lines to leave out of the fit, e.g. 12,15")
+    p.add_argument(
+        "--exclude-lines",
+        type=line_numbers,
+        default=[],
+        help="file lines to leave out of the fit, e.g. 12,15",
+    )
     p.add_argument(
         "--n",
         type=int_in(0, 100_000),
@@ -70,12 +87,12 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as done:
         return int(done.code or 0)
     from saccl import paths
+    from saccl.config import ConfigError
     from saccl.evaluation.protocol import summarize
     from saccl.experiments import real_scene as rs
     from saccl.task.survey import load_survey, save_survey
     from saccl.task.testset import load_testset, save_testset
 
-    args.out.mkdir(parents=True, exist_ok=True)
     if args.make_survey:
         survey = rs.synthesize_survey(rs.load_scene())
         path = save_survey(survey, rs.scene_path(rs.SURVEY_FILE), comments=rs.SURVEY_COMMENTS)
@@ -85,7 +102,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {path}")
     if args.make_log:
         from saccl.config import write_json
-        from saccl.safeio import atomic_write_text
 
         text, site = rs.drive_log()
         log = paths.logs_dir() / rs.LOG_FILE
@@ -96,10 +112,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.make_survey or args.make_testset or args.make_log:
         return 0
 
+    check_writable_dir(args.out, "--out")
     survey_path = args.survey or rs.scene_path(rs.SURVEY_FILE)
     survey = load_survey(survey_path)
-    lines = [int(v) for v in args.exclude_lines.split(",") if v.strip()]
-    fit = survey.fit(exclude_within_m=args.exclude_within, exclude_rows=lines)
+    try:
+        fit = survey.fit(exclude_within_m=args.exclude_within, exclude_rows=args.exclude_lines)
+    except ValueError as err:  # too few rows left, or a line that holds no reading
+        raise ConfigError(f"cannot fit Eq. 18: {err}", "", str(survey_path)) from None
+    args.out.mkdir(parents=True, exist_ok=True)
     print(f"survey {survey_path}: {len(survey)} readings ({survey.description or 'no description'})")
     print(fit.summary())
     plot = rs.plot_fit(survey, fit, args.out / "fit_residuals.png")
@@ -164,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
                 "mean_steps": m.mean_steps,
                 "mean_collisions": m.mean_collisions,
             }
-    (args.out / "real_scene.json").write_text(json.dumps(report, indent=1))
+    atomic_write_text(args.out / "real_scene.json", json.dumps(report, indent=1))
     print(f"\nwrote {args.out / 'real_scene.json'}")
     return 0
 

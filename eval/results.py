@@ -71,9 +71,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     args.out = args.out.resolve()
+    from saccl.config import ConfigError
     from saccl.safeio import check_writable_dir
 
+    if args.out.is_dir():
+        raise ConfigError(f"{args.out} is a folder; give the page's .md file", "--out")
     check_writable_dir(args.out.parent, "--out")  # before any training or evaluation
+    if (
+        args.runs_dir is not None
+        and not args.runs_dir.is_dir()
+        and (args.runs_dir.exists() or not args.train)
+    ):
+        why = "not a folder" if args.runs_dir.exists() else "no such folder (--train makes one)"
+        raise ConfigError(f"{args.runs_dir}: {why}", "--runs-dir")
     from saccl.experiments.ablation import collect, figures, follow_up_figures, results_page
     from saccl.experiments.sweep import FOLLOW_UPS, SweepConfig, follow_up, run_sweep
 

@@ -165,7 +165,9 @@ def check_writable_dir(path: Path, what: str) -> None:
         os.close(fd)
         os.unlink(name)
     except OSError as err:
-        raise ConfigError(f"{path}: not writable ({err.strerror or err})", what) from None
+        raise ConfigError(
+            f"{path}: not writable (a file in {probe_dir}: {err.strerror or err})", what
+        ) from None
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -315,9 +317,13 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
 
 def run_cli(main: Any, *args: Any) -> int:
-    """``main(*args)``, with user errors (``user_errors``) printed as one ``error:`` line and exit status 2."""
+    """``main(*args)``, with user errors (``user_errors``) and the file system's refusals (a folder where a
+    file goes, no permission, a full disk: ``OSError``) printed as one ``error:`` line and exit status 2."""
     try:
         return main(*args) or 0
     except user_errors() as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        print(f"error: {err.filename or 'I/O'}: {err.strerror or err}", file=sys.stderr)
         return 2

@@ -152,13 +152,18 @@ class SiteMap:
 
 
 # ---------------------------------------------------------------------------------------------- config
+MAX_PARTICLES = 1_000_000
+"""The most particles a config may ask for: with 32 intensity bins their arrays take some hundred MB; an
+unbounded count in a file would allocate whatever it says before any step."""
+
+
 @dataclass(frozen=True)
 class EstimatorConfig:
     """Particle-filter settings. The defaults are the measured ones (docs/estimation.md)."""
 
-    n_particles: Annotated[int, Ge(10)] = 2000
+    n_particles: Annotated[int, Ge(10), Le(MAX_PARTICLES)] = 2000
     """Position hypotheses (x, y, and log B when the background is unknown)."""
-    intensity_bins: Annotated[int, Ge(1)] = 32
+    intensity_bins: Annotated[int, Ge(1), Le(1024)] = 32
     """Points of the log-intensity grid that every particle integrates over."""
     intensity_prior_cpm: Annotated[tuple[float, float], Gt(0), Finite] = (1.0e3, 1.0e5)
     """Log-uniform prior of the source's count rate at 1 m, CPM (the paper's 5520 and RAD-A2C's

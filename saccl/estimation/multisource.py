@@ -35,7 +35,14 @@ from typing import Annotated, NamedTuple
 import numpy as np
 
 from saccl.config import Finite, Ge, Gt, Le, NonNegativeFloat, PositiveFloat, check_fields
-from saccl.estimation.filter import SiteMap, SourceEstimate, check_priors, slab_chords, systematic_indices
+from saccl.estimation.filter import (
+    MAX_PARTICLES,
+    SiteMap,
+    SourceEstimate,
+    check_priors,
+    slab_chords,
+    systematic_indices,
+)
 
 __all__ = [
     "FoundFit",
@@ -56,7 +63,7 @@ class MultiSourceConfig:
 
     max_sources: Annotated[int, Ge(0), Le(_MAX_K)] = 3
     """The most sources a hypothesis holds; P(K) is over 0 .. max_sources."""
-    n_particles: Annotated[int, Ge(50)] = 4000
+    n_particles: Annotated[int, Ge(50), Le(MAX_PARTICLES)] = 4000
     """Particles of each K's sampler (docs/multisource.md: on 100 lawnmower surveys 4000 counted 98% right,
     2000 93%, at about twice the time)."""
     mcmc_steps: Annotated[int, Ge(1)] = 5

@@ -84,6 +84,11 @@ def sha256(path: Path) -> str:
 
 def torch_load(file: Path) -> Any:
     """``torch.load(weights_only=True)`` on the CPU; any failure as a one-line ``CheckpointError``."""
+    if Path(file).is_file() and not zipfile.is_zipfile(file):  # torch's own error for these says "101"
+        raise CheckpointError(
+            f"{file}: not a readable checkpoint: not a PyTorch zip archive (a truncated or corrupt file, or "
+            "not one saccl wrote)"
+        )
     try:
         return torch.load(file, map_location="cpu", weights_only=True)
     except _LOAD_ERRORS as err:

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import csv
 import datetime
-import json
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
@@ -89,7 +88,7 @@ def make_card(
 
     summary: dict[str, Any] = {}
     if run_dir is not None and (run_dir / "summary.json").is_file():
-        summary = json.loads((run_dir / "summary.json").read_text())
+        summary = load_file(run_dir / "summary.json")  # a malformed one is one line, not a traceback
     set_single_thread()
     loaded = load_policy(policy_file)
     scores = {}

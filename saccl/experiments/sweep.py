@@ -32,6 +32,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from saccl.config import ConfigError
 from saccl.experiments.jobs import (
     FOLLOW_UPS,
     ROOT,
@@ -153,7 +154,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     def sweep() -> int:
         grid = SweepConfig() if args.grid == "ablation" else follow_up(args.grid)
-        scenarios = tuple(s for s in (args.scenarios or "").split(",") if s)
+        scenarios = tuple(s.strip() for s in (args.scenarios or "").split(",") if s.strip())
+        if args.scenarios is not None and not scenarios:
+            raise ConfigError(
+                f"expected comma-separated scenario names, got {args.scenarios!r}", "--scenarios"
+            )
         chosen = {"runs_dir": args.runs_dir, "scenarios": scenarios}
         cfg = dataclasses.replace(
             grid,

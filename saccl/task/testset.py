@@ -291,6 +291,17 @@ def resolve_testset_path(name_or_path: str | Path) -> Path:
         if not path.is_file():
             raise ConfigError(f"shipped test set {text!r} not found at {path} (needs a source checkout)")
         return path
+    plain_name = Path(text).suffix == "" and Path(text).name == text and text not in ("", ".", "..")
+    if plain_name and not Path(text).exists():
+        path = shipped_testsets_dir() / f"{text}.json"
+        if path.is_file():  # a shipped set made otherwise (real_scene)
+            return path
+        names = sorted(p.stem for p in shipped_testsets_dir().glob("*.json"))
+        raise ConfigError(
+            f"unknown test set: neither a shipped one ({', '.join(names) or 'none here'}) nor a .json file",
+            "",
+            text,
+        )
     return Path(name_or_path)
 
 

@@ -32,7 +32,12 @@ def one_error_line(capsys) -> str:
 def test_make_testset_refuses_flags_that_the_shipped_sets_would_ignore(tmp_path, capsys):
     cli = script("eval/make_testset.py")
     out_dir = tmp_path / "sets"
-    for extra in (["--scenario", "fixed"], ["--n", "5"], ["--seed", "0"], ["--out", str(tmp_path / "a.json")]):
+    for extra in (
+        ["--scenario", "fixed"],
+        ["--n", "5"],
+        ["--seed", "0"],
+        ["--out", str(tmp_path / "a.json")],
+    ):
         assert cli.main(["--paper", "--out-dir", str(out_dir), *extra]) == 2
         assert extra[0] in one_error_line(capsys)
     assert not out_dir.exists()  # nothing written, the shipped sets least of all

@@ -553,3 +553,25 @@ def test_the_answer_says_which_published_rates_no_follow_up_trains():
         "- SACCL on `fixed` (the paper: 98%; the ablation grid: 10%): no follow-up grid has a finished run of it yet."
         in lines
     )
+
+
+def test_the_score_cache_key_follows_the_code_not_its_docstrings_or_comments(tmp_path):
+    """Editing a docstring or a comment keeps every cached score; editing a computation re-scores."""
+    from saccl.experiments.ablation import code_text
+
+    base = tmp_path / "m.py"
+    base.write_text('"""Module."""\n\n\ndef f(x):\n    """Doc."""\n    return x + 1  # one\n')
+    docs = tmp_path / "d.py"
+    docs.write_text('"""Another text."""\n\n\ndef f(x):\n    """Other doc."""\n\n    return x + 1  # two\n')
+    field = tmp_path / "c.py"  # a function whose whole body was its docstring stays a function
+    field.write_text('class C:\n    a: int = 1\n    """The field a."""\n\n\ndef g():\n    """Only this."""\n')
+    bare = tmp_path / "e.py"
+    bare.write_text("class C:\n    a: int = 1\n\n\ndef g():\n    pass\n")
+    code = tmp_path / "k.py"
+    code.write_text('"""Module."""\n\n\ndef f(x):\n    """Doc."""\n    return x + 2  # one\n')
+    assert code_text(base) == code_text(docs)
+    assert code_text(field) == code_text(bare)
+    assert code_text(base) != code_text(code)
+    yaml = tmp_path / "s.yaml"
+    yaml.write_text("a: 1  # a comment counts in data files\n")
+    assert code_text(yaml) == yaml.read_bytes()

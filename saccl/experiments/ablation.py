@@ -11,7 +11,9 @@ over seeds per scenario (the paper's Figs 4, 6, 13) and paths of a few test case
 
 from __future__ import annotations
 
+import ast
 import datetime
+import functools
 import hashlib
 import json
 from collections.abc import Callable, Sequence
@@ -135,10 +137,36 @@ NOT_SCORING = (
 )
 
 
+class _NoDocstrings(ast.NodeTransformer):
+    """Drops every bare string statement (module, class, function and field docstrings): they compute
+    nothing, so editing one must not re-score the grid."""
+
+    def visit_Expr(self, node: ast.Expr) -> ast.AST | None:
+        if isinstance(node.value, ast.Constant) and isinstance(node.value.value, str):
+            return None
+        return node
+
+    def generic_visit(self, node: ast.AST) -> ast.AST:
+        super().generic_visit(node)
+        if isinstance(getattr(node, "body", None), list) and not node.body:
+            node.body = [ast.Pass()]
+        return node
+
+
+def code_text(file: Path) -> bytes:
+    """What of ``file`` a score can depend on: a Python module's syntax tree without its docstrings and
+    comments (so text-only edits keep the caches), any other file's bytes."""
+    data = file.read_bytes()
+    if file.suffix != ".py":
+        return data
+    return ast.dump(_NoDocstrings().visit(ast.parse(data))).encode()
+
+
+@functools.cache  # one process scores one code version; parsing every module costs about 0.5 s
 def code_sha() -> str:
     """A hash of what a score depends on besides the policy and the test set: saccl's modules (but those
-    of ``NOT_SCORING``), its built-in scenarios and MJCF, and the versions of the
-    libraries that compute it."""
+    of ``NOT_SCORING``; their code, not their docstrings or comments, ``code_text``), its built-in
+    scenarios and MJCF, and the versions of the libraries that compute it."""
     import mujoco
     import numpy
     import torch
@@ -151,7 +179,7 @@ def code_sha() -> str:
     for root in (pkg, paths.mjcf_dir()):
         for f in sorted(p for p in root.rglob("*") if p.suffix in (".py", ".xml", ".yaml")):
             if not any(f == s or s in f.parents for s in skip):
-                h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+                h.update(f.relative_to(root).as_posix().encode() + b"\0" + code_text(f))
     return h.hexdigest()
 
 

@@ -594,6 +594,8 @@ def load_file(path: str | Path, max_bytes: int | None = None) -> dict[str, Any]:
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    if path.is_dir():
+        raise ConfigError("a folder, not a file", source=str(path))
     if suffix not in _SUFFIXES:
         raise ConfigError(
             f"unsupported file type {path.suffix!r}; use one of {', '.join(_SUFFIXES)}", source=str(path)

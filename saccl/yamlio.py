@@ -105,8 +105,8 @@ def _yaml_error(err: yaml.YAMLError, source: str) -> ConfigError:
     if isinstance(err, yaml.MarkedYAMLError):
         mark = err.problem_mark or err.context_mark
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
-        problem = " ".join(p for p in (err.context, err.problem) if p)
-        return ConfigError(f"{where}invalid YAML: {short(problem, 200)[1:-1]}", source=source)
+        problem = "; ".join(p for p in (err.problem, err.context) if p)  # what is wrong first: a tab, say
+        return ConfigError(f"{where}invalid YAML: {problem[:200]}", source=source)
     return ConfigError(f"invalid YAML: {short(str(err), 200)}", source=source)
 
 

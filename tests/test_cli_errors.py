@@ -100,3 +100,12 @@ def test_a_file_that_is_not_a_torch_archive_says_so(tmp_path):
 def test_a_particle_count_that_cannot_be_allocated_is_refused_at_load():
     with pytest.raises(ConfigError, match="n_particles"):
         EstimatorConfig(n_particles=2_000_000_000_000)
+
+
+def test_a_folder_given_as_a_file_says_so(tmp_path):
+    from saccl.config import load_file
+
+    with pytest.raises(ConfigError, match="a folder, not a file"):
+        load_file(tmp_path)
+    with pytest.raises(ConfigError, match="a folder, not a test-set file"):
+        load_testset(tmp_path)

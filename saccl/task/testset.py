@@ -318,6 +318,8 @@ def load_testset(name_or_path: str | Path) -> TestSet:
             file, the case index and id, and the field path).
     """
     path = resolve_testset_path(name_or_path)
+    if path.is_dir():
+        raise ConfigError("a folder, not a test-set file", source=str(path))
     if path.suffix.lower() != ".json":
         raise ConfigError(f"a test set is a .json file, got {path.suffix!r}", source=str(path))
     data = load_file(path, max_bytes=MAX_TESTSET_BYTES)

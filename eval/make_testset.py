@@ -143,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise ConfigError(f"{text!r}: N must be in [1, 100000], got {n_text}", "--group")
             extra = parse_overrides([o for o in over.split(";") if o.strip()])
             groups.append(GroupSpec(label, int(n_text), args.scenario, {**common, **extra}))
+        if groups and args.n is not None:
+            raise ConfigError("not with --group, whose LABEL:N gives each group's cases", "--n")
         if not groups:
             groups = [GroupSpec("all", args.n or 100, args.scenario, common)]
         name = args.name or groups[0].resolved().name

@@ -41,7 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     from saccl.safeio import check_writable_dir
 
     if not args.log.is_file():
-        raise ConfigError("no such file", source=str(args.log))
+        raise ConfigError(
+            "a folder, not a log file" if args.log.is_dir() else "no such file", source=str(args.log)
+        )
     site_path = args.site or args.log.with_suffix(".site.json")
     if args.site is None and not site_path.is_file():
         raise ConfigError(f"no site file {site_path.name} beside the log; pass --site", source=str(args.log))

@@ -109,3 +109,21 @@ def test_a_folder_given_as_a_file_says_so(tmp_path):
         load_file(tmp_path)
     with pytest.raises(ConfigError, match="a folder, not a test-set file"):
         load_testset(tmp_path)
+
+
+def test_a_path_of_the_wrong_kind_is_named_as_such(tmp_path, capsys):
+    from saccl.training.rundir import load_run_config
+
+    a_file = tmp_path / "run.txt"
+    a_file.write_text("not a run")
+    with pytest.raises(ConfigError, match="a file, not a run directory"):
+        load_run_config(a_file)
+    with pytest.raises(ConfigError, match="no such run directory"):
+        load_run_config(tmp_path / "none")
+    assert run_cli(script("eval/replay_log.py").main, [str(tmp_path)]) == 2
+    assert "a folder, not a log file" in one_error_line(capsys)
+    cli = script("eval/make_testset.py")
+    assert (
+        cli.main(["--scenario", "free", "--n", "5", "--group", "a:2", "--out", str(tmp_path / "a.json")]) == 2
+    )
+    assert "--n" in one_error_line(capsys) and not (tmp_path / "a.json").exists()

@@ -50,6 +50,10 @@ class OpenRun:
     """The checkpoint a resume continues from (None for a new run)."""
 
 
+def _why_not_a_run(path: Path) -> str:
+    return "a file, not a run directory" if path.exists() else "no such run directory"
+
+
 def run_dir_name(cfg: TrainConfig, now: datetime | None = None) -> str:
     """``{scenario}__{variant}__{seed}__{YYYYmmdd-HHMMSS}`` (a scenario file contributes its stem)."""
     stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
@@ -64,7 +68,7 @@ def load_run_config(run_dir: Path, overrides: dict[str, Any] | None = None) -> T
     """
     path = Path(run_dir) / "config.yaml"
     if not Path(run_dir).is_dir():
-        raise ConfigError(f"{run_dir}: no such run directory")
+        raise ConfigError(f"{run_dir}: {_why_not_a_run(Path(run_dir))}")
     data = load_file(path)
     overrides = dict(overrides or {})
     for key in overrides:
@@ -91,7 +95,7 @@ def open_run(cfg: TrainConfig, resume: Path | str | None, locks: ExitStack) -> O
     if resume is not None:
         run_dir = Path(resume)
         if not run_dir.is_dir():
-            raise ConfigError(f"{run_dir}: no such run directory")
+            raise ConfigError(f"{run_dir}: {_why_not_a_run(run_dir)}")
         locks.enter_context(RunLock(run_dir))
         loaded = load_checkpoint(run_dir, say=lambda msg: print(msg, flush=True))
         check_same_run(loaded.state["config"], cfg, loaded.path)

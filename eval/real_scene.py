@@ -21,7 +21,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
-from saccl.safeio import CliParser, atomic_write_text, check_writable_dir, float_in, int_in, run_cli  # noqa: E402
+from saccl.safeio import (  # noqa: E402
+    CliParser,
+    atomic_write_text,
+    check_writable_dir,
+    float_in,
+    int_in,
+    run_cli,
+    short,
+)
 
 
 def line_numbers(text: str) -> list[int]:
@@ -31,7 +39,9 @@ def line_numbers(text: str) -> list[int]:
         if not part:
             continue
         if not part.isdigit() or int(part) < 1:
-            raise argparse.ArgumentTypeError(f"expected line numbers >= 1 separated by commas, got {part!r}")
+            raise argparse.ArgumentTypeError(
+                f"expected line numbers >= 1 separated by commas, got {short(part, 40)}"
+            )
         out.append(int(part))
     return out
 
@@ -113,11 +123,23 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     check_writable_dir(args.out, "--out")
+    policies = args.policy or ["gradient", "pf_infotaxis"]
+    from saccl.evaluation.protocol import load_policy
+
+    arena_m = rs.load_scene(args.field).arena
+    for name in policies:  # a bad name or file is one line before the fit writes anything
+        load_policy(name, arena_m=arena_m)
     survey_path = args.survey or rs.scene_path(rs.SURVEY_FILE)
     survey = load_survey(survey_path)
+    missing = sorted(set(args.exclude_lines) - set(survey.lines))
+    if missing:
+        shown = ", ".join(map(str, missing[:10])) + (
+            f" and {len(missing) - 10} more" if len(missing) > 10 else ""
+        )
+        raise ConfigError(f"no reading on line(s) {shown} of {survey_path}", "--exclude-lines")
     try:
         fit = survey.fit(exclude_within_m=args.exclude_within, exclude_rows=args.exclude_lines)
-    except ValueError as err:  # too few rows left, or a line that holds no reading
+    except ValueError as err:  # too few rows left to fit
         raise ConfigError(f"cannot fit Eq. 18: {err}", "", str(survey_path)) from None
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"survey {survey_path}: {len(survey)} readings ({survey.description or 'no description'})")
@@ -125,7 +147,6 @@ def main(argv: list[str] | None = None) -> int:
     plot = rs.plot_fit(survey, fit, args.out / "fit_residuals.png")
     print(f"residual plot: {plot}")
 
-    policies = args.policy or ["gradient", "pf_infotaxis"]
     check = rs.check_case()
     from saccl.task.testset import TestSet
 

@@ -39,7 +39,7 @@ def test_make_testset_refuses_flags_that_the_shipped_sets_would_ignore(tmp_path,
         ["--out", str(tmp_path / "a.json")],
     ):
         assert cli.main(["--paper", "--out-dir", str(out_dir), *extra]) == 2
-        assert extra[0] in one_error_line(capsys)
+        assert one_error_line(capsys).startswith(f"error: {extra[0]}: ")
     assert not out_dir.exists()  # nothing written, the shipped sets least of all
     assert cli.main(["--scenario", "free", "--n", "2", "--out-dir", str(out_dir)]) == 2
     assert "--out-dir" in one_error_line(capsys)
@@ -52,9 +52,14 @@ def test_real_scene_checks_its_fit_options_and_output_before_any_work(tmp_path, 
     out = tmp_path / "out"
     assert cli.main(["--exclude-lines", "12,x", "--n", "0", "--out", str(out)]) == 2
     assert "--exclude-lines" in one_error_line(capsys)
-    for bad in (["--exclude-lines", "99999"], ["--exclude-within", "100"]):
-        assert run_cli(cli.main, [*bad, "--n", "0", "--policy", "gradient", "--out", str(out)]) == 2
-        assert "cannot fit Eq. 18" in one_error_line(capsys)
+    for bad, says in (
+        (["--exclude-lines", "99999"], "--exclude-lines: no reading on line(s) 99999"),
+        (["--exclude-within", "100"], "cannot fit Eq. 18"),
+        (["--policy", "no_such_policy"], "no_such_policy"),
+    ):
+        argv = ["--policy", "gradient", *bad, "--n", "0", "--out", str(out)]
+        assert run_cli(cli.main, argv) == 2
+        assert says in one_error_line(capsys)
     assert not out.exists()  # no empty output folder left behind
     a_file = tmp_path / "file.txt"
     a_file.write_text("keep me")

@@ -307,7 +307,8 @@ class Optimizers:
 
 
 def make_optimizers(cfg: SACConfig, loss: SACLoss) -> Optimizers:
-    """Adam over the actor params (incl. its LSTM), the twin critic params, and ``log_alpha``."""
+    """Adam over the actor params (incl. its LSTM), the twin critic params, and ``log_alpha``: the
+    reference path of TorchRL's ``SACLoss``; training's ``Learner`` puts an LSTM encoder with the critics."""
     actor_params = list(loss.actor_network_params.flatten_keys().values())
     critic_params = list(loss.qvalue_network_params.flatten_keys().values())
     return Optimizers(

@@ -153,8 +153,9 @@ class SiteMap:
 
 # ---------------------------------------------------------------------------------------------- config
 MAX_PARTICLES = 1_000_000
-"""The most particles a config may ask for: with 32 intensity bins their arrays take some hundred MB; an
-unbounded count in a file would allocate whatever it says before any step."""
+"""The most particles a config may ask for (and ``intensity_bins`` at most 1024): an unbounded count in a
+file would allocate whatever it says before any step. The arrays hold particles x bins floats: some
+hundred MB at the bound with the default 32 bins, several GB with both at their bounds."""
 
 
 @dataclass(frozen=True)

@@ -99,20 +99,17 @@ def main(argv: list[str] | None = None) -> int:
         )
         if v not in (None, [], "")
     ]
-    if shipped_sets and own:
-        print(
-            f"error: {own[0]}: not with --paper/--sites/--world/--multi, which write the shipped sets "
-            "as they are defined (use --out-dir for another folder)",
-            file=sys.stderr,
-        )
-        return 2
-    if args.out_dir is not None and not shipped_sets:
-        print(
-            "error: --out-dir: only with --paper/--sites/--world/--multi (one set goes to --out)",
-            file=sys.stderr,
-        )
-        return 2
     try:
+        if shipped_sets and own:
+            raise ConfigError(
+                "not with --paper/--sites/--world/--multi, which write the shipped sets as they are defined "
+                "(use --out-dir for another folder)",
+                own[0],
+            )
+        if args.out_dir is not None and not shipped_sets:
+            raise ConfigError(
+                "only with --paper/--sites/--world/--multi (one set goes to --out)", "--out-dir"
+            )
         if shipped_sets:
             out_dir = args.out_dir or shipped_testsets_dir()
             check_writable_dir(out_dir, "--out-dir")

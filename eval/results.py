@@ -77,13 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.is_dir():
         raise ConfigError(f"{args.out} is a folder; give the page's .md file", "--out")
     check_writable_dir(args.out.parent, "--out")  # before any training or evaluation
-    if (
-        args.runs_dir is not None
-        and not args.runs_dir.is_dir()
-        and (args.runs_dir.exists() or not args.train)
-    ):
-        why = "not a folder" if args.runs_dir.exists() else "no such folder (--train makes one)"
-        raise ConfigError(f"{args.runs_dir}: {why}", "--runs-dir")
+    if args.runs_dir is not None and args.runs_dir.exists() and not args.runs_dir.is_dir():
+        raise ConfigError(f"{args.runs_dir}: not a folder", "--runs-dir")
+    if args.runs_dir is not None and not args.runs_dir.exists() and not args.train:
+        raise ConfigError(f"{args.runs_dir}: no such folder (--train makes one)", "--runs-dir")
     from saccl.experiments.ablation import collect, figures, follow_up_figures, results_page
     from saccl.experiments.sweep import FOLLOW_UPS, SweepConfig, follow_up, run_sweep
 

@@ -131,12 +131,10 @@ def main(argv: list[str] | None = None) -> int:
         load_policy(name, arena_m=arena_m)
     survey_path = args.survey or rs.scene_path(rs.SURVEY_FILE)
     survey = load_survey(survey_path)
-    missing = sorted(set(args.exclude_lines) - set(survey.lines))
-    if missing:
-        shown = ", ".join(map(str, missing[:10])) + (
-            f" and {len(missing) - 10} more" if len(missing) > 10 else ""
-        )
-        raise ConfigError(f"no reading on line(s) {shown} of {survey_path}", "--exclude-lines")
+    try:
+        survey.check_lines(args.exclude_lines)
+    except ValueError as err:
+        raise ConfigError(f"{err} of {survey_path}", "--exclude-lines") from None
     try:
         fit = survey.fit(exclude_within_m=args.exclude_within, exclude_rows=args.exclude_lines)
     except ValueError as err:  # too few rows left to fit

@@ -318,12 +318,15 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
 def run_cli(main: Any, *args: Any) -> int:
     """``main(*args)``, with user errors (``user_errors``) and the file system's refusals (a folder where a
-    file goes, no permission, a full disk: ``OSError``) printed as one ``error:`` line and exit status 2."""
+    file goes, no permission, a full disk: ``OSError``) printed as one ``error:`` line and exit status 2.
+    Any other ``OSError`` that names no file is raised."""
     try:
         return main(*args) or 0
     except user_errors() as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
-        print(f"error: {err.filename or 'I/O'}: {err.strerror or err}", file=sys.stderr)
+        if err.filename is None and err.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise  # neither a file the user named nor a full disk: a bug, with its traceback
+        print(f"error: {err.filename or 'disk'}: {err.strerror or err}", file=sys.stderr)
         return 2

@@ -85,6 +85,36 @@ def test_a_file_system_refusal_is_one_line_naming_the_file(tmp_path, capsys):
     assert run_cli(lambda: target.write_text("x")) == 2
     assert str(target) in one_error_line(capsys)
 
+    def a_bug():
+        raise OSError(5, "Input/output error")  # no file named: not the user's input
+
+    with pytest.raises(OSError):
+        run_cli(a_bug)
+
+    def disk_full():
+        raise OSError(28, "No space left on device")  # a write names no file either
+
+    assert run_cli(disk_full) == 2
+    assert "No space left" in one_error_line(capsys)
+
+
+def test_an_unreadable_checkpoint_is_named_as_unreadable_not_as_corrupt(tmp_path, monkeypatch):
+    import builtins
+
+    from saccl.evaluation import policy_file
+
+    file = tmp_path / "policy.pt"
+    file.write_bytes((ROOT / "assets" / "policies" / "saccl-fixed.pt").read_bytes())
+
+    def no_permission(path, *args, **kwargs):
+        if Path(path) == file:
+            raise PermissionError(13, "Permission denied", str(path))
+        return builtins.open(path, *args, **kwargs)
+
+    monkeypatch.setattr(policy_file, "open", no_permission, raising=False)  # as root, chmod would not do
+    with pytest.raises(PermissionError, match="Permission denied"):
+        torch_load(file)
+
 
 def test_an_unknown_test_set_name_lists_the_shipped_ones():
     with pytest.raises(ConfigError, match=r"fixd: unknown test set: neither a shipped one \(.*fixed.*\)"):

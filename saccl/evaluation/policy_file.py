@@ -82,9 +82,14 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def _is_zip(file: Path) -> bool:
+    with open(file, "rb") as f:  # an unreadable file raises here, with its name, not "not a zip"
+        return zipfile.is_zipfile(f)
+
+
 def torch_load(file: Path) -> Any:
     """``torch.load(weights_only=True)`` on the CPU; any failure as a one-line ``CheckpointError``."""
-    if Path(file).is_file() and not zipfile.is_zipfile(file):  # torch's own error for these says "101"
+    if Path(file).is_file() and not _is_zip(file):  # torch's own error for these says "101"
         raise CheckpointError(
             f"{file}: not a readable checkpoint: not a PyTorch zip archive (a truncated or corrupt file, or "
             "not one saccl wrote)"

@@ -77,6 +77,13 @@ class Survey:
     def free(self) -> np.ndarray:
         return np.array([p == FREE for p in self.profile])
 
+    def check_lines(self, lines: Sequence[int]) -> None:
+        """Raise ``ValueError`` naming the first ten of ``lines`` that hold no reading, if any."""
+        bad = sorted(set(lines) - set(self.lines))
+        if bad:
+            more = f" and {len(bad) - 10} more" if len(bad) > 10 else ""
+            raise ValueError(f"no reading on line(s) {', '.join(map(str, bad[:10]))}{more}")
+
     def fit(
         self, exclude_within_m: float = 1.0, exclude_rows: Sequence[int] = (), r_min_m: float = 0.1
     ) -> FieldFit:
@@ -86,13 +93,12 @@ class Survey:
             exclude_within_m: leave out readings closer than this to the source, m.
             exclude_rows: file lines to leave out.
         Raises:
-            ValueError: too few usable rows (the message says which).
+            ValueError: too few usable rows, or ``exclude_rows`` names a line without a reading (the
+                message says which).
         """
         usable = np.isfinite(self.r_m) & np.array([p != SCENE for p in self.profile])
+        self.check_lines(exclude_rows)
         lines = np.asarray(self.lines)
-        bad = sorted(set(exclude_rows) - set(lines.tolist()))
-        if bad:
-            raise ValueError(f"exclude_rows: no data row on line(s) {bad}")
         ex = np.isin(lines, list(exclude_rows))[usable]
         fit = fit_survey_model(
             self.r_m[usable],

@@ -1,4 +1,5 @@
-"""The bench scripts' pure parts: the profile's buckets and the time-to-success reading of a run."""
+"""The bench scripts' pure parts: the profile's buckets, the time-to-success reading of a run, and the wheel
+bench behind the robot's sphere wheels."""
 
 import csv
 import importlib.util
@@ -114,3 +115,12 @@ def test_first_reach_is_the_first_validation_at_or_above_the_level(tmp_path):
     assert (r90["episode"], r90["env_steps"], r90["wall_s"]) == (200, 2000, 2003.0)
     assert tts.first_reach(run, 0.95)["episode"] == 300
     assert tts.first_reach(run, 0.99) is None
+
+
+def test_sphere_wheels_turn_as_rolling_predicts_and_cylinders_scrub():
+    wheels = _load("bench_wheels")
+    sphere = wheels.World((10.0, 10.0), obstacle_slots=0)
+    cylinder = wheels.CylinderWheels((10.0, 10.0), obstacle_slots=0)
+    for left, right in ((-8.0, 8.0), (4.0, 8.0)):  # a spin and an arc
+        assert abs(wheels.yaw_rate_ratio(sphere, left, right, seconds=1.0) - 1.0) < 0.02
+        assert wheels.yaw_rate_ratio(cylinder, left, right, seconds=1.0) < 0.96

@@ -12,7 +12,7 @@
         <geom type="box" rgba="0.15 0.35 0.75 1" density="400"/>
       </default>
       <default class="wheel">
-        <!-- Spheres, not cylinders: cylinders contact at two points and scrub, turning 5-17% slow. -->
+        <!-- Spheres, not cylinders: cylinders contact at two points and scrub, turning 4-15% slow (bench/bench_wheels.py). -->
         <geom type="sphere" size="0.08" mass="0.5" rgba="0.1 0.1 0.1 1" friction="1.2 0.005 0.0001"/>
         <joint type="hinge" axis="0 1 0" damping="0.01" armature="0.002"/>
       </default>

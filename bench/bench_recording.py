@@ -1,6 +1,6 @@
 """Recording overhead: ms per env step with and without rerun recording, camera frames and videos.
 
-    MUJOCO_GL=egl python bench/bench_recording.py [--episodes 3] [--scenario unknown]
+    MUJOCO_GL=egl python bench/bench_recording.py [--episodes 3] [--scenario unknown] [--split]
 
 Each variant runs the same seeded episodes with the same random actions, whole (reset, every step, and
 the end, where a recording is flushed and its file closed). "off" is a RerunRecorder that
@@ -8,6 +8,10 @@ records no episode (``record_every`` larger than the run): what a training run p
 on but this episode is not recorded. The bare env is the baseline; an env that is not wrapped pays
 nothing at all. Timings are wall clock in one process, episodes interleaved across variants; the
 overhead column is the median over episodes of (variant - baseline) per step.
+
+``--split`` times the parts of a frame and of a row instead, each the median of 50 calls: a top-down
+render at 480 x 480 and at 240 x 240, its JPEG encoding (``rr.Image.compress``), and one ``rr.log`` of a
+scalar into an in-memory stream (what the recorder's buffered columns avoid per step).
 """
 
 from __future__ import annotations
@@ -64,11 +68,46 @@ def time_episode(env, actions: np.ndarray, seed: int) -> tuple[float, int]:
     return time.perf_counter() - t, n
 
 
+def _median_ms(call, n: int = 50) -> float:
+    times = []
+    for _ in range(n):
+        t = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times) * 1e3
+
+
+def split(scenario: str) -> None:
+    import rerun as rr
+
+    from saccl.sim.rendering import make_renderer
+
+    env = RadSearchEnv(scenario)
+    env.reset(seed=0)
+    model, data = env.unwrapped.world.model, env.unwrapped.world.data
+    for size in (480, 240):
+        r = make_renderer(model, size, size)
+        frame = r.render_topdown(data)
+        render = _median_ms(lambda r=r: r.render_topdown(data))
+        jpeg = _median_ms(lambda f=frame: rr.Image(f).compress(75))
+        print(f"top-down {size}x{size}: render {render:.2f} ms, JPEG 75 {jpeg:.2f} ms")
+        r.close()
+    rec = rr.RecordingStream("bench", send_properties=False)
+    rec.memory_recording()
+    log = _median_ms(lambda: rr.log("x", rr.Scalars(1.0), recording=rec), n=1000)
+    print(f"one rr.log of a scalar: {log * 1e3:.0f} us")
+    env.close()
+
+
 def main() -> None:
     ap = CliParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--episodes", type=int_in(1), default=3)
     ap.add_argument("--scenario", default="unknown")
+    ap.add_argument("--split", action="store_true", help="time a frame's render and JPEG, and one rr.log")
     args = ap.parse_args()
+    print(f"{platform.processor() or platform.machine()}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}")
+    if args.split:
+        return split(args.scenario)
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
         dirs = {name: Path(tmp) / f"v{i}" for i, name in enumerate(variants())}
@@ -86,10 +125,7 @@ def main() -> None:
         sizes = {n: sum(f.stat().st_size for f in d.iterdir()) for n, d in dirs.items() if d.is_dir()}
         sizes.pop("recorder, episode not recorded", None)  # only its untimed episode 0
 
-    print(
-        f"{platform.processor() or platform.machine()}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}, "
-        f"{args.scenario}, {args.episodes} episodes, {steps} steps, 480x480 frames, JPEG 75"
-    )
+    print(f"{args.scenario}, {args.episodes} episodes, {steps} steps, 480x480 frames, JPEG 75")
     base = per_step["bare env"]
     print(f"{'variant':40s} {'ms/step':>8s} {'overhead ms/step':>17s} {'file kB/step':>13s}")
     for name, ts in per_step.items():

@@ -9,9 +9,10 @@ on but this episode is not recorded. The bare env is the baseline; an env that i
 nothing at all. Timings are wall clock in one process, episodes interleaved across variants; the
 overhead column is the median over episodes of (variant - baseline) per step.
 
-``--split`` times the parts of a frame and of a row instead, each the median of 50 calls: a top-down
-render at 480 x 480 and at 240 x 240, its JPEG encoding (``rr.Image.compress``), and one ``rr.log`` of a
-scalar into an in-memory stream (what the recorder's buffered columns avoid per step).
+``--split`` times the parts of a frame and of a row instead: a top-down render at 480 x 480 and at
+240 x 240 and its JPEG encoding (``rr.Image.compress``), each the median of 50 calls; one ``rr.log`` of a
+scalar into an in-memory stream, as the recorder's does without wall-clock time (median of 1000), and one
+``rr.send_columns`` of 50 such rows, the recorder's way (median of 50).
 """
 
 from __future__ import annotations
@@ -93,9 +94,20 @@ def split(scenario: str) -> None:
         print(f"top-down {size}x{size}: render {render:.2f} ms, JPEG 75 {jpeg:.2f} ms")
         r.close()
     rec = rr.RecordingStream("bench", send_properties=False)
+    rec.set_log_time_enabled(False)
     rec.memory_recording()
+    rec.set_time("step", sequence=0)
     log = _median_ms(lambda: rr.log("x", rr.Scalars(1.0), recording=rec), n=1000)
-    print(f"one rr.log of a scalar: {log * 1e3:.0f} us")
+    steps, values = np.arange(50), np.zeros(50)
+
+    def block():
+        rec.send_columns(
+            "y", indexes=[rr.TimeColumn("step", sequence=steps)], columns=rr.Scalars.columns(scalars=values)
+        )
+
+    print(
+        f"one rr.log of a scalar: {log * 1e3:.0f} us; one send_columns of 50 rows: {_median_ms(block) * 1e3:.0f} us"
+    )
     env.close()
 
 
@@ -107,7 +119,8 @@ def main() -> None:
     args = ap.parse_args()
     print(f"{platform.processor() or platform.machine()}, MUJOCO_GL={os.environ.get('MUJOCO_GL')}")
     if args.split:
-        return split(args.scenario)
+        split(args.scenario)
+        return
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
         dirs = {name: Path(tmp) / f"v{i}" for i, name in enumerate(variants())}

@@ -41,6 +41,7 @@ __all__ = [
     "atomic_path",
     "atomic_write_text",
     "check_writable_dir",
+    "os_error_line",
     "parse_json_bounded",
     "read_text_bounded",
     "safe_name",
@@ -316,17 +317,21 @@ def user_errors() -> tuple[type[BaseException], ...]:
     return (UserError,)
 
 
+def os_error_line(err: OSError) -> str:
+    """``<file>: <why>``, or ``<kind>: <why>`` for an ``OSError`` that names no file (a full disk mid-write,
+    a refused connection, ``shutil``'s collected copy errors)."""
+    return f"{err.filename or type(err).__name__}: {err.strerror or err}"
+
+
 def run_cli(main: Any, *args: Any) -> int:
     """``main(*args)``, with user errors (``user_errors``) and the file system's refusals (a folder where a
-    file goes, no permission, a full disk: ``OSError``) printed as one ``error:`` line and exit status 2.
-    Any other ``OSError`` that names no file is raised."""
+    file goes, no permission, a full disk, a Ray address that does not answer: ``OSError``) printed as one
+    ``error:`` line and exit status 2, naming the file or, where there is none, the error's kind."""
     try:
         return main(*args) or 0
     except user_errors() as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
-        if err.filename is None and err.errno not in (errno.ENOSPC, errno.EDQUOT):
-            raise  # neither a file the user named nor a full disk: a bug, with its traceback
-        print(f"error: {err.filename or 'disk'}: {err.strerror or err}", file=sys.stderr)
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
         return 2

@@ -122,5 +122,6 @@ def test_sphere_wheels_turn_as_rolling_predicts_and_cylinders_scrub():
     sphere = wheels.World((10.0, 10.0), obstacle_slots=0)
     cylinder = wheels.CylinderWheels((10.0, 10.0), obstacle_slots=0)
     for left, right in ((-8.0, 8.0), (4.0, 8.0)):  # a spin and an arc
-        assert abs(wheels.yaw_rate_ratio(sphere, left, right, seconds=1.0) - 1.0) < 0.02
-        assert wheels.yaw_rate_ratio(cylinder, left, right, seconds=1.0) < 0.96
+        rolls = wheels.yaw_rate_ratio(sphere, left, right, seconds=1.0)
+        assert abs(rolls - 1.0) < 0.02
+        assert wheels.yaw_rate_ratio(cylinder, left, right, seconds=1.0) < rolls - 0.03

@@ -54,6 +54,7 @@ def test_real_scene_checks_its_fit_options_and_output_before_any_work(tmp_path, 
     assert "--exclude-lines" in one_error_line(capsys)
     for bad, says in (
         (["--exclude-lines", "99999"], "--exclude-lines: no reading on line(s) 99999"),
+        (["--exclude-lines", ",".join(map(str, range(90000, 90012)))], "90009 and 2 more"),  # bounded
         (["--exclude-within", "100"], "cannot fit Eq. 18"),
         (["--policy", "no_such_policy"], "no_such_policy"),
     ):
@@ -85,17 +86,16 @@ def test_a_file_system_refusal_is_one_line_naming_the_file(tmp_path, capsys):
     assert run_cli(lambda: target.write_text("x")) == 2
     assert str(target) in one_error_line(capsys)
 
-    def a_bug():
-        raise OSError(5, "Input/output error")  # no file named: not the user's input
-
-    with pytest.raises(OSError):
-        run_cli(a_bug)
-
     def disk_full():
-        raise OSError(28, "No space left on device")  # a write names no file either
+        raise OSError(28, "No space left on device")  # a write names no file
+
+    def no_cluster():
+        raise ConnectionError("could not connect to the Ray cluster at 10.0.0.9:6379")
 
     assert run_cli(disk_full) == 2
-    assert "No space left" in one_error_line(capsys)
+    assert one_error_line(capsys) == "error: OSError: No space left on device"
+    assert run_cli(no_cluster) == 2
+    assert "ConnectionError: could not connect" in one_error_line(capsys)
 
 
 def test_an_unreadable_checkpoint_is_named_as_unreadable_not_as_corrupt(tmp_path, monkeypatch):
@@ -112,7 +112,7 @@ def test_an_unreadable_checkpoint_is_named_as_unreadable_not_as_corrupt(tmp_path
         return builtins.open(path, *args, **kwargs)
 
     monkeypatch.setattr(policy_file, "open", no_permission, raising=False)  # as root, chmod would not do
-    with pytest.raises(PermissionError, match="Permission denied"):
+    with pytest.raises(CheckpointError, match="policy.pt: not readable: Permission denied"):
         torch_load(file)
 
 

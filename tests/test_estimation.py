@@ -136,7 +136,7 @@ def test_converges_with_a_known_obstacle_between_path_and_source():
 
 def test_credible_region_coverage_lies_in_its_band():
     """Over 30 seeded surveys the 95% region covers the source in 80-100% of them (the shipped test sets
-    measure 93-97%, docs/estimation.md); a covariance 10x too small covers far fewer."""
+    measure 86-99%, docs/estimation.md); a covariance 10x too small covers far fewer."""
     covered, covered_shrunk = 0, 0
     for seed in range(30):
         pf = _run(_site(), seed=100 + seed, path=_path()[:30])  # stop before the close loop: wider posteriors

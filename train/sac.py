@@ -24,7 +24,13 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a source checkout without install
 
 from saccl.config import ConfigError, field_doc, load_file, parse_overrides, to_dict  # noqa: E402
-from saccl.safeio import CliParser, check_writable_dir, pop_invalid_gl_backend, user_errors  # noqa: E402
+from saccl.safeio import (  # noqa: E402
+    CliParser,
+    check_writable_dir,
+    os_error_line,
+    pop_invalid_gl_backend,
+    user_errors,
+)
 
 FLAGS = {  # the shortcut flags, each one config field: its type, range and help come from the field
     "scenario": "scenario",
@@ -168,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:  # the disk, mid-run (a checkpoint's own failures are CheckpointErrors)
-        print(f"error: {err.filename or 'I/O'}: {err.strerror or err}", file=sys.stderr)
+        print(f"error: {os_error_line(err)}", file=sys.stderr)
         return 2
     except WorkerError as err:  # a background process failed or died (not bad input): the checkpoints stay
         print(f"error: {err}; resume with --resume RUN_DIR", file=sys.stderr)

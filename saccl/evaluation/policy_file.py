@@ -83,8 +83,11 @@ def sha256(path: Path) -> str:
 
 
 def _is_zip(file: Path) -> bool:
-    with open(file, "rb") as f:  # an unreadable file raises here, with its name, not "not a zip"
-        return zipfile.is_zipfile(f)
+    try:
+        with open(file, "rb") as f:  # is_zipfile(path) would call an unreadable file "not a zip"
+            return zipfile.is_zipfile(f)
+    except OSError as err:
+        raise CheckpointError(f"{file}: not readable: {err.strerror or err}") from None
 
 
 def torch_load(file: Path) -> Any:

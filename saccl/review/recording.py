@@ -184,8 +184,8 @@ def episode_blueprint(
 
 # ---------------------------------------------------------------------------------------------- logger
 class _Rows:
-    """Rows of one entity kept for ``send_columns``: one ``rr.log`` of a scalar costs 16-31 us (docs/recording.md,
-    "Cost"), and a step logs about a dozen; a column block of 50 rows costs about as much as one."""
+    """Rows of one entity kept for ``send_columns``: one ``rr.log`` of a scalar costs about 26 us, one
+    ``send_columns`` of 50 rows about 77 us (docs/recording.md, "Cost")."""
 
     def __init__(self, archetype: type) -> None:
         self.archetype = archetype

@@ -263,6 +263,32 @@ def test_first_leg_goes_round_a_box_and_straight_when_clear():
     np.testing.assert_allclose(leg, [0.0, 1.0])
 
 
+def test_first_leg_near_a_thin_plate_keeps_the_robots_distance_from_its_corner():
+    """Within the clearance of a thin plate, the bare plate's corner is a leg the robot's body cannot pass
+    (docs/notes.md, 2026-12-20 (later)); ``near="distance"`` keeps the distance the robot already has."""
+    from saccl.estimation.planning import first_leg
+
+    plate = np.array([[5.0, 5.0, 0.43, 0.025, 0.0]])  # 0.86 m x 0.05 m
+    start, goal = (5.3, 4.75), (5.0, 6.0)  # 0.225 m under the plate, near its east end; the goal across it
+    bare, _ = first_leg(start, goal, plate, 0.45, (10.0, 10.0))
+    corner = np.array([5.43, 4.975]) - start
+    np.testing.assert_allclose(bare, corner / np.hypot(*corner), atol=1e-6)  # grazes the corner
+    leg, length = first_leg(start, goal, plate, 0.45, (10.0, 10.0), near="distance")
+    assert leg[0] > 0.999 and abs(leg[1]) < 0.01  # along the plate, 0.225 m from it, to round its end
+    assert length > first_leg(start, goal, plate, 0.45, (10.0, 10.0))[1]
+    from saccl.config import ConfigError
+    from saccl.task.observation import ObservationConfig
+
+    with pytest.raises(ConfigError, match="leg: needs belief"):
+        ObservationConfig(leg="distance")
+    # Outside the clearance both are the same.
+    far = (5.3, 4.0)
+    np.testing.assert_allclose(
+        first_leg(far, goal, plate, 0.45, (10.0, 10.0), near="distance")[0],
+        first_leg(far, goal, plate, 0.45, (10.0, 10.0))[0],
+    )
+
+
 def test_posterior_mean_and_spread_are_weighted_by_the_particle_weights():
     pf = ParticleFilter(_site(), EstimatorConfig(n_particles=10), np.random.default_rng(0))
     pf.particles = np.array([[2.0, 3.0, math.log(20.0)]] * 5 + [[12.0, 15.0, math.log(20.0)]] * 5)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Sequence
+from typing import Literal
 
 import numpy as np
 
@@ -35,6 +36,14 @@ def _corners(boxes: np.ndarray) -> np.ndarray:
     return np.asarray(out, dtype=float).reshape(-1, 2)
 
 
+def _margin(boxes: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(K,) how far each box could grow (both half sides alike) before it holds point ``p``, m (0 inside)."""
+    c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
+    dx, dy = p[0] - boxes[:, 0], p[1] - boxes[:, 1]
+    lx, ly = dx * c + dy * s, -dx * s + dy * c
+    return np.maximum(np.maximum(np.abs(lx) - boxes[:, 2], np.abs(ly) - boxes[:, 3]), 0.0)
+
+
 def _inside(boxes: np.ndarray, p: np.ndarray) -> np.ndarray:
     """(K,) whether point ``p`` lies strictly inside each box."""
     c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
@@ -49,6 +58,7 @@ def first_leg(
     boxes: np.ndarray,
     clearance_m: float,
     arena_m: Sequence[float],
+    near: Literal["bare", "distance"] = "bare",
 ) -> tuple[np.ndarray, float]:
     """The direction of the first leg of the shortest path from start to goal around the boxes.
 
@@ -57,10 +67,13 @@ def first_leg(
         boxes: (K, 5) known obstacles ``(cx, cy, half_x, half_y, yaw)``, m and rad.
         clearance_m: how much the boxes grow (the path keeps this far from them), m.
         arena_m: (W, H); corners outside the arena are not used.
+        near: a box whose grown footprint holds the start or the goal: ``bare``, used without the clearance
+            (the path may graze its corner, which the robot's body cannot pass); ``distance``, grown as far
+            as it can be without holding them, so the path keeps the distance the robot already has.
 
     Returns:
-        (unit vector (2,), path length m). A box whose grown footprint holds the start or the goal is used
-        without the clearance; if the goal lies inside a box itself, or no path exists, the straight line.
+        (unit vector (2,), path length m); if the goal lies inside a box itself, or no path exists, the
+        straight line.
     """
     a = np.asarray(start_xy, dtype=float).reshape(2)
     g = np.asarray(goal_xy, dtype=float).reshape(2)
@@ -70,10 +83,13 @@ def first_leg(
     boxes = np.asarray(boxes, dtype=float).reshape(-1, 5)
     if boxes.shape[0] == 0 or dist <= _EPS_M or _inside(boxes, g).any():
         return unit, dist
+    grow = np.full(len(boxes), float(clearance_m))
+    if near == "distance":  # a hair less, so that the start (or goal) stays outside its box
+        grow = np.minimum(grow, np.maximum(np.minimum(_margin(boxes, a), _margin(boxes, g)) - 1e-3, 0.0))
     grown = boxes.copy()
-    grown[:, 2:4] += clearance_m
-    near = _inside(grown, a) | _inside(grown, g)
-    grown[near, 2:4] = boxes[near, 2:4]
+    grown[:, 2:4] += grow[:, None]
+    held = _inside(grown, a) | _inside(grown, g)
+    grown[held, 2:4] = boxes[held, 2:4]
     # Segments may run along the grown boxes' faces and through their corners: test against a hair less.
     test = grown.copy()
     test[:, 2:4] -= 1e-4

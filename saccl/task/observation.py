@@ -73,6 +73,11 @@ class ObservationConfig:
     (its area inside the arena over the arena's): 0 where the readings have ruled the area out, 0.5 where
     nothing is known yet, towards 1 where the source is likely, 0 for a sector wholly outside the arena.
     So the policy sees which directions are still unexplored. 0: off, as in every earlier policy."""
+    leg: Literal["bare", "distance"] = "bare"
+    """With ``belief``: how the first leg treats a known box the robot is already within ``PATH_CLEARANCE_M``
+    of (``saccl.estimation.planning.first_leg``'s ``near``). ``bare`` (every policy trained before
+    2026-12-25): the box without clearance, so the leg may graze a corner the robot's body cannot pass;
+    ``distance``: the box grown by the distance the robot has."""
     found: bool = False
     """Several sources (docs/multisource.md): append the number found so far, n / ``MAX_SOURCES``; with
     ``belief`` also P(another source | readings), and the belief is then of the next source, the found ones
@@ -82,6 +87,8 @@ class ObservationConfig:
         check_fields(self)
         if self.sectors and not self.belief:
             raise ConfigError(f"needs belief: true, got {self.sectors} with the belief off", "sectors")
+        if self.leg != "bare" and not self.belief:
+            raise ConfigError(f"needs belief: true, got {self.leg!r} with the belief off", "leg")
 
     def size(self) -> int:
         """Length of the observation vector: 5 + n_ranges + 3 * history_steps + 10 * belief + sectors +
@@ -252,7 +259,9 @@ class Observer:
         d = math.hypot(dx, dy)
         ux, uy = (dx / d, dy / d) if d > 1e-6 else (0.0, 0.0)
         site = self.estimator.site
-        leg, _ = first_leg((x, y), est.mean_xy, site.boxes, PATH_CLEARANCE_M, site.arena_m)
+        leg, _ = first_leg(
+            (x, y), est.mean_xy, site.boxes, PATH_CLEARANCE_M, site.arena_m, near=self.config.leg
+        )
         lo, hi = self._log_intensity_prior
         log_i = (math.log(est.intensity_cpm) - lo) / (hi - lo) if hi > lo else 0.5
         sx, sy = (math.sqrt(max(float(v), 0.0)) for v in np.diag(est.cov_xy))

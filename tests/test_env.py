@@ -422,6 +422,27 @@ def test_sectors_need_the_belief_and_leave_every_earlier_observation_unchanged()
         obs = env.step(env.action_space.sample())[0]
 
 
+def test_the_first_leg_rule_reaches_the_planner(monkeypatch):
+    """``ObservationConfig.leg`` is what the belief's first leg is planned with (the planner's own behaviour:
+    tests/test_estimation.py)."""
+    from saccl.task import observation
+
+    rules = []
+
+    def spy(*args, near="bare"):
+        rules.append(near)
+        return first_leg(*args, near=near)
+
+    first_leg = observation.first_leg
+    monkeypatch.setattr(observation, "first_leg", spy)
+    for leg in ("bare", "distance"):
+        env = RadSearchEnv("fixed", config={"observation": {"belief": True, "leg": leg}})
+        env.reset(seed=0)
+        env.step(env.action_space.sample())
+        assert rules and set(rules) == {leg}
+        rules.clear()
+
+
 def test_baselines_refuse_the_metric_frame_they_cannot_decode():
     from saccl.evaluation.baselines import ObservationDecoder
 

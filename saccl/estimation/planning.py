@@ -36,20 +36,23 @@ def _corners(boxes: np.ndarray) -> np.ndarray:
     return np.asarray(out, dtype=float).reshape(-1, 2)
 
 
-def _margin(boxes: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """(K,) how far each box could grow (both half sides alike) before it holds point ``p``, m (0 inside)."""
+def _local(boxes: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K,) |x| and |y| of point ``p`` in each box's own frame, m."""
     c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
     dx, dy = p[0] - boxes[:, 0], p[1] - boxes[:, 1]
-    lx, ly = dx * c + dy * s, -dx * s + dy * c
-    return np.maximum(np.maximum(np.abs(lx) - boxes[:, 2], np.abs(ly) - boxes[:, 3]), 0.0)
+    return np.abs(dx * c + dy * s), np.abs(-dx * s + dy * c)
+
+
+def _margin(boxes: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(K,) how far each box could grow (both half sides alike) before it holds point ``p``, m (0 inside)."""
+    lx, ly = _local(boxes, p)
+    return np.maximum(np.maximum(lx - boxes[:, 2], ly - boxes[:, 3]), 0.0)
 
 
 def _inside(boxes: np.ndarray, p: np.ndarray) -> np.ndarray:
     """(K,) whether point ``p`` lies strictly inside each box."""
-    c, s = np.cos(boxes[:, 4]), np.sin(boxes[:, 4])
-    dx, dy = p[0] - boxes[:, 0], p[1] - boxes[:, 1]
-    lx, ly = dx * c + dy * s, -dx * s + dy * c
-    return (np.abs(lx) < boxes[:, 2]) & (np.abs(ly) < boxes[:, 3])
+    lx, ly = _local(boxes, p)
+    return (lx < boxes[:, 2]) & (ly < boxes[:, 3])
 
 
 def first_leg(

@@ -300,3 +300,29 @@ def test_a_searcher_of_several_sources_is_not_exported_yet(tmp_path, monkeypatch
     with pytest.raises(ConfigError, match="several sources .* cannot be exported yet"):
         export("saccl-fixed", tmp_path / "out")
     assert not any((tmp_path / "out").glob("*.onnx"))
+
+
+def test_the_searcher_slides_along_obstacles_as_the_env_does(tmp_path, monkeypatch):
+    """A policy run with the slide (``env.slide``): the export records it, and the searcher's closed loop
+    follows the env's (a clearance of 2.5 m, so that it bends many of the recorded steps)."""
+    import dataclasses
+
+    from saccl.deploy.export import export
+    from saccl.evaluation import policy_file
+    from saccl.task.motion import SlideConfig
+
+    real = policy_file.read_policy
+
+    def sliding(path):
+        trained = real(path)
+        return dataclasses.replace(
+            trained, env=dataclasses.replace(trained.env, slide=SlideConfig(clearance_m=2.5))
+        )
+
+    monkeypatch.setattr(policy_file, "read_policy", sliding)
+    report = export("saccl-fixed", tmp_path / "out", episodes=2)
+    assert report.passed, report.line()
+    bundle = read_bundle(tmp_path / "out")
+    assert bundle.slide.clearance_m == 2.5 and bundle.spec["slide"]["back_off"] == 0.3
+    steps = json.loads(bundle.parity_json)["episodes"]
+    assert sum(min(r) < 2.5 for e in steps for r in e["steps"]["ranges_m"]) >= 5  # the slide had work to do

@@ -443,6 +443,42 @@ def test_the_first_leg_rule_reaches_the_planner(monkeypatch):
         rules.clear()
 
 
+def _along_the_wall(clearance_m: float) -> tuple[float, int, float]:
+    """Eight steps of a direction mostly into the west wall (x = 0): the gain in y (m), the contact steps,
+    and the last step's R_o."""
+    env = RadSearchEnv("free", config={"slide": {"clearance_m": clearance_m}})
+    env.reset(seed=0, options={"case": free_case(start=(1.5, 10.0), yaw=math.pi)})
+    for _ in range(8):
+        _, _, _, _, info = env.step(np.array([-1.0, 0.25]))
+    return info["pose"][1] - 10.0, info["collisions"], info["reward_terms"]["obstacle"]
+
+
+def test_the_slide_turns_a_push_into_a_wall_into_motion_along_it():
+    pinned, slid = _along_the_wall(0.0), _along_the_wall(0.4)
+    assert pinned[0] < 0.5 and pinned[1] >= 6  # off: the robot stands against the wall
+    assert slid[0] > 2 * pinned[0] + 0.5 and slid[1] <= pinned[1] // 2
+    assert slid[2] < 0.0  # R_o still reads the policy's direction, into the wall
+
+
+def test_the_slide_bends_only_what_points_into_a_close_ray():
+    from saccl.task.motion import SlideConfig, slide
+
+    cfg, rays = SlideConfig(clearance_m=0.4), np.arange(8) * math.pi / 4
+    ranges = np.full(8, 3.0)
+    ranges[0] = 0.2  # a wall straight ahead, along +x
+    north = np.array([0.0, 1.0])
+    assert np.array_equal(slide(north, ranges, rays, 0.0, cfg), north)  # along the wall: unchanged
+    assert np.array_equal(slide(np.array([-1.0, 0.0]), ranges, rays, 0.0, cfg), [-1.0, 0.0])  # away from it
+    bent = slide(np.array([0.6, 0.8]), ranges, rays, 0.0, cfg)
+    assert bent[0] < 0.0 < bent[1] and math.hypot(*bent) == pytest.approx(1.0)
+    head_on = slide(np.array([1.0, 0.0]), ranges, rays, -0.5, cfg)  # facing south of east: slides south
+    assert head_on[1] < 0.0 and head_on[0] < 0.0
+    assert np.array_equal(slide(np.zeros(2), ranges, rays, 0.0, cfg), np.zeros(2))  # a hold stays a hold
+    assert np.array_equal(slide(np.array([1.0, 0.0]), ranges, rays, 0.0, SlideConfig()), [1.0, 0.0])  # off
+    with pytest.raises(ConfigError, match=r"slide\.clearance_m: needs range rays"):
+        RadSearchEnv("free", config={"slide": {"clearance_m": 0.4}, "observation": {"n_ranges": 0}})
+
+
 def test_baselines_refuse_the_metric_frame_they_cannot_decode():
     from saccl.evaluation.baselines import ObservationDecoder
 

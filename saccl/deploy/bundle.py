@@ -4,7 +4,7 @@
 
     DIR/actor.onnx            the actor, observation -> deterministic action in [-1, 1]^2 (ONNX, no pickle)
     DIR/parity.json           evaluation episodes recorded from the env-driven policy (saccl.deploy.parity)
-    DIR/searcher.json         the spec: observation, speed rule, belief settings, units, the source policy
+    DIR/searcher.json         the spec: observation, speed and slide rules, belief settings, units, the policy
                               with its sha256, and the sha256 and size of every file above
     DIR/searcher.json.sha256  the spec's own checksum
 
@@ -25,7 +25,7 @@ from typing import Any
 from saccl.config import from_dict
 from saccl.errors import ConfigError
 from saccl.safeio import parse_json_bounded
-from saccl.task.motion import SpeedConfig
+from saccl.task.motion import SlideConfig, SpeedConfig
 from saccl.task.observation import ObservationConfig
 
 __all__ = ["BUNDLE_FORMAT", "FILES", "Bundle", "file_entry", "read_bundle", "sha256_bytes"]
@@ -53,6 +53,7 @@ class Bundle:
     spec: dict[str, Any]
     observation: ObservationConfig
     speed: SpeedConfig
+    slide: SlideConfig
     actor_onnx: bytes
     parity_json: bytes | None
 
@@ -106,6 +107,7 @@ def read_bundle(folder: str | Path, *, parity: bool = True) -> Bundle:
     try:
         observation = from_dict(ObservationConfig, spec["observation"], "observation")
         speed = from_dict(SpeedConfig, spec["speed"], "speed")
+        slide = from_dict(SlideConfig, spec.get("slide", {}), "slide")  # absent in bundles before 2026-12-25
     except ConfigError as err:
         raise err.in_file(spec_path) from None
     files = spec["files"]
@@ -133,7 +135,7 @@ def read_bundle(folder: str | Path, *, parity: bool = True) -> Bundle:
                 source=str(path),
             )
         data[name] = blob
-    return Bundle(folder, spec, observation, speed, data["actor.onnx"], data["parity.json"])
+    return Bundle(folder, spec, observation, speed, slide, data["actor.onnx"], data["parity.json"])
 
 
 def write_spec(folder: Path, spec: dict[str, Any]) -> None:

@@ -190,6 +190,7 @@ def export(policy: str, out: str | Path, *, testset: str = "fixed", episodes: in
         "format": BUNDLE_FORMAT,
         "observation": to_dict(env_cfg.observation),
         "speed": to_dict(env_cfg.speed),
+        "slide": to_dict(env_cfg.slide),
         "control_period_s": float(env_cfg.control_period_s),
         "observation_dim": obs_dim,
         "action_dim": 2,

@@ -26,7 +26,7 @@ from saccl.deploy.bundle import Bundle, read_bundle
 from saccl.deploy.site import as_site
 from saccl.errors import ConfigError
 from saccl.estimation.filter import SiteMap
-from saccl.task.motion import direction_of
+from saccl.task.motion import direction_of, slide
 from saccl.task.observation import Observer
 
 __all__ = ["POSE_TOLERANCE_M", "Command", "Searcher"]
@@ -84,6 +84,7 @@ class Searcher:
         self._input = self._session.get_inputs()[0].name
         self.observation_config = bundle.observation
         self.speed = bundle.speed
+        self.slide = bundle.slide
         self.control_period_s = bundle.control_period_s
         self._observer = Observer(bundle.observation)
         self.site = site
@@ -166,6 +167,9 @@ class Searcher:
         obs = self._observer.observe(cpm, (x, y, yaw), ranges, self.site.arena_m)
         action = self.act(obs)
         direction, heading = direction_of(action)
+        if self.slide.clearance_m > 0 and heading is not None:  # the env's rule, on the same rays
+            direction = slide(direction, ranges, self._observer.range_angles_rad + yaw, yaw, self.slide)
+            heading = math.atan2(direction[1], direction[0])
         background = self.speed.reference_cpm(self._readings_cpm, dwell, self.site.background_cpm)
         speed, tier = self.speed.speed(cpm, background), self.speed.tier(cpm, background)
         self._observer.advance(cpm, direction)

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from saccl.config import Ge, NonNegativeFloat, PositiveFloat, check_fields, from_dict
+from saccl.config import ConfigError, Ge, NonNegativeFloat, PositiveFloat, check_fields, from_dict
 from saccl.estimation.filter import SiteMap
 from saccl.sim.drive import DiffDriveController, DriveConfig
 from saccl.sim.radiation import ChordTracer, measure
@@ -18,7 +18,7 @@ from saccl.sim.world import GROUP_OBSTACLES, World
 from saccl.task.catalog import Site, load_scenario
 from saccl.task.family import SiteFamily
 from saccl.task.fields import FieldBuilder
-from saccl.task.motion import SpeedConfig, direction_of
+from saccl.task.motion import SlideConfig, SpeedConfig, direction_of, slide
 from saccl.task.observation import BELIEF_SIZE, METRIC_SCALE_M, ObservationConfig, Observer, metric_distance
 from saccl.task.scenario import Case, Region, Scenario
 
@@ -29,6 +29,7 @@ __all__ = [
     "ObservationConfig",
     "RadSearchEnv",
     "RewardConfig",
+    "SlideConfig",
     "SpeedConfig",
     "metric_distance",
 ]
@@ -71,6 +72,9 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     speed: SpeedConfig = field(default_factory=SpeedConfig)
     drive: DriveConfig = field(default_factory=DriveConfig)
+    slide: SlideConfig = field(default_factory=SlideConfig)
+    """Sliding along obstacles that the range rays see within ``clearance_m`` (``saccl.task.motion.slide``);
+    off by default and in every policy trained before 2026-12-25."""
     r_min_m: PositiveFloat = 0.1
     """Distances below this are clamped in the inverse-square law, m (keeps the rate finite)."""
     control_period_s: PositiveFloat = 1.0
@@ -84,6 +88,10 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
+        if self.slide.clearance_m > 0 and self.observation.n_ranges == 0:
+            raise ConfigError(
+                "needs range rays (observation.n_ranges > 0) to see obstacles", "slide.clearance_m"
+            )
 
 
 # ---------------------------------------------------------------------------------------------- env
@@ -93,8 +101,10 @@ class RadSearchEnv(gym.Env):
     **Action** ``Box(-1, 1, (2,), float32)``: a direction in the arena frame (x, y). It is normalised
     to a unit vector; a vector shorter than 1e-6 means "hold still for this period". The speed is not
     the agent's: it follows the speed rule on the current reading (1.0 / 0.8 / 0.6 m/s below 1000 /
-    up to 5000 / above 5000 CPM). A heading controller turns direction + speed into wheel speeds and
-    MuJoCo simulates the whole control period (1 s); the displacement is MuJoCo's.
+    up to 5000 / above 5000 CPM). With ``slide`` on, a direction into an obstacle that a range ray sees
+    within ``slide.clearance_m`` is turned along it (``saccl.task.motion.slide``). A heading controller
+    turns direction + speed into wheel speeds and MuJoCo simulates the whole control period (1 s); the
+    displacement is MuJoCo's.
 
     **Observation** ``Box(float32)``, ``n = 5 + n_ranges + 3 * history_steps`` (+ 10 with ``belief``,
     off in the env's defaults, on in the default training variant):
@@ -282,19 +292,24 @@ class RadSearchEnv(gym.Env):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()} (NaN/inf from the policy?)")
         declared = bool(self.config.declare and a[2] > DECLARE_ABOVE and self._belief_allows_declaring())
-        direction, heading = direction_of(a[:2])
+        intended, heading = direction_of(a[:2])
 
         cfg = self.config
         w = self.world
+        direction = intended
+        if cfg.slide.clearance_m > 0 and heading is not None:
+            yaw = w.robot_pose()[2]
+            direction = slide(intended, self._ranges_m, self.observer.range_angles_rad + yaw, yaw, cfg.slide)
+            heading = math.atan2(direction[1], direction[0])
         background = cfg.speed.reference_cpm(self._readings_cpm, self.case.dwell_s, self.case.background_cpm)
         speed = cfg.speed.speed(self._reading_cpm, background)
         tier = cfg.speed.tier(self._reading_cpm, background)
-        # R_o looks along the intended path from where the robot is now.
+        # R_o looks along the policy's intended path (not the slid one) from where the robot is now.
         x0, y0, _ = w.robot_pose()
         obstacle_term = 0.0
         if heading is not None and cfg.reward.obstacle > 0:
             origin = w.data.site_xpos[w.lidar_site_id]
-            d = w.ray_distance(origin, np.array([direction[0], direction[1], 0.0]), OBSTACLE_RANGE_M)
+            d = w.ray_distance(origin, np.array([intended[0], intended[1], 0.0]), OBSTACLE_RANGE_M)
             if d < OBSTACLE_RANGE_M:
                 obstacle_term = -cfg.reward.obstacle * (1.0 - d / OBSTACLE_RANGE_M)
 

@@ -1,4 +1,5 @@
-"""What the robot does with an action: the direction rule and the paper's radiation-aware speed rule.
+"""What the robot does with an action: the direction rule, the slide along obstacles, and the paper's
+radiation-aware speed rule.
 
 Shared by the env (``saccl.task.env``) and the deployed searcher (``saccl.deploy``), so both turn a policy's
 output into the same command. Imports numpy and the config helpers only: no MuJoCo, no torch.
@@ -13,10 +14,10 @@ from typing import Annotated, Literal
 
 import numpy as np
 
-from saccl.config import ConfigError, Gt, Le, check_fields
+from saccl.config import ConfigError, Gt, Le, NonNegativeFloat, UnitInterval, check_fields
 from saccl.estimation.background import background_cpm
 
-__all__ = ["NEAR_ZERO_ACTION", "SpeedConfig", "direction_of"]
+__all__ = ["NEAR_ZERO_ACTION", "SlideConfig", "SpeedConfig", "direction_of", "slide"]
 
 NEAR_ZERO_ACTION = 1e-6
 """An action shorter than this means "hold still for this period"."""
@@ -31,6 +32,59 @@ def direction_of(action) -> tuple[np.ndarray, float | None]:
         direction = a[:2] / norm
         return direction, math.atan2(direction[1], direction[0])
     return np.zeros(2), None
+
+
+@dataclass(frozen=True)
+class SlideConfig:
+    """Sliding along what the range rays see close by, so that a direction into an obstacle does not pin the
+    robot against it (the robot's body cannot turn where a corner holds it)."""
+
+    clearance_m: NonNegativeFloat = 0.0
+    """A range ray shorter than this (m, from the robot's centre; the body reaches 0.31 m at its back
+    corners) marks an obstacle in its direction. 0: off, as in every policy trained before 2026-12-25."""
+    back_off: UnitInterval = 0.3
+    """How much of the ray's direction is taken off the slid direction, so that the robot also moves away."""
+
+    __post_init__ = check_fields
+
+
+def slide(
+    direction: np.ndarray,
+    ranges_m: np.ndarray,
+    ray_angles_rad: np.ndarray,
+    yaw_rad: float,
+    config: SlideConfig,
+) -> np.ndarray:
+    """The unit direction to drive instead of ``direction`` (arena frame), given the range rays.
+
+    Among the rays shorter than ``clearance_m`` that point within 90 degrees of the direction, the one most
+    in its way is its normal n: the direction loses its component along n (it slides along the obstacle),
+    then ``back_off`` times n, and is normalised. Head-on, it slides the way the robot faces. Twice, for a
+    corner. Unchanged when off, when nothing is that close, or for a hold (a zero direction).
+
+    Args:
+        direction: (2,) unit direction, or zeros (hold still).
+        ranges_m: (R,) range readings, m.
+        ray_angles_rad: (R,) their directions in the arena frame, rad.
+        yaw_rad: the robot's heading, rad.
+    """
+    if config.clearance_m <= 0.0 or not direction.any() or len(ranges_m) == 0:
+        return direction
+    close = np.asarray(ranges_m) < config.clearance_m
+    normals = np.stack([np.cos(ray_angles_rad), np.sin(ray_angles_rad)], axis=1)[close]
+    d = direction
+    for _ in range(2):
+        dots = normals @ d
+        if not len(dots) or dots.max() <= 0.0:
+            break
+        n = normals[int(np.argmax(dots))]
+        t = d - (d @ n) * n
+        if math.hypot(t[0], t[1]) < 0.2:  # head-on: along the obstacle, the way the robot faces
+            perp = np.array([-n[1], n[0]])
+            t = perp if perp[0] * math.cos(yaw_rad) + perp[1] * math.sin(yaw_rad) >= 0.0 else -perp
+        d = t / math.hypot(t[0], t[1]) - config.back_off * n
+        d = d / math.hypot(d[0], d[1])
+    return d
 
 
 @dataclass(frozen=True)

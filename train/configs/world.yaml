@@ -2,7 +2,9 @@
 # sites, corridors, rooms with doorways, boxes and thin plates, the paper's and the bright sites'
 # physics; docs/scenarios.md, "Site families"), with the metric observation frame, so that a situation
 # around the robot reads the same in every site (docs/env.md, "Frames"), and the belief's sectors, so
-# that the policy sees which directions around it are still unexplored. The curriculum's regions are, for a
+# that the policy sees which directions around it are still unexplored; since 2026-12-25 the first leg keeps
+# its distance from a known box and the robot slides along obstacles (the results/world runs were trained
+# without both: the notes log, 2026-12-25 (afternoon)). The curriculum's regions are, for a
 # family, regions of its difficulty square (x the site size, y the clutter): the four stages below grow
 # both together, 5-9 m and the least clutter first, up to 5-50 m and all of it.
 #   python train/sac.py --config train/configs/world.yaml --out runs/world --run-name world_s0
@@ -13,6 +15,9 @@ env:
   observation:
     frame: metric
     sectors: 8             # where the belief's mass lies around the robot: the unexplored directions (docs/env.md)
+    leg: distance          # the first leg keeps the distance the robot has from a known box (docs/env.md)
+  slide:
+    clearance_m: 0.4       # slide along what a range ray sees within 0.4 m, not stay pinned (docs/env.md)
   speed:
     reference: estimate    # the tiers on (reading - background estimate), docs/env.md
 curriculum:

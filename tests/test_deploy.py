@@ -17,7 +17,7 @@ import pytest
 from saccl import paths
 from saccl.config import ConfigError
 from saccl.deploy import drivelog
-from saccl.deploy.bundle import SPEC, file_entry, read_bundle, sha256_bytes
+from saccl.deploy.bundle import SPEC, file_entry, read_bundle, sha256_bytes, write_spec
 from saccl.deploy.parity import ParityReport, check_parity
 from saccl.deploy.searcher import Searcher
 from saccl.deploy.site import load_site
@@ -323,6 +323,13 @@ def test_the_searcher_slides_along_obstacles_as_the_env_does(tmp_path, monkeypat
     report = export("saccl-fixed", tmp_path / "out", episodes=2)
     assert report.passed, report.line()
     bundle = read_bundle(tmp_path / "out")
-    assert bundle.slide.clearance_m == 2.5 and bundle.spec["slide"]["back_off"] == 0.3
+    assert bundle.slide.clearance_m == 2.5 and bundle.spec["format"] == "saccl-searcher-v2"
+    spec = dict(bundle.spec, format="saccl-searcher-v1")  # what an older reader would drive without the slide
+    write_spec(tmp_path / "out", spec)
+    with pytest.raises(ConfigError, match="the slide is on exactly in saccl-searcher-v2"):
+        read_bundle(tmp_path / "out")
+    write_spec(tmp_path / "out", dict(bundle.spec, slide={"clearance_m": 3.0}))
+    with pytest.raises(ConfigError, match="must be below range_max_m"):
+        read_bundle(tmp_path / "out")
     steps = json.loads(bundle.parity_json)["episodes"]
     assert sum(min(r) < 2.5 for e in steps for r in e["steps"]["ranges_m"]) >= 5  # the slide had work to do

@@ -477,6 +477,26 @@ def test_the_slide_bends_only_what_points_into_a_close_ray():
     assert np.array_equal(slide(np.array([1.0, 0.0]), ranges, rays, 0.0, SlideConfig()), [1.0, 0.0])  # off
     with pytest.raises(ConfigError, match=r"slide\.clearance_m: needs range rays"):
         RadSearchEnv("free", config={"slide": {"clearance_m": 0.4}, "observation": {"n_ranges": 0}})
+    with pytest.raises(ConfigError, match=r"slide\.clearance_m: must be below the rays' cap"):
+        RadSearchEnv("free", config={"slide": {"clearance_m": 3.0}})
+
+
+def test_the_slide_follows_a_flat_wall_that_several_rays_reach():
+    """A wall 0.25 m ahead reaches the rays at +-45 degrees too (0.35 m): they must not tilt the wall, so a
+    direction north of east slides north and one south of east slides south, each backing off as much
+    (``back_off`` 1: 45 degrees off the wall)."""
+    from saccl.task.motion import SlideConfig, slide
+
+    rays = np.arange(8) * math.pi / 4
+    ranges = np.array([min(0.25 / math.cos(a), 3.0) if math.cos(a) > 1e-9 else 3.0 for a in rays])
+    assert (ranges < 0.4).sum() == 3
+    for degrees in (10, 30, 60, 80, -10, -30, -60):
+        a = math.radians(degrees)
+        out = slide(np.array([math.cos(a), math.sin(a)]), ranges, rays, 0.0, SlideConfig(clearance_m=0.4))
+        assert out == pytest.approx([-math.sqrt(0.5), math.copysign(math.sqrt(0.5), degrees)])
+    between = np.full(8, 3.0)
+    between[[2, 6]] = 0.3  # a passage as wide on either side: nothing to slide along
+    assert np.array_equal(slide(np.array([0.0, 1.0]), between, rays, 0.0, SlideConfig(clearance_m=0.4)), [0, 1])
 
 
 def test_baselines_refuse_the_metric_frame_they_cannot_decode():

@@ -28,9 +28,12 @@ from saccl.safeio import parse_json_bounded
 from saccl.task.motion import SlideConfig, SpeedConfig
 from saccl.task.observation import ObservationConfig
 
-__all__ = ["BUNDLE_FORMAT", "FILES", "Bundle", "file_entry", "read_bundle", "sha256_bytes"]
+__all__ = ["BUNDLE_FORMAT", "FILES", "SLIDE_FORMAT", "Bundle", "file_entry", "read_bundle", "sha256_bytes"]
 
 BUNDLE_FORMAT = "saccl-searcher-v1"
+SLIDE_FORMAT = "saccl-searcher-v2"
+"""The format of a spec whose slide is on (``SlideConfig``): a reader that knows only v1 refuses it rather
+than drive without the slide that its parity episodes were recorded with."""
 SPEC = "searcher.json"
 FILES = ("actor.onnx", "parity.json")
 _MAX_BYTES = {"actor.onnx": 64 << 20, "parity.json": 64 << 20, SPEC: 1 << 20}
@@ -98,9 +101,11 @@ def read_bundle(folder: str | Path, *, parity: bool = True) -> Bundle:
         spec = parse_json_bounded(raw.decode("utf-8"), str(spec_path))
     except UnicodeDecodeError:
         raise ConfigError("not UTF-8 text", source=str(spec_path)) from None
-    if not isinstance(spec, dict) or spec.get("format") != BUNDLE_FORMAT:
+    if not isinstance(spec, dict) or spec.get("format") not in (BUNDLE_FORMAT, SLIDE_FORMAT):
         got = spec.get("format") if isinstance(spec, dict) else type(spec).__name__
-        raise ConfigError(f"not a {BUNDLE_FORMAT} spec (format {got!r})", source=str(spec_path))
+        raise ConfigError(
+            f"not a {BUNDLE_FORMAT} or {SLIDE_FORMAT} spec (format {got!r})", source=str(spec_path)
+        )
     missing = [k for k in _SPEC_KEYS if k not in spec]
     if missing:
         raise ConfigError(f"spec lacks {', '.join(missing)}", source=str(spec_path))
@@ -110,6 +115,18 @@ def read_bundle(folder: str | Path, *, parity: bool = True) -> Bundle:
         slide = from_dict(SlideConfig, spec.get("slide", {}), "slide")  # absent in bundles before 2026-12-25
     except ConfigError as err:
         raise err.in_file(spec_path) from None
+    if (slide.clearance_m > 0) != (spec["format"] == SLIDE_FORMAT):
+        raise ConfigError(
+            f"format {spec['format']!r} with slide.clearance_m {slide.clearance_m}: the slide is on exactly in "
+            f"{SLIDE_FORMAT}",
+            source=str(spec_path),
+        )
+    if slide.clearance_m > 0 and (observation.n_ranges == 0 or slide.clearance_m >= observation.range_max_m):
+        raise ConfigError(
+            f"slide.clearance_m {slide.clearance_m} needs range rays and must be below range_max_m "
+            f"({observation.range_max_m} m)",
+            source=str(spec_path),
+        )
     files = spec["files"]
     if not isinstance(files, dict) or not all(isinstance(e, dict) for e in files.values()):
         raise ConfigError("files: expected a mapping of file name to {sha256, bytes}", source=str(spec_path))

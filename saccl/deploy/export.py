@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from saccl.config import ConfigError, to_dict
-from saccl.deploy.bundle import BUNDLE_FORMAT, file_entry, sha256_bytes, write_spec
+from saccl.deploy.bundle import BUNDLE_FORMAT, SLIDE_FORMAT, file_entry, sha256_bytes, write_spec
 from saccl.deploy.parity import PARITY_FORMAT, ParityReport, check_parity
 from saccl.deploy.site import site_to_dict
 
@@ -187,7 +187,7 @@ def export(policy: str, out: str | Path, *, testset: str = "fixed", episodes: in
     actor_onnx = _onnx_bytes(module, obs_dim)
     parity = json.dumps(record_parity(path, testset, episodes), allow_nan=False).encode()
     spec = {
-        "format": BUNDLE_FORMAT,
+        "format": SLIDE_FORMAT if env_cfg.slide.clearance_m > 0 else BUNDLE_FORMAT,
         "observation": to_dict(env_cfg.observation),
         "speed": to_dict(env_cfg.speed),
         "slide": to_dict(env_cfg.slide),

@@ -309,7 +309,8 @@ class EpisodeLogger:
         """Log one transition (the action from the previous pose, speed, rewards) and the new state."""
         step = int(info.get("steps", self._step + 1))
         self._set_time(step)
-        direction, _ = direction_of(action)
+        # What the robot drove: the env's slid direction where it gives one, else the action's own.
+        direction = np.asarray(info["direction"]) if "direction" in info else direction_of(action)[0]
         x0, y0, _ = self._pose
         speed = float(info["speed_m_s"])
         tier = int(info["speed_tier"])

@@ -92,6 +92,12 @@ class EnvConfig:
             raise ConfigError(
                 "needs range rays (observation.n_ranges > 0) to see obstacles", "slide.clearance_m"
             )
+        if self.slide.clearance_m >= self.observation.range_max_m:
+            raise ConfigError(
+                f"must be below the rays' cap observation.range_max_m ({self.observation.range_max_m} m), got "
+                f"{self.slide.clearance_m}: every ray would read as close",
+                "slide.clearance_m",
+            )
 
 
 # ---------------------------------------------------------------------------------------------- env
@@ -116,7 +122,7 @@ class RadSearchEnv(gym.Env):
     | 3, 4 | position x, y | [-1, 1] | 2 * x / W - 1, 2 * y / H - 1 |
     | 5 .. 5+R-1 | range readings, ahead first, counter-clockwise | [0, 1] | distance / range_max_m |
     | next K | readings of the previous K steps, newest first | [0, 1.5] | as index 0; 0 before the start |
-    | next 2K | actions of the previous K steps, newest first, (x, y) each | [-1, 1] | unit direction; 0 before the start |
+    | next 2K | directions driven in the previous K steps (the action's, after the slide), newest first, (x, y) each | [-1, 1] | unit direction; 0 before the start |
     | next 2 | unit vector robot -> posterior mean (``belief`` only) | [-1, 1] | arena frame; 0 when on it |
     | next 2 | first leg of the shortest path there around the known obstacles (``belief``) | [-1, 1] | unit vector |
     | next 1 | distance to the posterior mean (``belief``) | [0, 1.5] | m / max(W, H) |
@@ -196,6 +202,7 @@ class RadSearchEnv(gym.Env):
         """The seed words of this episode's belief filter (``np.random.default_rng(words)``), which a deployed
         searcher replaying the episode needs (``saccl.deploy``); None without the belief."""
         self._ranges_m = np.zeros(0)
+        self._direction = (0.0, 0.0)  # what the robot drove last step (the slid direction), unit, arena frame
         self.world: World | None = None
         self._renderer = None
         self.case: Case | None = None
@@ -276,6 +283,7 @@ class RadSearchEnv(gym.Env):
         self._steps = 0
         self._path_length_m = 0.0
         self._collisions = 0
+        self._direction = (0.0, 0.0)
         obs = self._observation()
         info = self._info(
             reading, self._last_expected, collision=False, terms=self._zero_terms(), speed=0.0, tier=0
@@ -301,6 +309,7 @@ class RadSearchEnv(gym.Env):
             yaw = w.robot_pose()[2]
             direction = slide(intended, self._ranges_m, self.observer.range_angles_rad + yaw, yaw, cfg.slide)
             heading = math.atan2(direction[1], direction[0])
+        self._direction = (float(direction[0]), float(direction[1]))
         background = cfg.speed.reference_cpm(self._readings_cpm, self.case.dwell_s, self.case.background_cpm)
         speed = cfg.speed.speed(self._reading_cpm, background)
         tier = cfg.speed.tier(self._reading_cpm, background)
@@ -482,6 +491,7 @@ class RadSearchEnv(gym.Env):
             "reward_terms": terms,
             "detector_xy": tuple(float(v) for v in self.world.detector_position()[:2]),
             "ranges_m": self._ranges_m.copy(),
+            "direction": self._direction,
         }
         if self.estimator is not None:
             info["estimate"] = self.observer.estimate

@@ -2,7 +2,7 @@
 radiation-aware speed rule.
 
 Shared by the env (``saccl.task.env``) and the deployed searcher (``saccl.deploy``), so both turn a policy's
-output into the same command. Imports numpy and the config helpers only: no MuJoCo, no torch.
+output into the same command. Imports numpy, the config helpers and the on-line background estimate only: no MuJoCo, no torch.
 """
 
 from __future__ import annotations
@@ -41,8 +41,9 @@ class SlideConfig:
 
     clearance_m: NonNegativeFloat = 0.0
     """A range ray shorter than this (m, from the robot's centre; the body reaches 0.31 m at its back
-    corners) marks an obstacle in its direction. 0: off, as in every policy trained before 2026-12-25."""
-    back_off: UnitInterval = 0.3
+    corners) marks an obstacle in its direction; below the rays' cap, ``range_max_m``. 0: off, as in every
+    policy trained before 2026-12-25."""
+    back_off: UnitInterval = 1.0
     """How much of the ray's direction is taken off the slid direction, so that the robot also moves away."""
 
     __post_init__ = check_fields
@@ -57,34 +58,39 @@ def slide(
 ) -> np.ndarray:
     """The unit direction to drive instead of ``direction`` (arena frame), given the range rays.
 
-    Among the rays shorter than ``clearance_m`` that point within 90 degrees of the direction, the one most
-    in its way is its normal n: the direction loses its component along n (it slides along the obstacle),
-    then ``back_off`` times n, and is normalised. Head-on, it slides the way the robot faces. Twice, for a
-    corner. Unchanged when off, when nothing is that close, or for a hold (a zero direction).
+    The obstacle's normal n is the sum of the close rays' directions (those shorter than ``clearance_m``),
+    each weighted by how far inside the clearance it reads, so that the oblique rays that also reach a flat
+    wall tilt it no more than they lean. If the direction points into n, it loses its component along n (it
+    slides along the obstacle), then ``back_off`` times n, and is normalised; head-on (within about 12
+    degrees) it slides the way the robot faces, and where that is square to the obstacle, the way the
+    direction leans. Unchanged when off, when nothing is that close, when the
+    close rays balance out (a passage), for a direction away from or along the obstacle, and for a hold
+    (a zero direction).
 
     Args:
         direction: (2,) unit direction, or zeros (hold still).
-        ranges_m: (R,) range readings, m.
+        ranges_m: (R,) range readings, m, capped at the observation's ``range_max_m``.
         ray_angles_rad: (R,) their directions in the arena frame, rad.
         yaw_rad: the robot's heading, rad.
     """
     if config.clearance_m <= 0.0 or not direction.any() or len(ranges_m) == 0:
         return direction
-    close = np.asarray(ranges_m) < config.clearance_m
-    normals = np.stack([np.cos(ray_angles_rad), np.sin(ray_angles_rad)], axis=1)[close]
-    d = direction
-    for _ in range(2):
-        dots = normals @ d
-        if not len(dots) or dots.max() <= 0.0:
-            break
-        n = normals[int(np.argmax(dots))]
-        t = d - (d @ n) * n
-        if math.hypot(t[0], t[1]) < 0.2:  # head-on: along the obstacle, the way the robot faces
-            perp = np.array([-n[1], n[0]])
-            t = perp if perp[0] * math.cos(yaw_rad) + perp[1] * math.sin(yaw_rad) >= 0.0 else -perp
-        d = t / math.hypot(t[0], t[1]) - config.back_off * n
-        d = d / math.hypot(d[0], d[1])
-    return d
+    weights = np.maximum(config.clearance_m - np.asarray(ranges_m, dtype=np.float64), 0.0)
+    s = np.array([weights @ np.cos(ray_angles_rad), weights @ np.sin(ray_angles_rad)])
+    size = math.hypot(s[0], s[1])
+    if size <= 0.1 * weights.max(initial=0.0):  # nothing close, or as close on opposite sides
+        return direction
+    n = s / size
+    into = float(direction @ n)
+    if into <= 0.0:
+        return direction
+    t = direction - into * n
+    if math.hypot(t[0], t[1]) < 0.2:  # head-on: along the obstacle, the way the robot faces (then leans)
+        perp = np.array([-n[1], n[0]])
+        side = perp[0] * math.cos(yaw_rad) + perp[1] * math.sin(yaw_rad) + float(t @ perp)
+        t = perp if side >= 0.0 else -perp
+    d = t / math.hypot(t[0], t[1]) - config.back_off * n
+    return d / math.hypot(d[0], d[1])
 
 
 @dataclass(frozen=True)

@@ -496,7 +496,9 @@ def test_the_slide_follows_a_flat_wall_that_several_rays_reach():
         assert out == pytest.approx([-math.sqrt(0.5), math.copysign(math.sqrt(0.5), degrees)])
     between = np.full(8, 3.0)
     between[[2, 6]] = 0.3  # a passage as wide on either side: nothing to slide along
-    assert np.array_equal(slide(np.array([0.0, 1.0]), between, rays, 0.0, SlideConfig(clearance_m=0.4)), [0, 1])
+    assert np.array_equal(
+        slide(np.array([0.0, 1.0]), between, rays, 0.0, SlideConfig(clearance_m=0.4)), [0, 1]
+    )
 
 
 def test_baselines_refuse_the_metric_frame_they_cannot_decode():

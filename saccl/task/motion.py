@@ -37,14 +37,15 @@ def direction_of(action) -> tuple[np.ndarray, float | None]:
 @dataclass(frozen=True)
 class SlideConfig:
     """Sliding along what the range rays see close by, so that a direction into an obstacle does not pin the
-    robot against it (the robot's body cannot turn where a corner holds it)."""
+    robot against it (its body cannot turn where a corner holds it, nor drive on where a wheel rubs a wall)."""
 
     clearance_m: NonNegativeFloat = 0.0
     """A range ray shorter than this (m, from the robot's centre; the body reaches 0.31 m at its back
     corners) marks an obstacle in its direction; below the rays' cap, ``range_max_m``. 0: off, as in every
     policy trained before 2026-12-25."""
     back_off: UnitInterval = 1.0
-    """How much of the ray's direction is taken off the slid direction, so that the robot also moves away."""
+    """How much of the obstacle's normal is taken off the slid direction, so that the robot also moves away:
+    1 leaves at 45 degrees (chosen on cases outside the shipped sets: the notes log, 2026-12-25)."""
 
     __post_init__ = check_fields
 
@@ -63,9 +64,8 @@ def slide(
     wall tilt it no more than they lean. If the direction points into n, it loses its component along n (it
     slides along the obstacle), then ``back_off`` times n, and is normalised; head-on (within about 12
     degrees) it slides the way the robot faces, and where that is square to the obstacle, the way the
-    direction leans. Unchanged when off, when nothing is that close, when the
-    close rays balance out (a passage), for a direction away from or along the obstacle, and for a hold
-    (a zero direction).
+    direction leans. Unchanged when off, when nothing is that close, when the close rays balance out (a
+    passage), for a direction away from or along the obstacle, and for a hold (a zero direction).
 
     Args:
         direction: (2,) unit direction, or zeros (hold still).

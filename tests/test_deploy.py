@@ -329,7 +329,7 @@ def test_the_searcher_slides_along_obstacles_as_the_env_does(tmp_path, monkeypat
     with pytest.raises(ConfigError, match="the slide is on exactly in saccl-searcher-v2"):
         read_bundle(tmp_path / "out")
     write_spec(tmp_path / "out", dict(bundle.spec, slide={"clearance_m": 3.0}))
-    with pytest.raises(ConfigError, match="must be below range_max_m"):
+    with pytest.raises(ConfigError, match=r"slide\.clearance_m: must be below the rays' cap"):
         read_bundle(tmp_path / "out")
     steps = json.loads(bundle.parity_json)["episodes"]
     assert sum(min(r) < 2.5 for e in steps for r in e["steps"]["ranges_m"]) >= 5  # the slide had work to do

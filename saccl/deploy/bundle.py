@@ -25,7 +25,7 @@ from typing import Any
 from saccl.config import from_dict
 from saccl.errors import ConfigError
 from saccl.safeio import parse_json_bounded
-from saccl.task.motion import SlideConfig, SpeedConfig
+from saccl.task.motion import SlideConfig, SpeedConfig, check_slide_rays
 from saccl.task.observation import ObservationConfig
 
 __all__ = ["BUNDLE_FORMAT", "FILES", "SLIDE_FORMAT", "Bundle", "file_entry", "read_bundle", "sha256_bytes"]
@@ -121,12 +121,10 @@ def read_bundle(folder: str | Path, *, parity: bool = True) -> Bundle:
             f"{SLIDE_FORMAT}",
             source=str(spec_path),
         )
-    if slide.clearance_m > 0 and (observation.n_ranges == 0 or slide.clearance_m >= observation.range_max_m):
-        raise ConfigError(
-            f"slide.clearance_m {slide.clearance_m} needs range rays and must be below range_max_m "
-            f"({observation.range_max_m} m)",
-            source=str(spec_path),
-        )
+    try:
+        check_slide_rays(slide, observation.n_ranges, observation.range_max_m)
+    except ConfigError as err:
+        raise err.in_file(spec_path) from None
     files = spec["files"]
     if not isinstance(files, dict) or not all(isinstance(e, dict) for e in files.values()):
         raise ConfigError("files: expected a mapping of file name to {sha256, bytes}", source=str(spec_path))

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from saccl.config import ConfigError, Ge, NonNegativeFloat, PositiveFloat, check_fields, from_dict
+from saccl.config import Ge, NonNegativeFloat, PositiveFloat, check_fields, from_dict
 from saccl.estimation.filter import SiteMap
 from saccl.sim.drive import DiffDriveController, DriveConfig
 from saccl.sim.radiation import ChordTracer, measure
@@ -18,7 +18,7 @@ from saccl.sim.world import GROUP_OBSTACLES, World
 from saccl.task.catalog import Site, load_scenario
 from saccl.task.family import SiteFamily
 from saccl.task.fields import FieldBuilder
-from saccl.task.motion import SlideConfig, SpeedConfig, direction_of, slide
+from saccl.task.motion import SlideConfig, SpeedConfig, check_slide_rays, direction_of, slide
 from saccl.task.observation import BELIEF_SIZE, METRIC_SCALE_M, ObservationConfig, Observer, metric_distance
 from saccl.task.scenario import Case, Region, Scenario
 
@@ -88,16 +88,7 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         check_fields(self)
-        if self.slide.clearance_m > 0 and self.observation.n_ranges == 0:
-            raise ConfigError(
-                "needs range rays (observation.n_ranges > 0) to see obstacles", "slide.clearance_m"
-            )
-        if self.slide.clearance_m >= self.observation.range_max_m:
-            raise ConfigError(
-                f"must be below the rays' cap observation.range_max_m ({self.observation.range_max_m} m), got "
-                f"{self.slide.clearance_m}: every ray would read as close",
-                "slide.clearance_m",
-            )
+        check_slide_rays(self.slide, self.observation.n_ranges, self.observation.range_max_m)
 
 
 # ---------------------------------------------------------------------------------------------- env

@@ -17,7 +17,7 @@ import numpy as np
 from saccl.config import ConfigError, Gt, Le, NonNegativeFloat, UnitInterval, check_fields
 from saccl.estimation.background import background_cpm
 
-__all__ = ["NEAR_ZERO_ACTION", "SlideConfig", "SpeedConfig", "direction_of", "slide"]
+__all__ = ["NEAR_ZERO_ACTION", "SlideConfig", "SpeedConfig", "check_slide_rays", "direction_of", "slide"]
 
 NEAR_ZERO_ACTION = 1e-6
 """An action shorter than this means "hold still for this period"."""
@@ -48,6 +48,22 @@ class SlideConfig:
     1 leaves at 45 degrees (chosen on cases outside the shipped sets: the notes log, 2026-12-25)."""
 
     __post_init__ = check_fields
+
+
+def check_slide_rays(config: SlideConfig, n_ranges: int, range_max_m: float) -> None:
+    """Raise ``ConfigError`` (field ``slide.clearance_m``) where the slide is on but the range rays cannot
+    serve it: none to see obstacles, or a cap at or below the clearance, so that every ray reads as close.
+    The env's config and the deployed bundle's spec both check this."""
+    if config.clearance_m == 0:
+        return
+    if n_ranges == 0:
+        raise ConfigError("needs range rays (observation.n_ranges > 0) to see obstacles", "slide.clearance_m")
+    if config.clearance_m >= range_max_m:
+        raise ConfigError(
+            f"must be below the rays' cap observation.range_max_m ({range_max_m} m), got "
+            f"{config.clearance_m}: every ray would read as close",
+            "slide.clearance_m",
+        )
 
 
 def slide(

@@ -287,6 +287,9 @@ def test_sigkill_at_random_moments_then_resume_leaves_one_consistent_record(tiny
         while time.time() < deadline and newest() <= start:
             assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
             time.sleep(0.02)
+        if newest() <= start:  # a starved machine: say so, not fail later on a resume with nothing to resume
+            proc.kill()
+            pytest.fail("no new checkpoint within 120 s of starting the trainer")
         time.sleep(rng.uniform(0.0, 0.8))  # somewhere in the next episode or checkpoint
         proc.send_signal(signal.SIGKILL)
         proc.wait()

@@ -3,8 +3,8 @@
 # physics; docs/scenarios.md, "Site families"), with the metric observation frame, so that a situation
 # around the robot reads the same in every site (docs/env.md, "Frames"), and the belief's sectors, so
 # that the policy sees which directions around it are still unexplored; since 2026-12-25 the first leg keeps
-# its distance from a known box and the robot slides along obstacles (the results/world runs were trained
-# without both: the notes log, 2026-12-25 (afternoon)). The curriculum's regions are, for a
+# its distance from a known box and the robot slides along obstacles (results/world/world_slide_s*; the
+# earlier runs there were trained without both). The curriculum's regions are, for a
 # family, regions of its difficulty square (x the site size, y the clutter): the four stages below grow
 # both together, 5-9 m and the least clutter first, up to 5-50 m and all of it.
 #   python train/sac.py --config train/configs/world.yaml --out runs/world --run-name world_s0
